@@ -1,0 +1,261 @@
+"""Linear time-invariant vehicle models and their tracking weights.
+
+A model is ``ẋ = A x + B u`` with a quadratic tracking weight ``Q`` on the
+state error and ``R`` on the input. Positions are the state components named
+by ``position_indices`` (metres, REP-103); every built-in has them first.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = [
+    'ModelError',
+    'LinearModel',
+    'double_integrator',
+    'linearized_quadcopter',
+    'BUILTIN_MODELS',
+    'get_model',
+    'model_from_dict',
+    'model_to_dict',
+    'is_stabilizable',
+    'is_detectable',
+]
+
+
+class ModelError(ValueError):
+    """A model, or data given for one, is malformed or unusable."""
+
+
+def _finite_matrix(name: str, value, shape=None) -> np.ndarray:
+    array = np.array(value, dtype=float)
+    if array.ndim != 2:
+        raise ModelError(f'{name} must be a 2-D matrix, got shape {array.shape}')
+    if shape is not None and array.shape != shape:
+        raise ModelError(f'{name} must have shape {shape}, got {array.shape}')
+    if not np.all(np.isfinite(array)):
+        raise ModelError(f'{name} contains NaN or inf: {array.tolist()}')
+    return array
+
+
+def is_stabilizable(A: np.ndarray, B: np.ndarray, tol: float = 1e-9) -> bool:
+    """PBH test: every eigenvalue with Re(λ) ≥ 0 is controllable through B."""
+    n = A.shape[0]
+    for lam in np.linalg.eigvals(A):
+        if lam.real < -tol:
+            continue
+        pbh = np.hstack([A - lam * np.eye(n), B])
+        if np.linalg.matrix_rank(pbh, tol=tol * max(1.0, np.abs(pbh).max())) < n:
+            return False
+    return True
+
+
+def is_detectable(A: np.ndarray, Q: np.ndarray, tol: float = 1e-9) -> bool:
+    """PBH test on (Q^½, A): every mode with Re(λ) ≥ 0 is seen by the weight."""
+    return is_stabilizable(A.T, Q.T, tol)
+
+
+@dataclass(frozen=True)
+class LinearModel:
+    """An LTI model ``ẋ = A x + B u`` with tracking weights.
+
+    Parameters
+    ----------
+    name : str
+        Identifier used in scenarios, parameters and messages.
+    A : array (d, d)
+    B : array (d, du)
+    Q : array (d, d)
+        Symmetric positive semi-definite weight on the state error ``x - y``.
+    R : array (du, du)
+        Symmetric positive definite weight on the input.
+    position_indices : tuple of 3 ints
+        State components that are the x, y, z position in metres.
+    state_names, input_names : tuple of str
+    """
+
+    name: str
+    A: np.ndarray
+    B: np.ndarray
+    Q: np.ndarray
+    R: np.ndarray
+    position_indices: tuple = (0, 1, 2)
+    state_names: tuple = field(default=())
+    input_names: tuple = field(default=())
+
+    def __post_init__(self):
+        if not isinstance(self.name, str) or not self.name:
+            raise ModelError(f'name must be a non-empty string, got {self.name!r}')
+        A = _finite_matrix(f'{self.name}.A', self.A)
+        d = A.shape[0]
+        if A.shape != (d, d):
+            raise ModelError(f'{self.name}.A must be square, got shape {A.shape}')
+        B = _finite_matrix(f'{self.name}.B', self.B)
+        if B.shape[0] != d:
+            raise ModelError(f'{self.name}.B must have {d} rows, got shape {B.shape}')
+        du = B.shape[1]
+        Q = _finite_matrix(f'{self.name}.Q', self.Q, (d, d))
+        R = _finite_matrix(f'{self.name}.R', self.R, (du, du))
+        if not np.allclose(Q, Q.T):
+            raise ModelError(f'{self.name}.Q must be symmetric')
+        if not np.allclose(R, R.T):
+            raise ModelError(f'{self.name}.R must be symmetric')
+        if np.linalg.eigvalsh(Q).min() < -1e-9 * max(1.0, np.abs(Q).max()):
+            raise ModelError(f'{self.name}.Q must be positive semi-definite')
+        if np.linalg.eigvalsh(R).min() <= 0:
+            raise ModelError(f'{self.name}.R must be positive definite')
+        positions = tuple(int(i) for i in self.position_indices)
+        if len(positions) != 3 or not all(0 <= i < d for i in positions):
+            raise ModelError(
+                f'{self.name}.position_indices must be 3 indices into a {d}-state, '
+                f'got {self.position_indices!r}')
+        state_names = tuple(self.state_names) or tuple(f'x{i}' for i in range(d))
+        input_names = tuple(self.input_names) or tuple(f'u{i}' for i in range(du))
+        if len(state_names) != d:
+            raise ModelError(f'{self.name}.state_names must have {d} names')
+        if len(input_names) != du:
+            raise ModelError(f'{self.name}.input_names must have {du} names')
+        if not is_stabilizable(A, B):
+            raise ModelError(f'model {self.name!r} is not stabilizable: (A, B) has an '
+                             'uncontrollable mode with Re(λ) ≥ 0')
+        if not is_detectable(A, Q):
+            raise ModelError(f'model {self.name!r} is not detectable: (Q, A) leaves a mode '
+                             'with Re(λ) ≥ 0 unweighted')
+        for attr, value in (('A', A), ('B', B), ('Q', Q), ('R', R)):
+            value.setflags(write=False)
+            object.__setattr__(self, attr, value)
+        object.__setattr__(self, 'position_indices', positions)
+        object.__setattr__(self, 'state_names', state_names)
+        object.__setattr__(self, 'input_names', input_names)
+
+    @property
+    def state_dim(self) -> int:
+        return self.A.shape[0]
+
+    @property
+    def input_dim(self) -> int:
+        return self.B.shape[1]
+
+    def positions(self, states: np.ndarray) -> np.ndarray:
+        """Positions (..., 3) in metres of states (..., d)."""
+        return np.asarray(states)[..., list(self.position_indices)]
+
+    def check_states(self, name: str, states) -> np.ndarray:
+        """Validate a (k, d) or (d,) array of states, naming ``name`` in errors."""
+        array = np.asarray(states, dtype=float)
+        if array.shape[-1:] != (self.state_dim,) or array.ndim not in (1, 2):
+            raise ModelError(f'{name} must have shape (k, {self.state_dim}) for model '
+                             f'{self.name!r}, got {array.shape}')
+        bad = ~np.isfinite(array)
+        if bad.any():
+            where = np.argwhere(bad)[0]
+            raise ModelError(f'{name}{list(where)} is {array[tuple(where)]}: '
+                             'states must be finite')
+        return array
+
+    def equilibrium_residual(self, state: np.ndarray) -> float:
+        """‖A g‖ relative to ‖A‖‖g‖: zero when ``g`` is a rest state with u = 0."""
+        scale = np.linalg.norm(self.A) * max(np.linalg.norm(state), 1.0)
+        return float(np.linalg.norm(self.A @ state) / max(scale, 1e-300))
+
+
+def double_integrator() -> LinearModel:
+    """3-D double integrator of the paper: x y z vx vy vz, inputs ax ay az (m/s²)."""
+    A = np.zeros((6, 6))
+    A[:3, 3:] = np.eye(3)
+    B = np.zeros((6, 3))
+    B[3:, :] = np.eye(3)
+    return LinearModel(
+        name='double_integrator', A=A, B=B,
+        Q=np.diag([1e3, 1e3, 1e3, 0.0, 0.0, 0.0]), R=np.eye(3),
+        state_names=('x', 'y', 'z', 'vx', 'vy', 'vz'),
+        input_names=('ax', 'ay', 'az'))
+
+
+def linearized_quadcopter(mass: float = 0.1, Ixx: float = 0.00062, Iyy: float = 0.00113,
+                          Izz: float | None = None, g: float = 9.81) -> LinearModel:
+    """Linearized quadcopter of the paper (Sabatino 2015), hover trim removed.
+
+    States ``x y z ψ θ φ u v w p q r`` (m, rad, m/s, rad/s); inputs
+    ``f_t τx τy τz`` (N, N·m), thrust measured from the hover trim.
+    """
+    if Izz is None:
+        Izz = 0.9 * (Ixx + Iyy)
+    A = np.zeros((12, 12))
+    A[0, 6] = A[1, 7] = A[2, 8] = 1.0      # ẋ = u, ẏ = v, ż = w
+    A[3, 11] = A[4, 10] = A[5, 9] = 1.0    # ψ̇ = r, θ̇ = q, φ̇ = p
+    A[6, 4] = -g                           # u̇ = −g θ
+    A[7, 5] = g                            # v̇ = g φ
+    B = np.zeros((12, 4))
+    B[8, 0] = -1.0 / mass                  # ẇ = −f_t / m
+    B[9, 1] = 1.0 / Ixx
+    B[10, 2] = 1.0 / Iyy
+    B[11, 3] = 1.0 / Izz
+    return LinearModel(
+        name='quadcopter', A=A, B=B,
+        Q=np.diag([1e3] * 6 + [0.0] * 6), R=np.eye(4),
+        state_names=('x', 'y', 'z', 'psi', 'theta', 'phi', 'u', 'v', 'w', 'p', 'q', 'r'),
+        input_names=('f_t', 'tau_x', 'tau_y', 'tau_z'))
+
+
+BUILTIN_MODELS = {
+    'double_integrator': double_integrator,
+    'quadcopter': linearized_quadcopter,
+}
+
+
+def get_model(name: str) -> LinearModel:
+    """A built-in model by name."""
+    try:
+        return BUILTIN_MODELS[name]()
+    except KeyError:
+        raise ModelError(f'unknown model {name!r}; built-ins are '
+                         f'{sorted(BUILTIN_MODELS)}') from None
+
+
+def model_from_dict(name: str, spec) -> LinearModel:
+    """Build a model from a scenario entry: a built-in name or a dict of matrices.
+
+    A dict may name ``base`` (a built-in) and override ``Q`` and ``R``, or give
+    ``A, B, Q, R`` and optionally ``position_indices``, ``state_names``, ``input_names``.
+    """
+    if isinstance(spec, str):
+        model = get_model(spec)
+        return model if name == spec else _renamed(model, name)
+    if not isinstance(spec, dict):
+        raise ModelError(f'models.{name} must be a built-in name or a mapping, got {spec!r}')
+    known = {'base', 'A', 'B', 'Q', 'R', 'position_indices', 'state_names', 'input_names'}
+    unknown = set(spec) - known
+    if unknown:
+        raise ModelError(f'models.{name} has unknown fields {sorted(unknown)}')
+    if 'base' in spec:
+        base = get_model(spec['base'])
+        fields = {'A': base.A, 'B': base.B, 'Q': base.Q, 'R': base.R,
+                  'position_indices': base.position_indices,
+                  'state_names': base.state_names, 'input_names': base.input_names}
+    else:
+        missing = {'A', 'B', 'Q', 'R'} - set(spec)
+        if missing:
+            raise ModelError(f'models.{name} is missing {sorted(missing)}')
+        fields = {}
+    fields.update({k: v for k, v in spec.items() if k != 'base'})
+    return LinearModel(name=name, **fields)
+
+
+def _renamed(model: LinearModel, name: str) -> LinearModel:
+    return LinearModel(name=name, A=model.A, B=model.B, Q=model.Q, R=model.R,
+                       position_indices=model.position_indices,
+                       state_names=model.state_names, input_names=model.input_names)
+
+
+def model_to_dict(model: LinearModel):
+    """The inverse of :func:`model_from_dict`: a built-in name or plain lists."""
+    if model.name in BUILTIN_MODELS:
+        builtin = get_model(model.name)
+        if all(np.array_equal(getattr(builtin, k), getattr(model, k)) for k in 'ABQR'):
+            return model.name
+    return {'A': model.A.tolist(), 'B': model.B.tolist(), 'Q': model.Q.tolist(),
+            'R': model.R.tolist(), 'position_indices': list(model.position_indices),
+            'state_names': list(model.state_names), 'input_names': list(model.input_names)}

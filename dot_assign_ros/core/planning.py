@@ -1,0 +1,181 @@
+"""Pricing and planning: LQT designs per model pair, cost matrices, plans.
+
+:class:`Pricing` owns one LQT design per (agent model, target model) pair:
+one Riccati solve per pair, however many agents and targets use it.
+:func:`make_plan` builds the capability-aware (``dyn``) or distance-based
+(``emd``) plan over the active agents and targets.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .assignment import distance_cost_matrix, solve_assignment
+from .lqt import ContinuousLQT, DigitalLQT, TargetRegulator
+
+__all__ = ['POLICIES', 'MODES', 'Pricing', 'Plan', 'make_plan', 'count_switches']
+
+POLICIES = ('dyn', 'emd')
+MODES = ('digital', 'continuous')
+
+
+class Pricing:
+    """The LQT designs a world needs, built lazily and cached.
+
+    Parameters
+    ----------
+    models : dict of str → LinearModel
+    mode : {'digital', 'continuous'}
+    control_period : float
+        Controller period h (s), used in digital mode.
+    """
+
+    def __init__(self, models: dict, mode: str = 'digital', control_period: float = 0.02):
+        if mode not in MODES:
+            raise ValueError(f'mode must be one of {MODES}, got {mode!r}')
+        self.models = dict(models)
+        self.mode = mode
+        self.control_period = float(control_period)
+        self._pairs = {}
+        self._regulators = {}
+
+    def pair(self, agent_model: str, target_model: str):
+        """The LQT design (ContinuousLQT or DigitalLQT) for a model pair."""
+        key = (agent_model, target_model)
+        if key not in self._pairs:
+            a, t = self.models[agent_model], self.models[target_model]
+            self._pairs[key] = (DigitalLQT(a, t, self.control_period)
+                                if self.mode == 'digital' else ContinuousLQT(a, t))
+        return self._pairs[key]
+
+    def regulator(self, target_model: str) -> TargetRegulator:
+        if target_model not in self._regulators:
+            self._regulators[target_model] = TargetRegulator.design(self.models[target_model])
+        return self._regulators[target_model]
+
+    @property
+    def riccati_solves(self) -> int:
+        return len(self._pairs)
+
+    def cost_matrix(self, agent_models, agent_states, target_models, target_states, goals):
+        """C (n, m): exact LQT cost of each agent tracking each target.
+
+        ``agent_models`` (n,) and ``target_models`` (m,) name each row's model;
+        one block of C per model-class pair.
+        """
+        agent_models = np.asarray(agent_models)
+        target_models = np.asarray(target_models)
+        C = np.empty((len(agent_models), len(target_models)))
+        for a_name in np.unique(agent_models):
+            rows = np.flatnonzero(agent_models == a_name)
+            for t_name in np.unique(target_models):
+                cols = np.flatnonzero(target_models == t_name)
+                block = self.pair(str(a_name), str(t_name)).cost_matrix(
+                    agent_states[rows], target_states[cols], goals[cols])
+                if len(rows) == len(agent_models) and len(cols) == len(target_models):
+                    return block
+                C[np.ix_(rows, cols)] = block
+        return C
+
+    def pair_costs(self, agent_models, agent_states, target_models, target_states, goals):
+        """Cost-to-go (k,) of paired rows (agent k tracks target k)."""
+        out = np.empty(len(agent_models))
+        keys = list(zip(agent_models, target_models))
+        for key in set(keys):
+            rows = np.array([i for i, k in enumerate(keys) if k == key])
+            out[rows] = self.pair(*key).pair_costs(agent_states[rows], target_states[rows],
+                                                   goals[rows])
+        return out
+
+
+@dataclass
+class Plan:
+    """An assignment of active agents to active targets.
+
+    Attributes
+    ----------
+    policy : {'dyn', 'emd'}
+    time : float
+        Sim time (s) of the states the plan was computed from.
+    agents, targets : list of int
+        Active agent and target indices the plan covers.
+    assignment : dict int → int
+        Agent index → target index.
+    unassigned_targets : list of int
+    predicted_cost : float
+        Σ of the exact LQT cost-to-go of the chosen pairs (the optimum for dyn).
+    pair_costs : dict int → float
+        Each agent's predicted cost-to-go.
+    cost_matrix_time, solve_time : float
+        Wall time (s) to build the cost matrix and to solve the assignment.
+    plan_id : int
+    """
+
+    policy: str
+    time: float
+    agents: list
+    targets: list
+    assignment: dict
+    unassigned_targets: list
+    predicted_cost: float
+    pair_costs: dict
+    cost_matrix_time: float
+    solve_time: float
+    plan_id: int = 0
+    valid_until: float = float('inf')
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def compute_time(self) -> float:
+        return self.cost_matrix_time + self.solve_time
+
+
+def make_plan(pricing: Pricing, policy: str, time_s: float, agents, agent_models,
+              agent_states, targets, target_models, target_states, goals,
+              backend: str = 'pot', emd_exponent: float = 1.0, plan_id: int = 0) -> Plan:
+    """Plan over the given active agents (indices, models, states (n, d)) and targets.
+
+    ``dyn`` prices pairs by the exact LQT cost; ``emd`` by ‖p − q‖^α of the
+    model positions. Either way ``predicted_cost`` is the LQT cost of the plan.
+    """
+    if policy not in POLICIES:
+        raise ValueError(f'policy must be one of {POLICIES}, got {policy!r}')
+    agents, targets = list(agents), list(targets)
+    agent_states = np.asarray(agent_states, dtype=float)
+    target_states = np.asarray(target_states, dtype=float)
+    goals = np.asarray(goals, dtype=float)
+    if not agents or not targets:
+        return Plan(policy=policy, time=time_s, agents=agents, targets=targets, assignment={},
+                    unassigned_targets=targets, predicted_cost=0.0, pair_costs={},
+                    cost_matrix_time=0.0, solve_time=0.0, plan_id=plan_id)
+    start = time.perf_counter()
+    if policy == 'dyn':
+        C = pricing.cost_matrix(agent_models, agent_states, target_models, target_states, goals)
+    else:
+        agent_positions = np.array([pricing.models[name].positions(x)
+                                    for name, x in zip(agent_models, agent_states)])
+        target_positions = np.array([pricing.models[name].positions(y)
+                                     for name, y in zip(target_models, target_states)])
+        C = distance_cost_matrix(agent_positions, target_positions, emd_exponent)
+    cost_matrix_time = time.perf_counter() - start
+    result = solve_assignment(C, backend=backend)
+    columns = result.agent_to_target
+    costs = pricing.pair_costs(list(agent_models), agent_states,
+                               [target_models[c] for c in columns], target_states[columns],
+                               goals[columns])
+    return Plan(policy=policy, time=time_s, agents=agents, targets=targets,
+                assignment={agents[i]: targets[c] for i, c in enumerate(columns)},
+                unassigned_targets=[targets[c] for c in result.unassigned_targets],
+                predicted_cost=float(costs.sum()),
+                pair_costs={agents[i]: float(c) for i, c in enumerate(costs)},
+                cost_matrix_time=cost_matrix_time, solve_time=result.compute_time,
+                plan_id=plan_id)
+
+
+def count_switches(previous: dict, current: dict) -> int:
+    """Agents present in both plans whose target changed."""
+    return sum(1 for agent, target in current.items()
+               if agent in previous and previous[agent] != target)

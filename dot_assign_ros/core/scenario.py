@@ -1,0 +1,404 @@
+"""Scenarios: who is in the world, how they start, and how the run is set up.
+
+A :class:`Scenario` is a plain object that round-trips through YAML
+(:meth:`Scenario.to_yaml` / :meth:`Scenario.from_yaml`); the reference
+simulator and the node graph read the same files. Entities are named
+``agent_<i>`` and ``target_<j>`` (also their ROS namespaces).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from .lqt import check_goals, recommended_control_period
+from .models import LinearModel, ModelError, get_model, model_from_dict, model_to_dict
+
+__all__ = ['ScenarioError', 'Scenario', 'Event', 'EVENT_TYPES', 'MAX_ENTITIES',
+           'paper_double_integrator', 'paper_quadcopter', 'builtin_scenario',
+           'BUILTIN_SCENARIOS', 'load_scenario', 'agent_name', 'target_name']
+
+#: Largest swarm a scenario may hold (agents + targets); the graph runs one
+#: controller node per agent, so this bounds processes' memory and discovery.
+MAX_ENTITIES = 2000
+
+EVENT_TYPES = ('agent_removed', 'target_appears')
+
+
+class ScenarioError(ValueError):
+    """A scenario field is missing, malformed or inconsistent (the message names it)."""
+
+
+def agent_name(index: int) -> str:
+    return f'agent_{index}'
+
+
+def target_name(index: int) -> str:
+    return f'target_{index}'
+
+
+@dataclass(frozen=True)
+class Event:
+    """A scheduled change of the active sets.
+
+    ``agent_removed``: agent ``index`` leaves at ``time``. ``target_appears``:
+    target ``index`` enters at ``time`` with its scenario state (which is its
+    state at that time); it does not exist before.
+    """
+
+    time: float
+    type: str
+    index: int
+
+    def to_dict(self):
+        key = 'agent' if self.type == 'agent_removed' else 'target'
+        return {'time': self.time, 'type': self.type, key: self.index}
+
+
+def _number(field_name: str, value, *, positive=False, nonnegative=False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ScenarioError(f'{field_name} must be a number, got {value!r}')
+    value = float(value)
+    if not math.isfinite(value):
+        raise ScenarioError(f'{field_name} must be finite, got {value}')
+    if positive and value <= 0:
+        raise ScenarioError(f'{field_name} must be > 0, got {value}')
+    if nonnegative and value < 0:
+        raise ScenarioError(f'{field_name} must be ≥ 0, got {value}')
+    return value
+
+
+@dataclass
+class Scenario:
+    """A seeded engagement of n agents and m targets.
+
+    Attributes
+    ----------
+    name : str
+    models : dict of str → LinearModel
+        Every model any entity uses, by name.
+    agent_models : list of str (n,)
+    target_models : list of str (m,)
+    agent_states : array (n, d)
+    target_states : array (m, d)
+        Initial states (m, m/s, rad, rad/s per the model's state names).
+    target_goals : array (m, d)
+        Terminal rest state each target regulates to.
+    duration : float
+        Run length (s of sim time).
+    control_period : float
+        Controller period h (s); the graph steps at this period.
+    capture_radius : float
+        ε (m): an agent within ε of its target's position captures it; 0 disables.
+    replan_period : float
+        Re-solve period (s) of the distance-based (EMD) baseline.
+    emd_exponent : float
+        α of the EMD cost ‖p − q‖^α (1 or 2).
+    seed : int or None
+        Seed the states were drawn with (informational).
+    events : list of Event
+    """
+
+    name: str
+    models: dict
+    agent_models: list
+    target_models: list
+    agent_states: np.ndarray
+    target_states: np.ndarray
+    target_goals: np.ndarray
+    duration: float = 5.0
+    control_period: float = 0.02
+    capture_radius: float = 0.0
+    replan_period: float = 0.1
+    emd_exponent: float = 1.0
+    seed: int | None = None
+    events: list = field(default_factory=list)
+
+    def __post_init__(self):
+        self.validate()
+
+    # ------------------------------------------------------------------ checks
+    def validate(self):
+        """Raise :class:`ScenarioError` naming the first bad field and value."""
+        if not isinstance(self.name, str) or not self.name:
+            raise ScenarioError(f'name must be a non-empty string, got {self.name!r}')
+        if not isinstance(self.models, dict) or not self.models:
+            raise ScenarioError('models must map model names to models')
+        for key, model in self.models.items():
+            if not isinstance(model, LinearModel):
+                raise ScenarioError(f'models.{key} must be a LinearModel, got {type(model)}')
+        n, m = len(self.agent_models), len(self.target_models)
+        if n < 1:
+            raise ScenarioError('agent_models must list at least one agent, got 0')
+        if m < 1:
+            raise ScenarioError('target_models must list at least one target, got 0')
+        if n + m > MAX_ENTITIES:
+            raise ScenarioError(f'{n} agents + {m} targets exceed the limit of '
+                                f'{MAX_ENTITIES} entities')
+        for field_name, names in (('agent_models', self.agent_models),
+                                  ('target_models', self.target_models)):
+            for i, model_name in enumerate(names):
+                if model_name not in self.models:
+                    raise ScenarioError(f'{field_name}[{i}] = {model_name!r} is not in models '
+                                        f'{sorted(self.models)}')
+        dims = {(mod.state_dim, mod.input_dim) for mod in self.models.values()}
+        if len(dims) != 1:
+            raise ScenarioError(f'all models must share state and input dimensions, got '
+                                f'{sorted(dims)}')
+        d = next(iter(dims))[0]
+        for field_name, rows in (('agent_states', n), ('target_states', m),
+                                 ('target_goals', m)):
+            array = np.asarray(getattr(self, field_name), dtype=float)
+            if array.shape != (rows, d):
+                raise ScenarioError(f'{field_name} must have shape ({rows}, {d}), got '
+                                    f'{array.shape}')
+            bad = ~np.isfinite(array)
+            if bad.any():
+                i, k = np.argwhere(bad)[0]
+                raise ScenarioError(f'{field_name}[{i}][{k}] is {array[i, k]}: states must be '
+                                    'finite')
+            setattr(self, field_name, array)
+        for j, model_name in enumerate(self.target_models):
+            try:
+                check_goals(self.models[model_name], self.target_goals[j:j + 1],
+                            f'target_goals[{j}]')
+            except ModelError as err:
+                raise ScenarioError(str(err)) from None
+        self.duration = _number('duration', self.duration, positive=True)
+        self.control_period = _number('control_period', self.control_period, positive=True)
+        self.capture_radius = _number('capture_radius', self.capture_radius, nonnegative=True)
+        self.replan_period = _number('replan_period', self.replan_period, positive=True)
+        if self.emd_exponent not in (1, 2):
+            raise ScenarioError(f'emd_exponent must be 1 or 2, got {self.emd_exponent!r}')
+        self._check_multiple('duration', self.duration)
+        self._check_multiple('replan_period', self.replan_period)
+        events = []
+        for i, event in enumerate(self.events):
+            events.append(self._event(i, event, n, m))
+        self.events = sorted(events, key=lambda e: e.time)
+
+    def _check_multiple(self, field_name: str, value: float):
+        steps = value / self.control_period
+        if abs(steps - round(steps)) > 1e-9 * max(1.0, steps) or round(steps) < 1:
+            raise ScenarioError(f'{field_name} = {value} s must be a whole number of '
+                                f'control_period = {self.control_period} s')
+
+    def _event(self, i: int, event, n: int, m: int) -> Event:
+        if isinstance(event, Event):
+            event = event.to_dict()
+        if not isinstance(event, dict):
+            raise ScenarioError(f'events[{i}] must be a mapping, got {event!r}')
+        kind = event.get('type')
+        if kind not in EVENT_TYPES:
+            raise ScenarioError(f'events[{i}].type must be one of {EVENT_TYPES}, got {kind!r}')
+        key, limit = ('agent', n) if kind == 'agent_removed' else ('target', m)
+        index = event.get(key)
+        if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < limit:
+            raise ScenarioError(f'events[{i}].{key} must be an index in [0, {limit}), got '
+                                f'{index!r}')
+        time = _number(f'events[{i}].time', event.get('time'), positive=True)
+        if time >= self.duration:
+            raise ScenarioError(f'events[{i}].time = {time} must be before duration = '
+                                f'{self.duration}')
+        self._check_multiple(f'events[{i}].time', time)
+        return Event(time=time, type=kind, index=index)
+
+    # ------------------------------------------------------------- properties
+    @property
+    def num_agents(self) -> int:
+        return len(self.agent_models)
+
+    @property
+    def num_targets(self) -> int:
+        return len(self.target_models)
+
+    @property
+    def num_steps(self) -> int:
+        return int(round(self.duration / self.control_period))
+
+    @property
+    def agent_names(self) -> list:
+        return [agent_name(i) for i in range(self.num_agents)]
+
+    @property
+    def target_names(self) -> list:
+        return [target_name(j) for j in range(self.num_targets)]
+
+    def step_of(self, time: float) -> int:
+        return int(round(time / self.control_period))
+
+    def initially_active_targets(self) -> np.ndarray:
+        """Mask (m,) of targets present at t = 0 (not waiting for an appear event)."""
+        active = np.ones(self.num_targets, dtype=bool)
+        for event in self.events:
+            if event.type == 'target_appears':
+                active[event.index] = False
+        return active
+
+    # ----------------------------------------------------------------- YAML
+    def to_dict(self) -> dict:
+        return {
+            'name': self.name,
+            'models': {k: model_to_dict(v) for k, v in self.models.items()},
+            'agent_models': list(self.agent_models),
+            'target_models': list(self.target_models),
+            'agent_states': self.agent_states.tolist(),
+            'target_states': self.target_states.tolist(),
+            'target_goals': self.target_goals.tolist(),
+            'duration': self.duration,
+            'control_period': self.control_period,
+            'capture_radius': self.capture_radius,
+            'replan_period': self.replan_period,
+            'emd_exponent': self.emd_exponent,
+            'seed': self.seed,
+            'events': [e.to_dict() for e in self.events],
+        }
+
+    @classmethod
+    def from_dict(cls, data) -> 'Scenario':
+        if not isinstance(data, dict):
+            raise ScenarioError(f'a scenario must be a mapping, got {type(data).__name__}')
+        known = {'name', 'models', 'agent_models', 'target_models', 'agent_states',
+                 'target_states', 'target_goals', 'duration', 'control_period',
+                 'capture_radius', 'replan_period', 'emd_exponent', 'seed', 'events'}
+        unknown = set(data) - known
+        if unknown:
+            raise ScenarioError(f'unknown scenario fields {sorted(unknown)}')
+        required = {'name', 'models', 'agent_models', 'target_models', 'agent_states',
+                    'target_states', 'target_goals'}
+        missing = required - set(data)
+        if missing:
+            raise ScenarioError(f'scenario is missing fields {sorted(missing)}')
+        models = data['models']
+        if not isinstance(models, dict):
+            raise ScenarioError(f'models must be a mapping, got {models!r}')
+        try:
+            built = {key: model_from_dict(key, spec) for key, spec in models.items()}
+        except ModelError as err:
+            raise ScenarioError(f'models: {err}') from None
+        fields = dict(data)
+        fields['models'] = built
+        for key in ('agent_states', 'target_states', 'target_goals'):
+            try:
+                fields[key] = np.array(data[key], dtype=float)
+            except (TypeError, ValueError):
+                raise ScenarioError(f'{key} must be a list of equal-length number lists') \
+                    from None
+        fields.setdefault('events', [])
+        return cls(**fields)
+
+    def to_yaml(self, path) -> Path:
+        path = Path(path)
+        path.write_text(yaml.safe_dump(self.to_dict(), sort_keys=False))
+        return path
+
+    @classmethod
+    def from_yaml(cls, path) -> 'Scenario':
+        path = Path(path)
+        try:
+            data = yaml.safe_load(path.read_text())
+        except OSError as err:
+            raise ScenarioError(f'cannot read scenario file {str(path)!r}: {err}') from None
+        except yaml.YAMLError as err:
+            raise ScenarioError(f'scenario file {str(path)!r} is not valid YAML: {err}') \
+                from None
+        return cls.from_dict(data)
+
+
+def _sample(rng, low_high, shape):
+    low, high = low_high
+    return rng.uniform(low, high, shape)
+
+
+def paper_double_integrator(num_agents: int = 5, num_targets: int | None = None,
+                            seed: int = 0, **overrides) -> Scenario:
+    """The paper's double-integrator experiment (section "Double integrators").
+
+    Positions U(−1000, 1000) m, agent velocities U(−5000, 5000) m/s, target
+    velocities U(−1000, 1000) m/s, goals at U(−1000, 1000) m with zero velocity.
+    """
+    m = num_agents if num_targets is None else num_targets
+    rng = np.random.default_rng(seed)
+    agents = np.hstack([_sample(rng, (-1000, 1000), (num_agents, 3)),
+                        _sample(rng, (-5000, 5000), (num_agents, 3))])
+    targets = np.hstack([_sample(rng, (-1000, 1000), (m, 3)),
+                         _sample(rng, (-1000, 1000), (m, 3))])
+    goals = np.hstack([_sample(rng, (-1000, 1000), (m, 3)), np.zeros((m, 3))])
+    model = get_model('double_integrator')
+    fields = dict(name=f'paper_di_{num_agents}v{m}', models={model.name: model},
+                  agent_models=[model.name] * num_agents, target_models=[model.name] * m,
+                  agent_states=agents, target_states=targets, target_goals=goals,
+                  duration=5.0, control_period=recommended_control_period(model), seed=seed)
+    fields.update(overrides)
+    return Scenario(**fields)
+
+
+def paper_quadcopter(num_agents: int = 5, num_targets: int | None = None,
+                     seed: int = 0, **overrides) -> Scenario:
+    """The paper's linearized-quadcopter experiment.
+
+    Positions U(−100, 100) m, agent velocities U(−500, 500) m/s, target
+    velocities U(−50, 50) m/s, attitudes U(−2π, 2π) rad, body rates U(−25, 25)
+    rad/s, goals at U(−100, 100) m at rest, level.
+    """
+    m = num_agents if num_targets is None else num_targets
+    rng = np.random.default_rng(seed)
+
+    def draw(count, speed):
+        return np.hstack([_sample(rng, (-100, 100), (count, 3)),
+                          _sample(rng, (-2 * np.pi, 2 * np.pi), (count, 3)),
+                          _sample(rng, (-speed, speed), (count, 3)),
+                          _sample(rng, (-25, 25), (count, 3))])
+
+    agents = draw(num_agents, 500)
+    targets = draw(m, 50)
+    goals = np.hstack([_sample(rng, (-100, 100), (m, 3)), np.zeros((m, 9))])
+    model = get_model('quadcopter')
+    fields = dict(name=f'paper_quad_{num_agents}v{m}', models={model.name: model},
+                  agent_models=[model.name] * num_agents, target_models=[model.name] * m,
+                  agent_states=agents, target_states=targets, target_goals=goals,
+                  duration=5.0, control_period=recommended_control_period(model), seed=seed)
+    fields.update(overrides)
+    return Scenario(**fields)
+
+
+BUILTIN_SCENARIOS = {
+    'double_integrator': paper_double_integrator,
+    'quadcopter': paper_quadcopter,
+}
+
+
+def builtin_scenario(model: str = 'double_integrator', agents: int = 5,
+                     targets: int | None = None, seed: int = 0, **overrides) -> Scenario:
+    """The paper's experiment for a built-in model name, sized and seeded."""
+    try:
+        factory = BUILTIN_SCENARIOS[model]
+    except KeyError:
+        raise ScenarioError(f'model = {model!r} has no built-in scenario; choose one of '
+                            f'{sorted(BUILTIN_SCENARIOS)}') from None
+    if isinstance(agents, bool) or not isinstance(agents, int) or agents < 1:
+        raise ScenarioError(f'agents must be a whole number ≥ 1, got {agents!r}')
+    if targets is not None and (isinstance(targets, bool) or not isinstance(targets, int)
+                                or targets < 1):
+        raise ScenarioError(f'targets must be a whole number ≥ 1, got {targets!r}')
+    if agents + (targets or agents) > MAX_ENTITIES:
+        raise ScenarioError(f'agents = {agents} with targets = {targets or agents} exceed '
+                            f'the limit of {MAX_ENTITIES} entities')
+    return factory(agents, targets, seed, **overrides)
+
+
+def load_scenario(source) -> Scenario:
+    """A scenario from a YAML path, or a built-in model name (5v5, seed 0)."""
+    if isinstance(source, Scenario):
+        return source
+    if str(source) in BUILTIN_SCENARIOS:
+        return builtin_scenario(str(source))
+    path = Path(source)
+    if not path.exists():
+        raise ScenarioError(f'scenario {str(source)!r} is neither a file nor a built-in '
+                            f'({sorted(BUILTIN_SCENARIOS)})')
+    return Scenario.from_yaml(path)

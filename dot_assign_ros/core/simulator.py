@@ -1,0 +1,162 @@
+"""ROS-free reference simulator: a scenario run to its end under one policy.
+
+``dyn`` plans once with the exact LQT cost and re-plans only at events;
+``emd`` re-solves the distance-based assignment every ``replan_period``. In
+``digital`` mode controllers act at the control period with zero-order hold
+and the world steps exactly (what the node graph does); in ``continuous``
+mode the continuous LQT policy is integrated with RK45 (the paper's setting).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .planning import MODES, POLICIES, Pricing, count_switches, make_plan
+from .world import ReplanSchedule, World
+
+__all__ = ['RunResult', 'simulate']
+
+
+@dataclass
+class RunResult:
+    """Everything a run produced.
+
+    Attributes
+    ----------
+    times : array (K + 1,)
+        Sample times (s).
+    cumulative_cost : array (K + 1, n)
+        Each agent's cost accrued up to each time.
+    agent_trajectories : array (K + 1, n, d)
+    target_trajectories : array (K + 1, m, d)
+        States; NaN while an entity is inactive.
+    total_cost : float
+    predicted_optimum : float
+        Σ C[i, σ(i)] of the optimal (dyn) plan at t = 0.
+    remaining_cost : float
+        Cost-to-go of the still-assigned agents at the end; for a dyn run with
+        no captures or events, total_cost + remaining_cost = predicted_optimum.
+    switches : int
+    plans : list of Plan
+    captures : list of Capture
+    assignment_time : float
+        Wall time (s) of all planning (cost matrices and solves).
+    """
+
+    scenario_name: str
+    policy: str
+    mode: str
+    times: np.ndarray
+    cumulative_cost: np.ndarray
+    agent_trajectories: np.ndarray
+    target_trajectories: np.ndarray
+    total_cost: float
+    predicted_optimum: float
+    remaining_cost: float
+    switches: int
+    plans: list
+    captures: list
+    removed_agents: list
+    assignment_time: float
+    wall_time: float
+    final_assignment: dict = field(default_factory=dict)
+
+    def summary(self) -> dict:
+        """JSON-ready headline numbers."""
+        return {
+            'scenario': self.scenario_name,
+            'policy': self.policy,
+            'mode': self.mode,
+            'agents': int(self.cumulative_cost.shape[1]),
+            'targets': int(self.target_trajectories.shape[1]),
+            'duration': float(self.times[-1]),
+            'total_cost': self.total_cost,
+            'predicted_optimum': self.predicted_optimum,
+            'remaining_cost': self.remaining_cost,
+            'switches': self.switches,
+            'replans': len(self.plans),
+            'captures': [{'time': c.time, 'agent': c.agent, 'target': c.target}
+                         for c in self.captures],
+            'removed_agents': list(self.removed_agents),
+            'assignment_time': self.assignment_time,
+            'wall_time': self.wall_time,
+            'final_assignment': {str(k): int(v) for k, v in self.final_assignment.items()},
+        }
+
+
+def simulate(scenario, policy: str = 'dyn', mode: str = 'digital', backend: str = 'pot',
+             pricing: Pricing | None = None) -> RunResult:
+    """Run ``scenario`` to its end under ``policy`` in ``mode``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    policy : {'dyn', 'emd'}
+    mode : {'digital', 'continuous'}
+    backend : {'pot', 'scipy'}
+        Assignment solver.
+    pricing : Pricing, optional
+        Reuse designs across runs of the same models and mode.
+    """
+    if policy not in POLICIES:
+        raise ValueError(f'policy must be one of {POLICIES}, got {policy!r}')
+    if mode not in MODES:
+        raise ValueError(f'mode must be one of {MODES}, got {mode!r}')
+    wall_start = time.perf_counter()
+    if pricing is None:
+        pricing = Pricing(scenario.models, mode, scenario.control_period)
+    world = World(scenario, pricing)
+    schedule = ReplanSchedule(policy, scenario.step_of(scenario.replan_period))
+    K = scenario.num_steps
+    n, m, d = scenario.num_agents, scenario.num_targets, scenario.agent_states.shape[1]
+    times = np.arange(K + 1) * scenario.control_period
+    cumulative = np.zeros((K + 1, n))
+    agent_traj = np.full((K + 1, n, d), np.nan)
+    target_traj = np.full((K + 1, m, d), np.nan)
+
+    optimum = make_plan(pricing, 'dyn', 0.0, backend=backend, **world.plan_inputs())
+    plans, switches, assignment_time = [], 0, 0.0
+    current: dict = {}
+    removed = []
+    event = False
+    for k in range(K + 1):
+        applied = world.apply_due_events()
+        removed += [e.index for e in applied if e.type == 'agent_removed']
+        event = event or bool(applied)
+        agents, targets = world.active_agents(), world.active_targets()
+        agent_traj[k, agents] = world.x[agents]
+        target_traj[k, targets] = world.y[targets]
+        cumulative[k] = world.cumulative_cost
+        if k == K:
+            break
+        if schedule.due(k, event):
+            if k == 0 and policy == 'dyn':
+                plan = optimum
+            else:
+                plan = make_plan(pricing, policy, world.time, backend=backend,
+                                 emd_exponent=scenario.emd_exponent, plan_id=len(plans),
+                                 **world.plan_inputs())
+            plan.valid_until = schedule.valid_until(plan.time, scenario.control_period)
+            switches += count_switches(current, plan.assignment)
+            current = plan.assignment
+            world.set_assignment(current)
+            plans.append(plan)
+            assignment_time += plan.compute_time
+            event = False
+        if mode == 'digital':
+            world.step(world.policy_inputs())
+        else:
+            world.advance_continuous()
+        event = bool(world.orphaned_agents())
+    return RunResult(
+        scenario_name=scenario.name, policy=policy, mode=mode, times=times,
+        cumulative_cost=cumulative, agent_trajectories=agent_traj,
+        target_trajectories=target_traj, total_cost=float(world.cumulative_cost.sum()),
+        predicted_optimum=optimum.predicted_cost, remaining_cost=world.remaining_cost(),
+        switches=switches, plans=plans, captures=list(world.captures), removed_agents=removed,
+        assignment_time=assignment_time, wall_time=time.perf_counter() - wall_start,
+        final_assignment={int(i): int(world.assigned[i]) for i in world.active_agents()
+                          if world.assigned[i] >= 0})

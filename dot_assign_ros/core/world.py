@@ -1,0 +1,276 @@
+"""The world: ground-truth states, exact stepping, captures and cost accounting.
+
+One implementation serves the ROS-free reference simulator
+(:mod:`dot_assign_ros.core.simulator`) and the graph's ``sim_node``.
+
+Rules, in order, at each step k (time t_k = k h):
+
+1. scheduled events at t_k change the active sets (``agent_removed``,
+   ``target_appears``);
+2. the planner may re-plan (see :class:`ReplanSchedule`);
+3. every active agent applies its command u_k, held over [t_k, t_k + h);
+   an agent with no target holds u = 0 and accrues no cost;
+4. the world advances exactly (ZOH) to t_{k+1}, adding each assigned agent's
+   exact interval cost [z̃_k; u_k]ᵀ W [z̃_k; u_k];
+5. an agent within ``capture_radius`` of its assigned target's position
+   captures it: both become inactive. Agents that shared that target lose it
+   and force a re-plan.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from .lqt import zoh_discretize
+from .planning import Pricing
+
+__all__ = ['World', 'ReplanSchedule', 'Capture', 'ACTIVE', 'CAPTURED', 'LOST', 'REMOVED',
+           'PENDING']
+
+ACTIVE, CAPTURED, LOST, REMOVED, PENDING = 'active', 'captured', 'lost', 'removed', 'pending'
+
+
+@dataclass(frozen=True)
+class Capture:
+    time: float
+    agent: int
+    target: int
+
+
+class ReplanSchedule:
+    """When a policy plans: ``dyn`` at step 0 and at events; ``emd`` also every period."""
+
+    def __init__(self, policy: str, replan_steps: int):
+        self.policy = policy
+        self.replan_steps = int(replan_steps)
+
+    def due(self, step: int, event: bool) -> bool:
+        if step == 0 or event:
+            return True
+        return self.policy == 'emd' and step % self.replan_steps == 0
+
+    def valid_until(self, time_s: float, period: float) -> float:
+        """Sim time until which a plan made at ``time_s`` holds, events aside."""
+        if self.policy == 'dyn':
+            return float('inf')
+        return time_s + self.replan_steps * period
+
+
+class World:
+    """States and activity of every agent and target, stepped exactly.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    pricing : Pricing
+        Supplies the LQT designs (for cost accounting and the continuous policy).
+    """
+
+    def __init__(self, scenario, pricing: Pricing):
+        self.scenario = scenario
+        self.pricing = pricing
+        self.period = scenario.control_period
+        self.step_index = 0
+        self.x = scenario.agent_states.copy()
+        self.y = scenario.target_states.copy()
+        self.goals = scenario.target_goals
+        n, m = scenario.num_agents, scenario.num_targets
+        self.agent_models = list(scenario.agent_models)
+        self.target_models = list(scenario.target_models)
+        self.agent_status = [ACTIVE] * n
+        self.target_status = [ACTIVE if a else PENDING
+                              for a in scenario.initially_active_targets()]
+        self.assigned = np.full(n, -1)
+        self.cumulative_cost = np.zeros(n)
+        self.captures: list = []
+        self._agent_zoh = {name: zoh_discretize(scenario.models[name], self.period)
+                           for name in set(self.agent_models)}
+        self._target_transition = {name: pricing.regulator(name).transition(self.period)
+                                   for name in set(self.target_models)}
+        self._events = list(scenario.events)
+        self.input_dim = scenario.models[self.agent_models[0]].input_dim
+
+    # ---------------------------------------------------------------- queries
+    @property
+    def time(self) -> float:
+        return self.step_index * self.period
+
+    @property
+    def done(self) -> bool:
+        return self.step_index >= self.scenario.num_steps
+
+    def active_agents(self) -> list:
+        return [i for i, s in enumerate(self.agent_status) if s == ACTIVE]
+
+    def active_targets(self) -> list:
+        return [j for j, s in enumerate(self.target_status) if s == ACTIVE]
+
+    def plan_inputs(self):
+        """Arguments for :func:`make_plan` over the active sets (after ``time``)."""
+        agents, targets = self.active_agents(), self.active_targets()
+        return dict(agents=agents, agent_models=[self.agent_models[i] for i in agents],
+                    agent_states=self.x[agents], targets=targets,
+                    target_models=[self.target_models[j] for j in targets],
+                    target_states=self.y[targets], goals=self.goals[targets])
+
+    def _assigned_groups(self):
+        """(pair, agent rows, target rows) for active agents with an active target."""
+        groups = {}
+        for i in self.active_agents():
+            j = self.assigned[i]
+            if j >= 0 and self.target_status[j] == ACTIVE:
+                groups.setdefault((self.agent_models[i], self.target_models[j]), []).append(i)
+        for key, rows in groups.items():
+            rows = np.array(rows)
+            yield self.pricing.pair(*key), rows, self.assigned[rows]
+
+    def policy_inputs(self) -> np.ndarray:
+        """The LQT command u_k (n, du) of every agent under the current assignment."""
+        u = np.zeros((len(self.agent_status), self.input_dim))
+        for lqt, rows, cols in self._assigned_groups():
+            u[rows] = lqt.control(self.x[rows], self.y[cols], self.goals[cols])
+        return u
+
+    def remaining_cost(self) -> float:
+        """Σ cost-to-go z̃ᵀPz̃ of the assigned active agents from now on."""
+        total = 0.0
+        for lqt, rows, cols in self._assigned_groups():
+            total += float(lqt.pair_costs(self.x[rows], self.y[cols], self.goals[cols]).sum())
+        return total
+
+    # ---------------------------------------------------------------- changes
+    def set_assignment(self, assignment: dict):
+        """Agent index → target index for the active agents; others keep none."""
+        self.assigned[:] = -1
+        for agent, target in assignment.items():
+            self.assigned[agent] = target
+
+    def apply_due_events(self) -> list:
+        """Apply the scheduled events of the current step; returns those applied."""
+        applied = []
+        while self._events and self.scenario.step_of(self._events[0].time) <= self.step_index:
+            event = self._events.pop(0)
+            if event.type == 'agent_removed' and self.agent_status[event.index] == ACTIVE:
+                self.agent_status[event.index] = REMOVED
+                self.assigned[event.index] = -1
+            elif event.type == 'target_appears':
+                self.target_status[event.index] = ACTIVE
+            applied.append(event)
+        return applied
+
+    def mark_lost(self, agents) -> None:
+        for i in agents:
+            if self.agent_status[i] == ACTIVE:
+                self.agent_status[i] = LOST
+                self.assigned[i] = -1
+
+    def step(self, u: np.ndarray) -> list:
+        """Advance one period with commands u (n, du) held (rows of inactive agents unused).
+
+        Returns the captures made at the new time.
+        """
+        u = np.asarray(u, dtype=float)
+        for lqt, rows, cols in self._assigned_groups():
+            z = lqt.shifted(self.x[rows], self.y[cols], self.goals[cols])
+            self.cumulative_cost[rows] += lqt.interval_cost(z, u[rows])
+        for name, (Phi, Gamma) in self._agent_zoh.items():
+            rows = [i for i in self.active_agents() if self.agent_models[i] == name]
+            if rows:
+                self.x[rows] = self.x[rows] @ Phi.T + u[rows] @ Gamma.T
+        self._step_targets(self._target_transition)
+        self.step_index += 1
+        return self.check_captures()
+
+    def _step_targets(self, transitions):
+        for name, E in transitions.items():
+            cols = [j for j in self.active_targets() if self.target_models[j] == name]
+            if cols:
+                self.y[cols] = self.goals[cols] + (self.y[cols] - self.goals[cols]) @ E.T
+
+    def advance_continuous(self, rtol: float = 1e-10) -> list:
+        """Advance one period under the continuous LQT policy, integrated by RK45.
+
+        The paper's setting: the swarm's closed loop, with each agent's stage
+        cost as an extra state, goes through ``solve_ivp``; captures are
+        checked at the period's end.
+        """
+        groups = list(self._assigned_groups())
+        free = [i for i in self.active_agents() if self.assigned[i] < 0
+                or self.target_status[self.assigned[i]] != ACTIVE]
+        targets = self.active_targets()
+        d = self.x.shape[1]
+        na_rows = [rows for _, rows, _ in groups]
+        tracked = np.concatenate(na_rows) if na_rows else np.array([], dtype=int)
+        tracked_cols = np.concatenate([c for _, _, c in groups]) if groups else tracked
+        k = len(tracked)
+        models = self.scenario.models
+
+        def rhs(_t, s):
+            z = s[:2 * d * k].reshape(k, 2 * d)
+            out = np.zeros_like(s)
+            dz = out[:2 * d * k].reshape(k, 2 * d)
+            start = 0
+            for lqt, rows, _ in groups:
+                zz = z[start:start + len(rows)]
+                uu = -zz @ lqt.K.T
+                dz[start:start + len(rows)] = zz @ lqt.F.T + uu @ lqt.G.T
+                out[2 * d * k + start:2 * d * k + start + len(rows)] = lqt.stage_cost(zz, uu)
+                start += len(rows)
+            offset = 2 * d * k + k
+            for idx, i in enumerate(free):
+                xi = s[offset + idx * d: offset + (idx + 1) * d]
+                out[offset + idx * d: offset + (idx + 1) * d] = models[self.agent_models[i]].A @ xi
+            offset += len(free) * d
+            for idx, j in enumerate(targets):
+                yj = s[offset + idx * d: offset + (idx + 1) * d]
+                A_cl = self.pricing.regulator(self.target_models[j]).A_cl
+                out[offset + idx * d: offset + (idx + 1) * d] = A_cl @ (yj - self.goals[j])
+            return out
+
+        z0 = [lqt.shifted(self.x[rows], self.y[cols], self.goals[cols]).ravel()
+              for lqt, rows, cols in groups]
+        s0 = np.concatenate(z0 + [np.zeros(k), self.x[free].ravel(), self.y[targets].ravel()])
+        scale = max(1.0, float(np.abs(s0).max()))
+        sol = solve_ivp(rhs, (self.time, self.time + self.period), s0, method='RK45',
+                        rtol=rtol, atol=rtol * scale)
+        s = sol.y[:, -1]
+        z = s[:2 * d * k].reshape(k, 2 * d)
+        if k:
+            self.x[tracked] = z[:, :d] + self.goals[tracked_cols]
+            self.cumulative_cost[tracked] += s[2 * d * k:2 * d * k + k]
+        offset = 2 * d * k + k
+        if free:
+            self.x[free] = s[offset:offset + len(free) * d].reshape(len(free), d)
+        offset += len(free) * d
+        if targets:
+            self.y[targets] = s[offset:offset + len(targets) * d].reshape(len(targets), d)
+        self.step_index += 1
+        return self.check_captures()
+
+    def check_captures(self) -> list:
+        """Deactivate agent–target pairs within ε; release agents that shared a taken target."""
+        radius = self.scenario.capture_radius
+        if radius <= 0:
+            return []
+        made = []
+        for i in self.active_agents():
+            j = self.assigned[i]
+            if j < 0 or self.target_status[j] != ACTIVE:
+                continue
+            models = self.scenario.models
+            gap = (models[self.agent_models[i]].positions(self.x[i])
+                   - models[self.target_models[j]].positions(self.y[j]))
+            if np.linalg.norm(gap) <= radius:
+                self.agent_status[i] = CAPTURED
+                self.target_status[j] = CAPTURED
+                made.append(Capture(time=self.time, agent=i, target=j))
+        self.captures.extend(made)
+        return made
+
+    def orphaned_agents(self) -> list:
+        """Active agents whose assigned target is no longer active."""
+        return [i for i in self.active_agents()
+                if self.assigned[i] >= 0 and self.target_status[self.assigned[i]] != ACTIVE]
