@@ -1,0 +1,387 @@
+"""Pure conversions between model states, inputs and sim time and ROS 2 messages.
+
+Nothing here builds a node or needs ``rclpy.init``; it imports only message classes
+(and no rclpy). Layout of the topics is in ``docs/GRAPH.md``. Units are REP-103
+(m, s, rad, N, N·m); states are in the world frame ``map`` (REP-105).
+
+Every float a message field holds round-trips bit-exactly (Python float →
+float64 field → float). Bad input raises :class:`ConversionError` naming the
+field and the value.
+
+What Odometry can hold
+----------------------
+* The double integrator (and any model whose ``state_names`` are exactly
+  ``x y z vx vy vz``) exactly: position, and ``twist.linear`` = velocity. The body
+  frame of a point mass is aligned with the world, so body velocity = world velocity
+  (REP-105 puts the twist in ``child_frame_id``); orientation is the identity.
+* The quadcopter ``x y z ψ θ φ u v w p q r`` only up to the Euler branch: the
+  attitude is stored as a quaternion, from which :func:`odometry_to_state` returns the
+  principal angles ψ, φ ∈ (−π, π], θ ∈ [−π/2, π/2]. The linearized model's angles are
+  plain states that may leave those ranges (the paper draws attitudes in U(−2π, 2π)),
+  so the graph sends the exact state on ``/<entity>/state``
+  (:func:`state_to_array_msg`) and Odometry is a view of the same physical pose.
+* Any other model: Odometry is a view only (position, identity orientation, zero
+  twist) and cannot be converted back.
+"""
+
+from __future__ import annotations
+
+from fractions import Fraction
+import math
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import AccelStamped, WrenchStamped
+from nav_msgs.msg import Odometry
+import numpy as np
+from scipy.spatial.transform import Rotation
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+__all__ = [
+    'ConversionError',
+    'to_stamp',
+    'stamp_to_seconds',
+    'stamp_to_step',
+    'odometry_is_exact',
+    'state_to_odometry',
+    'odometry_to_state',
+    'state_to_array_msg',
+    'array_msg_to_state',
+    'command_message_type',
+    'command_to_msg',
+    'msg_to_command',
+    'point_to_array',
+]
+
+POINT_MASS_STATES = ('x', 'y', 'z', 'vx', 'vy', 'vz')
+QUADCOPTER_STATES = ('x', 'y', 'z', 'psi', 'theta', 'phi', 'u', 'v', 'w', 'p', 'q', 'r')
+ACCEL_INPUTS = ('ax', 'ay', 'az')
+WRENCH_INPUTS = ('f_t', 'tau_x', 'tau_y', 'tau_z')
+
+STEP_TOLERANCE = 1e-6
+"""Largest distance (s) of a stamp from a step boundary that :func:`stamp_to_step` accepts."""
+
+QUATERNION_NORM_TOLERANCE = 1e-6
+
+_NS_PER_S = 10 ** 9
+_MAX_SEC = 2 ** 31 - 1  # Time.sec is int32
+
+
+class ConversionError(ValueError):
+    """A value or message cannot be converted; the message names the field."""
+
+
+# --- helpers ---------------------------------------------------------------------------
+
+def _finite(name: str, value) -> float:
+    value = float(value)
+    if not math.isfinite(value):
+        raise ConversionError(f'{name} is {value}')
+    return value
+
+
+def _vector(name: str, values, size: int, expected: str) -> np.ndarray:
+    """Validate a (size,) vector of finite floats; ``expected`` ends the size error."""
+    array = np.asarray(values, dtype=float)
+    if array.ndim != 1 or array.shape[0] != size:
+        count = array.shape[0] if array.ndim == 1 else f'shape {array.shape}'
+        raise ConversionError(f'{name} has {count} values, {expected}')
+    bad = np.flatnonzero(~np.isfinite(array))
+    if bad.size:
+        raise ConversionError(f'{name}[{bad[0]}] is {array[bad[0]]}')
+    return array
+
+
+def _states(name: str, values, model) -> np.ndarray:
+    return _vector(name, values, model.state_dim,
+                   f'model {model.name!r} has {model.state_dim} states')
+
+
+def _set_xyz(vector, values) -> None:
+    vector.x, vector.y, vector.z = (float(v) for v in values)
+
+
+def point_to_array(point, name: str = 'point') -> np.ndarray:
+    """The (3,) float array of a Point or Vector3, checked finite.
+
+    Parameters
+    ----------
+    point : geometry_msgs.msg.Point or Vector3
+    name : str
+        Field name used in errors, e.g. ``'Odometry.pose.pose.position'``.
+    """
+    return np.array([_finite(f'{name}.{axis}', getattr(point, axis)) for axis in 'xyz'])
+
+
+def _quaternion_to_array(q, name: str) -> np.ndarray:
+    """(4,) x y z w of a Quaternion, checked finite and of unit norm."""
+    array = np.array([_finite(f'{name}.{axis}', getattr(q, axis)) for axis in 'xyzw'])
+    norm = float(np.linalg.norm(array))
+    if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
+        raise ConversionError(f'{name} has norm {norm}, must be 1 within '
+                              f'{QUATERNION_NORM_TOLERANCE}')
+    return array
+
+
+def _zyx_angles(quaternion: np.ndarray) -> np.ndarray:
+    """Principal ZYX Euler angles (ψ, θ, φ) (rad) of a unit quaternion (x y z w).
+
+    Not ``Rotation.as_euler('ZYX')``: scipy treats every attitude within about 1e-7 rad
+    of θ = ±π/2 as gimbal lock, sets φ = 0 and warns, which moves the rotation by up to
+    about 2e-7. Here ψ comes from the first column of R = Rz(ψ) Ry(θ) Rx(φ), and θ, φ
+    from Rz(ψ)ᵀ R = Ry(θ) Rx(φ), so the angles reproduce R to rounding error everywhere
+    (at gimbal lock ψ is whatever the rounding gives, φ makes up the rest).
+    """
+    R = Rotation.from_quat(quaternion).as_matrix()
+    psi = math.atan2(R[1, 0], R[0, 0])
+    c, s = math.cos(psi), math.sin(psi)
+    theta = math.atan2(-R[2, 0], c * R[0, 0] + s * R[1, 0])
+    phi = math.atan2(s * R[0, 2] - c * R[1, 2], c * R[1, 1] - s * R[0, 1])
+    # atan2 returns [−π, π]; the branch is (−π, π].
+    psi, phi = (a + 2 * math.pi if a <= -math.pi else a for a in (psi, phi))
+    return np.array([psi, theta, phi])
+
+
+def _is_quadcopter(model) -> bool:
+    # By state names, so a renamed copy (``{'base': 'quadcopter'}``) is one too.
+    return tuple(model.state_names) == QUADCOPTER_STATES
+
+
+# --- stamps ----------------------------------------------------------------------------
+
+def to_stamp(seconds: float) -> Time:
+    """Sim time ``seconds`` (s, finite, ≥ 0) as a Time, rounded to the nearest ns."""
+    value = float(seconds)
+    if not math.isfinite(value) or value < 0:
+        raise ConversionError(f'stamp seconds is {value}: must be finite and >= 0')
+    ns = round(Fraction(value) * _NS_PER_S)  # exact, unlike value * 1e9
+    sec, nanosec = divmod(ns, _NS_PER_S)
+    if sec > _MAX_SEC:
+        raise ConversionError(f'stamp seconds is {value}: Time.sec holds at most {_MAX_SEC}')
+    return Time(sec=sec, nanosec=nanosec)
+
+
+def _stamp_ns(stamp) -> int:
+    if not 0 <= stamp.nanosec < _NS_PER_S:
+        raise ConversionError(f'Time.nanosec is {stamp.nanosec}: must be in [0, 10**9)')
+    return stamp.sec * _NS_PER_S + stamp.nanosec
+
+
+def stamp_to_seconds(stamp) -> float:
+    """Seconds (s) of a ``builtin_interfaces.msg.Time``, correctly rounded to a float."""
+    return _stamp_ns(stamp) / _NS_PER_S  # int / int: correctly rounded
+
+
+def stamp_to_step(stamp, period: float) -> int:
+    """Index k of the step ``t_k = k * period`` that ``stamp`` marks.
+
+    Raises :class:`ConversionError` if the stamp is negative or more than
+    ``STEP_TOLERANCE`` (1 µs) from the nearest ``k * period``.
+    """
+    period = float(period)
+    if not math.isfinite(period) or period <= 0:
+        raise ConversionError(f'period is {period}: must be finite and > 0')
+    ns = _stamp_ns(stamp)
+    if ns < 0:
+        raise ConversionError(f'stamp is {ns / _NS_PER_S} s: steps start at 0')
+    t = ns / _NS_PER_S
+    k = round(t / period)
+    offset = abs(t - k * period)
+    if offset > STEP_TOLERANCE:
+        raise ConversionError(f'stamp {t!r} s is {offset:.3g} s off step {k} of period '
+                              f'{period!r} s (tolerance {STEP_TOLERANCE} s)')
+    return k
+
+
+# --- odometry --------------------------------------------------------------------------
+
+def odometry_is_exact(model) -> bool:
+    """True when Odometry holds every state of ``model`` exactly (states x y z vx vy vz)."""
+    return tuple(model.state_names) == POINT_MASS_STATES
+
+
+def state_to_odometry(state, model, stamp_seconds: float, frame_id: str = 'map',
+                      child_frame_id: str = '') -> Odometry:
+    """The Odometry view of one state.
+
+    Parameters
+    ----------
+    state : array (d,)
+        State of ``model`` (m, rad, m/s, rad/s).
+    model : LinearModel
+    stamp_seconds : float
+        Sim time (s) for ``header.stamp``.
+    frame_id, child_frame_id : str
+        World frame of the pose; body frame of the twist (REP-105).
+
+    Returns
+    -------
+    nav_msgs.msg.Odometry
+        Point mass: position x y z, identity orientation, ``twist.linear`` = vx vy vz.
+        Quadcopter: position x y z, orientation the unit quaternion (x y z w) of the ZYX
+        Euler angles (yaw ψ about z, pitch θ about y, roll φ about x),
+        ``twist.linear`` = body velocity u v w, ``twist.angular`` = body rates p q r.
+        Other models: position from ``model.position_indices``, identity orientation,
+        zero twist. Covariances are zero.
+    """
+    x = _states('state', state, model)
+    msg = Odometry()
+    msg.header.stamp = to_stamp(stamp_seconds)
+    msg.header.frame_id = frame_id
+    msg.child_frame_id = child_frame_id
+    pose, twist = msg.pose.pose, msg.twist.twist
+    if odometry_is_exact(model):
+        _set_xyz(pose.position, x[0:3])
+        _set_xyz(twist.linear, x[3:6])
+    elif _is_quadcopter(model):
+        _set_xyz(pose.position, x[0:3])
+        q = Rotation.from_euler('ZYX', x[3:6]).as_quat()
+        q /= np.linalg.norm(q)
+        o = pose.orientation
+        o.x, o.y, o.z, o.w = (float(c) for c in q)
+        _set_xyz(twist.linear, x[6:9])
+        _set_xyz(twist.angular, x[9:12])
+    else:
+        _set_xyz(pose.position, model.positions(x))
+    return msg
+
+
+def odometry_to_state(msg: Odometry, model) -> np.ndarray:
+    """The state (d,) of ``model`` held by an Odometry; inverse of :func:`state_to_odometry`.
+
+    For the quadcopter the Euler angles come back on the principal branch
+    ψ, φ ∈ (−π, π], θ ∈ [−π/2, π/2]: the same physical attitude, but not the
+    linearized model's angles when those lie outside the branch (use the exact
+    ``state`` topic, :func:`array_msg_to_state`, for those). Inside the branch the
+    angles are recovered to rounding error times 1/cos θ; at θ = ±π/2 (gimbal lock) only
+    ψ − φ or ψ + φ is determined, and the angles returned are one valid split of it.
+
+    Raises :class:`ConversionError` for non-finite fields, a quaternion whose norm is
+    not 1 within 1e-6, or a model Odometry cannot hold. Covariances are ignored.
+    """
+    position = point_to_array(msg.pose.pose.position, 'Odometry.pose.pose.position')
+    quaternion = _quaternion_to_array(msg.pose.pose.orientation,
+                                      'Odometry.pose.pose.orientation')
+    linear = point_to_array(msg.twist.twist.linear, 'Odometry.twist.twist.linear')
+    angular = point_to_array(msg.twist.twist.angular, 'Odometry.twist.twist.angular')
+    if odometry_is_exact(model):
+        return np.concatenate([position, linear])
+    if _is_quadcopter(model):
+        return np.concatenate([position, _zyx_angles(quaternion), linear, angular])
+    raise ConversionError(
+        f'Odometry cannot hold the state of model {model.name!r} '
+        f'({",".join(model.state_names)}); read its Float64MultiArray state topic')
+
+
+# --- exact state -----------------------------------------------------------------------
+
+def _state_label(model) -> str:
+    return f'{model.name}:' + ','.join(model.state_names)
+
+
+def state_to_array_msg(state, model) -> Float64MultiArray:
+    """The exact state (d,) as a Float64MultiArray labelled ``'<model>:<state names>'``."""
+    x = _states('state', state, model)
+    d = model.state_dim
+    msg = Float64MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label=_state_label(model), size=d, stride=d)]
+    msg.data = x.tolist()
+    return msg
+
+
+def array_msg_to_state(msg: Float64MultiArray, model) -> np.ndarray:
+    """The state (d,) in a Float64MultiArray; inverse of :func:`state_to_array_msg`.
+
+    Checks the data size, the layout (one dimension of size and stride d, offset 0),
+    that the label names this model and its states, and that the values are finite.
+    """
+    d = model.state_dim
+    if len(msg.data) != d:
+        raise ConversionError(f'Float64MultiArray.data has {len(msg.data)} values, '
+                              f'model {model.name!r} has {d} states')
+    dims = msg.layout.dim
+    if len(dims) != 1:
+        raise ConversionError(f'Float64MultiArray.layout.dim has {len(dims)} dimensions, '
+                              'must have 1')
+    dim = dims[0]
+    if dim.size != d or dim.stride != d:
+        raise ConversionError(f'Float64MultiArray.layout.dim[0] has size {dim.size} and '
+                              f'stride {dim.stride}, model {model.name!r} has {d} states')
+    if msg.layout.data_offset != 0:
+        raise ConversionError(f'Float64MultiArray.layout.data_offset is '
+                              f'{msg.layout.data_offset}, must be 0')
+    expected = _state_label(model)
+    if dim.label != expected:
+        name, _, names = dim.label.partition(':')
+        if name != model.name:
+            part = f'names model {name!r}, expected {model.name!r}'
+        else:
+            part = f'names states {names!r}, expected {",".join(model.state_names)!r}'
+        raise ConversionError(f'Float64MultiArray.layout.dim[0].label {dim.label!r} {part}')
+    return _states('Float64MultiArray.data', msg.data, model)
+
+
+# --- commands --------------------------------------------------------------------------
+
+def command_message_type(model):
+    """Command message class of ``model``, chosen by its input names.
+
+    ``AccelStamped`` for inputs ax ay az (m/s²), ``WrenchStamped`` for inputs
+    f_t tau_x tau_y tau_z (N, N·m); :class:`ConversionError` for any other model.
+    """
+    inputs = tuple(model.input_names)
+    if inputs == ACCEL_INPUTS:
+        return AccelStamped
+    if inputs == WRENCH_INPUTS:
+        return WrenchStamped
+    raise ConversionError(f'no command message for model {model.name!r} with inputs '
+                          f'{",".join(inputs)}; known: {",".join(ACCEL_INPUTS)} '
+                          f'(AccelStamped), {",".join(WRENCH_INPUTS)} (WrenchStamped)')
+
+
+def command_to_msg(u, model, stamp_seconds: float, frame_id: str):
+    """The command message for input ``u`` (du,) of ``model``, stamped ``stamp_seconds`` s.
+
+    AccelStamped: ``accel.linear`` = (ax, ay, az), ``accel.angular`` = 0.
+    WrenchStamped: ``wrench.force`` = (0, 0, f_t), ``wrench.torque`` = (τx, τy, τz).
+    """
+    kind = command_message_type(model)
+    array = _vector(f'{kind.__name__}: command', u, model.input_dim,
+                    f'model {model.name!r} takes {model.input_dim}')
+    msg = kind()
+    msg.header.stamp = to_stamp(stamp_seconds)
+    msg.header.frame_id = frame_id
+    if kind is AccelStamped:
+        _set_xyz(msg.accel.linear, array)
+    else:
+        _set_xyz(msg.wrench.force, (0.0, 0.0, array[0]))
+        _set_xyz(msg.wrench.torque, array[1:4])
+    return msg
+
+
+def msg_to_command(msg, model) -> np.ndarray:
+    """The input (du,) of ``model`` in a command message; inverse of :func:`command_to_msg`.
+
+    Checks the message type, that every component is finite, and that components the
+    model has no input for are zero (AccelStamped ``accel.angular``; WrenchStamped
+    ``force.x``, ``force.y``).
+    """
+    kind = command_message_type(model)
+    if not isinstance(msg, kind):
+        raise ConversionError(f'command is {type(msg).__name__}, model {model.name!r} '
+                              f'takes {kind.__name__}')
+    if kind is AccelStamped:
+        u = point_to_array(msg.accel.linear, 'AccelStamped.accel.linear')
+        _require_zero('AccelStamped.accel.angular', msg.accel.angular, 'xyz', model)
+        return u
+    force = point_to_array(msg.wrench.force, 'WrenchStamped.wrench.force')
+    torque = point_to_array(msg.wrench.torque, 'WrenchStamped.wrench.torque')
+    _require_zero('WrenchStamped.wrench.force', msg.wrench.force, 'xy', model)
+    return np.concatenate([force[2:], torque])
+
+
+def _require_zero(name: str, vector, axes: str, model) -> None:
+    for axis in axes:
+        value = _finite(f'{name}.{axis}', getattr(vector, axis))
+        if value != 0.0:
+            raise ConversionError(f'{name}.{axis} is {value}: model {model.name!r} has no '
+                                  'input for it, must be 0')
