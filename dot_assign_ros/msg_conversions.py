@@ -30,11 +30,14 @@ from fractions import Fraction
 import math
 
 from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import AccelStamped, WrenchStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 from scipy.spatial.transform import Rotation
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+from .core.scenario import agent_name, target_name
 
 __all__ = [
     'ConversionError',
@@ -50,6 +53,15 @@ __all__ = [
     'command_to_msg',
     'msg_to_command',
     'point_to_array',
+    'entity_index',
+    'plan_to_msg',
+    'msg_to_plan',
+    'sim_status_to_msg',
+    'msg_to_sim_status',
+    'event_to_msg',
+    'msg_to_event',
+    'summary_to_msg',
+    'msg_to_summary',
 ]
 
 POINT_MASS_STATES = ('x', 'y', 'z', 'vx', 'vy', 'vz')
@@ -385,3 +397,228 @@ def _require_zero(name: str, vector, axes: str, model) -> None:
         if value != 0.0:
             raise ConversionError(f'{name}.{axis} is {value}: model {model.name!r} has no '
                                   'input for it, must be 0')
+
+
+# ---------------------------------------------------------------- plans and world status
+# Plans, the sim's status, events and the run summary travel as
+# diagnostic_msgs/DiagnosticArray: readable with `ros2 topic echo`, common_interfaces only.
+# Numbers are written with repr(), so floats round-trip exactly.
+
+PLAN_STATUS = 'plan'
+SIM_STATUS = 'sim'
+SUMMARY_STATUS = 'summary'
+
+
+def _key_values(values: dict) -> list:
+    return [KeyValue(key=str(k), value=_format(v)) for k, v in values.items()]
+
+
+def _format(value) -> str:
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, (list, tuple)):
+        return ','.join(str(v) for v in value)
+    return str(value)
+
+
+def _values(status) -> dict:
+    return {kv.key: kv.value for kv in status.values}
+
+
+def _float(values: dict, key: str, where: str) -> float:
+    try:
+        return float(values[key])
+    except KeyError:
+        raise ConversionError(f'{where}: missing value {key!r}') from None
+    except ValueError:
+        raise ConversionError(f'{where}: value {key!r} = {values[key]!r} is not a number') \
+            from None
+
+
+def _int(values: dict, key: str, where: str) -> int:
+    try:
+        return int(values[key])
+    except KeyError:
+        raise ConversionError(f'{where}: missing value {key!r}') from None
+    except ValueError:
+        raise ConversionError(f'{where}: value {key!r} = {values[key]!r} is not an integer') \
+            from None
+
+
+def _names(text: str) -> list:
+    return [name for name in text.split(',') if name]
+
+
+def entity_index(name: str, prefix: str) -> int:
+    """Index i of an entity named ``<prefix>_<i>``; ConversionError otherwise."""
+    head, _, tail = name.rpartition('_')
+    if head != prefix or not tail.isdigit():
+        raise ConversionError(f'entity name {name!r} is not of the form {prefix}_<index>')
+    return int(tail)
+
+
+def plan_to_msg(plan, target_models: list, only_agent: int | None = None) -> DiagnosticArray:
+    """A core Plan as a DiagnosticArray (``/plan``; with ``only_agent``, one agent's target).
+
+    Status 0 (name ``plan``) holds the plan's totals; each further status is
+    one agent (name ``agent_<i>``, message = its target's name, '' if none).
+    """
+    msg = DiagnosticArray()
+    msg.header.stamp = to_stamp(plan.time)
+    header = DiagnosticStatus(level=DiagnosticStatus.OK, name=PLAN_STATUS,
+                              message=f'{plan.policy} plan {plan.plan_id}')
+    header.values = _key_values({
+        'policy': plan.policy, 'plan_id': plan.plan_id, 'time': float(plan.time),
+        'valid_until': float(plan.valid_until), 'predicted_cost': float(plan.predicted_cost),
+        'cost_matrix_time': float(plan.cost_matrix_time),
+        'solve_time': float(plan.solve_time),
+        'agents': [agent_name(i) for i in plan.agents],
+        'targets': [target_name(j) for j in plan.targets],
+        'unassigned_targets': [target_name(j) for j in plan.unassigned_targets]})
+    msg.status.append(header)
+    agents = plan.agents if only_agent is None else [only_agent]
+    for i in agents:
+        j = plan.assignment.get(i)
+        status = DiagnosticStatus(level=DiagnosticStatus.OK, name=agent_name(i),
+                                  message='' if j is None else target_name(j))
+        if j is not None:
+            status.values = _key_values({'target_model': target_models[j],
+                                         'predicted_cost': float(plan.pair_costs[i])})
+        msg.status.append(status)
+    return msg
+
+
+def msg_to_plan(msg: DiagnosticArray):
+    """Inverse of :func:`plan_to_msg`: a core Plan (per-agent messages give one agent).
+
+    Returns ``(plan, target_models)`` with ``target_models`` mapping target
+    index → model name for the assigned targets.
+    """
+    from .core.planning import Plan
+    if not msg.status or msg.status[0].name != PLAN_STATUS:
+        raise ConversionError("DiagnosticArray.status[0].name must be 'plan' for a plan "
+                              f"message, got {msg.status[0].name if msg.status else None!r}")
+    where = 'plan'
+    values = _values(msg.status[0])
+    policy = values.get('policy')
+    if policy not in ('dyn', 'emd'):
+        raise ConversionError(f"plan value 'policy' = {policy!r} is not 'dyn' or 'emd'")
+    assignment, pair_costs, target_models = {}, {}, {}
+    for status in msg.status[1:]:
+        agent = entity_index(status.name, 'agent')
+        if status.message:
+            target = entity_index(status.message, 'target')
+            assignment[agent] = target
+            agent_values = _values(status)
+            pair_costs[agent] = _float(agent_values, 'predicted_cost', status.name)
+            target_models[target] = agent_values.get('target_model', '')
+    plan = Plan(policy=policy, time=_float(values, 'time', where),
+                agents=[entity_index(n, 'agent') for n in _names(values.get('agents', ''))],
+                targets=[entity_index(n, 'target') for n in _names(values.get('targets', ''))],
+                assignment=assignment,
+                unassigned_targets=[entity_index(n, 'target')
+                                    for n in _names(values.get('unassigned_targets', ''))],
+                predicted_cost=_float(values, 'predicted_cost', where), pair_costs=pair_costs,
+                cost_matrix_time=_float(values, 'cost_matrix_time', where),
+                solve_time=_float(values, 'solve_time', where),
+                plan_id=_int(values, 'plan_id', where),
+                valid_until=_float(values, 'valid_until', where))
+    return plan, target_models
+
+
+def sim_status_to_msg(time_s: float, step: int, next_event_time: float,
+                      agent_status: list, target_status: list) -> DiagnosticArray:
+    """The world's per-step status: time, next scheduled event, inactive entities.
+
+    Only entities that are not active are listed (status name = entity,
+    message = 'captured' / 'lost' / 'removed' / 'pending'), keeping the
+    message small for large swarms.
+    """
+    msg = DiagnosticArray()
+    msg.header.stamp = to_stamp(time_s)
+    head = DiagnosticStatus(level=DiagnosticStatus.OK, name=SIM_STATUS,
+                            message=f'step {step}')
+    head.values = _key_values({'step': step, 'time': float(time_s),
+                               'next_event_time': float(next_event_time),
+                               'agents': len(agent_status), 'targets': len(target_status)})
+    msg.status.append(head)
+    for prefix, statuses in (('agent', agent_status), ('target', target_status)):
+        for index, state in enumerate(statuses):
+            if state != 'active':
+                msg.status.append(DiagnosticStatus(level=DiagnosticStatus.STALE,
+                                                   name=f'{prefix}_{index}', message=state))
+    return msg
+
+
+def msg_to_sim_status(msg: DiagnosticArray) -> dict:
+    """Inverse of :func:`sim_status_to_msg`: a dict with step, time, next_event_time,
+    agent_status and target_status (lists of 'active' / 'captured' / …)."""
+    if not msg.status or msg.status[0].name != SIM_STATUS:
+        raise ConversionError("DiagnosticArray.status[0].name must be 'sim' for a status "
+                              'message')
+    values = _values(msg.status[0])
+    agents = ['active'] * _int(values, 'agents', 'sim status')
+    targets = ['active'] * _int(values, 'targets', 'sim status')
+    for status in msg.status[1:]:
+        prefix = status.name.rpartition('_')[0]
+        table = agents if prefix == 'agent' else targets
+        index = entity_index(status.name, prefix)
+        if index >= len(table):
+            raise ConversionError(f'sim status names {status.name!r} beyond the '
+                                  f'{len(table)} {prefix}s')
+        table[index] = status.message
+    return {'step': _int(values, 'step', 'sim status'),
+            'time': _float(values, 'time', 'sim status'),
+            'next_event_time': _float(values, 'next_event_time', 'sim status'),
+            'agent_status': agents, 'target_status': targets}
+
+
+def event_to_msg(time_s: float, kind: str, agent: int | None = None,
+                 target: int | None = None) -> DiagnosticArray:
+    """One capture / loss / removal / appearance event."""
+    msg = DiagnosticArray()
+    msg.header.stamp = to_stamp(time_s)
+    name = agent_name(agent) if agent is not None else target_name(target)
+    status = DiagnosticStatus(level=DiagnosticStatus.WARN if kind == 'lost'
+                              else DiagnosticStatus.OK, name=name, message=kind)
+    values = {'event': kind, 'time': float(time_s)}
+    if agent is not None:
+        values['agent'] = agent_name(agent)
+    if target is not None:
+        values['target'] = target_name(target)
+    status.values = _key_values(values)
+    msg.status.append(status)
+    return msg
+
+
+def msg_to_event(msg: DiagnosticArray) -> dict:
+    values = _values(msg.status[0])
+    event = {'event': values['event'], 'time': _float(values, 'time', 'event')}
+    if 'agent' in values:
+        event['agent'] = entity_index(values['agent'], 'agent')
+    if 'target' in values:
+        event['target'] = entity_index(values['target'], 'target')
+    return event
+
+
+def summary_to_msg(time_s: float, summary: dict, agent_costs) -> DiagnosticArray:
+    """The run's result: status 0 holds the totals, then one status per agent."""
+    msg = DiagnosticArray()
+    msg.header.stamp = to_stamp(time_s)
+    head = DiagnosticStatus(level=DiagnosticStatus.OK, name=SUMMARY_STATUS, message='done')
+    head.values = _key_values(summary)
+    msg.status.append(head)
+    for i, cost in enumerate(agent_costs):
+        status = DiagnosticStatus(level=DiagnosticStatus.OK, name=agent_name(i), message='')
+        status.values = _key_values({'cumulative_cost': float(cost)})
+        msg.status.append(status)
+    return msg
+
+
+def msg_to_summary(msg: DiagnosticArray) -> dict:
+    if not msg.status or msg.status[0].name != SUMMARY_STATUS:
+        raise ConversionError("DiagnosticArray.status[0].name must be 'summary'")
+    summary = _values(msg.status[0])
+    summary['agent_costs'] = [_float(_values(s), 'cumulative_cost', s.name)
+                              for s in msg.status[1:]]
+    return summary

@@ -102,6 +102,10 @@ class World:
     def done(self) -> bool:
         return self.step_index >= self.scenario.num_steps
 
+    def next_event_time(self) -> float:
+        """Sim time (s) of the next scheduled event, inf if none."""
+        return self._events[0].time if self._events else float('inf')
+
     def active_agents(self) -> list:
         return [i for i, s in enumerate(self.agent_status) if s == ACTIVE]
 
