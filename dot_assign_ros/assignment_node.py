@@ -1,0 +1,260 @@
+"""assignment_node: the centralized planner.
+
+Waits for every active entity's state at the current step, then computes the
+plan with the core: policy ``dyn`` (exact LQT costs, solved once, re-solved
+only at events: an agent lost or removed, a target appearing, an agent whose
+shared target was captured) or ``emd`` (the distance baseline, re-solved every
+``replan_period``). Publishes each agent's target on
+``/<agent>/assigned_target`` and the whole plan on ``/plan``, both latched.
+
+A restarted instance recovers the plan in force from the simulator's latched
+``/sim/active_plan`` and republishes it unchanged: nobody is re-assigned.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+from . import msg_conversions as conv
+from . import qos
+from .core.assignment import BACKENDS
+from .core.planning import POLICIES, Pricing, make_plan
+from .core.world import ReplanSchedule
+from .node_common import DropCounter, StateChannel, declare_scenario, limit_blas_threads
+
+__all__ = ['AssignmentNode', 'main']
+
+
+class AssignmentNode(Node):
+    """The planner node (see module docstring)."""
+
+    def __init__(self, **kwargs):
+        super().__init__('assignment', **kwargs)
+        self.scenario = declare_scenario(self)
+        self.policy = self.declare_parameter(
+            'policy', 'dyn',
+            ParameterDescriptor(description=f'assignment policy {POLICIES}: dyn = exact LQT '
+                                            'cost, planned once; emd = distance, re-planned '
+                                            'every replan_period')).value
+        self.backend = self.declare_parameter(
+            'backend', 'pot',
+            ParameterDescriptor(description=f'assignment solver {BACKENDS}')).value
+        self.recovery_timeout = self.declare_parameter(
+            'recovery_timeout', 2.0,
+            ParameterDescriptor(description='wall seconds a late-started instance waits for '
+                                            'the plan in force before planning anew')).value
+        if self.policy not in POLICIES:
+            raise ValueError(f'parameter policy must be one of {POLICIES}, got '
+                             f'{self.policy!r}')
+        if self.backend not in BACKENDS:
+            raise ValueError(f'parameter backend must be one of {BACKENDS}, got '
+                             f'{self.backend!r}')
+        sc = self.scenario
+        self.pricing = Pricing(sc.models, 'digital', sc.control_period)
+        self.schedule = ReplanSchedule(self.policy, sc.step_of(sc.replan_period))
+        self.drops = DropCounter(self.get_logger())
+        self.agent_states = {}
+        self.target_states = {}
+        self.goals = {}
+        self.status = None
+        self.handled_step = -1
+        self.current = None           # the plan in force (core Plan)
+        self.planned_sets = None      # (agents, targets) the current plan covered
+        self.plans_made = 0
+        self.next_plan_id = 0
+        self.first_status_wall = None
+
+        self.plan_pub = self.create_publisher(DiagnosticArray, '/plan', qos.LATCHED)
+        self.target_pubs = [self.create_publisher(DiagnosticArray, f'/{n}/assigned_target',
+                                                  qos.LATCHED) for n in sc.agent_names]
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        for i, name in enumerate(sc.agent_names):
+            channel = StateChannel(sc.models[sc.agent_models[i]])
+            self.create_subscription(channel.msg_type, f'/{name}/{channel.topic}',
+                                     lambda m, i=i, c=channel: self._on_state(
+                                         self.agent_states, 'agent', i, c, m), qos.STATE)
+        for j, name in enumerate(sc.target_names):
+            channel = StateChannel(sc.models[sc.target_models[j]])
+            self.create_subscription(channel.msg_type, f'/{name}/{channel.topic}',
+                                     lambda m, j=j, c=channel: self._on_state(
+                                         self.target_states, 'target', j, c, m), qos.STATE)
+            self.create_subscription(channel.msg_type, f'/{name}/goal',
+                                     lambda m, j=j, c=channel: self._on_goal(j, c, m),
+                                     qos.LATCHED)
+        self.create_subscription(DiagnosticArray, '/sim/status', self._on_status, qos.LATCHED)
+        self.create_subscription(DiagnosticArray, '/sim/active_plan', self._on_active_plan,
+                                 qos.LATCHED)
+        self.create_timer(0.1, self._try_plan)
+        self.create_timer(1.0, self._publish_diagnostics)
+        self.get_logger().info(f'policy {self.policy} ({self.backend}) over '
+                               f'{sc.num_agents} agents, {sc.num_targets} targets')
+
+    # ----------------------------------------------------------------- inputs
+    def _on_state(self, table, kind, index, channel, msg):
+        try:
+            state, stamp = channel.to_state(msg)
+            step = conv.stamp_to_step(stamp, self.scenario.control_period)
+        except conv.ConversionError as err:
+            self.drops.drop('bad_state', f'{kind}_{index}: {err}')
+            return
+        table[index] = (step, state)
+        self._try_plan()
+
+    def _on_goal(self, j, channel, msg):
+        try:
+            self.goals[j], _ = channel.to_state(msg)
+        except conv.ConversionError as err:
+            self.drops.drop('bad_goal', f'target_{j}: {err}')
+            return
+        self._try_plan()
+
+    def _on_status(self, msg):
+        try:
+            status = conv.msg_to_sim_status(msg)
+        except conv.ConversionError as err:
+            self.drops.drop('bad_status', str(err))
+            return
+        if status['step'] <= self.handled_step:
+            return
+        if self.first_status_wall is None:
+            self.first_status_wall = time.monotonic()
+        self.status = status
+        self._try_plan()
+
+    def _on_active_plan(self, msg):
+        if self.current is not None:
+            return
+        try:
+            plan, _ = conv.msg_to_plan(msg)
+        except conv.ConversionError as err:
+            self.drops.drop('bad_plan', str(err))
+            return
+        self._adopt(plan, recovered=True)
+
+    # --------------------------------------------------------------- planning
+    def _active_sets(self):
+        status = self.status
+        agents = [i for i, s in enumerate(status['agent_status']) if s == 'active']
+        targets = [j for j, s in enumerate(status['target_status']) if s == 'active']
+        return agents, targets
+
+    def _event_since_plan(self, agents, targets) -> bool:
+        """A change the plan did not foresee: not a capture of an agent's own target."""
+        if self.current is None:
+            return False
+        planned_agents, planned_targets = self.planned_sets
+        status = self.status
+        if any(status['agent_status'][i] in ('lost', 'removed') for i in planned_agents):
+            return True
+        if set(targets) - set(planned_targets):
+            return True
+        return any(self.current.assignment.get(i) is not None
+                   and status['target_status'][self.current.assignment[i]] != 'active'
+                   for i in agents)
+
+    def _try_plan(self):
+        status = self.status
+        if status is None or status['step'] <= self.handled_step:
+            return
+        step, t = status['step'], status['time']
+        if self.current is None and step > 0:
+            # Started mid-run: give the simulator's latched plan a chance to arrive.
+            if time.monotonic() - self.first_status_wall < self.recovery_timeout:
+                return
+        agents, targets = self._active_sets()
+        event = self._event_since_plan(agents, targets)
+        expired = self.current is not None and t >= self.current.valid_until - 1e-9
+        if not (self.current is None or event or expired or self.schedule.due(step, False)):
+            self.handled_step = step
+            return
+        if not self._have_states(step, agents, targets):
+            return
+        sc = self.scenario
+        plan = make_plan(
+            self.pricing, self.policy, t, agents=agents,
+            agent_models=[sc.agent_models[i] for i in agents],
+            agent_states=self._stack(self.agent_states, agents),
+            targets=targets, target_models=[sc.target_models[j] for j in targets],
+            target_states=self._stack(self.target_states, targets),
+            goals=self._stack_goals(targets), backend=self.backend, emd_exponent=sc.emd_exponent,
+            plan_id=self.next_plan_id)
+        plan.valid_until = min(self.schedule.valid_until(t, sc.control_period),
+                               status['next_event_time'])
+        self.handled_step = step
+        self.plans_made += 1
+        self.get_logger().info(
+            f'plan {plan.plan_id} at t = {t:.3f} s over {len(agents)} agents, '
+            f'{len(targets)} targets: predicted cost {plan.predicted_cost:.6g}, '
+            f'{1e3 * plan.compute_time:.2f} ms'
+            + (' (event)' if event else ''))
+        self._adopt(plan, recovered=False)
+
+    def _have_states(self, step, agents, targets) -> bool:
+        return (all(self.agent_states.get(i, (None,))[0] == step for i in agents)
+                and all(self.target_states.get(j, (None,))[0] == step for j in targets)
+                and all(j in self.goals for j in targets))
+
+    @staticmethod
+    def _stack(table, indices):
+        import numpy as np
+        return np.array([table[k][1] for k in indices])
+
+    def _stack_goals(self, targets):
+        import numpy as np
+        return np.array([self.goals[j] for j in targets])
+
+    def _adopt(self, plan, recovered: bool):
+        self.current = plan
+        self.planned_sets = (list(plan.agents), list(plan.targets))
+        self.next_plan_id = plan.plan_id + 1
+        if recovered:
+            self.get_logger().info(f'recovered plan {plan.plan_id} (made at t = '
+                                   f'{plan.time:.3f} s) from /sim/active_plan')
+        models = self.scenario.target_models
+        for i in plan.agents:
+            self.target_pubs[i].publish(conv.plan_to_msg(plan, models, only_agent=i))
+        self.plan_pub.publish(conv.plan_to_msg(plan, models))
+
+    def _publish_diagnostics(self):
+        msg = DiagnosticArray()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        status = DiagnosticStatus(level=DiagnosticStatus.OK,
+                                  name=self.get_fully_qualified_name(),
+                                  message=f'{self.plans_made} plans')
+        status.values = [KeyValue(key='plans_made', value=str(self.plans_made))]
+        status.values += [KeyValue(key=f'dropped_{k}', value=str(v))
+                          for k, v in sorted(self.drops.counts.items())]
+        status.values.append(KeyValue(key='dropped_total', value=str(self.drops.total)))
+        msg.status.append(status)
+        self.diagnostics_pub.publish(msg)
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        with limit_blas_threads():
+            try:
+                node = AssignmentNode()
+            except (ValueError, OSError) as err:
+                print(f'assignment_node: {err}', file=sys.stderr)
+                return 2
+            rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,160 @@
+"""``dot-assign``: run the graph, the reference simulator, the studies, the analysis.
+
+``dot-assign run`` starts the real node graph for a scenario and prints its
+result; ``dot-assign reference`` runs the same scenario through the ROS-free
+core simulator; ``dot-assign study`` runs the paper's Monte Carlo;
+``dot-assign analyze BAG…`` analyses recorded bags.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from .core.models import ModelError
+from .core.scenario import BUILTIN_SCENARIOS, ScenarioError, builtin_scenario, load_scenario
+
+__all__ = ['main', 'scenario_from_args']
+
+
+def _add_scenario_arguments(parser):
+    group = parser.add_argument_group('scenario')
+    group.add_argument('--scenario', metavar='FILE',
+                       help='scenario YAML file (default: the paper\'s experiment for --model)')
+    group.add_argument('--model', default='double_integrator',
+                       help=f'built-in model {sorted(BUILTIN_SCENARIOS)} (default: '
+                            '%(default)s)')
+    group.add_argument('--agents', type=int, default=5, help='agents (default: %(default)s)')
+    group.add_argument('--targets', type=int, help='targets (default: as many as agents)')
+    group.add_argument('--seed', type=int, default=0, help='scenario seed (default: 0)')
+    group.add_argument('--duration', type=float, help='run length, s of sim time')
+    group.add_argument('--rate', type=float, help='controller rate, Hz (default: the '
+                                                  'model\'s recommended rate)')
+    group.add_argument('--capture-radius', type=float, help='capture radius ε, m '
+                                                            '(0 disables)')
+
+
+def scenario_from_args(args):
+    """The Scenario named by parsed arguments; ScenarioError/ModelError if bad."""
+    overrides = {}
+    if args.duration is not None:
+        overrides['duration'] = args.duration
+    if args.rate is not None:
+        if not args.rate > 0:
+            raise ScenarioError(f'--rate must be > 0 Hz, got {args.rate}')
+        overrides['control_period'] = 1.0 / args.rate
+    if args.capture_radius is not None:
+        overrides['capture_radius'] = args.capture_radius
+    if args.scenario:
+        scenario = load_scenario(args.scenario)
+        if overrides:
+            data = scenario.to_dict()
+            data.update(overrides)
+            scenario = type(scenario).from_dict(data)
+        return scenario
+    return builtin_scenario(args.model, args.agents, args.targets, args.seed, **overrides)
+
+
+def _cmd_run(args) -> int:
+    from .runner import GraphRun, RunStatus
+    scenario = scenario_from_args(args)
+    run = GraphRun(scenario, policy=args.policy, domain_id=args.domain_id,
+                   controller_processes=args.processes, real_time=args.real_time,
+                   bag=args.bag, bag_storage=args.storage, backend=args.backend,
+                   executor=args.executor, command_timeout=args.command_timeout,
+                   log_dir=args.log_dir)
+    print(f'running {scenario.name}: {scenario.num_agents} agents, {scenario.num_targets} '
+          f'targets, policy {args.policy}, {scenario.num_steps} steps at '
+          f'{1 / scenario.control_period:g} Hz (logs: {run.log_dir})', flush=True)
+    result = run.run(timeout=args.timeout)
+    if args.json:
+        print(json.dumps(result.as_dict(), indent=2, default=str))
+    else:
+        print(result.report())
+    if result.status != RunStatus.SUCCEEDED:
+        for name in run.processes:
+            tail = run.log_tail(name, 15)
+            if tail:
+                print(f'--- {name}.log (tail) ---\n{tail}', file=sys.stderr)
+        return 130 if result.status == RunStatus.CANCELED else 1
+    return 0
+
+
+def _cmd_reference(args) -> int:
+    from .core.simulator import simulate
+    scenario = scenario_from_args(args)
+    result = simulate(scenario, args.policy, args.mode, args.backend)
+    summary = result.summary()
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        width = max(len(k) for k in summary)
+        for key, value in summary.items():
+            if key not in ('final_assignment', 'captures'):
+                print(f'{key:<{width}}  {value}')
+        print(f'{"total / optimum":<{width}}  '
+              f'{summary["total_cost"] / summary["predicted_optimum"]:.6f}')
+    return 0
+
+
+def _cmd_study(args, rest) -> int:
+    from . import studies
+    return studies.main(rest)
+
+
+def _cmd_analyze(args, rest) -> int:
+    from . import analysis
+    return analysis.main(rest)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog='dot-assign', description=__doc__.split('\n\n')[0])
+    sub = parser.add_subparsers(dest='command', required=True)
+
+    run = sub.add_parser('run', help='run the node graph and print its result')
+    _add_scenario_arguments(run)
+    run.add_argument('--policy', choices=('dyn', 'emd'), default='dyn')
+    run.add_argument('--backend', choices=('pot', 'scipy'), default='pot')
+    run.add_argument('--domain-id', type=int, help='ROS_DOMAIN_ID (default: the '
+                                                   'environment\'s, else 0)')
+    run.add_argument('--processes', type=int, default=1,
+                     help='processes the controllers are split over (default: 1)')
+    run.add_argument('--executor', choices=('events', 'single'), default='single')
+    run.add_argument('--real-time', action='store_true', help='pace to the wall clock')
+    run.add_argument('--bag', metavar='DIR', help='record every topic into this bag')
+    run.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
+    run.add_argument('--command-timeout', type=float, default=5.0,
+                     help='wall s before a missing command marks its agent lost')
+    run.add_argument('--timeout', type=float, help='wall s to wait for the run to end')
+    run.add_argument('--log-dir', help='directory for each process\'s log')
+    run.add_argument('--json', action='store_true', help='print the result as JSON')
+
+    ref = sub.add_parser('reference', help='run the ROS-free reference simulator')
+    _add_scenario_arguments(ref)
+    ref.add_argument('--policy', choices=('dyn', 'emd'), default='dyn')
+    ref.add_argument('--mode', choices=('digital', 'continuous'), default='digital')
+    ref.add_argument('--backend', choices=('pot', 'scipy'), default='pot')
+    ref.add_argument('--json', action='store_true')
+
+    sub.add_parser('study', help='the paper\'s Monte Carlo (see dot-assign study --help)',
+                   add_help=False)
+    sub.add_parser('analyze', help='analyse bags (see dot-assign analyze --help)',
+                   add_help=False)
+
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv and argv[0] in ('study', 'analyze'):
+        handler = _cmd_study if argv[0] == 'study' else _cmd_analyze
+        return handler(None, argv[1:])
+    args = parser.parse_args(argv)
+    try:
+        if args.command == 'run':
+            return _cmd_run(args)
+        return _cmd_reference(args)
+    except (ScenarioError, ModelError, ValueError) as err:
+        print(f'dot-assign {args.command}: error: {err}', file=sys.stderr)
+        return 2
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,242 @@
+"""controller_node: one agent's digital LQT policy.
+
+Runs in the agent's namespace (``/agent_<i>``): subscribes to its own state,
+its ``assigned_target`` and that target's state and goal; once it holds its
+state and its target's state for the same step, and a plan in force at that
+time, it publishes ``u_k = −K [x − g; y − g]`` on ``cmd`` stamped with the
+step's time. An agent with no target commands zero.
+
+``controller_node`` runs one agent per process (with parameter services, so
+``ros2 param`` reaches it); ``controllers --agents 0 1 …`` hosts many in one
+process and executor, without parameter services or rosout (5× faster to
+create, and there may be hundreds).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.utilities import remove_ros_args
+
+from . import msg_conversions as conv
+from . import qos
+from .core.planning import Pricing
+from .node_common import DropCounter, StateChannel, declare_scenario, limit_blas_threads
+
+__all__ = ['ControllerNode', 'main', 'main_many']
+
+
+class ControllerNode(Node):
+    """One agent's controller (see module docstring).
+
+    Parameters
+    ----------
+    pricing : Pricing, optional
+        Shared LQT designs, so controllers in one process solve each model
+        pair's Riccati equation once.
+    """
+
+    def __init__(self, pricing: Pricing | None = None, **kwargs):
+        super().__init__('controller', **kwargs)
+        self.scenario = sc = declare_scenario(self)
+        namespace = self.get_namespace().rstrip('/').rpartition('/')[2]
+        try:
+            self.agent = conv.entity_index(namespace, 'agent')
+        except conv.ConversionError:
+            raise ValueError(f'controller namespace {self.get_namespace()!r} must be '
+                             '/agent_<index>') from None
+        if not 0 <= self.agent < sc.num_agents:
+            raise ValueError(f'controller namespace {self.get_namespace()!r}: scenario '
+                             f'{sc.name!r} has agents 0..{sc.num_agents - 1}')
+        self.model = sc.models[sc.agent_models[self.agent]]
+        if pricing is None:
+            pricing = Pricing(sc.models, 'digital', sc.control_period)
+        self.pricing = pricing
+        self.period = sc.control_period
+        self.drops = DropCounter(self.get_logger())
+        self.channel = StateChannel(self.model)
+        self.own = None                       # (step, state)
+        self.plan = None                      # newest core Plan for this agent
+        self.plan_target_models = {}
+        self.target_states = {}               # target → (step, state)
+        self.goals = {}
+        self.target_subscriptions = {}
+        self.last_step = -1
+        self.commands_sent = 0
+
+        self.cmd_pub = self.create_publisher(conv.command_message_type(self.model), 'cmd',
+                                             qos.COMMAND)
+        self.create_subscription(self.channel.msg_type, self.channel.topic, self._on_own,
+                                 qos.STATE)
+        self.create_subscription(DiagnosticArray, 'assigned_target', self._on_plan,
+                                 qos.LATCHED)
+
+    # ----------------------------------------------------------------- inputs
+    def _on_own(self, msg):
+        try:
+            state, stamp = self.channel.to_state(msg)
+            step = conv.stamp_to_step(stamp, self.period)
+        except conv.ConversionError as err:
+            self.drops.drop('bad_state', str(err))
+            return
+        self.own = (step, state)
+        self._try_command()
+
+    def _on_plan(self, msg):
+        try:
+            plan, target_models = conv.msg_to_plan(msg)
+        except conv.ConversionError as err:
+            self.drops.drop('bad_plan', str(err))
+            return
+        if self.plan is not None and (plan.time, plan.plan_id) < (self.plan.time,
+                                                                   self.plan.plan_id):
+            return
+        self.plan = plan
+        self.plan_target_models = target_models
+        target = plan.assignment.get(self.agent)
+        if target is not None:
+            self._subscribe_target(target, target_models.get(target, ''))
+        self._try_command()
+
+    def _subscribe_target(self, target: int, model_name: str):
+        if target in self.target_subscriptions:
+            return
+        sc = self.scenario
+        if not 0 <= target < sc.num_targets:
+            self.drops.drop('unknown_target', f'plan names target_{target}')
+            return
+        model = sc.models[sc.target_models[target]]
+        channel = StateChannel(model)
+        name = sc.target_names[target]
+        self.target_subscriptions[target] = (
+            self.create_subscription(channel.msg_type, f'/{name}/{channel.topic}',
+                                     lambda m: self._on_target(target, channel, m),
+                                     qos.STATE),
+            self.create_subscription(channel.msg_type, f'/{name}/goal',
+                                     lambda m: self._on_goal(target, channel, m),
+                                     qos.LATCHED))
+
+    def _on_target(self, target, channel, msg):
+        try:
+            state, stamp = channel.to_state(msg)
+            step = conv.stamp_to_step(stamp, self.period)
+        except conv.ConversionError as err:
+            self.drops.drop('bad_target_state', f'target_{target}: {err}')
+            return
+        self.target_states[target] = (step, state)
+        self._try_command()
+
+    def _on_goal(self, target, channel, msg):
+        try:
+            self.goals[target], _ = channel.to_state(msg)
+        except conv.ConversionError as err:
+            self.drops.drop('bad_goal', f'target_{target}: {err}')
+            return
+        self._try_command()
+
+    # ---------------------------------------------------------------- command
+    def _try_command(self):
+        if self.own is None or self.plan is None:
+            return
+        step, x = self.own
+        if step <= self.last_step:
+            return
+        t = step * self.period
+        eps = 1e-9 * max(1.0, t)
+        if not (self.plan.time <= t + eps and t < self.plan.valid_until - eps):
+            return
+        target = self.plan.assignment.get(self.agent)
+        if target is None:
+            u = np.zeros(self.model.input_dim)
+        else:
+            seen = self.target_states.get(target)
+            if seen is None or seen[0] != step or target not in self.goals:
+                return
+            lqt = self.pricing.pair(self.scenario.agent_models[self.agent],
+                                    self.scenario.target_models[target])
+            u = lqt.control(x[None], seen[1][None], self.goals[target][None])[0]
+        self.cmd_pub.publish(conv.command_to_msg(u, self.model, t,
+                                                 self._command_frame()))
+        self.last_step = step
+        self.commands_sent += 1
+
+    def _command_frame(self) -> str:
+        # Accelerations of the double integrator are world-frame; wrenches act on the body.
+        if conv.command_message_type(self.model).__name__ == 'AccelStamped':
+            return 'map'
+        return f'{self.scenario.agent_names[self.agent]}/base_link'
+
+
+def _executor(name: str):
+    if name == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    return SingleThreadedExecutor()
+
+
+def main(args=None):
+    """One controller; set its agent with the namespace: ``-r __ns:=/agent_3``."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        with limit_blas_threads():
+            try:
+                node = ControllerNode()
+            except (ValueError, OSError) as err:
+                print(f'controller_node: {err}', file=sys.stderr)
+                return 2
+            rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def main_many(args=None):
+    """Many controllers in one process: ``controllers --agents 0 1 2 [--executor events]``."""
+    argv = sys.argv if args is None else args
+    parser = argparse.ArgumentParser(prog='controllers', description=main_many.__doc__)
+    parser.add_argument('--agents', type=int, nargs='+', required=True,
+                        help='agent indices to host')
+    parser.add_argument('--executor', choices=('events', 'single'), default='single',
+                        help='rclpy executor: single (default) or rclpy.experimental.'
+                             'EventsExecutor, which misses late-joiner samples here')
+    options = parser.parse_args(remove_ros_args(argv)[1:])
+    rclpy.init(args=argv)
+    nodes = []
+    try:
+        with limit_blas_threads():
+            executor = _executor(options.executor)
+            pricing = None
+            try:
+                for i in options.agents:
+                    node = ControllerNode(pricing=pricing, namespace=f'/agent_{i}',
+                                          start_parameter_services=False,
+                                          enable_rosout=False)
+                    pricing = node.pricing
+                    nodes.append(node)
+                    executor.add_node(node)
+            except (ValueError, OSError) as err:
+                print(f'controllers: {err}', file=sys.stderr)
+                return 2
+            executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main_many() if '--agents' in sys.argv else main())

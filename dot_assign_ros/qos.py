@@ -1,0 +1,34 @@
+"""The graph's QoS profiles, chosen once and used by every node.
+
+* ``STATE``: odometry and exact states. RELIABLE + TRANSIENT_LOCAL, depth 1:
+  the graph runs in lockstep, so exactly one state per entity is in flight,
+  none may be lost, and a node that joins late (a restarted controller) must
+  see the current state or the step never completes.
+* ``LATCHED``: facts that hold until replaced (goals, plans, per-agent
+  targets, the sim's status and summary). RELIABLE + TRANSIENT_LOCAL, depth 1.
+* ``EVENTS``: captures and losses, RELIABLE + TRANSIENT_LOCAL, depth 100, so a
+  late subscriber (a recorder) still gets the history.
+* ``COMMAND``: commands, RELIABLE, VOLATILE, depth 10: a stale command must
+  never reach a newly started simulator.
+* ``CLOCK``: ``/clock``, RELIABLE, depth 10 (rclpy's time source accepts it).
+"""
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+__all__ = ['STATE', 'LATCHED', 'EVENTS', 'COMMAND', 'CLOCK']
+
+STATE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                   reliability=ReliabilityPolicy.RELIABLE,
+                   durability=DurabilityPolicy.TRANSIENT_LOCAL)
+LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+EVENTS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                    reliability=ReliabilityPolicy.RELIABLE,
+                    durability=DurabilityPolicy.TRANSIENT_LOCAL)
+COMMAND = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.VOLATILE)
+CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                   reliability=ReliabilityPolicy.RELIABLE,
+                   durability=DurabilityPolicy.VOLATILE)

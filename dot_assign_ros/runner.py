@@ -1,0 +1,351 @@
+"""Start the node graph for a scenario, wait for its end, stop it cleanly.
+
+:class:`GraphRun` is the Python API (modelled on nav2_simple_commander's
+``BasicNavigator``: a small object with blocking calls that returns a result
+object); ``dot-assign run`` is its command line.
+
+Processes: one ``sim_node``, one ``assignment_node`` and the controllers
+split over ``controller_processes`` processes (``controllers --agents …``).
+Every process gets the run's ``ROS_DOMAIN_ID`` and
+``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``; the runner itself listens on the
+same domain for the plan, the events and the summary.
+"""
+
+from __future__ import annotations
+
+import enum
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from .core.planning import Pricing, make_plan
+from .core.scenario import Scenario
+from .core.world import World
+
+__all__ = ['RunStatus', 'GraphResult', 'GraphRun', 'predicted_optimum', 'ros_environment']
+
+#: The default split of controllers over processes for a 2-core machine (see README).
+DEFAULT_CONTROLLER_PROCESSES = 1
+
+
+class RunStatus(enum.Enum):
+    SUCCEEDED = 'succeeded'       # the sim finished and every process exited 0
+    FAILED = 'failed'             # a process failed or the summary never came
+    CANCELED = 'canceled'         # stopped by the user (SIGINT) before the end
+
+
+@dataclass
+class GraphResult:
+    """What a graph run produced (the summary comes from ``/sim/summary``)."""
+
+    status: RunStatus
+    scenario: str
+    policy: str
+    summary: dict = field(default_factory=dict)
+    predicted_optimum: float = float('nan')
+    plans: list = field(default_factory=list)
+    events: list = field(default_factory=list)
+    exit_codes: dict = field(default_factory=dict)
+    wall_time: float = 0.0
+    log_dir: str = ''
+    message: str = ''
+
+    @property
+    def total_cost(self) -> float:
+        return float(self.summary.get('total_cost', 'nan'))
+
+    @property
+    def remaining_cost(self) -> float:
+        return float(self.summary.get('remaining_cost', 'nan'))
+
+    @property
+    def switches(self) -> int:
+        return int(self.summary.get('switches', -1))
+
+    @property
+    def agent_costs(self) -> list:
+        return list(self.summary.get('agent_costs', []))
+
+    @property
+    def final_assignment(self) -> dict:
+        text = self.summary.get('final_assignment', '')
+        return {int(a): int(t) for a, t in (p.split(':') for p in text.split(',') if p)}
+
+    @property
+    def lost_agents(self) -> list:
+        return [n for n in self.summary.get('lost_agents', '').split(',') if n]
+
+    @property
+    def captures(self) -> int:
+        return int(self.summary.get('captures', 0))
+
+    def as_dict(self) -> dict:
+        return {'status': self.status.value, 'scenario': self.scenario, 'policy': self.policy,
+                'predicted_optimum': self.predicted_optimum, 'summary': self.summary,
+                'exit_codes': self.exit_codes, 'wall_time': self.wall_time,
+                'plans': len(self.plans), 'message': self.message}
+
+    def report(self) -> str:
+        """A human summary table."""
+        s = self.summary
+        rows = [('status', self.status.value), ('scenario', self.scenario),
+                ('policy', self.policy)]
+        if s:
+            total = self.total_cost
+            rows += [
+                ('agents × targets', f'{s.get("agents")} × {s.get("targets")}'),
+                ('steps', f'{s.get("steps")} ({float(s.get("sim_time", 0)):.3f} s sim time)'),
+                ('total cost', f'{total:.9g}'),
+                ('predicted optimum', f'{self.predicted_optimum:.9g}'),
+                ('cost-to-go left', f'{self.remaining_cost:.4g}'),
+                ('total / optimum', f'{total / self.predicted_optimum:.6f}'),
+                ('switches', s.get('switches')),
+                ('plans', s.get('plans')),
+                ('captures', s.get('captures')),
+                ('lost agents', s.get('lost_agents') or '-'),
+                ('assignment time', f'{1e3 * float(s.get("assignment_time", 0)):.2f} ms'),
+                ('sim wall time', f'{float(s.get("wall_time", 0)):.2f} s'),
+                ('real-time factor', f'{float(s.get("real_time_factor", 0)):.2f}×'),
+            ]
+        rows += [('graph wall time', f'{self.wall_time:.2f} s'),
+                 ('exit codes', ', '.join(f'{k}={v}' for k, v in self.exit_codes.items()))]
+        if self.message:
+            rows.append(('note', self.message))
+        width = max(len(k) for k, _ in rows)
+        return '\n'.join(f'{k:<{width}}  {v}' for k, v in rows)
+
+
+def predicted_optimum(scenario: Scenario, backend: str = 'pot') -> float:
+    """Σ C[i, σ(i)] of the optimal digital-LQT plan at t = 0 (core, no ROS)."""
+    pricing = Pricing(scenario.models, 'digital', scenario.control_period)
+    world = World(scenario, pricing)
+    world.apply_due_events()
+    return make_plan(pricing, 'dyn', 0.0, backend=backend, **world.plan_inputs()).predicted_cost
+
+
+def ros_environment(domain_id: int) -> dict:
+    """The environment every process of a run gets."""
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(domain_id)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+class GraphRun:
+    """One run of the graph.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    policy : {'dyn', 'emd'}
+    domain_id : int, optional
+        ROS_DOMAIN_ID for every process (default: the environment's, else 0).
+    controller_processes : int
+        Processes the controllers are split over.
+    real_time : bool
+        Pace the simulator to the wall clock instead of lockstep-as-fast-as-possible.
+    bag : str or Path, optional
+        Record every topic into this rosbag2 directory (a recorder process).
+    bag_storage : {'mcap', 'sqlite3'}
+    backend : {'pot', 'scipy'}
+    executor : {'events', 'single'}
+        Executor of the controller processes.
+    command_timeout : float
+        Wall seconds before a missing command marks its agent lost.
+    log_dir : str or Path, optional
+        Where each process's output goes (default: a fresh temporary directory).
+    extra_processes : list of (name, argv) to start with the graph (tests use it).
+    """
+
+    def __init__(self, scenario: Scenario, policy: str = 'dyn', domain_id: int | None = None,
+                 controller_processes: int = DEFAULT_CONTROLLER_PROCESSES,
+                 real_time: bool = False, bag=None, bag_storage: str = 'mcap',
+                 backend: str = 'pot', executor: str = 'single',
+                 command_timeout: float = 5.0, log_dir=None, extra_processes=None):
+        if policy not in ('dyn', 'emd'):
+            raise ValueError(f'policy must be dyn or emd, got {policy!r}')
+        if domain_id is None:
+            domain_id = int(os.environ.get('ROS_DOMAIN_ID', '0'))
+        if not 0 <= domain_id <= 232:
+            raise ValueError(f'domain_id must be in 0..232, got {domain_id}')
+        if controller_processes < 1:
+            raise ValueError(f'controller_processes must be ≥ 1, got {controller_processes}')
+        self.scenario = scenario
+        self.policy = policy
+        self.domain_id = domain_id
+        self.controller_processes = min(controller_processes, scenario.num_agents)
+        self.real_time = real_time
+        self.bag = None if bag is None else Path(bag)
+        self.bag_storage = bag_storage
+        self.backend = backend
+        self.executor = executor
+        self.command_timeout = command_timeout
+        self.log_dir = Path(log_dir) if log_dir else Path(tempfile.mkdtemp(prefix='dot-assign-'))
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.extra_processes = list(extra_processes or [])
+        self.processes: dict = {}
+        self._logs = []
+        self._listener = None
+        self._started = None
+
+    # ---------------------------------------------------------------- process set
+    def _params_file(self) -> Path:
+        path = self.log_dir / 'scenario.yaml'
+        self.scenario.to_yaml(path)
+        params = self.log_dir / 'params.yaml'
+        params.write_text(yaml.safe_dump({'/**': {'ros__parameters': {
+            'scenario': str(path)}}}))
+        return params
+
+    def commands(self) -> dict:
+        """The argv of every process of the run, by name."""
+        params = str(self._params_file())
+        py = [sys.executable, '-m']
+        ros = ['--ros-args', '--params-file', params]
+        sim_time = ['-p', 'use_sim_time:=true']
+        commands = {
+            'sim': py + ['dot_assign_ros.sim_node'] + ros + [
+                '-p', f'real_time:={str(self.real_time).lower()}',
+                '-p', f'command_timeout:={float(self.command_timeout)}'],
+            'assignment': py + ['dot_assign_ros.assignment_node'] + ros + sim_time + [
+                '-p', f'policy:={self.policy}', '-p', f'backend:={self.backend}'],
+        }
+        n, k = self.scenario.num_agents, self.controller_processes
+        for p in range(k):
+            agents = [str(i) for i in range(p, n, k)]
+            commands[f'controllers_{p}'] = py + ['dot_assign_ros.controller_node', '--agents', *agents,
+                                                 '--executor', self.executor] + ros + sim_time
+        if self.bag is not None:
+            commands['recorder'] = py + ['dot_assign_ros.recorder_node', str(self.bag),
+                                         '--storage', self.bag_storage] + ros + sim_time
+        for name, argv in self.extra_processes:
+            commands[name] = list(argv)
+        return commands
+
+    def start(self):
+        """Start the listener and every process."""
+        from ._listener import RunListener
+        self._started = time.monotonic()
+        self._listener = RunListener(self.domain_id)
+        env = ros_environment(self.domain_id)
+        commands = self.commands()
+        # The recorder first, so it sees the first messages; the sim last.
+        order = sorted(commands, key=lambda n: (n != 'recorder', n == 'sim'))
+        for name in order:
+            log = open(self.log_dir / f'{name}.log', 'w')
+            self._logs.append(log)
+            self.processes[name] = subprocess.Popen(
+                commands[name], env=env, stdout=log, stderr=subprocess.STDOUT,
+                stdin=subprocess.DEVNULL, start_new_session=True)
+        return self
+
+    def wait(self, timeout: float | None = None) -> bool:
+        """Block until the summary arrives (True) or a process dies / time runs out."""
+        if timeout is None:
+            timeout = 120.0 + 2.0 * self.scenario.num_steps * max(1, self.scenario.num_agents
+                                                                    / 10)
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if self._listener.summary_event.wait(0.1):
+                return True
+            dead = {n: p.returncode for n, p in self.processes.items()
+                    if p.poll() is not None and p.returncode != 0}
+            if dead:
+                self._failure = f'process exited early: {dead}'
+                return False
+        self._failure = f'no summary within {timeout:.0f} s'
+        return False
+
+    def stop(self, grace: float = 10.0) -> dict:
+        """SIGINT every process, escalate to SIGTERM then SIGKILL; return exit codes."""
+        for name, proc in self.processes.items():
+            if proc.poll() is None:
+                _signal(proc, signal.SIGINT)
+        killed = False
+        for sig, wait_s in ((None, grace), (signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0)):
+            if sig is not None:
+                for proc in self.processes.values():
+                    if proc.poll() is None:
+                        _signal(proc, sig)
+                        killed = killed or sig == signal.SIGKILL
+            deadline = time.monotonic() + wait_s
+            for proc in self.processes.values():
+                remaining = max(0.0, deadline - time.monotonic())
+                try:
+                    proc.wait(remaining)
+                except subprocess.TimeoutExpired:
+                    pass
+            if all(p.poll() is not None for p in self.processes.values()):
+                break
+        if killed:
+            _clean_shared_memory()
+        if self._listener is not None:
+            self._listener.close()
+        for log in self._logs:
+            log.close()
+        return {name: proc.returncode for name, proc in self.processes.items()}
+
+    def run(self, timeout: float | None = None) -> GraphResult:
+        """Start, wait for the end, stop; the result says how it went."""
+        self._failure = ''
+        status = RunStatus.FAILED
+        try:
+            optimum = predicted_optimum(self.scenario, self.backend)
+            self.start()
+            finished = self.wait(timeout)
+            status = RunStatus.SUCCEEDED if finished else RunStatus.FAILED
+        except KeyboardInterrupt:
+            status, self._failure = RunStatus.CANCELED, 'interrupted'
+            optimum = float('nan')
+        finally:
+            codes = self.stop()
+        listener = self._listener
+        if status == RunStatus.SUCCEEDED and any(c != 0 for c in codes.values()):
+            status, self._failure = RunStatus.FAILED, f'non-zero exit codes {codes}'
+        return GraphResult(
+            status=status, scenario=self.scenario.name, policy=self.policy,
+            summary=listener.summary if listener else {}, predicted_optimum=optimum,
+            plans=list(listener.plans) if listener else [],
+            events=list(listener.events) if listener else [], exit_codes=codes,
+            wall_time=time.monotonic() - (self._started or time.monotonic()),
+            log_dir=str(self.log_dir), message=self._failure)
+
+    def log_tail(self, name: str, lines: int = 30) -> str:
+        path = self.log_dir / f'{name}.log'
+        if not path.exists():
+            return ''
+        return '\n'.join(path.read_text(errors='replace').splitlines()[-lines:])
+
+
+def _signal(proc, sig):
+    try:
+        os.killpg(proc.pid, sig)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+def _clean_shared_memory():
+    """SIGKILLed Fast DDS processes leave /dev/shm segments behind; clear stale ones."""
+    fastdds = shutil.which('fastdds') or str(Path(sys.executable).with_name('fastdds'))
+    if Path(fastdds).exists():
+        subprocess.run([fastdds, 'shm', 'clean'], stdout=subprocess.DEVNULL,
+                       stderr=subprocess.DEVNULL, timeout=30, check=False)
+
+
+def run_graph(scenario: Scenario, **kwargs) -> GraphResult:
+    """Convenience: ``GraphRun(scenario, **kwargs).run()``."""
+    timeout = kwargs.pop('timeout', None)
+    return GraphRun(scenario, **kwargs).run(timeout)
+
+
+__all__ += ['run_graph']

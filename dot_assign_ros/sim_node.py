@@ -1,0 +1,367 @@
+"""sim_node: owns the world and steps it in lockstep with the controllers.
+
+Publishes ``/clock``, every active entity's state, the targets' goals, the
+world's status, capture/loss events and, at the end, the run's summary.
+Each step waits until every active agent's command for that step has
+arrived (and the plan in force at that time), then applies the commands with
+zero-order hold and steps exactly with the core's :class:`World`.
+
+Missing-command rule: an active agent whose command for a step has not
+arrived ``command_timeout`` wall seconds after the step became commandable
+(``startup_timeout`` for the first step) is marked *lost*: it leaves the
+world, its target is freed, and the assignment node re-plans.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.duration import Duration
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+
+from . import msg_conversions as conv
+from . import qos
+from .core.planning import Pricing, count_switches
+from .core.world import World
+from .node_common import DropCounter, StateChannel, declare_scenario, limit_blas_threads
+
+__all__ = ['SimNode', 'main']
+
+
+class SimNode(Node):
+    """The world simulator node (see module docstring)."""
+
+    def __init__(self, **kwargs):
+        super().__init__('sim', **kwargs)
+        self.scenario = declare_scenario(self)
+        self.real_time = self.declare_parameter(
+            'real_time', False,
+            ParameterDescriptor(description='pace steps to the wall clock')).value
+        self.real_time_factor = self.declare_parameter(
+            'real_time_factor', 1.0,
+            ParameterDescriptor(description='sim seconds per wall second in real-time '
+                                            'mode')).value
+        self.command_timeout = self.declare_parameter(
+            'command_timeout', 5.0,
+            ParameterDescriptor(description='wall seconds to wait for a step\'s commands '
+                                            'before marking agents lost')).value
+        self.startup_timeout = self.declare_parameter(
+            'startup_timeout', 120.0,
+            ParameterDescriptor(description='wall seconds to wait for the first step\'s '
+                                            'commands (graph start-up)')).value
+        self.world_frame = self.declare_parameter(
+            'world_frame', 'map',
+            ParameterDescriptor(description='REP-105 world-fixed frame of all states')).value
+        self.exit_when_done = self.declare_parameter(
+            'exit_when_done', True,
+            ParameterDescriptor(description='stop spinning once the summary is '
+                                            'delivered')).value
+        for name, value in (('real_time_factor', self.real_time_factor),
+                            ('command_timeout', self.command_timeout),
+                            ('startup_timeout', self.startup_timeout)):
+            if not value > 0:
+                raise ValueError(f'parameter {name} must be > 0, got {value}')
+
+        sc = self.scenario
+        self.pricing = Pricing(sc.models, 'digital', sc.control_period)
+        self.world = World(sc, self.pricing)
+        self.drops = DropCounter(self.get_logger())
+        self.agent_channels = [StateChannel(sc.models[m]) for m in sc.agent_models]
+        self.target_channels = [StateChannel(sc.models[m]) for m in sc.target_models]
+
+        self.clock_pub = self.create_publisher(Clock, '/clock', qos.CLOCK)
+        self.status_pub = self.create_publisher(DiagnosticArray, '/sim/status', qos.LATCHED)
+        self.active_plan_pub = self.create_publisher(DiagnosticArray, '/sim/active_plan',
+                                                     qos.LATCHED)
+        self.event_pub = self.create_publisher(DiagnosticArray, '/sim/captures', qos.EVENTS)
+        self.summary_pub = self.create_publisher(DiagnosticArray, '/sim/summary',
+                                                 qos.LATCHED)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.agent_pubs = [self._state_publishers(name, ch)
+                           for name, ch in zip(sc.agent_names, self.agent_channels)]
+        self.target_pubs = [self._state_publishers(name, ch)
+                            for name, ch in zip(sc.target_names, self.target_channels)]
+        self.goal_pubs = [self.create_publisher(ch.msg_type, f'/{name}/goal', qos.LATCHED)
+                          for name, ch in zip(sc.target_names, self.target_channels)]
+        for i, name in enumerate(sc.agent_names):
+            model = sc.models[sc.agent_models[i]]
+            self.create_subscription(conv.command_message_type(model), f'/{name}/cmd',
+                                     lambda msg, i=i: self._on_command(i, msg), qos.COMMAND)
+        self.create_subscription(DiagnosticArray, '/plan', self._on_plan, qos.LATCHED)
+
+        self.commands = {}
+        self.plans = {}
+        self.current_plan = None
+        self.current_plan_msg = None
+        self.switches = 0
+        self.adopted_plans = 0
+        self.assignment_time = 0.0
+        self.lost = []
+        self.removed = []
+        self.finished = False
+        self.summary = None
+        self.wall_start = None
+        self.commandable_since = None
+        self.last_step_wall = None
+
+        self._publish_goals()
+        self._begin_step()
+        self.create_timer(0.05, self._check_deadline)
+        self.create_timer(1.0, self._publish_diagnostics)
+        if self.real_time:
+            period = sc.control_period / self.real_time_factor
+            self.create_timer(period, self._try_advance)
+        self.get_logger().info(
+            f'scenario {sc.name!r}: {sc.num_agents} agents, {sc.num_targets} targets, '
+            f'{sc.num_steps} steps of {sc.control_period} s'
+            + (' (real time)' if self.real_time else ' (lockstep)'))
+
+    # ---------------------------------------------------------------- publishing
+    def _state_publishers(self, name, channel):
+        from nav_msgs.msg import Odometry
+        pubs = [self.create_publisher(Odometry, f'/{name}/odom', qos.STATE)]
+        if not channel.exact_odometry:
+            pubs.append(self.create_publisher(channel.msg_type, f'/{name}/state', qos.STATE))
+        return pubs
+
+    def _publish_state(self, pubs, name, model, state, t):
+        pubs[0].publish(conv.state_to_odometry(state, model, t, self.world_frame,
+                                               f'{name}/base_link'))
+        if len(pubs) > 1:
+            pubs[1].publish(conv.state_to_joint_state(state, model, t, self.world_frame))
+
+    def _publish_goals(self):
+        sc = self.scenario
+        for j, pub in enumerate(self.goal_pubs):
+            model = sc.models[sc.target_models[j]]
+            pub.publish(self.target_channels[j].to_msg(
+                sc.target_goals[j], 0.0, self.world_frame, f'{sc.target_names[j]}/goal'))
+
+    def _begin_step(self):
+        """Apply the step's events, then publish the world at the current time."""
+        world, sc = self.world, self.scenario
+        for event in world.apply_due_events():
+            kind = 'removed' if event.type == 'agent_removed' else 'appeared'
+            if event.type == 'agent_removed':
+                self.removed.append(event.index)
+                self.event_pub.publish(conv.event_to_msg(world.time, kind, agent=event.index))
+            else:
+                self.event_pub.publish(conv.event_to_msg(world.time, kind, target=event.index))
+        t = world.time
+        clock = Clock()
+        clock.clock = conv.to_stamp(t)
+        self.clock_pub.publish(clock)
+        self.status_pub.publish(conv.sim_status_to_msg(
+            t, world.step_index, world.next_event_time(), world.agent_status,
+            world.target_status))
+        for i in world.active_agents():
+            self._publish_state(self.agent_pubs[i], sc.agent_names[i],
+                                sc.models[sc.agent_models[i]], world.x[i], t)
+        for j in world.active_targets():
+            self._publish_state(self.target_pubs[j], sc.target_names[j],
+                                sc.models[sc.target_models[j]], world.y[j], t)
+        self.commands = {i: u for i, u in self.commands.items()
+                         if u[0] == world.step_index}
+        self.commandable_since = None
+        if self.wall_start is None:
+            self.wall_start = time.monotonic()
+        self._adopt_plan()
+
+    # ----------------------------------------------------------------- inputs
+    def _on_command(self, agent, msg):
+        model = self.scenario.models[self.scenario.agent_models[agent]]
+        try:
+            u = conv.msg_to_command(msg, model)
+            step = conv.stamp_to_step(msg.header.stamp, self.scenario.control_period)
+        except conv.ConversionError as err:
+            self.drops.drop('bad_command', f'agent_{agent}: {err}')
+            return
+        if self.finished:
+            return
+        if self.world.agent_status[agent] != 'active':
+            self.drops.drop('inactive_agent', f'command from agent_{agent} '
+                                              f'({self.world.agent_status[agent]})')
+            return
+        if step != self.world.step_index:
+            self.drops.drop('stale_or_future_stamp',
+                            f'agent_{agent} command for step {step} at step '
+                            f'{self.world.step_index}')
+            return
+        self.commands[agent] = (step, u)
+        if not self.real_time:
+            self._try_advance()
+
+    def _on_plan(self, msg):
+        try:
+            plan, _ = conv.msg_to_plan(msg)
+        except conv.ConversionError as err:
+            self.drops.drop('bad_plan', str(err))
+            return
+        self.plans[plan.plan_id] = (plan, msg)
+        if self._adopt_plan() and not self.real_time:
+            self._try_advance()
+
+    def _plan_in_force(self):
+        """The newest received plan made at or before now and still valid now."""
+        t = self.world.time
+        eps = 1e-9 * max(1.0, t)
+        best = None
+        for plan, msg in self.plans.values():
+            if plan.time <= t + eps and t < plan.valid_until - eps:
+                if best is None or (plan.time, plan.plan_id) > (best[0].time, best[0].plan_id):
+                    best = (plan, msg)
+        return best
+
+    def _adopt_plan(self) -> bool:
+        """Switch the world to the plan in force; True if one is in force."""
+        found = self._plan_in_force()
+        if found is None:
+            return False
+        plan, msg = found
+        if self.current_plan is None or plan.plan_id != self.current_plan.plan_id:
+            if self.current_plan is not None:
+                active = set(self.world.active_agents())
+                previous = {a: t for a, t in self.current_plan.assignment.items() if a in active}
+                self.switches += count_switches(previous, plan.assignment)
+            self.current_plan = plan
+            self.adopted_plans += 1
+            self.assignment_time += plan.compute_time
+            self.world.set_assignment({a: t for a, t in plan.assignment.items()
+                                       if self.world.agent_status[a] == 'active'})
+            self.active_plan_pub.publish(msg)
+            # Keep only plans that can still come into force.
+            self.plans = {k: v for k, v in self.plans.items() if v[0].time >= plan.time}
+        if self.commandable_since is None:
+            self.commandable_since = time.monotonic()
+        return True
+
+    # ------------------------------------------------------------------ stepping
+    def _step_ready(self) -> bool:
+        if self.finished or self.commandable_since is None:
+            return False
+        return all(i in self.commands for i in self.world.active_agents())
+
+    def _try_advance(self):
+        if not self._step_ready():
+            return
+        if self.real_time:
+            # Pace: at most one step per timer tick, never ahead of the wall clock.
+            due = self.wall_start + self.world.time / self.real_time_factor
+            if time.monotonic() < due:
+                return
+        world = self.world
+        u = np.zeros((len(world.agent_status), world.input_dim))
+        for i, (_, command) in self.commands.items():
+            u[i] = command
+        captures = world.step(u)
+        for capture in captures:
+            self.event_pub.publish(conv.event_to_msg(capture.time, 'captured',
+                                                     agent=capture.agent,
+                                                     target=capture.target))
+        if world.done:
+            self._finish()
+            return
+        self._begin_step()
+        if not self.real_time:
+            self._try_advance()
+
+    def _check_deadline(self):
+        if self.finished or self.commandable_since is None:
+            return
+        limit = self.startup_timeout if self.world.step_index == 0 else self.command_timeout
+        if time.monotonic() - self.commandable_since < limit:
+            return
+        missing = [i for i in self.world.active_agents() if i not in self.commands]
+        if not missing:
+            return
+        names = [self.scenario.agent_names[i] for i in missing]
+        self.get_logger().error(
+            f'no command for step {self.world.step_index} from {names} within {limit} s: '
+            'marking them lost')
+        self.world.mark_lost(missing)
+        self.lost.extend(missing)
+        for i in missing:
+            self.event_pub.publish(conv.event_to_msg(self.world.time, 'lost', agent=i))
+        self._try_advance()
+
+    # ------------------------------------------------------------------ the end
+    def _finish(self):
+        world, sc = self.world, self.scenario
+        self.finished = True
+        wall = time.monotonic() - self.wall_start
+        summary = {
+            'scenario': sc.name, 'agents': sc.num_agents, 'targets': sc.num_targets,
+            'steps': world.step_index, 'sim_time': float(world.time),
+            'total_cost': float(world.cumulative_cost.sum()),
+            'remaining_cost': float(world.remaining_cost()),
+            'switches': self.switches, 'plans': self.adopted_plans,
+            'assignment_time': float(self.assignment_time),
+            'captures': len(world.captures),
+            'capture_list': [f'{c.time!r}:{c.agent}:{c.target}' for c in world.captures],
+            'lost_agents': [sc.agent_names[i] for i in self.lost],
+            'removed_agents': [sc.agent_names[i] for i in self.removed],
+            'final_assignment': [f'{i}:{world.assigned[i]}' for i in world.active_agents()
+                                 if world.assigned[i] >= 0],
+            'wall_time': float(wall),
+            'real_time_factor': float(world.time / wall) if wall > 0 else float('inf'),
+            'dropped_messages': self.drops.total,
+        }
+        self.summary = summary
+        clock = Clock()
+        clock.clock = conv.to_stamp(world.time)
+        self.clock_pub.publish(clock)
+        self.summary_pub.publish(conv.summary_to_msg(world.time, summary,
+                                                     world.cumulative_cost))
+        self.summary_pub.wait_for_all_acked(Duration(seconds=5.0))
+        self.get_logger().info(
+            f'done: {world.step_index} steps, total cost {summary["total_cost"]:.6g}, '
+            f'{summary["switches"]} switches, {len(world.captures)} captures, '
+            f'wall {wall:.2f} s ({summary["real_time_factor"]:.2f}× real time)')
+
+    def _publish_diagnostics(self):
+        from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+        msg = DiagnosticArray()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        status = DiagnosticStatus(level=DiagnosticStatus.OK, name=self.get_fully_qualified_name(),
+                                  message=f'step {self.world.step_index}')
+        status.values = [KeyValue(key=f'dropped_{k}', value=str(v))
+                         for k, v in sorted(self.drops.counts.items())]
+        status.values.append(KeyValue(key='dropped_total', value=str(self.drops.total)))
+        msg.status.append(status)
+        self.diagnostics_pub.publish(msg)
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        with limit_blas_threads():
+            try:
+                node = SimNode()
+            except (ValueError, OSError) as err:
+                print(f'sim_node: {err}', file=sys.stderr)
+                return 2
+            # Not rclpy.experimental.EventsExecutor: on this rmw it misses the
+            # transient-local samples a late subscription should get (README).
+            executor = SingleThreadedExecutor()
+            executor.add_node(node)
+            while rclpy.ok() and not (node.finished and node.exit_when_done):
+                executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
