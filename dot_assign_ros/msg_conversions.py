@@ -18,16 +18,19 @@ What Odometry can hold
   attitude is stored as a quaternion, from which :func:`odometry_to_state` returns the
   principal angles ψ, φ ∈ (−π, π], θ ∈ [−π/2, π/2]. The linearized model's angles are
   plain states that may leave those ranges (the paper draws attitudes in U(−2π, 2π)),
-  so the graph sends the exact state on ``/<entity>/state``
-  (:func:`state_to_array_msg`) and Odometry is a view of the same physical pose.
+  so the graph sends the exact state on ``/<entity>/state`` as a
+  ``sensor_msgs/JointState`` (:func:`state_to_joint_state`: stamped, one named
+  ``position`` per state) and Odometry is a view of the same physical pose.
 * Any other model: Odometry is a view only (position, identity orientation, zero
-  twist) and cannot be converted back.
+  twist) and cannot be converted back; its exact state also travels as a JointState
+  on ``/<entity>/state``.
 """
 
 from __future__ import annotations
 
 from fractions import Fraction
 import math
+import re
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -35,7 +38,7 @@ from geometry_msgs.msg import AccelStamped, WrenchStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 from scipy.spatial.transform import Rotation
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from sensor_msgs.msg import JointState
 
 from .core.scenario import agent_name, target_name
 
@@ -47,8 +50,8 @@ __all__ = [
     'odometry_is_exact',
     'state_to_odometry',
     'odometry_to_state',
-    'state_to_array_msg',
-    'array_msg_to_state',
+    'state_to_joint_state',
+    'joint_state_to_state',
     'command_message_type',
     'command_to_msg',
     'msg_to_command',
@@ -263,7 +266,7 @@ def odometry_to_state(msg: Odometry, model) -> np.ndarray:
     For the quadcopter the Euler angles come back on the principal branch
     ψ, φ ∈ (−π, π], θ ∈ [−π/2, π/2]: the same physical attitude, but not the
     linearized model's angles when those lie outside the branch (use the exact
-    ``state`` topic, :func:`array_msg_to_state`, for those). Inside the branch the
+    ``state`` topic, :func:`joint_state_to_state`, for those). Inside the branch the
     angles are recovered to rounding error times 1/cos θ; at θ = ±π/2 (gimbal lock) only
     ψ − φ or ψ + φ is determined, and the angles returned are one valid split of it.
 
@@ -281,55 +284,71 @@ def odometry_to_state(msg: Odometry, model) -> np.ndarray:
         return np.concatenate([position, _zyx_angles(quaternion), linear, angular])
     raise ConversionError(
         f'Odometry cannot hold the state of model {model.name!r} '
-        f'({",".join(model.state_names)}); read its Float64MultiArray state topic')
+        f'({",".join(model.state_names)}); read its JointState state topic')
 
 
 # --- exact state -----------------------------------------------------------------------
 
-def _state_label(model) -> str:
-    return f'{model.name}:' + ','.join(model.state_names)
+def state_to_joint_state(state, model, stamp_seconds: float,
+                         frame_id: str = 'map') -> JointState:
+    """The exact state (d,) as a JointState (the ``/<entity>/state`` topic).
 
+    Parameters
+    ----------
+    state : array (d,)
+        State of ``model`` (m, rad, m/s, rad/s), finite.
+    model : LinearModel
+    stamp_seconds : float
+        Sim time (s) for ``header.stamp``.
+    frame_id : str
+        World frame the state is expressed in (REP-105).
 
-def state_to_array_msg(state, model) -> Float64MultiArray:
-    """The exact state (d,) as a Float64MultiArray labelled ``'<model>:<state names>'``."""
+    Returns
+    -------
+    sensor_msgs.msg.JointState
+        ``name`` = ``model.state_names`` in order, ``position`` = the d state values
+        (every state, not only positions: JointState is used as a named float64 vector
+        with a header), ``velocity`` and ``effort`` empty.
+    """
     x = _states('state', state, model)
-    d = model.state_dim
-    msg = Float64MultiArray()
-    msg.layout.dim = [MultiArrayDimension(label=_state_label(model), size=d, stride=d)]
-    msg.data = x.tolist()
+    msg = JointState()
+    msg.header.stamp = to_stamp(stamp_seconds)
+    msg.header.frame_id = frame_id
+    msg.name = [str(name) for name in model.state_names]
+    msg.position = x.tolist()
     return msg
 
 
-def array_msg_to_state(msg: Float64MultiArray, model) -> np.ndarray:
-    """The state (d,) in a Float64MultiArray; inverse of :func:`state_to_array_msg`.
+def joint_state_to_state(msg: JointState, model) -> np.ndarray:
+    """The state (d,) in a JointState; inverse of :func:`state_to_joint_state`, bit-exact.
 
-    Checks the data size, the layout (one dimension of size and stride d, offset 0),
-    that the label names this model and its states, and that the values are finite.
+    Checks that ``position`` has d values, that ``name`` is ``model.state_names`` in
+    order, that ``velocity`` and ``effort`` are empty (the whole state is in
+    ``position``, so a filled ``velocity`` means a sender that splits the state
+    differently; it is rejected, not ignored), and that the values are finite. The
+    header is not checked (read ``msg.header.stamp`` for the time). A model is known
+    only by its state names, so a renamed copy (``{'base': 'quadcopter'}``) reads
+    the same messages as its base.
     """
     d = model.state_dim
-    if len(msg.data) != d:
-        raise ConversionError(f'Float64MultiArray.data has {len(msg.data)} values, '
+    if len(msg.position) != d:
+        raise ConversionError(f'JointState.position has {len(msg.position)} values, '
                               f'model {model.name!r} has {d} states')
-    dims = msg.layout.dim
-    if len(dims) != 1:
-        raise ConversionError(f'Float64MultiArray.layout.dim has {len(dims)} dimensions, '
-                              'must have 1')
-    dim = dims[0]
-    if dim.size != d or dim.stride != d:
-        raise ConversionError(f'Float64MultiArray.layout.dim[0] has size {dim.size} and '
-                              f'stride {dim.stride}, model {model.name!r} has {d} states')
-    if msg.layout.data_offset != 0:
-        raise ConversionError(f'Float64MultiArray.layout.data_offset is '
-                              f'{msg.layout.data_offset}, must be 0')
-    expected = _state_label(model)
-    if dim.label != expected:
-        name, _, names = dim.label.partition(':')
-        if name != model.name:
-            part = f'names model {name!r}, expected {model.name!r}'
+    names, expected = list(msg.name), [str(n) for n in model.state_names]
+    if names != expected:
+        if len(names) != d:
+            detail = f' has {len(names)} names'
         else:
-            part = f'names states {names!r}, expected {",".join(model.state_names)!r}'
-        raise ConversionError(f'Float64MultiArray.layout.dim[0].label {dim.label!r} {part}')
-    return _states('Float64MultiArray.data', msg.data, model)
+            k = next(k for k, (a, b) in enumerate(zip(names, expected)) if a != b)
+            detail = f'[{k}] is {names[k]!r}, expected {expected[k]!r}'
+        raise ConversionError(f'JointState.name{detail}: model {model.name!r} has states '
+                              f'{",".join(expected)}')
+    for field_name in ('velocity', 'effort'):
+        count = len(getattr(msg, field_name))
+        if count:
+            raise ConversionError(f'JointState.{field_name} has {count} values, must be '
+                                  'empty: the state is all in JointState.position')
+    return _states('JointState.position', msg.position, model)
 
 
 # --- commands --------------------------------------------------------------------------
@@ -407,6 +426,11 @@ def _require_zero(name: str, vector, axes: str, model) -> None:
 PLAN_STATUS = 'plan'
 SIM_STATUS = 'sim'
 SUMMARY_STATUS = 'summary'
+ENTITY_PREFIXES = ('agent', 'target')
+INACTIVE_STATUSES = ('captured', 'lost', 'removed', 'pending')
+"""Entity statuses a sim status message lists (every entity not listed is 'active')."""
+
+_INDEX = re.compile(r'(0|[1-9][0-9]*)')
 
 
 def _key_values(values: dict) -> list:
@@ -414,10 +438,12 @@ def _key_values(values: dict) -> list:
 
 
 def _format(value) -> str:
-    if isinstance(value, float):
-        return repr(value)
+    if isinstance(value, (float, np.floating)):
+        return repr(float(value))  # repr(np.float64(x)) is 'np.float64(x)' in numpy 2
+    if isinstance(value, np.integer):
+        return str(int(value))
     if isinstance(value, (list, tuple)):
-        return ','.join(str(v) for v in value)
+        return ','.join(_format(v) for v in value)
     return str(value)
 
 
@@ -425,34 +451,63 @@ def _values(status) -> dict:
     return {kv.key: kv.value for kv in status.values}
 
 
-def _float(values: dict, key: str, where: str) -> float:
+def _text(values: dict, key: str, where: str) -> str:
     try:
-        return float(values[key])
+        return values[key]
     except KeyError:
         raise ConversionError(f'{where}: missing value {key!r}') from None
+
+
+def _float(values: dict, key: str, where: str, allow_inf: bool = False,
+           allow_nan: bool = False) -> float:
+    """The float of ``values[key]``: finite unless ``allow_inf`` / ``allow_nan``."""
+    text = _text(values, key, where)
+    try:
+        value = float(text)
     except ValueError:
-        raise ConversionError(f'{where}: value {key!r} = {values[key]!r} is not a number') \
+        raise ConversionError(f'{where}: value {key!r} = {text!r} is not a number') \
             from None
+    if (math.isnan(value) and not allow_nan) or (math.isinf(value) and not allow_inf):
+        raise ConversionError(f'{where}: value {key!r} is {value}')
+    return value
 
 
 def _int(values: dict, key: str, where: str) -> int:
+    """The whole number ≥ 0 of ``values[key]``."""
+    text = _text(values, key, where)
     try:
-        return int(values[key])
-    except KeyError:
-        raise ConversionError(f'{where}: missing value {key!r}') from None
+        value = int(text)
     except ValueError:
-        raise ConversionError(f'{where}: value {key!r} = {values[key]!r} is not an integer') \
+        raise ConversionError(f'{where}: value {key!r} = {text!r} is not an integer') \
             from None
+    if value < 0:
+        raise ConversionError(f'{where}: value {key!r} is {value}, must be >= 0')
+    return value
 
 
-def _names(text: str) -> list:
-    return [name for name in text.split(',') if name]
+def _indices(values: dict, key: str, where: str, prefix: str) -> list:
+    return [entity_index(name, prefix) for name in _text(values, key, where).split(',')
+            if name]
+
+
+def _head(msg, name: str, kind: str) -> dict:
+    """The values of status 0 of ``msg``, which must be named ``name``."""
+    if not msg.status:
+        raise ConversionError(f'DiagnosticArray has no status; a {kind} message has '
+                              f'status[0] named {name!r}')
+    if msg.status[0].name != name:
+        raise ConversionError(f'DiagnosticArray.status[0].name is {msg.status[0].name!r}, '
+                              f'must be {name!r} for a {kind} message')
+    return _values(msg.status[0])
 
 
 def entity_index(name: str, prefix: str) -> int:
-    """Index i of an entity named ``<prefix>_<i>``; ConversionError otherwise."""
-    head, _, tail = name.rpartition('_')
-    if head != prefix or not tail.isdigit():
+    """Index i of an entity named ``<prefix>_<i>`` (i written as ``str(i)``).
+
+    ConversionError for any other name (``'robot_3'``, ``'agent_x'``, ``'agent_01'``).
+    """
+    head, _, tail = str(name).rpartition('_')
+    if head != prefix or not _INDEX.fullmatch(tail):
         raise ConversionError(f'entity name {name!r} is not of the form {prefix}_<index>')
     return int(tail)
 
@@ -461,7 +516,9 @@ def plan_to_msg(plan, target_models: list, only_agent: int | None = None) -> Dia
     """A core Plan as a DiagnosticArray (``/plan``; with ``only_agent``, one agent's target).
 
     Status 0 (name ``plan``) holds the plan's totals; each further status is
-    one agent (name ``agent_<i>``, message = its target's name, '' if none).
+    one agent (name ``agent_<i>``, message = its target's name, '' if none, and for an
+    assigned agent the values ``target_model`` = ``target_models[j]`` and
+    ``predicted_cost``). ``Plan.extra`` is not sent.
     """
     msg = DiagnosticArray()
     msg.header.stamp = to_stamp(plan.time)
@@ -492,17 +549,16 @@ def msg_to_plan(msg: DiagnosticArray):
     """Inverse of :func:`plan_to_msg`: a core Plan (per-agent messages give one agent).
 
     Returns ``(plan, target_models)`` with ``target_models`` mapping target
-    index → model name for the assigned targets.
+    index → model name for the assigned targets. Every float is bit-exact;
+    ``valid_until`` may be inf, the other floats must be finite.
     """
-    from .core.planning import Plan
-    if not msg.status or msg.status[0].name != PLAN_STATUS:
-        raise ConversionError("DiagnosticArray.status[0].name must be 'plan' for a plan "
-                              f"message, got {msg.status[0].name if msg.status else None!r}")
+    from .core.planning import Plan, POLICIES
     where = 'plan'
-    values = _values(msg.status[0])
-    policy = values.get('policy')
-    if policy not in ('dyn', 'emd'):
-        raise ConversionError(f"plan value 'policy' = {policy!r} is not 'dyn' or 'emd'")
+    values = _head(msg, PLAN_STATUS, where)
+    policy = _text(values, 'policy', where)
+    if policy not in POLICIES:
+        raise ConversionError(f"plan: value 'policy' = {policy!r} is not one of "
+                              f'{", ".join(POLICIES)}')
     assignment, pair_costs, target_models = {}, {}, {}
     for status in msg.status[1:]:
         agent = entity_index(status.name, 'agent')
@@ -511,18 +567,17 @@ def msg_to_plan(msg: DiagnosticArray):
             assignment[agent] = target
             agent_values = _values(status)
             pair_costs[agent] = _float(agent_values, 'predicted_cost', status.name)
-            target_models[target] = agent_values.get('target_model', '')
+            target_models[target] = _text(agent_values, 'target_model', status.name)
     plan = Plan(policy=policy, time=_float(values, 'time', where),
-                agents=[entity_index(n, 'agent') for n in _names(values.get('agents', ''))],
-                targets=[entity_index(n, 'target') for n in _names(values.get('targets', ''))],
+                agents=_indices(values, 'agents', where, 'agent'),
+                targets=_indices(values, 'targets', where, 'target'),
                 assignment=assignment,
-                unassigned_targets=[entity_index(n, 'target')
-                                    for n in _names(values.get('unassigned_targets', ''))],
+                unassigned_targets=_indices(values, 'unassigned_targets', where, 'target'),
                 predicted_cost=_float(values, 'predicted_cost', where), pair_costs=pair_costs,
                 cost_matrix_time=_float(values, 'cost_matrix_time', where),
                 solve_time=_float(values, 'solve_time', where),
                 plan_id=_int(values, 'plan_id', where),
-                valid_until=_float(values, 'valid_until', where))
+                valid_until=_float(values, 'valid_until', where, allow_inf=True))
     return plan, target_models
 
 
@@ -551,31 +606,44 @@ def sim_status_to_msg(time_s: float, step: int, next_event_time: float,
 
 
 def msg_to_sim_status(msg: DiagnosticArray) -> dict:
-    """Inverse of :func:`sim_status_to_msg`: a dict with step, time, next_event_time,
-    agent_status and target_status (lists of 'active' / 'captured' / …)."""
-    if not msg.status or msg.status[0].name != SIM_STATUS:
-        raise ConversionError("DiagnosticArray.status[0].name must be 'sim' for a status "
-                              'message')
-    values = _values(msg.status[0])
-    agents = ['active'] * _int(values, 'agents', 'sim status')
-    targets = ['active'] * _int(values, 'targets', 'sim status')
+    """Inverse of :func:`sim_status_to_msg`.
+
+    Returns a dict with step, time, next_event_time (inf if none), agent_status and
+    target_status (lists of 'active' / 'captured' / …).
+    """
+    where = 'sim status'
+    values = _head(msg, SIM_STATUS, where)
+    tables = {'agent': ['active'] * _int(values, 'agents', where),
+              'target': ['active'] * _int(values, 'targets', where)}
     for status in msg.status[1:]:
         prefix = status.name.rpartition('_')[0]
-        table = agents if prefix == 'agent' else targets
+        if prefix not in ENTITY_PREFIXES:
+            raise ConversionError(f'sim status: entity name {status.name!r} is not of the '
+                                  'form agent_<index> or target_<index>')
+        table = tables[prefix]
         index = entity_index(status.name, prefix)
         if index >= len(table):
             raise ConversionError(f'sim status names {status.name!r} beyond the '
                                   f'{len(table)} {prefix}s')
+        if status.message not in INACTIVE_STATUSES:
+            raise ConversionError(f'sim status: {status.name} is {status.message!r}, not one '
+                                  f'of {", ".join(INACTIVE_STATUSES)}')
         table[index] = status.message
-    return {'step': _int(values, 'step', 'sim status'),
-            'time': _float(values, 'time', 'sim status'),
-            'next_event_time': _float(values, 'next_event_time', 'sim status'),
-            'agent_status': agents, 'target_status': targets}
+    return {'step': _int(values, 'step', where),
+            'time': _float(values, 'time', where),
+            'next_event_time': _float(values, 'next_event_time', where, allow_inf=True),
+            'agent_status': tables['agent'], 'target_status': tables['target']}
 
 
 def event_to_msg(time_s: float, kind: str, agent: int | None = None,
                  target: int | None = None) -> DiagnosticArray:
-    """One capture / loss / removal / appearance event."""
+    """One capture / loss / removal / appearance event (at least one of agent, target).
+
+    One status, named after the agent (else the target), message = ``kind``, level
+    WARN for 'lost'; values ``event``, ``time`` and ``agent`` / ``target`` names.
+    """
+    if agent is None and target is None:
+        raise ConversionError(f'event {kind!r} names neither an agent nor a target')
     msg = DiagnosticArray()
     msg.header.stamp = to_stamp(time_s)
     name = agent_name(agent) if agent is not None else target_name(target)
@@ -592,17 +660,35 @@ def event_to_msg(time_s: float, kind: str, agent: int | None = None,
 
 
 def msg_to_event(msg: DiagnosticArray) -> dict:
+    """Inverse of :func:`event_to_msg`.
+
+    Returns ``{'event': kind, 'time': s}`` plus ``'agent'`` and/or ``'target'``
+    (indices).
+    """
+    if not msg.status:
+        raise ConversionError('DiagnosticArray has no status; an event message has one')
     values = _values(msg.status[0])
-    event = {'event': values['event'], 'time': _float(values, 'time', 'event')}
+    event = {'event': _text(values, 'event', 'event'),
+             'time': _float(values, 'time', 'event')}
     if 'agent' in values:
         event['agent'] = entity_index(values['agent'], 'agent')
     if 'target' in values:
         event['target'] = entity_index(values['target'], 'target')
+    if 'agent' not in event and 'target' not in event:
+        raise ConversionError(f'event {event["event"]!r} names neither an agent nor a '
+                              'target')
     return event
 
 
 def summary_to_msg(time_s: float, summary: dict, agent_costs) -> DiagnosticArray:
-    """The run's result: status 0 holds the totals, then one status per agent."""
+    """The run's result: status 0 holds the totals, then one status per agent.
+
+    Each summary value is written as text (floats with repr, lists comma-joined);
+    status ``agent_<i>`` holds ``cumulative_cost`` = ``agent_costs[i]``.
+    """
+    if 'agent_costs' in summary:
+        raise ConversionError("summary key 'agent_costs' is reserved for the per-agent "
+                              'costs')
     msg = DiagnosticArray()
     msg.header.stamp = to_stamp(time_s)
     head = DiagnosticStatus(level=DiagnosticStatus.OK, name=SUMMARY_STATUS, message='done')
@@ -616,9 +702,19 @@ def summary_to_msg(time_s: float, summary: dict, agent_costs) -> DiagnosticArray
 
 
 def msg_to_summary(msg: DiagnosticArray) -> dict:
-    if not msg.status or msg.status[0].name != SUMMARY_STATUS:
-        raise ConversionError("DiagnosticArray.status[0].name must be 'summary'")
-    summary = _values(msg.status[0])
-    summary['agent_costs'] = [_float(_values(s), 'cumulative_cost', s.name)
-                              for s in msg.status[1:]]
+    """Inverse of :func:`summary_to_msg`, as text.
+
+    Each summary key maps to the string it was written as (callers parse what they
+    use), and ``'agent_costs'`` to the list of floats (bit-exact; inf and nan kept, so
+    a diverged run still reports).
+    """
+    summary = _head(msg, SUMMARY_STATUS, 'summary')
+    costs = []
+    for i, status in enumerate(msg.status[1:]):
+        if status.name != agent_name(i):
+            raise ConversionError(f'summary: status[{i + 1}].name is {status.name!r}, '
+                                  f'expected {agent_name(i)!r}')
+        costs.append(_float(_values(status), 'cumulative_cost', status.name,
+                            allow_inf=True, allow_nan=True))
+    summary['agent_costs'] = costs
     return summary

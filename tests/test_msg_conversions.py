@@ -3,26 +3,35 @@
 Plain pytest: no rclpy.init, no node.
 """
 
+import dataclasses
 import math
 import os
 from pathlib import Path
 import re
+import struct
 import subprocess
 import sys
 import warnings
 
 from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from dot_assign_ros.core import world as world_module
 from dot_assign_ros.core.models import get_model, LinearModel, model_from_dict
+from dot_assign_ros.core.planning import make_plan, Pricing
+from dot_assign_ros.core.scenario import builtin_scenario
+from dot_assign_ros.core.world import World
 from dot_assign_ros.msg_conversions import (
-    array_msg_to_state, command_message_type, command_to_msg, ConversionError,
-    msg_to_command, odometry_is_exact, odometry_to_state, point_to_array, stamp_to_seconds,
-    stamp_to_step, state_to_array_msg, state_to_odometry, to_stamp)
+    command_message_type, command_to_msg, ConversionError, entity_index, event_to_msg,
+    INACTIVE_STATUSES, joint_state_to_state, msg_to_command, msg_to_event, msg_to_plan,
+    msg_to_sim_status, msg_to_summary, odometry_is_exact, odometry_to_state, plan_to_msg,
+    point_to_array, sim_status_to_msg, stamp_to_seconds, stamp_to_step, state_to_joint_state,
+    state_to_odometry, summary_to_msg, to_stamp)
 from geometry_msgs.msg import AccelStamped, WrenchStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from sensor_msgs.msg import JointState
 
 REPO = Path(__file__).resolve().parents[1]
 N_SAMPLES = 500
@@ -224,7 +233,7 @@ def test_quadcopter_attitude_outside_principal_range_is_same_rotation(quad):
     assert np.allclose(Rotation.from_euler('ZYX', back[3:6]).as_matrix(),
                        zyx_matrix(4.0, 2.0, 0.5), atol=1e-14, rtol=0)
     # ... while the exact state topic keeps the model's angles.
-    assert np.array_equal(array_msg_to_state(state_to_array_msg(x, quad), quad), x)
+    assert np.array_equal(joint_state_to_state(state_to_joint_state(x, quad, 0.0), quad), x)
 
 
 def test_quadcopter_paper_attitudes_keep_physical_rotation(quad):
@@ -235,7 +244,7 @@ def test_quadcopter_paper_attitudes_keep_physical_rotation(quad):
         assert -np.pi < psi <= np.pi and -np.pi < phi <= np.pi
         assert -np.pi / 2 <= theta <= np.pi / 2
         assert np.allclose(zyx_matrix(*back[3:6]), zyx_matrix(*x[3:6]), atol=1e-12, rtol=0)
-        assert np.array_equal(array_msg_to_state(state_to_array_msg(x, quad), quad), x)
+        assert np.array_equal(joint_state_to_state(state_to_joint_state(x, quad, 0.0), quad), x)
 
 
 @pytest.mark.parametrize('sign', [1, -1])
@@ -324,30 +333,46 @@ def test_state_to_odometry_rejects_bad_state(model_name):
         state_to_odometry(np.zeros(d), model, -1.0)
 
 
-# --- exact state array -------------------------------------------------------------------
+# --- exact state (JointState) ------------------------------------------------------------
 
 @pytest.mark.parametrize('model_name', ['double_integrator', 'quadcopter'])
-def test_array_msg_round_trip_is_bit_exact(model_name):
+def test_joint_state_round_trip_is_bit_exact(model_name):
     model = get_model(model_name)
     rng = np.random.default_rng(6)
+    # Quadcopter attitudes from the paper's U(−2π, 2π): mostly outside the principal range.
     states = di_states(rng, N_SAMPLES) if model_name == 'double_integrator' else \
         quad_states(rng, N_SAMPLES, attitudes='paper')
-    for x in states:
-        msg = state_to_array_msg(x, model)
-        back = array_msg_to_state(msg, model)
+    if model_name == 'quadcopter':
+        outside = (np.abs(states[:, 3]) > np.pi) | (np.abs(states[:, 4]) > np.pi / 2)
+        assert outside.mean() > 0.5
+    for k, x in enumerate(states):
+        t = k * 0.02
+        msg = state_to_joint_state(x, model, t)
+        assert isinstance(msg, JointState)
+        assert stamp_to_seconds(msg.header.stamp) == stamp_to_seconds(to_stamp(t))
+        back = joint_state_to_state(msg, model)
         assert back.shape == (model.state_dim,)
-        assert np.array_equal(back, x)
+        assert back.tobytes() == x.tobytes()
 
 
-def test_array_msg_layout_and_extreme_floats(quad):
+def test_joint_state_layout_and_extreme_floats(quad):
     x = np.array([5e-324, -0.0, 1.7976931348623157e308, 0.1 + 0.2, -1e-300, 1 / 3,
                   math.pi, -math.e, 2.0**-1074, 123456789.123456789, -4.0, 2.0])
-    msg = state_to_array_msg(x, quad)
-    (dim,) = msg.layout.dim
-    assert dim.label == 'quadcopter:x,y,z,psi,theta,phi,u,v,w,p,q,r'
-    assert (dim.size, dim.stride, msg.layout.data_offset) == (12, 12, 0)
-    back = array_msg_to_state(msg, quad)
+    msg = state_to_joint_state(x, quad, 3.25)
+    assert msg.header.frame_id == 'map'
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (3, 250_000_000)
+    assert list(msg.name) == ['x', 'y', 'z', 'psi', 'theta', 'phi', 'u', 'v', 'w',
+                              'p', 'q', 'r']
+    assert len(msg.velocity) == 0 and len(msg.effort) == 0
+    back = joint_state_to_state(msg, quad)
     assert back.tobytes() == x.tobytes()   # bit for bit, including -0.0
+
+
+def test_joint_state_frame_id_and_double_integrator_names(di):
+    msg = state_to_joint_state(np.arange(6.0), di, 0.0, frame_id='world')
+    assert msg.header.frame_id == 'world'
+    assert list(msg.name) == ['x', 'y', 'z', 'vx', 'vy', 'vz']
+    assert list(msg.position) == [0, 1, 2, 3, 4, 5]
 
 
 def test_renamed_builtins_convert_like_their_base():
@@ -360,61 +385,85 @@ def test_renamed_builtins_convert_like_their_base():
     assert command_message_type(di_b) is AccelStamped
 
 
-def test_array_msg_label_uses_renamed_model():
-    model = model_from_dict('quad_b', {'base': 'quadcopter'})
-    msg = state_to_array_msg(np.zeros(12), model)
-    assert msg.layout.dim[0].label.startswith('quad_b:x,y,z,psi')
-    with pytest.raises(ConversionError,
-                       match="label 'quad_b:.*' names model 'quad_b', expected 'quadcopter'"):
-        array_msg_to_state(msg, get_model('quadcopter'))
-
-
-def test_array_msg_errors(di, quad):
-    msg = state_to_array_msg(np.zeros(6), di)
+def test_joint_state_knows_a_model_by_its_state_names():
+    # A renamed copy has the same states, so it reads its base's messages (documented).
+    quad_b = model_from_dict('quad_b', {'base': 'quadcopter'})
+    x = quad_states(np.random.default_rng(11), 1, attitudes='paper')[0]
+    msg = state_to_joint_state(x, quad_b, 0.0)
+    assert np.array_equal(joint_state_to_state(msg, get_model('quadcopter')), x)
+    # A model with the same states in another order does not.
+    msg = state_to_joint_state(np.zeros(6), get_model('double_integrator'), 0.0)
     with pytest.raises(ConversionError, match=re.escape(
-            "Float64MultiArray.data has 6 values, model 'quadcopter' has 12 states")):
-        array_msg_to_state(msg, quad)
+            "JointState.name[0] is 'x', expected 'vx': model 'velocity_first' has states "
+            'vx,vy,vz,x,y,z')):
+        joint_state_to_state(msg, velocity_first_model())
 
-    for bad in (math.nan, math.inf, -math.inf):
-        msg = state_to_array_msg(np.zeros(6), di)
-        msg.data[3] = bad
-        with pytest.raises(ConversionError,
-                           match=re.escape(f'Float64MultiArray.data[3] is {bad}')):
-            array_msg_to_state(msg, di)
 
-    msg = state_to_array_msg(np.zeros(6), di)
-    msg.layout.dim[0].label = 'quadcopter:x,y,z,vx,vy,vz'
-    with pytest.raises(ConversionError, match="label .* names model 'quadcopter', "
-                                              "expected 'double_integrator'"):
-        array_msg_to_state(msg, di)
+def test_joint_state_size_errors(di, quad):
+    with pytest.raises(ConversionError, match=re.escape(
+            "JointState.position has 6 values, model 'quadcopter' has 12 states")):
+        joint_state_to_state(state_to_joint_state(np.zeros(6), di, 0.0), quad)
+    with pytest.raises(ConversionError, match=re.escape(
+            "JointState.position has 12 values, model 'double_integrator' has 6 states")):
+        joint_state_to_state(state_to_joint_state(np.zeros(12), quad, 0.0), di)
+    with pytest.raises(ConversionError, match=re.escape(
+            "JointState.position has 0 values, model 'double_integrator' has 6 states")):
+        joint_state_to_state(JointState(), di)
 
-    msg.layout.dim[0].label = 'double_integrator:vx,vy,vz,x,y,z'
-    with pytest.raises(ConversionError, match="label .* names states 'vx,vy,vz,x,y,z', "
-                                              "expected 'x,y,z,vx,vy,vz'"):
-        array_msg_to_state(msg, di)
 
-    msg = state_to_array_msg(np.zeros(6), di)
-    msg.layout.dim = []
-    with pytest.raises(ConversionError, match=r'Float64MultiArray\.layout\.dim has 0 dim'):
-        array_msg_to_state(msg, di)
+@pytest.mark.parametrize('bad', [math.nan, math.inf, -math.inf])
+def test_joint_state_rejects_non_finite(quad, bad):
+    msg = state_to_joint_state(np.zeros(12), quad, 0.0)
+    msg.position[3] = bad
+    with pytest.raises(ConversionError, match=re.escape(f'JointState.position[3] is {bad}')):
+        joint_state_to_state(msg, quad)
 
-    msg = state_to_array_msg(np.zeros(6), di)
-    msg.layout.dim[0].stride = 1
-    with pytest.raises(ConversionError, match=r'layout\.dim\[0\] has size 6 and stride 1'):
-        array_msg_to_state(msg, di)
 
-    msg = state_to_array_msg(np.zeros(6), di)
-    msg.layout.data_offset = 2
-    with pytest.raises(ConversionError, match=r'layout\.data_offset is 2'):
-        array_msg_to_state(msg, di)
+def test_joint_state_name_errors(di, quad):
+    msg = state_to_joint_state(np.zeros(12), quad, 0.0)
+    msg.name = ['x', 'y', 'z', 'yaw', 'pitch', 'roll', 'u', 'v', 'w', 'p', 'q', 'r']
+    with pytest.raises(ConversionError, match=re.escape(
+            "JointState.name[3] is 'yaw', expected 'psi': model 'quadcopter' has states "
+            'x,y,z,psi,theta,phi,u,v,w,p,q,r')):
+        joint_state_to_state(msg, quad)
 
-    unlabelled = Float64MultiArray(data=[0.0] * 6)
-    unlabelled.layout.dim = [MultiArrayDimension(label='', size=6, stride=6)]
-    with pytest.raises(ConversionError, match=r"label '' names model ''"):
-        array_msg_to_state(unlabelled, di)
+    msg = state_to_joint_state(np.zeros(6), di, 0.0)
+    msg.name = []
+    with pytest.raises(ConversionError, match=re.escape(
+            "JointState.name has 0 names: model 'double_integrator' has states "
+            'x,y,z,vx,vy,vz')):
+        joint_state_to_state(msg, di)
 
+    msg.name = ['x', 'y', 'z', 'vx', 'vy', 'vz', 'extra']
+    with pytest.raises(ConversionError, match=re.escape('JointState.name has 7 names')):
+        joint_state_to_state(msg, di)
+
+
+@pytest.mark.parametrize('field_name', ['velocity', 'effort'])
+def test_joint_state_rejects_velocity_and_effort(di, field_name):
+    # The whole state is in position; a filled velocity/effort means a sender that splits
+    # it differently, so it is rejected rather than silently ignored.
+    msg = state_to_joint_state(np.zeros(6), di, 0.0)
+    setattr(msg, field_name, [0.0] * 6)
+    with pytest.raises(ConversionError, match=re.escape(
+            f'JointState.{field_name} has 6 values, must be empty')):
+        joint_state_to_state(msg, di)
+
+
+def test_state_to_joint_state_errors(di):
     with pytest.raises(ConversionError, match=re.escape('state[0] is inf')):
-        state_to_array_msg([math.inf] + [0.0] * 5, di)
+        state_to_joint_state([math.inf] + [0.0] * 5, di, 0.0)
+    with pytest.raises(ConversionError, match=re.escape(
+            "state has 5 values, model 'double_integrator' has 6 states")):
+        state_to_joint_state(np.zeros(5), di, 0.0)
+    with pytest.raises(ConversionError, match='stamp seconds is -1.0'):
+        state_to_joint_state(np.zeros(6), di, -1.0)
+
+
+def test_odometry_error_points_to_the_joint_state_topic():
+    model = velocity_first_model()
+    with pytest.raises(ConversionError, match='read its JointState state topic'):
+        odometry_to_state(state_to_odometry(np.zeros(6), model, 0.0), model)
 
 
 # --- commands ----------------------------------------------------------------------------
@@ -532,7 +581,7 @@ def test_importing_and_using_conversions_does_not_import_rclpy():
         '    m = get_model(name)',
         '    x = np.ones(m.state_dim)',
         '    mc.odometry_to_state(mc.state_to_odometry(x, m, 1.0), m)',
-        '    mc.array_msg_to_state(mc.state_to_array_msg(x, m), m)',
+        '    mc.joint_state_to_state(mc.state_to_joint_state(x, m, 1.0), m)',
         '    mc.msg_to_command(mc.command_to_msg(np.ones(m.input_dim), m, 1.0, "map"), m)',
         'mc.stamp_to_step(mc.to_stamp(0.04), 0.02)',
         'print(sorted(n for n in sys.modules if n.split(".")[0] == "rclpy"))',
@@ -543,3 +592,437 @@ def test_importing_and_using_conversions_does_not_import_rclpy():
                             capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip().splitlines()[-1] == '[]'
+
+
+# --- plans, sim status, events and summary (DiagnosticArray) ------------------------------
+
+def bits(value):
+    return struct.pack('<d', value)
+
+
+def small_world(agents=4, targets=None):
+    sc = builtin_scenario('double_integrator', agents, targets=targets, seed=1)
+    pricing = Pricing(sc.models, 'digital', sc.control_period)
+    return sc, pricing, World(sc, pricing)
+
+
+def world_plan(policy='dyn', agents=4, targets=None, plan_id=3):
+    sc, pricing, world = small_world(agents, targets)
+    plan = make_plan(pricing, policy, world.time, **world.plan_inputs(), plan_id=plan_id)
+    return sc, plan
+
+
+def assert_plans_identical(back, plan):
+    assert back == plan   # dataclass equality: every field (extra is {} on both)
+    for name in ('time', 'valid_until', 'predicted_cost', 'cost_matrix_time', 'solve_time'):
+        assert bits(getattr(back, name)) == bits(getattr(plan, name)), name
+    assert list(back.pair_costs) == list(plan.pair_costs)
+    for i, cost in plan.pair_costs.items():
+        assert bits(back.pair_costs[i]) == bits(cost)
+    assert type(back.plan_id) is int and all(type(i) is int for i in back.agents)
+
+
+@pytest.mark.parametrize('policy', ['dyn', 'emd'])
+@pytest.mark.parametrize('agents, targets', [(4, None), (4, 6), (5, 3)])
+def test_plan_round_trip_preserves_every_field(policy, agents, targets):
+    sc, plan = world_plan(policy, agents, targets)
+    assert (plan.unassigned_targets != []) == (targets == 6)   # n < m leaves targets over
+    assert plan.valid_until == math.inf
+    msg = plan_to_msg(plan, sc.target_models)
+    back, target_models = msg_to_plan(msg)
+    assert_plans_identical(back, plan)
+    assert target_models == {j: sc.target_models[j] for j in plan.assignment.values()}
+    assert stamp_to_seconds(msg.header.stamp) == plan.time
+
+
+def test_plan_round_trip_subset_time_and_finite_valid_until():
+    sc, pricing, world = small_world(5, 6)
+    agents, targets = [0, 2, 4], [1, 3, 5]
+    plan = make_plan(pricing, 'dyn', 0.1 + 0.2, agents, [sc.agent_models[i] for i in agents],
+                     world.x[agents], targets, [sc.target_models[j] for j in targets],
+                     world.y[targets], world.goals[targets], plan_id=17)
+    plan = dataclasses.replace(plan, valid_until=1.7000000000000002)
+    models = ['double_integrator', 'm1', 'di_b', 'm3', 'quad, b', 'm5']
+    back, target_models = msg_to_plan(plan_to_msg(plan, models))
+    assert_plans_identical(back, plan)
+    assert back.time == 0.30000000000000004 and back.valid_until == 1.7000000000000002
+    assert target_models == {j: models[j] for j in plan.assignment.values()}
+
+
+def test_empty_plan_round_trip():
+    sc, pricing, world = small_world()
+    plan = make_plan(pricing, 'emd', 2.5, [], [], np.zeros((0, 6)), [1, 2],
+                     [sc.target_models[1], sc.target_models[2]], world.y[[1, 2]],
+                     world.goals[[1, 2]], plan_id=9)
+    msg = plan_to_msg(plan, sc.target_models)
+    assert [s.name for s in msg.status] == ['plan']
+    back, target_models = msg_to_plan(msg)
+    assert_plans_identical(back, plan)
+    assert back.agents == [] and back.unassigned_targets == [1, 2] and target_models == {}
+
+
+def test_plan_message_layout():
+    sc, plan = world_plan('dyn', 4, 6)
+    msg = plan_to_msg(plan, sc.target_models)
+    head = msg.status[0]
+    assert head.name == 'plan' and head.message == 'dyn plan 3'
+    values = {kv.key: kv.value for kv in head.values}
+    assert values['agents'] == 'agent_0,agent_1,agent_2,agent_3'
+    assert values['valid_until'] == 'inf' and values['plan_id'] == '3'
+    assert values['unassigned_targets'] == ','.join(
+        f'target_{j}' for j in plan.unassigned_targets)
+    assert [s.name for s in msg.status[1:]] == [f'agent_{i}' for i in plan.agents]
+    for status in msg.status[1:]:
+        i = int(status.name.split('_')[1])
+        assert status.message == f'target_{plan.assignment[i]}'
+        values = {kv.key: kv.value for kv in status.values}
+        assert values == {'target_model': 'double_integrator',
+                          'predicted_cost': repr(plan.pair_costs[i])}
+
+
+def test_plan_only_agent_gives_that_agents_status():
+    sc, plan = world_plan('dyn', 4, 6)
+    i = 2
+    j = plan.assignment[i]
+    msg = plan_to_msg(plan, sc.target_models, only_agent=i)
+    assert [s.name for s in msg.status] == ['plan', 'agent_2']
+    back, target_models = msg_to_plan(msg)
+    assert back.assignment == {i: j}
+    assert back.pair_costs == {i: plan.pair_costs[i]}
+    assert target_models == {j: sc.target_models[j]}
+    # The totals are the whole plan's.
+    assert back.agents == plan.agents and back.targets == plan.targets
+    assert back.unassigned_targets == plan.unassigned_targets
+    assert bits(back.predicted_cost) == bits(plan.predicted_cost)
+    assert back.plan_id == plan.plan_id and back.valid_until == plan.valid_until
+
+
+def test_plan_only_agent_without_target():
+    sc, plan = world_plan('dyn', 4, 6)
+    plan = dataclasses.replace(plan, assignment={i: j for i, j in plan.assignment.items()
+                                                 if i != 1},
+                               pair_costs={i: c for i, c in plan.pair_costs.items() if i != 1})
+    msg = plan_to_msg(plan, sc.target_models, only_agent=1)
+    assert msg.status[1].name == 'agent_1' and msg.status[1].message == ''
+    assert list(msg.status[1].values) == []
+    back, target_models = msg_to_plan(msg)
+    assert back.assignment == {} and back.pair_costs == {} and target_models == {}
+    assert_plans_identical(msg_to_plan(plan_to_msg(plan, sc.target_models))[0], plan)
+
+
+def plan_msg():
+    sc, plan = world_plan('dyn', 3, 4)
+    return plan_to_msg(plan, sc.target_models)
+
+
+def set_value(status, key, value):
+    (kv,) = [kv for kv in status.values if kv.key == key]
+    kv.value = value
+
+
+def drop_value(status, key):
+    status.values = [kv for kv in status.values if kv.key != key]
+
+
+def test_msg_to_plan_rejects_other_messages():
+    with pytest.raises(ConversionError, match=re.escape(
+            "DiagnosticArray.status[0].name is 'sim', must be 'plan' for a plan message")):
+        msg_to_plan(sim_status_to_msg(0.0, 0, math.inf, ['active'], ['active']))
+    with pytest.raises(ConversionError, match='DiagnosticArray has no status'):
+        msg_to_plan(DiagnosticArray())
+
+
+PLAN_KEYS = ['policy', 'plan_id', 'time', 'valid_until', 'predicted_cost', 'cost_matrix_time',
+             'solve_time', 'agents', 'targets', 'unassigned_targets']
+
+
+@pytest.mark.parametrize('key', PLAN_KEYS)
+def test_msg_to_plan_rejects_missing_key(key):
+    msg = plan_msg()
+    drop_value(msg.status[0], key)
+    with pytest.raises(ConversionError, match=re.escape(f"plan: missing value '{key}'")):
+        msg_to_plan(msg)
+
+
+@pytest.mark.parametrize('key', ['predicted_cost', 'target_model'])
+def test_msg_to_plan_rejects_missing_agent_key(key):
+    msg = plan_msg()
+    drop_value(msg.status[2], key)
+    with pytest.raises(ConversionError, match=re.escape(f"agent_1: missing value '{key}'")):
+        msg_to_plan(msg)
+
+
+@pytest.mark.parametrize('key, value, expected', [
+    ('time', 'soon', "plan: value 'time' = 'soon' is not a number"),
+    ('predicted_cost', '', "plan: value 'predicted_cost' = '' is not a number"),
+    ('solve_time', 'np.float64(0.1)', "value 'solve_time' = 'np.float64(0.1)' is not a "),
+    ('plan_id', '1.5', "plan: value 'plan_id' = '1.5' is not an integer"),
+    ('plan_id', '-1', "plan: value 'plan_id' is -1, must be >= 0"),
+    ('time', 'nan', "plan: value 'time' is nan"),
+    ('predicted_cost', 'inf', "plan: value 'predicted_cost' is inf"),
+    ('valid_until', 'nan', "plan: value 'valid_until' is nan"),
+    ('policy', 'greedy', "plan: value 'policy' = 'greedy' is not one of dyn, emd"),
+    ('agents', 'agent_0,agent_x', "entity name 'agent_x' is not of the form agent_<index>"),
+    ('targets', 'target_0,robot_3', "entity name 'robot_3' is not of the form target_"),
+    ('unassigned_targets', 'agent_3', "entity name 'agent_3' is not of the form target_"),
+])
+def test_msg_to_plan_rejects_bad_values(key, value, expected):
+    msg = plan_msg()
+    set_value(msg.status[0], key, value)
+    with pytest.raises(ConversionError, match=re.escape(expected)):
+        msg_to_plan(msg)
+
+
+def test_msg_to_plan_rejects_bad_agent_statuses():
+    msg = plan_msg()
+    msg.status[1].name = 'robot_3'
+    with pytest.raises(ConversionError, match="entity name 'robot_3' is not of the form agent"):
+        msg_to_plan(msg)
+    msg = plan_msg()
+    msg.status[1].name = 'agent_x'
+    with pytest.raises(ConversionError, match="entity name 'agent_x' is not of the form agent"):
+        msg_to_plan(msg)
+    msg = plan_msg()
+    msg.status[1].message = 'goal_2'
+    with pytest.raises(ConversionError, match="entity name 'goal_2' is not of the form target"):
+        msg_to_plan(msg)
+    msg = plan_msg()
+    set_value(msg.status[1], 'predicted_cost', 'cheap')
+    with pytest.raises(ConversionError, match=re.escape(
+            "agent_0: value 'predicted_cost' = 'cheap' is not a number")):
+        msg_to_plan(msg)
+
+
+def test_plan_to_msg_formats_numpy_scalars_exactly():
+    sc, plan = world_plan('dyn', 3, 4)
+    plan = dataclasses.replace(plan, time=np.float64(0.1), plan_id=np.int64(5),
+                               pair_costs={i: np.float64(c) for i, c in plan.pair_costs.items()})
+    back, _ = msg_to_plan(plan_to_msg(plan, sc.target_models))
+    assert back.time == 0.1 and back.plan_id == 5 and back.pair_costs == plan.pair_costs
+
+
+# --- sim status ------------------------------------------------------------------------------
+
+def test_sim_status_round_trip_with_inactive_entities():
+    agents = ['active', 'captured', 'lost', 'active', 'removed']
+    targets = ['captured', 'active', 'pending', 'active', 'active', 'pending']
+    msg = sim_status_to_msg(0.1 + 0.2, 15, 1.2000000000000002, agents, targets)
+    assert stamp_to_seconds(msg.header.stamp) == stamp_to_seconds(to_stamp(0.3))
+    assert [(s.name, s.message) for s in msg.status[1:]] == [
+        ('agent_1', 'captured'), ('agent_2', 'lost'), ('agent_4', 'removed'),
+        ('target_0', 'captured'), ('target_2', 'pending'), ('target_5', 'pending')]
+    assert all(s.level == DiagnosticStatus.STALE for s in msg.status[1:])
+    assert msg_to_sim_status(msg) == {
+        'step': 15, 'time': 0.30000000000000004, 'next_event_time': 1.2000000000000002,
+        'agent_status': agents, 'target_status': targets}
+
+
+def test_sim_status_all_active_and_no_next_event():
+    msg = sim_status_to_msg(0.0, 0, math.inf, ['active'] * 3, ['active'] * 2)
+    assert len(msg.status) == 1
+    status = msg_to_sim_status(msg)
+    assert status['next_event_time'] == math.inf
+    assert status['agent_status'] == ['active'] * 3
+    assert status['target_status'] == ['active'] * 2
+
+
+def test_sim_status_of_a_world():
+    sc, pricing, world = small_world(3, 4)
+    world.agent_status[1] = world_module.LOST
+    world.target_status[2] = world_module.CAPTURED
+    msg = sim_status_to_msg(world.time, world.step_index, world.next_event_time(),
+                            world.agent_status, world.target_status)
+    status = msg_to_sim_status(msg)
+    assert status['agent_status'] == world.agent_status
+    assert status['target_status'] == world.target_status
+
+
+def test_inactive_statuses_are_the_worlds():
+    assert set(INACTIVE_STATUSES) == {world_module.CAPTURED, world_module.LOST,
+                                      world_module.REMOVED, world_module.PENDING}
+    assert world_module.ACTIVE == 'active'
+
+
+def sim_msg():
+    return sim_status_to_msg(1.0, 50, 2.0, ['active', 'lost'], ['captured', 'active'])
+
+
+@pytest.mark.parametrize('key', ['step', 'time', 'next_event_time', 'agents', 'targets'])
+def test_msg_to_sim_status_rejects_missing_key(key):
+    msg = sim_msg()
+    drop_value(msg.status[0], key)
+    with pytest.raises(ConversionError, match=re.escape(f"sim status: missing value '{key}'")):
+        msg_to_sim_status(msg)
+
+
+@pytest.mark.parametrize('key, value, expected', [
+    ('step', 'five', "sim status: value 'step' = 'five' is not an integer"),
+    ('agents', '2.0', "sim status: value 'agents' = '2.0' is not an integer"),
+    ('targets', '-1', "sim status: value 'targets' is -1, must be >= 0"),
+    ('time', 'later', "sim status: value 'time' = 'later' is not a number"),
+    ('time', 'inf', "sim status: value 'time' is inf"),
+    ('next_event_time', 'nan', "sim status: value 'next_event_time' is nan"),
+])
+def test_msg_to_sim_status_rejects_bad_values(key, value, expected):
+    msg = sim_msg()
+    set_value(msg.status[0], key, value)
+    with pytest.raises(ConversionError, match=re.escape(expected)):
+        msg_to_sim_status(msg)
+
+
+@pytest.mark.parametrize('name, message, expected', [
+    ('robot_3', 'lost', "entity name 'robot_3' is not of the form agent_<index> or target_"),
+    ('agent_x', 'lost', "entity name 'agent_x' is not of the form agent_<index>"),
+    ('target_', 'captured', "entity name 'target_' is not of the form target_<index>"),
+    ('agent_2', 'lost', "sim status names 'agent_2' beyond the 2 agents"),
+    ('target_1', 'gone', "sim status: target_1 is 'gone', not one of captured, lost"),
+    ('agent_0', 'active', "sim status: agent_0 is 'active', not one of"),
+])
+def test_msg_to_sim_status_rejects_bad_entities(name, message, expected):
+    msg = sim_msg()
+    msg.status[1].name, msg.status[1].message = name, message
+    with pytest.raises(ConversionError, match=re.escape(expected)):
+        msg_to_sim_status(msg)
+
+
+def test_msg_to_sim_status_rejects_other_messages():
+    sc, plan = world_plan('dyn', 2, 2)
+    with pytest.raises(ConversionError, match=re.escape(
+            "DiagnosticArray.status[0].name is 'plan', must be 'sim' for a sim status")):
+        msg_to_sim_status(plan_to_msg(plan, sc.target_models))
+    with pytest.raises(ConversionError, match='DiagnosticArray has no status'):
+        msg_to_sim_status(DiagnosticArray())
+
+
+# --- events ----------------------------------------------------------------------------------
+
+@pytest.mark.parametrize('kind, agent, target', [
+    ('captured', 3, 7), ('lost', 0, None), ('removed', 12, None), ('appeared', None, 4)])
+def test_event_round_trip(kind, agent, target):
+    t = 0.1 * 3
+    msg = event_to_msg(t, kind, agent=agent, target=target)
+    (status,) = msg.status
+    assert status.message == kind
+    assert status.name == (f'agent_{agent}' if agent is not None else f'target_{target}')
+    assert status.level == (DiagnosticStatus.WARN if kind == 'lost' else DiagnosticStatus.OK)
+    assert stamp_to_seconds(msg.header.stamp) == stamp_to_seconds(to_stamp(t))
+    expected = {'event': kind, 'time': t}
+    if agent is not None:
+        expected['agent'] = agent
+    if target is not None:
+        expected['target'] = target
+    back = msg_to_event(msg)
+    assert back == expected and bits(back['time']) == bits(t)
+
+
+def test_event_errors():
+    with pytest.raises(ConversionError, match="event 'lost' names neither an agent nor a"):
+        event_to_msg(1.0, 'lost')
+    with pytest.raises(ConversionError, match='DiagnosticArray has no status'):
+        msg_to_event(DiagnosticArray())
+    for key in ('event', 'time'):
+        msg = event_to_msg(1.0, 'lost', agent=1)
+        drop_value(msg.status[0], key)
+        with pytest.raises(ConversionError, match=re.escape(f"event: missing value '{key}'")):
+            msg_to_event(msg)
+    msg = event_to_msg(1.0, 'lost', agent=1)
+    set_value(msg.status[0], 'time', 'now')
+    with pytest.raises(ConversionError, match="event: value 'time' = 'now' is not a number"):
+        msg_to_event(msg)
+    set_value(msg.status[0], 'time', '1.0')
+    set_value(msg.status[0], 'agent', 'robot_3')
+    with pytest.raises(ConversionError, match="entity name 'robot_3' is not of the form agent"):
+        msg_to_event(msg)
+    drop_value(msg.status[0], 'agent')
+    with pytest.raises(ConversionError, match="event 'lost' names neither"):
+        msg_to_event(msg)
+    msg = event_to_msg(1.0, 'captured', agent=1, target=2)
+    set_value(msg.status[0], 'target', 'target_x')
+    with pytest.raises(ConversionError, match="entity name 'target_x' is not of the form"):
+        msg_to_event(msg)
+
+
+# --- summary ---------------------------------------------------------------------------------
+
+def run_summary():
+    """Shaped like sim_node's summary."""
+    return {'scenario': 'paper_double_integrator', 'agents': 3, 'targets': 3, 'steps': 250,
+            'sim_time': 5.000000000000001, 'total_cost': 1234567.891011121,
+            'remaining_cost': 0.0, 'switches': 2, 'plans': 3,
+            'assignment_time': 0.0123, 'captures': 2,
+            'capture_list': ['1.2000000000000002:0:1', '3.4:2:0'],
+            'lost_agents': ['agent_1'], 'removed_agents': [],
+            'final_assignment': ['0:1', '2:0'], 'wall_time': 2.5,
+            'real_time_factor': math.inf, 'dropped_messages': 0}
+
+
+def test_summary_round_trip():
+    summary = run_summary()
+    costs = np.array([0.1 + 0.2, 5e-324, math.inf])
+    msg = summary_to_msg(5.000000000000001, summary, costs)
+    assert [s.name for s in msg.status] == ['summary', 'agent_0', 'agent_1', 'agent_2']
+    back = msg_to_summary(msg)
+    assert [bits(c) for c in back.pop('agent_costs')] == [bits(c) for c in costs]
+    # Values come back as the text they were written as (runner.py parses what it uses).
+    assert back == {
+        'scenario': 'paper_double_integrator', 'agents': '3', 'targets': '3',
+        'steps': '250', 'sim_time': '5.000000000000001', 'total_cost': '1234567.891011121',
+        'remaining_cost': '0.0', 'switches': '2', 'plans': '3', 'assignment_time': '0.0123',
+        'captures': '2', 'capture_list': '1.2000000000000002:0:1,3.4:2:0',
+        'lost_agents': 'agent_1', 'removed_agents': '', 'final_assignment': '0:1,2:0',
+        'wall_time': '2.5', 'real_time_factor': 'inf', 'dropped_messages': '0'}
+    assert float(back['total_cost']) == summary['total_cost']
+
+
+def test_summary_formats_numpy_scalars_as_plain_numbers():
+    msg = summary_to_msg(1.0, {'total_cost': np.float64(0.1), 'steps': np.int64(7),
+                               'costs': [np.float64(0.5), 1.25]}, [np.float64(2.0)])
+    back = msg_to_summary(msg)
+    assert back == {'total_cost': '0.1', 'steps': '7', 'costs': '0.5,1.25',
+                    'agent_costs': [2.0]}
+
+
+def test_summary_keeps_non_finite_costs():
+    back = msg_to_summary(summary_to_msg(1.0, {}, [math.nan, -math.inf]))
+    assert math.isnan(back['agent_costs'][0]) and back['agent_costs'][1] == -math.inf
+
+
+def test_summary_errors():
+    with pytest.raises(ConversionError, match="summary key 'agent_costs' is reserved"):
+        summary_to_msg(1.0, {'agent_costs': [1.0]}, [1.0])
+    with pytest.raises(ConversionError, match=re.escape(
+            "DiagnosticArray.status[0].name is 'sim', must be 'summary'")):
+        msg_to_summary(sim_msg())
+    with pytest.raises(ConversionError, match='DiagnosticArray has no status'):
+        msg_to_summary(DiagnosticArray())
+    msg = summary_to_msg(1.0, run_summary(), [1.0, 2.0, 3.0])
+    msg.status[2].name = 'agent_5'
+    with pytest.raises(ConversionError, match=re.escape(
+            "summary: status[2].name is 'agent_5', expected 'agent_1'")):
+        msg_to_summary(msg)
+    msg = summary_to_msg(1.0, run_summary(), [1.0, 2.0])
+    drop_value(msg.status[1], 'cumulative_cost')
+    with pytest.raises(ConversionError, match="agent_0: missing value 'cumulative_cost'"):
+        msg_to_summary(msg)
+    msg = summary_to_msg(1.0, run_summary(), [1.0, 2.0])
+    set_value(msg.status[2], 'cumulative_cost', 'lots')
+    with pytest.raises(ConversionError, match=re.escape(
+            "agent_1: value 'cumulative_cost' = 'lots' is not a number")):
+        msg_to_summary(msg)
+
+
+# --- entity names ----------------------------------------------------------------------------
+
+def test_entity_index():
+    assert entity_index('agent_0', 'agent') == 0
+    assert entity_index('target_120', 'target') == 120
+    assert entity_index('my_robot_4', 'my_robot') == 4
+
+
+@pytest.mark.parametrize('name', ['agent_x', 'robot_3', 'target_3', 'agent_', 'agent', '_3',
+                                  'agent_01', 'agent_-1', 'agent_+1', 'agent_3 ', 'agent_1.0',
+                                  'agent_\u00b2', 'agent_\u0663', 'agent__3', 'Agent_3'])
+def test_entity_index_rejects(name):
+    with pytest.raises(ConversionError, match=re.escape(
+            f'entity name {name!r} is not of the form agent_<index>')):
+        entity_index(name, 'agent')
