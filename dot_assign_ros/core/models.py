@@ -151,7 +151,7 @@ class LinearModel:
         bad = ~np.isfinite(array)
         if bad.any():
             where = np.argwhere(bad)[0]
-            raise ModelError(f'{name}{list(where)} is {array[tuple(where)]}: '
+            raise ModelError(f'{name}{where.tolist()} is {array[tuple(where)]}: '
                              'states must be finite')
         return array
 

@@ -176,6 +176,8 @@ class Scenario:
             raise ScenarioError(f'emd_exponent must be 1 or 2, got {self.emd_exponent!r}')
         self._check_multiple('duration', self.duration)
         self._check_multiple('replan_period', self.replan_period)
+        if not isinstance(self.events, (list, tuple)):
+            raise ScenarioError(f'events must be a list of mappings, got {self.events!r}')
         events = []
         for i, event in enumerate(self.events):
             events.append(self._event(i, event, n, m))

@@ -270,7 +270,7 @@ class World:
             if np.linalg.norm(gap) <= radius:
                 self.agent_status[i] = CAPTURED
                 self.target_status[j] = CAPTURED
-                made.append(Capture(time=self.time, agent=i, target=j))
+                made.append(Capture(time=self.time, agent=int(i), target=int(j)))
         self.captures.extend(made)
         return made
 
