@@ -8,11 +8,14 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from std_msgs.msg import String
 
 from . import msg_conversions as conv
 from . import qos
 
-__all__ = ['RunListener']
+__all__ = ['RunListener', 'READY_NAME']
+
+READY_NAME = 'runner'
 
 
 class RunListener:
@@ -33,6 +36,8 @@ class RunListener:
         self.node.create_subscription(DiagnosticArray, '/plan', self._on_plan, qos.LATCHED)
         self.node.create_subscription(DiagnosticArray, '/sim/captures', self._on_event,
                                       qos.EVENTS)
+        self.ready_pub = self.node.create_publisher(String, '/sim/ready', qos.EVENTS)
+        self.reported_ready = False
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, daemon=True)
@@ -42,10 +47,20 @@ class RunListener:
         while self.context.ok():
             try:
                 self.executor.spin_once(timeout_sec=0.1)
+                self._report_ready()
             except Exception:  # noqa: BLE001 - shutting down under us
                 if not self.context.ok():
                     return
                 raise
+
+    def _report_ready(self):
+        """Tell the sim (``wait_for: [runner]``) once its summary and event topics match."""
+        if self.reported_ready:
+            return
+        if all(s.get_publisher_count() > 0 for s in self.node.subscriptions
+               if s.topic_name in ('/sim/summary', '/sim/captures')):
+            self.ready_pub.publish(String(data=READY_NAME))
+            self.reported_ready = True
 
     def _on_summary(self, msg):
         with self._lock:

@@ -75,16 +75,10 @@ class AssignmentNode(Node):
         self.target_pubs = [self.create_publisher(DiagnosticArray, f'/{n}/assigned_target',
                                                   qos.LATCHED) for n in sc.agent_names]
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        for i, name in enumerate(sc.agent_names):
-            channel = StateChannel(sc.models[sc.agent_models[i]])
-            self.create_subscription(channel.msg_type, f'/{name}/{channel.topic}',
-                                     lambda m, i=i, c=channel: self._on_state(
-                                         self.agent_states, 'agent', i, c, m), qos.STATE)
+        self.state_subscriptions = []
+        self._subscribe_states()
         for j, name in enumerate(sc.target_names):
             channel = StateChannel(sc.models[sc.target_models[j]])
-            self.create_subscription(channel.msg_type, f'/{name}/{channel.topic}',
-                                     lambda m, j=j, c=channel: self._on_state(
-                                         self.target_states, 'target', j, c, m), qos.STATE)
             self.create_subscription(channel.msg_type, f'/{name}/goal',
                                      lambda m, j=j, c=channel: self._on_goal(j, c, m),
                                      qos.LATCHED)
@@ -97,6 +91,29 @@ class AssignmentNode(Node):
                                f'{sc.num_agents} agents, {sc.num_targets} targets')
 
     # ----------------------------------------------------------------- inputs
+    def _subscribe_states(self):
+        """Subscribe to every entity's state (latched: the current one arrives at once)."""
+        if self.state_subscriptions:
+            return
+        sc = self.scenario
+        for kind, names, models, table in (
+                ('agent', sc.agent_names, sc.agent_models, self.agent_states),
+                ('target', sc.target_names, sc.target_models, self.target_states)):
+            for index, name in enumerate(names):
+                channel = StateChannel(sc.models[models[index]])
+                self.state_subscriptions.append(self.create_subscription(
+                    channel.msg_type, f'/{name}/{channel.topic}',
+                    lambda m, t=table, k=kind, i=index, c=channel: self._on_state(t, k, i, c, m),
+                    qos.STATE))
+
+    def _unsubscribe_states(self):
+        """Under dyn nothing is planned until an event: stop taking n + m states a step."""
+        for subscription in self.state_subscriptions:
+            self.destroy_subscription(subscription)
+        self.state_subscriptions = []
+        self.agent_states.clear()
+        self.target_states.clear()
+
     def _on_state(self, table, kind, index, channel, msg):
         try:
             state, stamp = channel.to_state(msg)
@@ -175,6 +192,7 @@ class AssignmentNode(Node):
             self.handled_step = step
             return
         if not self._have_states(step, agents, targets):
+            self._subscribe_states()
             return
         sc = self.scenario
         plan = make_plan(
@@ -195,6 +213,8 @@ class AssignmentNode(Node):
             f'{1e3 * plan.compute_time:.2f} ms'
             + (' (event)' if event else ''))
         self._adopt(plan, recovered=False)
+        if self.policy == 'dyn':
+            self._unsubscribe_states()
 
     def _have_states(self, step, agents, targets) -> bool:
         return (all(self.agent_states.get(i, (None,))[0] == step for i in agents)
@@ -217,6 +237,8 @@ class AssignmentNode(Node):
         if recovered:
             self.get_logger().info(f'recovered plan {plan.plan_id} (made at t = '
                                    f'{plan.time:.3f} s) from /sim/active_plan')
+            if self.policy == 'dyn':
+                self._unsubscribe_states()
         models = self.scenario.target_models
         for i in plan.agents:
             self.target_pubs[i].publish(conv.plan_to_msg(plan, models, only_agent=i))

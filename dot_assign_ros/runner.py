@@ -207,6 +207,10 @@ class GraphRun:
             'scenario': str(path)}}}))
         return params
 
+    def _ready_names(self) -> str:
+        names = ['runner'] + (['recorder'] if self.bag is not None else [])
+        return '[' + ', '.join(names) + ']'
+
     def commands(self) -> dict:
         """The argv of every process of the run, by name."""
         params = str(self._params_file())
@@ -215,6 +219,7 @@ class GraphRun:
         sim_time = ['-p', 'use_sim_time:=true']
         commands = {
             'sim': py + ['dot_assign_ros.sim_node'] + ros + [
+                '-p', f'wait_for:={self._ready_names()}', '-p', 'exit_when_done:=false',
                 '-p', f'real_time:={str(self.real_time).lower()}',
                 '-p', f'command_timeout:={float(self.command_timeout)}'],
             'assignment': py + ['dot_assign_ros.assignment_node'] + ros + sim_time + [
@@ -224,7 +229,7 @@ class GraphRun:
         for p in range(k):
             agents = [str(i) for i in range(p, n, k)]
             commands[f'controllers_{p}'] = py + ['dot_assign_ros.controller_node', '--agents', *agents,
-                                                 '--executor', self.executor] + ros + sim_time
+                                                 '--executor', self.executor] + ros
         if self.bag is not None:
             commands['recorder'] = py + ['dot_assign_ros.recorder_node', str(self.bag),
                                          '--storage', self.bag_storage] + ros + sim_time

@@ -25,6 +25,7 @@ from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
+from std_msgs.msg import String
 
 from . import msg_conversions as conv
 from . import qos
@@ -63,6 +64,12 @@ class SimNode(Node):
             'exit_when_done', True,
             ParameterDescriptor(description='stop spinning once the summary is '
                                             'delivered')).value
+        self.wait_for = list(self.declare_parameter(
+            'wait_for', [''],
+            ParameterDescriptor(description='names that must report on /sim/ready before '
+                                            'the first step (a recorder, the runner); '
+                                            'bounded by startup_timeout')).value)
+        self.wait_for = [name for name in self.wait_for if name]
         for name, value in (('real_time_factor', self.real_time_factor),
                             ('command_timeout', self.command_timeout),
                             ('startup_timeout', self.startup_timeout)):
@@ -95,6 +102,8 @@ class SimNode(Node):
             self.create_subscription(conv.command_message_type(model), f'/{name}/cmd',
                                      lambda msg, i=i: self._on_command(i, msg), qos.COMMAND)
         self.create_subscription(DiagnosticArray, '/plan', self._on_plan, qos.LATCHED)
+        self.ready = set()
+        self.create_subscription(String, '/sim/ready', self._on_ready, qos.EVENTS)
 
         self.commands = {}
         self.plans = {}
@@ -111,8 +120,9 @@ class SimNode(Node):
         self.commandable_since = None
         self.last_step_wall = None
 
+        self.started = False
+        self.created_at = time.monotonic()
         self._publish_goals()
-        self._begin_step()
         self.create_timer(0.05, self._check_deadline)
         self.create_timer(1.0, self._publish_diagnostics)
         if self.real_time:
@@ -175,6 +185,23 @@ class SimNode(Node):
         self._adopt_plan()
 
     # ----------------------------------------------------------------- inputs
+    def _on_ready(self, msg):
+        self.ready.add(msg.data)
+        self._maybe_start()
+
+    def _maybe_start(self):
+        """Publish the first step once everyone in ``wait_for`` is listening."""
+        if self.started:
+            return
+        waiting = [name for name in self.wait_for if name not in self.ready]
+        if waiting:
+            if time.monotonic() - self.created_at < self.startup_timeout:
+                return
+            self.get_logger().error(f'{waiting} did not report ready within '
+                                    f'{self.startup_timeout} s; starting without them')
+        self.started = True
+        self._begin_step()
+
     def _on_command(self, agent, msg):
         model = self.scenario.models[self.scenario.agent_models[agent]]
         try:
@@ -273,6 +300,7 @@ class SimNode(Node):
             self._try_advance()
 
     def _check_deadline(self):
+        self._maybe_start()
         if self.finished or self.commandable_since is None:
             return
         limit = self.startup_timeout if self.world.step_index == 0 else self.command_timeout
