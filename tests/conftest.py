@@ -1,0 +1,22 @@
+"""Shared fixtures: an isolated ROS domain per test, localhost-only discovery."""
+
+import itertools
+import os
+
+import pytest
+
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+
+# Graph tests take domains 10..99, spread by process id so that two test runs on one
+# machine are unlikely to share one; every test gets its own.
+_DOMAINS = itertools.count(10 + (os.getpid() % 9) * 10)
+
+
+@pytest.fixture
+def domain_id():
+    """A ROS_DOMAIN_ID no other test of this run uses."""
+    domain = next(_DOMAINS)
+    if domain > 99:
+        domain = 10 + domain % 90
+    return domain
