@@ -17,7 +17,8 @@ import sys
 import time
 
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -27,7 +28,8 @@ from . import qos
 from .core.assignment import BACKENDS
 from .core.planning import POLICIES, Pricing, make_plan
 from .core.world import ReplanSchedule
-from .node_common import DropCounter, StateChannel, declare_scenario, limit_blas_threads
+from .node_common import (DropCounter, StateChannel, StepBuffer, declare_scenario,
+                          diagnostics_msg, limit_blas_threads)
 
 __all__ = ['AssignmentNode', 'main']
 
@@ -53,6 +55,9 @@ class AssignmentNode(Node):
         if self.policy not in POLICIES:
             raise ValueError(f'parameter policy must be one of {POLICIES}, got '
                              f'{self.policy!r}')
+        self.world_frame = self.declare_parameter(
+            'world_frame', 'map',
+            ParameterDescriptor(description='REP-105 world-fixed frame of all states')).value
         if self.backend not in BACKENDS:
             raise ValueError(f'parameter backend must be one of {BACKENDS}, got '
                              f'{self.backend!r}')
@@ -116,17 +121,21 @@ class AssignmentNode(Node):
 
     def _on_state(self, table, kind, index, channel, msg):
         try:
-            state, stamp = channel.to_state(msg)
+            state, stamp = channel.to_state(msg, self.world_frame, f'{kind}_{index}/base_link')
             step = conv.stamp_to_step(stamp, self.scenario.control_period)
         except conv.ConversionError as err:
             self.drops.drop('bad_state', f'{kind}_{index}: {err}')
             return
-        table[index] = (step, state)
+        if self.status is not None and step < self.status['step']:
+            self.drops.drop('stale_stamp', f'{kind}_{index} state for step {step} at step '
+                                           f'{self.status["step"]}')
+            return
+        table.setdefault(index, StepBuffer()).put(step, state)
         self._try_plan()
 
     def _on_goal(self, j, channel, msg):
         try:
-            self.goals[j], _ = channel.to_state(msg)
+            self.goals[j], _ = channel.to_state(msg, self.world_frame, f'target_{j}/goal')
         except conv.ConversionError as err:
             self.drops.drop('bad_goal', f'target_{j}: {err}')
             return
@@ -217,17 +226,17 @@ class AssignmentNode(Node):
             self._unsubscribe_states()
 
     def _have_states(self, step, agents, targets) -> bool:
-        return (all(self.agent_states.get(i, (None,))[0] == step for i in agents)
-                and all(self.target_states.get(j, (None,))[0] == step for j in targets)
+        def has(table, k):
+            return k in table and table[k].get(step) is not None
+        return (all(has(self.agent_states, i) for i in agents)
+                and all(has(self.target_states, j) for j in targets)
                 and all(j in self.goals for j in targets))
 
-    @staticmethod
-    def _stack(table, indices):
-        import numpy as np
-        return np.array([table[k][1] for k in indices])
+    def _stack(self, table, indices):
+        step = self.status['step']
+        return np.array([table[k].get(step) for k in indices])
 
     def _stack_goals(self, targets):
-        import numpy as np
         return np.array([self.goals[j] for j in targets])
 
     def _adopt(self, plan, recovered: bool):
@@ -245,17 +254,11 @@ class AssignmentNode(Node):
         self.plan_pub.publish(conv.plan_to_msg(plan, models))
 
     def _publish_diagnostics(self):
-        msg = DiagnosticArray()
-        msg.header.stamp = self.get_clock().now().to_msg()
-        status = DiagnosticStatus(level=DiagnosticStatus.OK,
-                                  name=self.get_fully_qualified_name(),
-                                  message=f'{self.plans_made} plans')
-        status.values = [KeyValue(key='plans_made', value=str(self.plans_made))]
-        status.values += [KeyValue(key=f'dropped_{k}', value=str(v))
-                          for k, v in sorted(self.drops.counts.items())]
-        status.values.append(KeyValue(key='dropped_total', value=str(self.drops.total)))
-        msg.status.append(status)
-        self.diagnostics_pub.publish(msg)
+        counts = {'plans_made': self.plans_made}
+        counts.update(self.drops.as_values())
+        self.diagnostics_pub.publish(diagnostics_msg(
+            self.get_clock().now().to_msg(),
+            [(self.get_fully_qualified_name(), f'{self.plans_made} plans', counts)]))
 
 
 def main(args=None):

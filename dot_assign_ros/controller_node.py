@@ -20,6 +20,7 @@ import sys
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
@@ -27,7 +28,8 @@ from rclpy.utilities import remove_ros_args
 from . import msg_conversions as conv
 from . import qos
 from .core.planning import Pricing
-from .node_common import DropCounter, StateChannel, declare_scenario, limit_blas_threads
+from .node_common import (DropCounter, StateChannel, StepBuffer, command_frame,
+                          declare_scenario, diagnostics_msg, limit_blas_threads)
 
 __all__ = ['ControllerNode', 'main', 'main_many']
 
@@ -58,13 +60,17 @@ class ControllerNode(Node):
         if pricing is None:
             pricing = Pricing(sc.models, 'digital', sc.control_period)
         self.pricing = pricing
+        self.world_frame = self.declare_parameter(
+            'world_frame', 'map',
+            ParameterDescriptor(description='REP-105 world-fixed frame of all states')).value
         self.period = sc.control_period
+        self.name = sc.agent_names[self.agent]
         self.drops = DropCounter(self.get_logger())
         self.channel = StateChannel(self.model)
-        self.own = None                       # (step, state)
+        self.own = StepBuffer()
         self.plan = None                      # newest core Plan for this agent
         self.plan_target_models = {}
-        self.target_states = {}               # target → (step, state)
+        self.target_states = {}               # target → StepBuffer
         self.goals = {}
         self.target_subscriptions = {}
         self.last_step = -1
@@ -80,12 +86,21 @@ class ControllerNode(Node):
     # ----------------------------------------------------------------- inputs
     def _on_own(self, msg):
         try:
-            state, stamp = self.channel.to_state(msg)
+            state, stamp = self.channel.to_state(msg, self.world_frame,
+                                                 f'{self.name}/base_link')
             step = conv.stamp_to_step(stamp, self.period)
         except conv.ConversionError as err:
             self.drops.drop('bad_state', str(err))
             return
-        self.own = (step, state)
+        if step <= self.last_step:
+            self.drops.drop('stale_stamp', f'own state for step {step}, already commanded '
+                                           f'step {self.last_step}')
+            return
+        if self.last_step >= 0 and step > self.last_step + 1:
+            self.drops.drop('future_stamp', f'own state for step {step}, next step is '
+                                            f'{self.last_step + 1}')
+            return
+        self.own.put(step, state)
         self._try_command()
 
     def _on_plan(self, msg):
@@ -124,17 +139,18 @@ class ControllerNode(Node):
 
     def _on_target(self, target, channel, msg):
         try:
-            state, stamp = channel.to_state(msg)
+            state, stamp = channel.to_state(msg, self.world_frame, f'target_{target}/base_link')
             step = conv.stamp_to_step(stamp, self.period)
         except conv.ConversionError as err:
             self.drops.drop('bad_target_state', f'target_{target}: {err}')
             return
-        self.target_states[target] = (step, state)
+        self.target_states.setdefault(target, StepBuffer()).put(step, state)
         self._try_command()
 
     def _on_goal(self, target, channel, msg):
         try:
-            self.goals[target], _ = channel.to_state(msg)
+            self.goals[target], _ = channel.to_state(msg, self.world_frame,
+                                                     f'target_{target}/goal')
         except conv.ConversionError as err:
             self.drops.drop('bad_goal', f'target_{target}: {err}')
             return
@@ -142,11 +158,13 @@ class ControllerNode(Node):
 
     # ---------------------------------------------------------------- command
     def _try_command(self):
-        if self.own is None or self.plan is None:
+        if self.plan is None:
             return
-        step, x = self.own
-        if step <= self.last_step:
+        pending = [k for k in self.own.states if k > self.last_step]
+        if not pending:
             return
+        step = min(pending)
+        x = self.own.get(step)
         t = step * self.period
         eps = 1e-9 * max(1.0, t)
         if not (self.plan.time <= t + eps and t < self.plan.valid_until - eps):
@@ -155,22 +173,32 @@ class ControllerNode(Node):
         if target is None:
             u = np.zeros(self.model.input_dim)
         else:
-            seen = self.target_states.get(target)
-            if seen is None or seen[0] != step or target not in self.goals:
+            buffer = self.target_states.get(target)
+            y = None if buffer is None else buffer.get(step)
+            if y is None or target not in self.goals:
                 return
             lqt = self.pricing.pair(self.scenario.agent_models[self.agent],
                                     self.scenario.target_models[target])
-            u = lqt.control(x[None], seen[1][None], self.goals[target][None])[0]
+            u = lqt.control(x[None], y[None], self.goals[target][None])[0]
         self.cmd_pub.publish(conv.command_to_msg(u, self.model, t,
                                                  self._command_frame()))
         self.last_step = step
         self.commands_sent += 1
+        for old in [k for k in self.own.states if k <= step]:
+            del self.own.states[old]
 
     def _command_frame(self) -> str:
-        # Accelerations of the double integrator are world-frame; wrenches act on the body.
-        if conv.command_message_type(self.model).__name__ == 'AccelStamped':
-            return 'map'
-        return f'{self.scenario.agent_names[self.agent]}/base_link'
+        return command_frame(self.model, self.name, self.world_frame)
+
+    def diagnostics_entry(self):
+        counts = {'commands_sent': self.commands_sent, 'last_step': self.last_step}
+        counts.update(self.drops.as_values())
+        return (self.get_fully_qualified_name(), f'{self.commands_sent} commands', counts)
+
+
+def _publish_diagnostics(publisher, nodes):
+    stamp = nodes[0].get_clock().now().to_msg()
+    publisher.publish(diagnostics_msg(stamp, [n.diagnostics_entry() for n in nodes]))
 
 
 def _executor(name: str):
@@ -191,6 +219,8 @@ def main(args=None):
             except (ValueError, OSError) as err:
                 print(f'controller_node: {err}', file=sys.stderr)
                 return 2
+            diagnostics = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
+            node.create_timer(1.0, lambda: _publish_diagnostics(diagnostics, [node]))
             rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -228,6 +258,8 @@ def main_many(args=None):
             except (ValueError, OSError) as err:
                 print(f'controllers: {err}', file=sys.stderr)
                 return 2
+            diagnostics = nodes[0].create_publisher(DiagnosticArray, '/diagnostics', 10)
+            nodes[0].create_timer(1.0, lambda: _publish_diagnostics(diagnostics, nodes))
             executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

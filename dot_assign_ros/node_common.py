@@ -16,7 +16,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from . import msg_conversions as conv
 from .core.scenario import BUILTIN_SCENARIOS, builtin_scenario, load_scenario
 
-__all__ = ['declare_scenario', 'StateChannel', 'state_channel', 'limit_blas_threads',
+__all__ = ['declare_scenario', 'StateChannel', 'StepBuffer', 'command_frame', 'diagnostics_msg', 'state_channel', 'limit_blas_threads',
            'DropCounter']
 
 
@@ -64,15 +64,70 @@ class StateChannel:
                                           child_frame_id)
         return conv.state_to_joint_state(state, self.model, stamp_seconds, frame_id)
 
-    def to_state(self, msg):
-        """(state (d,), stamp) of a message on this channel; ConversionError if bad."""
+    def to_state(self, msg, frame_id: str = 'map', child_frame_id: str | None = None):
+        """(state (d,), stamp) of a message on this channel; ConversionError if bad.
+
+        The header's ``frame_id`` must be the world frame and, for Odometry with a
+        ``child_frame_id`` given, the body frame must be the expected entity's.
+        """
+        if msg.header.frame_id != frame_id:
+            raise conv.ConversionError(f'{type(msg).__name__}.header.frame_id is '
+                                       f'{msg.header.frame_id!r}, expected {frame_id!r}')
         if self.exact_odometry:
+            if child_frame_id is not None and msg.child_frame_id != child_frame_id:
+                raise conv.ConversionError(f'Odometry.child_frame_id is '
+                                           f'{msg.child_frame_id!r}, expected '
+                                           f'{child_frame_id!r}')
             return conv.odometry_to_state(msg, self.model), msg.header.stamp
         return conv.joint_state_to_state(msg, self.model), msg.header.stamp
 
 
+class StepBuffer:
+    """The last few states of one entity, by step: a stray message (a stale or
+    future stamp) cannot push out the state a step is waiting for."""
+
+    def __init__(self, size: int = 4):
+        self.size = size
+        self.states: dict = {}
+
+    def put(self, step: int, state):
+        self.states[step] = state
+        if len(self.states) > self.size:
+            for old in sorted(self.states)[:-self.size]:
+                del self.states[old]
+
+    def get(self, step: int):
+        return self.states.get(step)
+
+    def clear(self):
+        self.states.clear()
+
+
 def state_channel(model) -> StateChannel:
     return StateChannel(model)
+
+
+def command_frame(model, agent: str, world_frame: str = 'map') -> str:
+    """Frame of an agent's command: accelerations of the double integrator are in the
+    world frame; the quadcopter's wrench acts on its body."""
+    if conv.command_message_type(model).__name__ == 'AccelStamped':
+        return world_frame
+    return f'{agent}/base_link'
+
+
+def diagnostics_msg(stamp, entries):
+    """A /diagnostics message: ``entries`` is a list of (name, message, counts dict)."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    msg = DiagnosticArray()
+    msg.header.stamp = stamp
+    for name, text, counts in entries:
+        dropped = sum(v for k, v in counts.items() if k.startswith('dropped_'))
+        status = DiagnosticStatus(level=DiagnosticStatus.WARN if dropped else DiagnosticStatus.OK,
+                                  name=name, message=text)
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in sorted(counts.items())]
+        status.values.append(KeyValue(key='dropped_total', value=str(dropped)))
+        msg.status.append(status)
+    return msg
 
 
 def limit_blas_threads():
@@ -98,3 +153,6 @@ class DropCounter:
     @property
     def total(self) -> int:
         return sum(self.counts.values())
+
+    def as_values(self) -> dict:
+        return {f'dropped_{k}': v for k, v in self.counts.items()}

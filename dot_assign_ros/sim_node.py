@@ -19,6 +19,7 @@ import time
 
 import numpy as np
 import rclpy
+import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.duration import Duration
@@ -31,7 +32,8 @@ from . import msg_conversions as conv
 from . import qos
 from .core.planning import Pricing, count_switches
 from .core.world import World
-from .node_common import DropCounter, StateChannel, declare_scenario, limit_blas_threads
+from .node_common import (DropCounter, StateChannel, command_frame, declare_scenario,
+                          diagnostics_msg, limit_blas_threads)
 
 __all__ = ['SimNode', 'main']
 
@@ -91,6 +93,8 @@ class SimNode(Node):
         self.summary_pub = self.create_publisher(DiagnosticArray, '/sim/summary',
                                                  qos.LATCHED)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        # The scenario (YAML), latched: a bag of the run holds the models it was run with.
+        self.scenario_pub = self.create_publisher(String, '/sim/scenario', qos.LATCHED)
         self.agent_pubs = [self._state_publishers(name, ch)
                            for name, ch in zip(sc.agent_names, self.agent_channels)]
         self.target_pubs = [self._state_publishers(name, ch)
@@ -122,6 +126,7 @@ class SimNode(Node):
 
         self.started = False
         self.created_at = time.monotonic()
+        self.scenario_pub.publish(String(data=yaml.safe_dump(sc.to_dict(), sort_keys=False)))
         self._publish_goals()
         self.create_timer(0.05, self._check_deadline)
         self.create_timer(1.0, self._publish_diagnostics)
@@ -207,6 +212,10 @@ class SimNode(Node):
         try:
             u = conv.msg_to_command(msg, model)
             step = conv.stamp_to_step(msg.header.stamp, self.scenario.control_period)
+            frame = command_frame(model, self.scenario.agent_names[agent], self.world_frame)
+            if msg.header.frame_id != frame:
+                raise conv.ConversionError(f'{type(msg).__name__}.header.frame_id is '
+                                           f'{msg.header.frame_id!r}, expected {frame!r}')
         except conv.ConversionError as err:
             self.drops.drop('bad_command', f'agent_{agent}: {err}')
             return
@@ -262,6 +271,7 @@ class SimNode(Node):
             self.assignment_time += plan.compute_time
             self.world.set_assignment({a: t for a, t in plan.assignment.items()
                                        if self.world.agent_status[a] == 'active'})
+            msg.header.stamp = conv.to_stamp(self.world.time)   # when the world adopted it
             self.active_plan_pub.publish(msg)
             # Keep only plans that can still come into force.
             self.plans = {k: v for k, v in self.plans.items() if v[0].time >= plan.time}
@@ -354,16 +364,11 @@ class SimNode(Node):
             f'wall {wall:.2f} s ({summary["real_time_factor"]:.2f}× real time)')
 
     def _publish_diagnostics(self):
-        from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-        msg = DiagnosticArray()
-        msg.header.stamp = self.get_clock().now().to_msg()
-        status = DiagnosticStatus(level=DiagnosticStatus.OK, name=self.get_fully_qualified_name(),
-                                  message=f'step {self.world.step_index}')
-        status.values = [KeyValue(key=f'dropped_{k}', value=str(v))
-                         for k, v in sorted(self.drops.counts.items())]
-        status.values.append(KeyValue(key='dropped_total', value=str(self.drops.total)))
-        msg.status.append(status)
-        self.diagnostics_pub.publish(msg)
+        counts = {'step': self.world.step_index, 'lost_agents': len(self.lost)}
+        counts.update(self.drops.as_values())
+        self.diagnostics_pub.publish(diagnostics_msg(
+            self.get_clock().now().to_msg(),
+            [(self.get_fully_qualified_name(), f'step {self.world.step_index}', counts)]))
 
 
 def main(args=None):

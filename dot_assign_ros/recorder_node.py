@@ -1,0 +1,369 @@
+"""recorder_node: record every topic of the graph into a rosbag2 directory.
+
+``recorder BAG [--storage mcap|sqlite3] [--topics REGEX] [--exclude REGEX] [--all]``
+(``ros2 run dot_assign_ros recorder …``, or ``dot-assign run --bag BAG``).
+
+* Discovery: every ``discovery_period`` s the node lists the graph's topics
+  and subscribes to each new one that has a publisher. The subscription takes
+  the publishers' offered QoS (RELIABLE if they all are, TRANSIENT_LOCAL if
+  they all are, so a late subscription still gets the latched plan, goals and
+  current states), depth 1000. ``/rosout`` and ``/parameter_events`` are
+  left out unless ``--all``.
+* Given the ``scenario`` parameter (every node of a ``dot-assign run`` gets it
+  from the run's params file), the node also subscribes at start-up, before
+  anything is published, to every topic that scenario's graph uses
+  (``docs/GRAPH.md``): discovery alone would miss the first ``/clock`` and the
+  first commands, which are volatile.
+* Messages are taken raw (``raw=True``: the CDR bytes exactly as rclpy
+  delivered them) and written with rosbags, with the Jazzy message definition
+  and type hash, so any rosbag2 / MCAP reader decodes them.
+* Bag timestamps are sim time: the message's own stamp (``header.stamp``, or
+  the leading ``builtin_interfaces/Time`` of ``/clock``) when its type has one,
+  else the newest ``/clock`` the recorder has received (before any, the node's
+  clock). Messages are written in the order they are received; readers sort
+  by timestamp (the mcap summary indexes every chunk).
+* Crash safety: every ``checkpoint_period`` s of wall time, and before 1 MiB
+  is pending, the bag on disk is made complete (:class:`bag_io.BagWriter`),
+  so a recorder that is killed leaves a bag that opens with everything up to
+  its last checkpoint. SIGINT / SIGTERM close it cleanly after draining what
+  is already queued (``drain_quiet`` s without a new message, at most
+  ``drain_timeout`` s).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import re
+import signal
+import sys
+import threading
+import time
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rclpy.utilities import remove_ros_args
+from std_msgs.msg import String
+
+from . import bag_io
+from . import qos
+
+__all__ = ['RecorderNode', 'graph_topics', 'main']
+
+HIDDEN_TOPICS = ('/rosout', '/parameter_events')
+"""Left out unless ``--all`` (rosbag2 records them only when asked, too)."""
+
+SUBSCRIPTION_DEPTH = 1000
+"""History of each recorder subscription: samples the middleware keeps while the
+executor is busy (a writer's reliability holds only within this)."""
+
+
+def _type_name(msg_class) -> str:
+    module = msg_class.__module__.split('.')
+    return f'{module[0]}/{module[1]}/{msg_class.__name__}'
+
+
+def _message_class(type_name: str):
+    package, kind, name = type_name.split('/')
+    return getattr(importlib.import_module(f'{package}.{kind}'), name)
+
+
+def graph_topics(scenario) -> dict:
+    """Topic → (message class, QoS) of every topic the graph of ``scenario`` uses.
+
+    The table of ``docs/GRAPH.md``, built with the helpers the nodes use.
+    """
+    from diagnostic_msgs.msg import DiagnosticArray
+    from nav_msgs.msg import Odometry
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import String
+
+    from . import msg_conversions as conv
+    from .node_common import StateChannel
+    topics = {'/clock': (Clock, qos.CLOCK), '/plan': (DiagnosticArray, qos.LATCHED),
+              '/sim/status': (DiagnosticArray, qos.LATCHED),
+              '/sim/active_plan': (DiagnosticArray, qos.LATCHED),
+              '/sim/captures': (DiagnosticArray, qos.EVENTS),
+              '/sim/summary': (DiagnosticArray, qos.LATCHED),
+              '/sim/scenario': (String, qos.LATCHED)}
+    for kind, names, models in (('agent', scenario.agent_names, scenario.agent_models),
+                                ('target', scenario.target_names, scenario.target_models)):
+        for name, model_name in zip(names, models):
+            model = scenario.models[model_name]
+            channel = StateChannel(model)
+            topics[f'/{name}/odom'] = (Odometry, qos.STATE)
+            if not channel.exact_odometry:
+                topics[f'/{name}/{channel.topic}'] = (channel.msg_type, qos.STATE)
+            if kind == 'agent':
+                topics[f'/{name}/cmd'] = (conv.command_message_type(model), qos.COMMAND)
+                topics[f'/{name}/assigned_target'] = (DiagnosticArray, qos.LATCHED)
+            else:
+                topics[f'/{name}/goal'] = (channel.msg_type, qos.LATCHED)
+    return topics
+
+
+def _offered_qos(infos):
+    """(subscription QoS, rosbags Qos list) for the publishers' endpoint infos."""
+    profiles = [info.qos_profile for info in infos]
+    reliable = all(p.reliability == ReliabilityPolicy.RELIABLE for p in profiles)
+    latched = all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles)
+    subscription = QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=SUBSCRIPTION_DEPTH,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+    offered = [bag_io.qos_from_rmw(
+        p.history, p.depth, p.reliability, p.durability, p.deadline.nanoseconds,
+        p.lifespan.nanoseconds, p.liveliness, p.liveliness_lease_duration.nanoseconds,
+        p.avoid_ros_namespace_conventions) for p in profiles]
+    return subscription, offered
+
+
+class RecorderNode(Node):
+    """Records the graph into ``bag`` (see module docstring).
+
+    Parameters
+    ----------
+    bag : str or Path
+        Bag directory to create; must not exist.
+    storage : {'mcap', 'sqlite3'}
+    topics, exclude : str, optional
+        Regular expressions (``re.search``) a topic must match / must not match.
+    include_hidden : bool
+        Also record ``/rosout`` and ``/parameter_events``.
+    """
+
+    def __init__(self, bag, storage: str = 'mcap', topics: str | None = None,
+                 exclude: str | None = None, include_hidden: bool = False, **kwargs):
+        super().__init__('recorder', **kwargs)
+        self.discovery_period = self.declare_parameter(
+            'discovery_period', 0.5,
+            ParameterDescriptor(description='wall s between looks for new topics')).value
+        self.checkpoint_period = self.declare_parameter(
+            'checkpoint_period', 0.5,
+            ParameterDescriptor(description='wall s between checkpoints: a killed recorder '
+                                            'loses at most this much')).value
+        self.drain_quiet = self.declare_parameter(
+            'drain_quiet', 0.2,
+            ParameterDescriptor(description='on SIGINT, wall s without a new message '
+                                            'before closing the bag')).value
+        self.drain_timeout = self.declare_parameter(
+            'drain_timeout', 2.0,
+            ParameterDescriptor(description='on SIGINT, most wall s spent draining')).value
+        self.max_stamp_skew = self.declare_parameter(
+            'max_stamp_skew', 3600.0,
+            ParameterDescriptor(description='s: a stamp further than this from the recorder\'s '
+                                            'clock is on another clock (wall-stamped '
+                                            'diagnostics) and is not used as the bag '
+                                            'timestamp')).value
+        self.ready_timeout = self.declare_parameter(
+            'ready_timeout', 60.0,
+            ParameterDescriptor(description='wall s to wait for a publisher on every topic '
+                                            'of the scenario before reporting ready anyway')).value
+        self.ready_name = self.declare_parameter(
+            'ready_name', 'recorder',
+            ParameterDescriptor(description='name reported on /sim/ready once subscribed '
+                                            '(the sim\'s wait_for lists it)')).value
+        scenario = self.declare_parameter(
+            'scenario', '',
+            ParameterDescriptor(description='scenario YAML (or built-in name) of the graph: '
+                                            'subscribe to its topics before they are '
+                                            'published; empty: discovery only')).value
+        for name in ('discovery_period', 'checkpoint_period', 'drain_quiet', 'drain_timeout',
+                     'max_stamp_skew', 'ready_timeout'):
+            if not getattr(self, name) > 0:
+                raise ValueError(f'parameter {name} must be > 0, got {getattr(self, name)}')
+        self.include = re.compile(topics) if topics else None
+        self.exclude = re.compile(exclude) if exclude else None
+        self.include_hidden = include_hidden
+
+        self.writer = bag_io.BagWriter(bag, storage)
+        self.recorded: dict = {}        # topic → (type name, subscription)
+        self.skipped: set = set()
+        self.latest_clock_ns = None
+        self.last_message_wall = time.monotonic()
+        self.foreign_stamps = 0
+        self.expected: list = []        # topics to see a publisher on before ready
+        self.created_at = time.monotonic()
+        self.reported_ready = False
+        self.ready_pub = self.create_publisher(String, '/sim/ready', qos.EVENTS)
+
+        if scenario:
+            from .core.scenario import load_scenario
+            sc = load_scenario(scenario)
+            for topic, (msg_class, profile) in graph_topics(sc).items():
+                if self._wanted(topic):
+                    depth = max(profile.depth, SUBSCRIPTION_DEPTH)
+                    self._subscribe(topic, _type_name(msg_class), QoSProfile(
+                        history=HistoryPolicy.KEEP_LAST, depth=depth,
+                        reliability=profile.reliability, durability=profile.durability))
+                    self.expected.append(topic)
+        self._discover()
+        self.create_timer(self.discovery_period, self._discover)
+        self.create_timer(0.05, self._report_ready)
+        self.create_timer(self.checkpoint_period, self._checkpoint)
+        self.get_logger().info(
+            f'recording into {self.writer.path} ({storage}), checkpoint every '
+            f'{self.checkpoint_period} s' + (f', {len(self.recorded)} topics of scenario '
+                                             f'{scenario!r} subscribed up front'
+                                             if scenario else ''))
+
+    # ----------------------------------------------------------------- topics
+    def _wanted(self, topic: str) -> bool:
+        if topic in HIDDEN_TOPICS and not self.include_hidden:
+            return False
+        if self.include is not None and not self.include.search(topic):
+            return False
+        return not (self.exclude is not None and self.exclude.search(topic))
+
+    def _discover(self):
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self.recorded or topic in self.skipped or not self._wanted(topic):
+                continue
+            infos = self.get_publishers_info_by_topic(topic)
+            if not infos:
+                continue      # subscribers only so far: wait for a publisher's QoS
+            if len(types) != 1:
+                self._skip(topic, f'published with several types {types}')
+                continue
+            if types[0] not in bag_io.typestore().fielddefs:
+                self._skip(topic, f'type {types[0]} is not a ROS 2 Jazzy interface rosbags '
+                                  'knows, so its definition cannot be stored')
+                continue
+            subscription_qos, _ = _offered_qos(infos)
+            self._subscribe(topic, types[0], subscription_qos)
+
+    def _skip(self, topic, why):
+        self.skipped.add(topic)
+        self.get_logger().warning(f'not recording {topic}: {why}')
+
+    def _subscribe(self, topic: str, type_name: str, profile: QoSProfile):
+        subscription = self.create_subscription(
+            _message_class(type_name), topic,
+            lambda data, t=topic: self._on_message(t, data), profile, raw=True)
+        self.recorded[topic] = (type_name, subscription)
+
+    def _report_ready(self):
+        """Report on /sim/ready once every expected topic has a matched publisher.
+
+        The sim (``wait_for: [..., recorder]``) publishes its first step only
+        then, so nothing volatile (``/clock``, the first commands) goes by
+        before the recorder listens.
+        """
+        if self.reported_ready:
+            return
+        missing = [t for t in self.expected if self.recorded[t][1].get_publisher_count() == 0]
+        if missing:
+            if time.monotonic() - self.created_at < self.ready_timeout:
+                return
+            self.get_logger().warning(f'no publisher within {self.ready_timeout} s on '
+                                      f'{missing}; reporting ready anyway')
+        self.ready_pub.publish(String(data=self.ready_name))
+        self.reported_ready = True
+
+    def _register(self, topic: str, type_name: str):
+        infos = [i for i in self.get_publishers_info_by_topic(topic)
+                 if i.topic_type == type_name]
+        _, offered = _offered_qos(infos)
+        self.writer.add_topic(topic, type_name, offered)
+        _, digest = bag_io.message_definition(type_name)
+        for info in infos:
+            published = str(getattr(info, 'topic_type_hash', ''))
+            if published.startswith('RIHS01_') and published != digest:
+                self.get_logger().warning(
+                    f'{topic}: the publisher\'s type hash {published} differs from the '
+                    f'Jazzy definition stored ({digest})')
+                break
+
+    # --------------------------------------------------------------- messages
+    def _on_message(self, topic: str, data: bytes):
+        type_name = self.recorded[topic][0]
+        if not self.writer.has_topic(topic):
+            self._register(topic, type_name)
+        stamp = bag_io.message_stamp_ns(type_name, data)
+        if topic == '/clock' and stamp is not None:
+            self.latest_clock_ns = stamp
+        now = (self.latest_clock_ns if self.latest_clock_ns is not None
+               else self.get_clock().now().nanoseconds)
+        if stamp is not None and abs(stamp - now) > self.max_stamp_skew * 1e9:
+            self.foreign_stamps += 1
+            stamp = None
+        self.writer.write(topic, data, now if stamp is None else stamp)
+        self.last_message_wall = time.monotonic()
+
+    def _checkpoint(self):
+        if self.writer.pending:
+            self.writer.checkpoint()
+
+    # ---------------------------------------------------------------- the end
+    def drain(self, executor):
+        """Take what is already queued: spin until quiet for drain_quiet s (bounded)."""
+        start = time.monotonic()
+        self.last_message_wall = start
+        while time.monotonic() - start < self.drain_timeout:
+            executor.spin_once(timeout_sec=0.02)
+            if time.monotonic() - self.last_message_wall >= self.drain_quiet:
+                break
+
+    def close(self):
+        self.writer.close()
+        stats = self.writer.stats
+        self.get_logger().info(
+            f'closed {self.writer.path}: {stats.messages} messages on '
+            f'{len(stats.per_topic)} topics, {stats.bytes} bytes of CDR, '
+            f'{stats.checkpoints} checkpoints, {self.foreign_stamps} stamps on another '
+            'clock replaced by the recorder\'s')
+
+
+def main(args=None):
+    """``recorder BAG [--storage mcap|sqlite3] [--topics RE] [--exclude RE] [--all]``."""
+    argv = sys.argv if args is None else list(args)
+    parser = argparse.ArgumentParser(prog='recorder', description=__doc__.split('\n\n')[0])
+    parser.add_argument('bag', metavar='BAG', help='bag directory to create')
+    parser.add_argument('--storage', choices=sorted(bag_io.STORAGES), default='mcap',
+                        help='storage plugin (default: mcap, as Jazzy)')
+    parser.add_argument('--topics', metavar='REGEX', help='record only matching topics')
+    parser.add_argument('--exclude', metavar='REGEX', help='leave matching topics out')
+    parser.add_argument('--all', action='store_true',
+                        help='also record /rosout and /parameter_events')
+    options = parser.parse_args(remove_ros_args(argv)[1:])
+
+    # Own SIGINT/SIGTERM handling: rclpy's would shut the context down at once, and the
+    # messages already queued (the run's summary, typically) would never be written.
+    stop = threading.Event()
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    previous = {sig: signal.signal(sig, lambda *_: stop.set())
+                for sig in (signal.SIGINT, signal.SIGTERM)}
+    node = None
+    try:
+        try:
+            node = RecorderNode(options.bag, options.storage, options.topics, options.exclude,
+                                options.all)
+        except (ValueError, OSError, re.error, bag_io.BagError) as err:
+            print(f'recorder: {err}', file=sys.stderr)
+            return 2
+        # Not rclpy.experimental.EventsExecutor: it misses transient-local samples for
+        # late subscriptions on this rmw (README).
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok() and not stop.is_set():
+            executor.spin_once(timeout_sec=0.1)
+        if rclpy.ok():
+            node.drain(executor)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.close()
+            node.destroy_node()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
