@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 
 from .core.models import ModelError
@@ -56,6 +57,10 @@ def scenario_from_args(args):
     return builtin_scenario(args.model, args.agents, args.targets, args.seed, **overrides)
 
 
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def _cmd_run(args) -> int:
     from .runner import GraphRun, RunStatus
     scenario = scenario_from_args(args)
@@ -67,6 +72,8 @@ def _cmd_run(args) -> int:
     print(f'running {scenario.name}: {scenario.num_agents} agents, {scenario.num_targets} '
           f'targets, policy {args.policy}, {scenario.num_steps} steps at '
           f'{1 / scenario.control_period:g} Hz (logs: {run.log_dir})', flush=True)
+    # SIGTERM (a CI job cancelled, `timeout`) stops the graph as SIGINT does.
+    signal.signal(signal.SIGTERM, _interrupt)
     result = run.run(timeout=args.timeout)
     if args.json:
         print(json.dumps(result.as_dict(), indent=2, default=str))

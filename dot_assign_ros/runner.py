@@ -165,13 +165,17 @@ class GraphRun:
     log_dir : str or Path, optional
         Where each process's output goes (default: a fresh temporary directory).
     extra_processes : list of (name, argv) to start with the graph (tests use it).
+    deferred : list of str
+        Process names :meth:`start` leaves out, for :meth:`start_process` later
+        (a late-joining controller, say).
     """
 
     def __init__(self, scenario: Scenario, policy: str = 'dyn', domain_id: int | None = None,
                  controller_processes: int = DEFAULT_CONTROLLER_PROCESSES,
                  real_time: bool = False, bag=None, bag_storage: str = 'mcap',
                  backend: str = 'pot', executor: str = 'single',
-                 command_timeout: float = 5.0, log_dir=None, extra_processes=None):
+                 command_timeout: float = 5.0, log_dir=None, extra_processes=None,
+                 deferred=None):
         if policy not in ('dyn', 'emd'):
             raise ValueError(f'policy must be dyn or emd, got {policy!r}')
         if domain_id is None:
@@ -193,7 +197,11 @@ class GraphRun:
         self.log_dir = Path(log_dir) if log_dir else Path(tempfile.mkdtemp(prefix='dot-assign-'))
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.extra_processes = list(extra_processes or [])
+        self.deferred = set(deferred or [])
         self.processes: dict = {}
+        self._commands: dict = {}
+        self._env: dict = {}
+        self.restarted: dict = {}
         self._logs = []
         self._listener = None
         self._started = None
@@ -242,17 +250,40 @@ class GraphRun:
         from ._listener import RunListener
         self._started = time.monotonic()
         self._listener = RunListener(self.domain_id)
-        env = ros_environment(self.domain_id)
-        commands = self.commands()
+        self._env = ros_environment(self.domain_id)
+        self._commands = self.commands()
+        unknown = self.deferred - set(self._commands)
+        if unknown:
+            raise ValueError(f'deferred names unknown processes {sorted(unknown)}')
         # The recorder first, so it sees the first messages; the sim last.
-        order = sorted(commands, key=lambda n: (n != 'recorder', n == 'sim'))
+        order = sorted(self._commands, key=lambda n: (n != 'recorder', n == 'sim'))
         for name in order:
-            log = open(self.log_dir / f'{name}.log', 'w')
-            self._logs.append(log)
-            self.processes[name] = subprocess.Popen(
-                commands[name], env=env, stdout=log, stderr=subprocess.STDOUT,
-                stdin=subprocess.DEVNULL, start_new_session=True)
+            if name not in self.deferred:
+                self.start_process(name)
         return self
+
+    def start_process(self, name: str):
+        """Start (or restart, once it has exited) one process of the run by name."""
+        previous = self.processes.get(name)
+        if previous is not None and previous.poll() is None:
+            raise RuntimeError(f'process {name!r} is still running')
+        log = open(self.log_dir / f'{name}.log', 'a')
+        self._logs.append(log)
+        self.processes[name] = subprocess.Popen(
+            self._commands[name], env=self._env, stdout=log, stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL, start_new_session=True)
+        if previous is not None:
+            self.restarted.setdefault(name, []).append(previous.returncode)
+        return self.processes[name]
+
+    def kill_process(self, name: str, sig=signal.SIGKILL, timeout: float = 10.0) -> int:
+        """Send ``sig`` to one process and wait for it to end; returns its exit code."""
+        proc = self.processes[name]
+        _signal(proc, sig)
+        code = proc.wait(timeout)
+        if sig == signal.SIGKILL:
+            _clean_shared_memory()
+        return code
 
     def wait(self, timeout: float | None = None) -> bool:
         """Block until the summary arrives (True) or a process dies / time runs out."""
