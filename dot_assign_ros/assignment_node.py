@@ -29,7 +29,7 @@ from .core.assignment import BACKENDS
 from .core.planning import POLICIES, Pricing, make_plan
 from .core.world import ReplanSchedule
 from .node_common import (DropCounter, StateChannel, StepBuffer, declare_scenario,
-                          diagnostics_msg, limit_blas_threads)
+                          diagnostics_msg, limit_blas_threads, make_executor, spin_until)
 
 __all__ = ['AssignmentNode', 'main']
 
@@ -271,7 +271,9 @@ def main(args=None):
             except (ValueError, OSError) as err:
                 print(f'assignment_node: {err}', file=sys.stderr)
                 return 2
-            rclpy.spin(node)
+            executor = make_executor('events')
+            executor.add_node(node)
+            spin_until(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

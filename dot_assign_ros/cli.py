@@ -127,7 +127,8 @@ def main(argv=None) -> int:
                                                    'environment\'s, else 0)')
     run.add_argument('--processes', type=int, default=1,
                      help='processes the controllers are split over (default: 1)')
-    run.add_argument('--executor', choices=('events', 'single'), default='single')
+    run.add_argument('--executor', choices=('events', 'single'), default='events',
+                     help='executor of the controller processes (default: %(default)s)')
     run.add_argument('--real-time', action='store_true', help='pace to the wall clock')
     run.add_argument('--bag', metavar='DIR', help='record every topic into this bag')
     run.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')

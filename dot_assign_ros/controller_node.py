@@ -21,15 +21,16 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 
 from . import msg_conversions as conv
 from . import qos
 from .core.planning import Pricing
-from .node_common import (DropCounter, StateChannel, StepBuffer, command_frame,
-                          declare_scenario, diagnostics_msg, limit_blas_threads)
+from .node_common import (EXECUTORS, DropCounter, StateChannel, StepBuffer, command_frame,
+                          declare_scenario, diagnostics_msg, limit_blas_threads,
+                          make_executor, spin_until)
 
 __all__ = ['ControllerNode', 'main', 'main_many']
 
@@ -201,13 +202,6 @@ def _publish_diagnostics(publisher, nodes):
     publisher.publish(diagnostics_msg(stamp, [n.diagnostics_entry() for n in nodes]))
 
 
-def _executor(name: str):
-    if name == 'events':
-        from rclpy.experimental import EventsExecutor
-        return EventsExecutor()
-    return SingleThreadedExecutor()
-
-
 def main(args=None):
     """One controller; set its agent with the namespace: ``-r __ns:=/agent_3``."""
     rclpy.init(args=args)
@@ -221,7 +215,9 @@ def main(args=None):
                 return 2
             diagnostics = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
             node.create_timer(1.0, lambda: _publish_diagnostics(diagnostics, [node]))
-            rclpy.spin(node)
+            executor = make_executor('events')
+            executor.add_node(node)
+            spin_until(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -237,15 +233,15 @@ def main_many(args=None):
     parser = argparse.ArgumentParser(prog='controllers', description=main_many.__doc__)
     parser.add_argument('--agents', type=int, nargs='+', required=True,
                         help='agent indices to host')
-    parser.add_argument('--executor', choices=('events', 'single'), default='single',
-                        help='rclpy executor: single (default) or rclpy.experimental.'
-                             'EventsExecutor, which misses late-joiner samples here')
+    parser.add_argument('--executor', choices=EXECUTORS, default='events',
+                        help='rclpy executor (default: events, rclpy.experimental.'
+                             'EventsExecutor)')
     options = parser.parse_args(remove_ros_args(argv)[1:])
     rclpy.init(args=argv)
     nodes = []
     try:
         with limit_blas_threads():
-            executor = _executor(options.executor)
+            executor = make_executor(options.executor)
             pricing = None
             try:
                 for i in options.agents:
@@ -260,7 +256,7 @@ def main_many(args=None):
                 return 2
             diagnostics = nodes[0].create_publisher(DiagnosticArray, '/diagnostics', 10)
             nodes[0].create_timer(1.0, lambda: _publish_diagnostics(diagnostics, nodes))
-            executor.spin()
+            spin_until(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

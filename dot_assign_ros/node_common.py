@@ -16,7 +16,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from . import msg_conversions as conv
 from .core.scenario import BUILTIN_SCENARIOS, builtin_scenario, load_scenario
 
-__all__ = ['declare_scenario', 'StateChannel', 'StepBuffer', 'command_frame', 'diagnostics_msg', 'state_channel', 'limit_blas_threads',
+__all__ = ['declare_scenario', 'StateChannel', 'StepBuffer', 'command_frame', 'diagnostics_msg', 'EXECUTORS', 'make_executor', 'spin_until', 'state_channel', 'limit_blas_threads',
            'DropCounter']
 
 
@@ -128,6 +128,32 @@ def diagnostics_msg(stamp, entries):
         status.values.append(KeyValue(key='dropped_total', value=str(dropped)))
         msg.status.append(status)
     return msg
+
+
+EXECUTORS = ('events', 'single')
+
+
+def make_executor(name: str = 'events'):
+    """``events``: rclpy.experimental.EventsExecutor (C++, several times less overhead per
+    callback); ``single``: rclpy's SingleThreadedExecutor."""
+    if name == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    if name == 'single':
+        from rclpy.executors import SingleThreadedExecutor
+        return SingleThreadedExecutor()
+    raise ValueError(f'executor must be one of {EXECUTORS}, got {name!r}')
+
+
+def spin_until(executor, done=lambda: False):
+    """Spin until ROS shuts down or ``done()``.
+
+    Uses ``spin_once`` in a loop: on this rclpy, ``EventsExecutor.spin()`` stops
+    dispatching and ignores SIGINT once nodes create subscriptions from callbacks.
+    """
+    import rclpy
+    while rclpy.ok() and not done():
+        executor.spin_once(timeout_sec=0.1)
 
 
 def limit_blas_threads():

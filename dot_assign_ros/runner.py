@@ -173,7 +173,7 @@ class GraphRun:
     def __init__(self, scenario: Scenario, policy: str = 'dyn', domain_id: int | None = None,
                  controller_processes: int = DEFAULT_CONTROLLER_PROCESSES,
                  real_time: bool = False, bag=None, bag_storage: str = 'mcap',
-                 backend: str = 'pot', executor: str = 'single',
+                 backend: str = 'pot', executor: str = 'events',
                  command_timeout: float = 5.0, log_dir=None, extra_processes=None,
                  deferred=None):
         if policy not in ('dyn', 'emd'):

@@ -23,7 +23,7 @@ import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
@@ -33,7 +33,7 @@ from . import qos
 from .core.planning import Pricing, count_switches
 from .core.world import World
 from .node_common import (DropCounter, StateChannel, command_frame, declare_scenario,
-                          diagnostics_msg, limit_blas_threads)
+                          diagnostics_msg, limit_blas_threads, make_executor, spin_until)
 
 __all__ = ['SimNode', 'main']
 
@@ -381,12 +381,9 @@ def main(args=None):
             except (ValueError, OSError) as err:
                 print(f'sim_node: {err}', file=sys.stderr)
                 return 2
-            # Not rclpy.experimental.EventsExecutor: on this rmw it misses the
-            # transient-local samples a late subscription should get (README).
-            executor = SingleThreadedExecutor()
+            executor = make_executor('events')
             executor.add_node(node)
-            while rclpy.ok() and not (node.finished and node.exit_when_done):
-                executor.spin_once(timeout_sec=0.1)
+            spin_until(executor, lambda: node.finished and node.exit_when_done)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
