@@ -33,7 +33,7 @@ class RunListener:
         self._lock = threading.Lock()
         self.node.create_subscription(DiagnosticArray, '/sim/summary', self._on_summary,
                                       qos.LATCHED)
-        self.node.create_subscription(DiagnosticArray, '/plan', self._on_plan, qos.LATCHED)
+        self.node.create_subscription(DiagnosticArray, '/plan', self._on_plan, qos.PLANS)
         self.node.create_subscription(DiagnosticArray, '/sim/captures', self._on_event,
                                       qos.EVENTS)
         self.ready_pub = self.node.create_publisher(String, '/sim/ready', qos.EVENTS)
@@ -54,11 +54,12 @@ class RunListener:
                 raise
 
     def _report_ready(self):
-        """Tell the sim (``wait_for: [runner]``) once its summary and event topics match."""
+        """Tell the sim (``wait_for: [runner]``) once the summary, event and plan topics
+        match, so that nothing the run publishes is published before we listen."""
         if self.reported_ready:
             return
         if all(s.get_publisher_count() > 0 for s in self.node.subscriptions
-               if s.topic_name in ('/sim/summary', '/sim/captures')):
+               if s.topic_name in ('/sim/summary', '/sim/captures', '/plan')):
             self.ready_pub.publish(String(data=READY_NAME))
             self.reported_ready = True
 

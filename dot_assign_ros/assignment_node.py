@@ -76,7 +76,7 @@ class AssignmentNode(Node):
         self.next_plan_id = 0
         self.first_status_wall = None
 
-        self.plan_pub = self.create_publisher(DiagnosticArray, '/plan', qos.LATCHED)
+        self.plan_pub = self.create_publisher(DiagnosticArray, '/plan', qos.PLANS)
         self.target_pubs = [self.create_publisher(DiagnosticArray, f'/{n}/assigned_target',
                                                   qos.LATCHED) for n in sc.agent_names]
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
@@ -126,7 +126,9 @@ class AssignmentNode(Node):
         except conv.ConversionError as err:
             self.drops.drop('bad_state', f'{kind}_{index}: {err}')
             return
-        if self.status is not None and step < self.status['step']:
+        # States and status travel on different topics, so a state may trail the
+        # status by a step; only older ones are stale.
+        if self.status is not None and step < self.status['step'] - 2:
             self.drops.drop('stale_stamp', f'{kind}_{index} state for step {step} at step '
                                            f'{self.status["step"]}')
             return

@@ -153,7 +153,13 @@ def spin_until(executor, done=lambda: False):
     """
     import rclpy
     while rclpy.ok() and not done():
-        executor.spin_once(timeout_sec=0.1)
+        try:
+            executor.spin_once(timeout_sec=0.1)
+        except RuntimeError:
+            # The EventsExecutor may fail a dispatch while SIGINT shuts the context down.
+            if rclpy.ok():
+                raise
+            return
 
 
 def limit_blas_threads():

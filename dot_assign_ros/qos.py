@@ -6,6 +6,9 @@
   see the current state or the step never completes.
 * ``LATCHED``: facts that hold until replaced (goals, plans, per-agent
   targets, the sim's status and summary). RELIABLE + TRANSIENT_LOCAL, depth 1.
+* ``PLANS``: ``/plan``, RELIABLE + TRANSIENT_LOCAL, depth 100: under ``emd`` a
+  plan comes every re-plan period, and a recorder or the runner must get every one,
+  not just the newest.
 * ``EVENTS``: captures and losses, RELIABLE + TRANSIENT_LOCAL, depth 100, so a
   late subscriber (a recorder) still gets the history.
 * ``COMMAND``: commands, RELIABLE, VOLATILE, depth 10: a stale command must
@@ -15,7 +18,7 @@
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-__all__ = ['STATE', 'LATCHED', 'EVENTS', 'COMMAND', 'CLOCK']
+__all__ = ['STATE', 'LATCHED', 'PLANS', 'EVENTS', 'COMMAND', 'CLOCK']
 
 STATE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                    reliability=ReliabilityPolicy.RELIABLE,
@@ -23,6 +26,9 @@ STATE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+PLANS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                   reliability=ReliabilityPolicy.RELIABLE,
+                   durability=DurabilityPolicy.TRANSIENT_LOCAL)
 EVENTS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                     reliability=ReliabilityPolicy.RELIABLE,
                     durability=DurabilityPolicy.TRANSIENT_LOCAL)

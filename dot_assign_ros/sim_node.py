@@ -105,7 +105,7 @@ class SimNode(Node):
             model = sc.models[sc.agent_models[i]]
             self.create_subscription(conv.command_message_type(model), f'/{name}/cmd',
                                      lambda msg, i=i: self._on_command(i, msg), qos.COMMAND)
-        self.create_subscription(DiagnosticArray, '/plan', self._on_plan, qos.LATCHED)
+        self.create_subscription(DiagnosticArray, '/plan', self._on_plan, qos.PLANS)
         self.ready = set()
         self.create_subscription(String, '/sim/ready', self._on_ready, qos.EVENTS)
 
@@ -357,7 +357,9 @@ class SimNode(Node):
         self.clock_pub.publish(clock)
         self.summary_pub.publish(conv.summary_to_msg(world.time, summary,
                                                      world.cumulative_cost))
-        self.summary_pub.wait_for_all_acked(Duration(seconds=5.0))
+        if self.exit_when_done:
+            # Give subscribers the summary before this process (and its latch) goes.
+            self.summary_pub.wait_for_all_acked(Duration(seconds=5.0))
         self.get_logger().info(
             f'done: {world.step_index} steps, total cost {summary["total_cost"]:.6g}, '
             f'{summary["switches"]} switches, {len(world.captures)} captures, '
