@@ -10,6 +10,8 @@ Each node declares the same scenario parameters, so one ``--params-file`` (or
 
 from __future__ import annotations
 
+import functools
+
 import threadpoolctl
 from rcl_interfaces.msg import ParameterDescriptor
 
@@ -35,7 +37,13 @@ def declare_scenario(node):
         'seed', 0, ParameterDescriptor(description='seed of a built-in scenario')).value
     if scenario in BUILTIN_SCENARIOS:
         return builtin_scenario(scenario, agents, targets or None, seed)
-    return load_scenario(scenario)
+    return _load_cached(scenario)
+
+
+@functools.lru_cache(maxsize=4)
+def _load_cached(path: str):
+    # Many controller nodes share one process and one scenario file.
+    return load_scenario(path)
 
 
 class StateChannel:
