@@ -215,6 +215,7 @@ def main(args=None):
                 return 2
             diagnostics = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
             node.create_timer(1.0, lambda: _publish_diagnostics(diagnostics, [node]))
+            node.get_logger().info(f'controller of {node.name} ({node.model.name})')
             executor = make_executor('events')
             executor.add_node(node)
             spin_until(executor)
@@ -256,6 +257,8 @@ def main_many(args=None):
                 return 2
             diagnostics = nodes[0].create_publisher(DiagnosticArray, '/diagnostics', 10)
             nodes[0].create_timer(1.0, lambda: _publish_diagnostics(diagnostics, nodes))
+            nodes[0].get_logger().info(f'hosting {len(nodes)} controllers: agents '
+                                       f'{options.agents} ({options.executor} executor)')
             spin_until(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
