@@ -7,18 +7,20 @@ at that moment, so a recorder that dies (SIGKILL, OOM) leaves a bag holding
 everything up to its last checkpoint:
 
 * ``mcap``: the pending chunk is closed and, after it, the summary section and
-  footer are written exactly as ``Writer.close`` writes them; the next chunk
-  overwrites that tail and the next checkpoint writes a new one. The new tail
-  is built in memory and written with one ``write`` call, so the file is torn
-  only during that call (about 0.1 ms per checkpoint); :func:`recover_bag`
-  repairs a torn file.
-* ``sqlite3``: the open transaction is committed (SQLite's own journal makes
-  that atomic; ``cache_spill`` is off so uncommitted pages never reach the
-  database file, which rosbags reads with ``immutable=1``).
+  footer are written exactly as ``Writer.close`` writes them; the next
+  checkpoint cuts that tail off and writes the next chunk and a new tail. The
+  new tail is built in memory and written with one ``write`` call, so the file
+  lacks a valid footer only during that call (well under a millisecond per
+  checkpoint); :func:`recover_bag` reads such a file.
+* ``sqlite3``: the open transaction is committed (SQLite's rollback journal
+  makes that atomic; ``cache_spill`` is off so uncommitted pages never reach
+  the database file, which rosbags reads with ``immutable=1``, past any
+  journal).
 
 Both then replace ``metadata.yaml`` atomically (write + rename) with the counts
-of what is on disk. Checkpoints survive the process dying, not power loss
-(there is no ``fsync`` for mcap; SQLite syncs its commits itself).
+of what is on disk. Checkpoints survive the process dying (SIGKILL, OOM), not
+power loss: nothing is fsync'ed (``PRAGMA synchronous = OFF`` for sqlite3),
+which keeps a checkpoint to a few milliseconds.
 
 Memory: one pending chunk or transaction (at most :data:`CHUNK_BYTES`, or one
 checkpoint interval of messages) plus one ~100-byte index entry per chunk.
@@ -38,22 +40,22 @@ encapsulation header.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 import functools
+from io import BytesIO
+from pathlib import Path
 import shutil
 import sqlite3
 import struct
-from dataclasses import dataclass, field
-from io import BytesIO
-from pathlib import Path
 
-import yaml
-from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, \
-    QosReliability, QosTime
+from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
+                                QosReliability, QosTime)
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
-from rosbags.rosbag2.metadata import parse_qos
-from rosbags.rosbag2.storage_mcap import McapWriter, decompress
+from rosbags.rosbag2.metadata import dump_qos_v9, parse_qos
+from rosbags.rosbag2.storage_mcap import decompress, McapWriter
 from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
-from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+from rosbags.typesys import get_types_from_msg, get_typestore, Stores
+import yaml
 
 __all__ = ['STORAGES', 'BAG_VERSION', 'CHUNK_BYTES', 'BagError', 'BagWriter', 'typestore',
            'message_definition', 'stamp_field', 'message_stamp_ns', 'qos_from_rmw',
@@ -150,8 +152,15 @@ class _Tail:
 
 
 def _checkpoint_mcap(storage: McapWriter, version: int, metadata: str) -> None:
+    """Close the pending chunk and write summary + footer after it; keep writing there.
+
+    The previous checkpoint's tail is cut off first, so if the process dies before the
+    new tail is complete the file simply has no footer (and everything after the last
+    complete chunk is new data, which :func:`recover_bag` reads or drops).
+    """
     real = storage.bio
-    tail = _Tail(real.tell())
+    start = real.tell()                 # the end of the data of the last checkpoint
+    tail = _Tail(start)
     storage.bio = tail
     try:
         if storage.chunk.bio.tell():
@@ -160,8 +169,8 @@ def _checkpoint_mcap(storage: McapWriter, version: int, metadata: str) -> None:
         McapWriter.close(storage, version, metadata)   # summary + footer into the tail
     finally:
         storage.bio = real
+    real.truncate(start)
     real.write(tail.buffer.getbuffer())
-    real.truncate()
     real.flush()
     real.seek(data_end)
 
@@ -173,29 +182,22 @@ def _checkpoint_sqlite3(storage: Sqlite3Writer, version: int, metadata: str) -> 
     storage.conn.commit()
 
 
-class _CheckpointStorage:
-    """What ``Writer.close`` sees during a checkpoint: ``close`` checkpoints instead."""
-
-    def __init__(self, storage):
-        self.storage = storage
-        self.path = storage.path
-
-    def close(self, version: int, metadata: str) -> None:
-        if isinstance(self.storage, McapWriter):
-            _checkpoint_mcap(self.storage, version, metadata)
-        else:
-            _checkpoint_sqlite3(self.storage, version, metadata)
+_YAML_DUMPER = getattr(yaml, 'CSafeDumper', yaml.SafeDumper)
 
 
-class _Writer(Writer):
-    def checkpoint(self) -> None:
-        """Write what ``close`` writes (storage summary, metadata.yaml), keep writing."""
-        storage = self.storage
-        self.storage = _CheckpointStorage(storage)
-        try:
-            super().close()
-        finally:
-            self.storage = storage
+def _yaml(data) -> str:
+    return yaml.dump(data, Dumper=_YAML_DUMPER, default_flow_style=False, sort_keys=False)
+
+
+def _indent(text: str, spaces: int) -> str:
+    pad = ' ' * spaces
+    return ''.join(pad + line if line.strip() else line for line in text.splitlines(True))
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + '.tmp')
+    tmp.write_text(text, 'utf8')
+    tmp.replace(path)
 
 
 @dataclass
@@ -223,14 +225,18 @@ class BagWriter:
         self.path = Path(path)
         self.storage_name = storage
         try:
-            self._writer = _Writer(self.path, version=BAG_VERSION,
-                                   storage_plugin=STORAGES[storage])
+            self._writer = Writer(self.path, version=BAG_VERSION,
+                                  storage_plugin=STORAGES[storage])
             self._writer.open()
         except WriterError as err:
             raise BagError(str(err)) from None
         if storage == 'sqlite3':
+            # Uncommitted pages stay in memory (rosbags reads the file with immutable=1,
+            # past any journal); commits go to the OS without fsync, like the mcap path.
             self._writer.storage.conn.execute('PRAGMA cache_spill = OFF')
+            self._writer.storage.conn.execute('PRAGMA synchronous = OFF')
         self.connections: dict = {}
+        self._topic_yaml: dict = {}     # topic → its topic_metadata YAML (fixed once added)
         self.stats = WriterStats()
         self._pending_bytes = 0
         self._closed = False
@@ -251,9 +257,12 @@ class BagWriter:
             raise BagError(f'topic {topic!r} is already in the bag')
         if msgdef is None or digest is None:
             msgdef, digest = message_definition(msgtype)
+        offered_qos = list(offered_qos)
         self.connections[topic] = self._writer.add_connection(
-            topic, msgtype, msgdef=msgdef, rihs01=digest,
-            offered_qos_profiles=list(offered_qos))
+            topic, msgtype, msgdef=msgdef, rihs01=digest, offered_qos_profiles=offered_qos)
+        self._topic_yaml[topic] = _yaml({
+            'name': topic, 'type': msgtype, 'serialization_format': 'cdr',
+            'offered_qos_profiles': dump_qos_v9(offered_qos), 'type_description_hash': digest})
         self.stats.per_topic[topic] = 0
 
     def write(self, topic: str, data, timestamp_ns: int) -> None:
@@ -277,11 +286,45 @@ class BagWriter:
         """Messages written since the last checkpoint."""
         return self.stats.messages - self.stats.checkpointed_messages
 
+    def _metadata(self) -> str:
+        """The rosbag2 (v9) bag information of what is written, as YAML.
+
+        The layout ``rosbags.rosbag2.Writer.close`` writes, emitted with PyYAML's C
+        dumper and each topic's part cached: ruamel (which ``close`` uses) takes
+        ~0.1 s for 25 topics, too slow to repeat every checkpoint.
+        """
+        w = self._writer
+        count = sum(w.counts.values())
+        start = w.min_timestamp
+        duration = max(0, w.max_timestamp - w.min_timestamp)
+        name = w.storage.path.name
+        head = _yaml({
+            'version': BAG_VERSION, 'storage_identifier': self.storage_name,
+            'relative_file_paths': [name], 'duration': {'nanoseconds': duration},
+            'starting_time': {'nanoseconds_since_epoch': start}, 'message_count': count})
+        topics = ''.join(
+            f'- message_count: {w.counts[c.id]}\n  topic_metadata:\n'
+            + _indent(self._topic_yaml[topic], 4) for topic, c in self.connections.items())
+        tail = _yaml({
+            'compression_format': '', 'compression_mode': '',
+            'files': [{'path': name, 'starting_time': {'nanoseconds_since_epoch': start},
+                       'duration': {'nanoseconds': duration}, 'message_count': count}],
+            'custom_data': None, 'ros_distro': 'rosbags'})
+        return head + 'topics_with_message_count:' + ('\n' + topics if topics else ' []\n') \
+            + tail
+
     def checkpoint(self) -> None:
         """Make the bag on disk complete and readable with everything written so far."""
         if self._closed:
             return
-        self._writer.checkpoint()
+        metadata = self._metadata()
+        storage = self._writer.storage
+        if isinstance(storage, McapWriter):
+            _checkpoint_mcap(storage, BAG_VERSION, metadata.rstrip())
+        else:
+            _checkpoint_sqlite3(storage, BAG_VERSION, metadata.rstrip())
+        _atomic_write(self.path / 'metadata.yaml',
+                      'rosbag2_bagfile_information:\n' + _indent(metadata, 2))
         self._pending_bytes = 0
         self.stats.checkpoints += 1
         self.stats.checkpointed_messages = self.stats.messages
@@ -373,17 +416,27 @@ def _scan_mcap(file: Path):
                 return
             if op in (0x0F, 0x02, 0x0C):       # data end, footer, metadata: summary follows
                 return
-            if op == 0x06:
-                _, _, size, crc = struct.unpack_from('<QQQI', body, 0)
-                compression, offset = _string(body, 28)
-                (compressed_size,) = struct.unpack_from('<Q', body, offset)
-                offset += 8
-                inner = BytesIO(decompress(body[offset:offset + compressed_size], compression,
-                                           size, crc))
-                while inner.tell() < size:
-                    yield from _parse_data_record(*_record(inner))
-            else:
-                yield from _parse_data_record(op, body)
+            try:
+                items = _chunk_items(body) if op == 0x06 else list(_parse_data_record(op, body))
+            except (EOFError, struct.error, UnicodeDecodeError, ValueError, KeyError):
+                return      # a complete record that does not parse: trust nothing after it
+            yield from items
+
+
+def _chunk_items(body: bytes) -> list:
+    _, _, size, crc = struct.unpack_from('<QQQI', body, 0)
+    compression, offset = _string(body, 28)
+    (compressed_size,) = struct.unpack_from('<Q', body, offset)
+    offset += 8
+    try:
+        inner = BytesIO(decompress(body[offset:offset + compressed_size], compression, size,
+                                   crc))
+    except Exception as err:  # noqa: BLE001 - rosbags' ReaderError on a bad chunk
+        raise ValueError(str(err)) from None
+    items = []
+    while inner.tell() < size:
+        items.extend(_parse_data_record(*_record(inner)))
+    return items
 
 
 def _parse_data_record(op: int, body: bytes):
@@ -436,11 +489,26 @@ def _recover_mcap(file: Path, writer: BagWriter) -> None:
 
 def _recover_sqlite3(file: Path, writer: BagWriter) -> None:
     from rosbags.rosbag2.storage_sqlite3 import Sqlite3Reader
-    # Opening the database read-write rolls a hot journal back (an interrupted commit).
-    with sqlite3.connect(file) as conn:
-        conn.execute('SELECT count(*) FROM messages').fetchone()
-    conn.close()
-    reader = Sqlite3Reader(file)
+    # A copy, opened read-write: SQLite rolls a hot journal back (an interrupted commit)
+    # there, and the recorded files stay as they were.
+    scratch = writer.path.parent / f'.{writer.path.name}.scratch'
+    scratch.mkdir(exist_ok=True)
+    try:
+        for source in (file, file.with_name(file.name + '-journal')):
+            if source.exists():
+                shutil.copy2(source, scratch / source.name)
+        copy = scratch / file.name
+        conn = sqlite3.connect(copy)
+        try:
+            conn.execute('SELECT count(*) FROM messages').fetchone()
+        finally:
+            conn.close()
+        _copy_sqlite3(Sqlite3Reader(copy), writer)
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+
+
+def _copy_sqlite3(reader, writer: BagWriter) -> None:
     reader.open()
     try:
         definitions = {name: text for name, _, text in reader.dbconn.execute(

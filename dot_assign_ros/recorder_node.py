@@ -1,33 +1,41 @@
 """recorder_node: record every topic of the graph into a rosbag2 directory.
 
 ``recorder BAG [--storage mcap|sqlite3] [--topics REGEX] [--exclude REGEX] [--all]``
-(``ros2 run dot_assign_ros recorder …``, or ``dot-assign run --bag BAG``).
+(``ros2 run dot_assign_ros recorder …``; ``dot-assign run --bag BAG`` starts one).
 
 * Discovery: every ``discovery_period`` s the node lists the graph's topics
-  and subscribes to each new one that has a publisher. The subscription takes
-  the publishers' offered QoS (RELIABLE if they all are, TRANSIENT_LOCAL if
-  they all are, so a late subscription still gets the latched plan, goals and
-  current states), depth 1000. ``/rosout`` and ``/parameter_events`` are
-  left out unless ``--all``.
-* Given the ``scenario`` parameter (every node of a ``dot-assign run`` gets it
-  from the run's params file), the node also subscribes at start-up, before
-  anything is published, to every topic that scenario's graph uses
-  (``docs/GRAPH.md``): discovery alone would miss the first ``/clock`` and the
-  first commands, which are volatile.
+  and subscribes to each new one that has a publisher, with the publishers'
+  offered QoS (RELIABLE if they all are, TRANSIENT_LOCAL if they all are, so a
+  late subscription still gets the latched plan, goals and current states),
+  depth 1000. ``/rosout`` and ``/parameter_events`` are left out unless
+  ``--all``; types rosbags' Jazzy store does not know are skipped (their
+  definitions could not be stored).
+* Start-up: given the ``scenario`` parameter (a ``dot-assign run`` passes every
+  node the run's params file, which names it), the node also subscribes at
+  once to every topic that scenario's graph uses (:func:`graph_topics`), and
+  reports ``ready_name`` on ``/sim/ready`` when each of them has a matched
+  publisher. The sim (``wait_for: [runner, recorder]``) publishes its first
+  step only then, so nothing volatile (the first ``/clock``, the first
+  commands) goes by before the recorder listens.
 * Messages are taken raw (``raw=True``: the CDR bytes exactly as rclpy
-  delivered them) and written with rosbags, with the Jazzy message definition
-  and type hash, so any rosbag2 / MCAP reader decodes them.
-* Bag timestamps are sim time: the message's own stamp (``header.stamp``, or
-  the leading ``builtin_interfaces/Time`` of ``/clock``) when its type has one,
-  else the newest ``/clock`` the recorder has received (before any, the node's
-  clock). Messages are written in the order they are received; readers sort
-  by timestamp (the mcap summary indexes every chunk).
+  delivered them) and written with rosbags with the Jazzy message definition
+  and type hash, so any rosbag2 or MCAP reader decodes them.
+* Bag timestamps are sim time: the message's own stamp when its type starts
+  with one (every ``header.stamp``; ``/clock``'s ``clock``), else the sim
+  clock: the newest ``/clock`` received or, under ``use_sim_time`` before the
+  first one, the node's clock (0). Once there is a sim clock, a stamp further
+  than ``max_stamp_skew`` from it is on another clock (nodes that stamp
+  ``/diagnostics`` with wall time) and the sim clock replaces it. Without any
+  sim clock (a graph with no ``/clock``) stamps are kept and header-less
+  messages get the node's (wall) clock. Messages are written in the order
+  they are received; readers order them by timestamp.
 * Crash safety: every ``checkpoint_period`` s of wall time, and before 1 MiB
   is pending, the bag on disk is made complete (:class:`bag_io.BagWriter`),
-  so a recorder that is killed leaves a bag that opens with everything up to
-  its last checkpoint. SIGINT / SIGTERM close it cleanly after draining what
-  is already queued (``drain_quiet`` s without a new message, at most
-  ``drain_timeout`` s).
+  so a recorder that is killed leaves a bag that opens, holding everything up
+  to its last checkpoint. SIGINT / SIGTERM close the bag cleanly after
+  draining what the middleware already holds: the recorder may trail a
+  lockstep sim by a few hundred messages, so it keeps taking messages until
+  ``drain_quiet`` s pass without one, at most ``drain_timeout`` s.
 """
 
 from __future__ import annotations
@@ -40,8 +48,9 @@ import sys
 import threading
 import time
 
-import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
+import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -84,7 +93,8 @@ def graph_topics(scenario) -> dict:
 
     from . import msg_conversions as conv
     from .node_common import StateChannel
-    topics = {'/clock': (Clock, qos.CLOCK), '/plan': (DiagnosticArray, qos.LATCHED),
+    topics = {'/clock': (Clock, qos.CLOCK),
+              '/plan': (DiagnosticArray, qos.PLANS),
               '/sim/status': (DiagnosticArray, qos.LATCHED),
               '/sim/active_plan': (DiagnosticArray, qos.LATCHED),
               '/sim/captures': (DiagnosticArray, qos.EVENTS),
@@ -151,11 +161,11 @@ class RecorderNode(Node):
             ParameterDescriptor(description='on SIGINT, wall s without a new message '
                                             'before closing the bag')).value
         self.drain_timeout = self.declare_parameter(
-            'drain_timeout', 2.0,
+            'drain_timeout', 5.0,
             ParameterDescriptor(description='on SIGINT, most wall s spent draining')).value
         self.max_stamp_skew = self.declare_parameter(
             'max_stamp_skew', 3600.0,
-            ParameterDescriptor(description='s: a stamp further than this from the recorder\'s '
+            ParameterDescriptor(description="s: a stamp further than this from the recorder's "
                                             'clock is on another clock (wall-stamped '
                                             'diagnostics) and is not used as the bag '
                                             'timestamp')).value
@@ -163,17 +173,22 @@ class RecorderNode(Node):
             'ready_timeout', 60.0,
             ParameterDescriptor(description='wall s to wait for a publisher on every topic '
                                             'of the scenario before reporting ready anyway')).value
+        self.ready_settle = self.declare_parameter(
+            'ready_settle', 0.3,
+            ParameterDescriptor(description='wall s between every expected topic matching '
+                                            'here and reporting ready, for the publishers '
+                                            'to match this node too')).value
         self.ready_name = self.declare_parameter(
             'ready_name', 'recorder',
             ParameterDescriptor(description='name reported on /sim/ready once subscribed '
-                                            '(the sim\'s wait_for lists it)')).value
+                                            "(the sim's wait_for lists it)")).value
         scenario = self.declare_parameter(
             'scenario', '',
             ParameterDescriptor(description='scenario YAML (or built-in name) of the graph: '
                                             'subscribe to its topics before they are '
                                             'published; empty: discovery only')).value
         for name in ('discovery_period', 'checkpoint_period', 'drain_quiet', 'drain_timeout',
-                     'max_stamp_skew', 'ready_timeout'):
+                     'max_stamp_skew', 'ready_timeout', 'ready_settle'):
             if not getattr(self, name) > 0:
                 raise ValueError(f'parameter {name} must be > 0, got {getattr(self, name)}')
         self.include = re.compile(topics) if topics else None
@@ -186,10 +201,13 @@ class RecorderNode(Node):
         self.latest_clock_ns = None
         self.last_message_wall = time.monotonic()
         self.foreign_stamps = 0
+        self.sim_time = bool(self.get_parameter('use_sim_time').value)
         self.expected: list = []        # topics to see a publisher on before ready
         self.created_at = time.monotonic()
-        self.reported_ready = False
-        self.ready_pub = self.create_publisher(String, '/sim/ready', qos.EVENTS)
+        self.reported_ready = not scenario     # only a graph's recorder reports ready
+        self.matched_at = None
+        self.ready_pub = (self.create_publisher(String, '/sim/ready', qos.EVENTS)
+                          if scenario else None)
 
         if scenario:
             from .core.scenario import load_scenario
@@ -201,10 +219,13 @@ class RecorderNode(Node):
                         history=HistoryPolicy.KEEP_LAST, depth=depth,
                         reliability=profile.reliability, durability=profile.durability))
                     self.expected.append(topic)
+        # Wall-clock timers: under use_sim_time node timers run on /clock, which does not
+        # advance before the sim starts (and the sim waits for this node to be ready).
+        wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._discover()
-        self.create_timer(self.discovery_period, self._discover)
-        self.create_timer(0.05, self._report_ready)
-        self.create_timer(self.checkpoint_period, self._checkpoint)
+        self.create_timer(self.discovery_period, self._discover, clock=wall)
+        self.create_timer(0.05, self._report_ready, clock=wall)
+        self.create_timer(self.checkpoint_period, self._checkpoint, clock=wall)
         self.get_logger().info(
             f'recording into {self.writer.path} ({storage}), checkpoint every '
             f'{self.checkpoint_period} s' + (f', {len(self.recorded)} topics of scenario '
@@ -255,12 +276,23 @@ class RecorderNode(Node):
         """
         if self.reported_ready:
             return
+        now = time.monotonic()
         missing = [t for t in self.expected if self.recorded[t][1].get_publisher_count() == 0]
         if missing:
-            if time.monotonic() - self.created_at < self.ready_timeout:
+            if now - self.created_at < self.ready_timeout:
+                self.get_logger().info(f'waiting for publishers on {missing}',
+                                       throttle_duration_sec=2.0)
                 return
             self.get_logger().warning(f'no publisher within {self.ready_timeout} s on '
                                       f'{missing}; reporting ready anyway')
+        else:
+            # Matching is per side: this node's readers have matched, the publishers'
+            # writers match them a moment later (a volatile first command sent before
+            # that would be lost). Give them that moment.
+            if self.matched_at is None:
+                self.matched_at = now
+            if now - self.matched_at < self.ready_settle:
+                return
         self.ready_pub.publish(String(data=self.ready_name))
         self.reported_ready = True
 
@@ -274,7 +306,7 @@ class RecorderNode(Node):
             published = str(getattr(info, 'topic_type_hash', ''))
             if published.startswith('RIHS01_') and published != digest:
                 self.get_logger().warning(
-                    f'{topic}: the publisher\'s type hash {published} differs from the '
+                    f"{topic}: the publisher's type hash {published} differs from the "
                     f'Jazzy definition stored ({digest})')
                 break
 
@@ -286,12 +318,20 @@ class RecorderNode(Node):
         stamp = bag_io.message_stamp_ns(type_name, data)
         if topic == '/clock' and stamp is not None:
             self.latest_clock_ns = stamp
-        now = (self.latest_clock_ns if self.latest_clock_ns is not None
-               else self.get_clock().now().nanoseconds)
-        if stamp is not None and abs(stamp - now) > self.max_stamp_skew * 1e9:
+        # The sim clock: the newest /clock, or (use_sim_time, none yet) the node's, at 0.
+        if self.latest_clock_ns is not None:
+            sim_now = self.latest_clock_ns
+        elif self.sim_time:
+            sim_now = self.get_clock().now().nanoseconds
+        else:
+            sim_now = None
+        if stamp is not None and sim_now is not None \
+                and abs(stamp - sim_now) > self.max_stamp_skew * 1e9:
             self.foreign_stamps += 1
             stamp = None
-        self.writer.write(topic, data, now if stamp is None else stamp)
+        if stamp is None:
+            stamp = sim_now if sim_now is not None else self.get_clock().now().nanoseconds
+        self.writer.write(topic, data, stamp)
         self.last_message_wall = time.monotonic()
 
     def _checkpoint(self):
@@ -302,11 +342,14 @@ class RecorderNode(Node):
     def drain(self, executor):
         """Take what is already queued: spin until quiet for drain_quiet s (bounded)."""
         start = time.monotonic()
+        before = self.writer.stats.messages
         self.last_message_wall = start
         while time.monotonic() - start < self.drain_timeout:
             executor.spin_once(timeout_sec=0.02)
             if time.monotonic() - self.last_message_wall >= self.drain_quiet:
                 break
+        self.get_logger().info(f'drained {self.writer.stats.messages - before} messages in '
+                               f'{time.monotonic() - start:.2f} s')
 
     def close(self):
         self.writer.close()
@@ -315,7 +358,7 @@ class RecorderNode(Node):
             f'closed {self.writer.path}: {stats.messages} messages on '
             f'{len(stats.per_topic)} topics, {stats.bytes} bytes of CDR, '
             f'{stats.checkpoints} checkpoints, {self.foreign_stamps} stamps on another '
-            'clock replaced by the recorder\'s')
+            "clock replaced by the recorder's")
 
 
 def main(args=None):

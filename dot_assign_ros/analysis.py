@@ -1,0 +1,744 @@
+"""Analysis of a recorded run from its bag alone (rosbags and the core; no rclpy).
+
+``dot-assign analyze BAG [BAG ...] [--out DIR] [--json]``, or
+:func:`analyze_bag` / :func:`analyze_bags` from Python.
+
+What is read from where
+-----------------------
+* the models and control period: ``/sim/scenario`` (the sim's scenario YAML,
+  latched). A bag without it falls back to built-in models recognised by the
+  state names (``/<entity>/state`` JointState names, or Odometry only → the
+  double integrator) and the ``/clock`` spacing; that assumes built-in
+  parameters and says so in :attr:`BagAnalysis.notes`;
+* states x_k, y_k: ``/<entity>/odom`` (models Odometry holds exactly) or
+  ``/<entity>/state``, by ``header.stamp``; goals: ``/<target>/goal``;
+* commands u_k: ``/<agent>/cmd``, by ``header.stamp``; a command missing from
+  the bag is solved from the agent's next state, x_{k+1} = Φ x_k + Γ u_k (exact
+  to rounding; said in :attr:`BagAnalysis.notes`);
+* the plan the world ran from step k on: ``/sim/active_plan``, stamped when the
+  sim adopted it (fallback, older bags: ``/plan`` with the sim's rule, the newest
+  plan with time ≤ t_k < valid_until);
+* captures, losses, removals, appearances: ``/sim/captures``;
+* the live result, for comparison: ``/sim/summary``.
+
+What is computed
+----------------
+Each agent's cumulative cost with the core's exact digital interval cost,
+exactly as :meth:`World.step` accrues it: for every step k and every active
+agent i whose assigned target j is active,
+
+.. math::  c_i \\mathrel{+}= [\\tilde z_k; u_k]^\\top W [\\tilde z_k; u_k],\\quad
+           \\tilde z_k = [x_k - g_j;\\ y_k - g_j]
+
+(:meth:`DigitalLQT.interval_cost`); switches between consecutive adopted plans
+over the agents still active (:func:`count_switches`), the captures, and the
+assignment compute time (Σ of the adopted plans' cost-matrix + solve times).
+The predicted optimum is re-planned from the step-0 states with the core.
+
+If a step lacks a state, command or plan it needs (a recorder killed mid-run),
+the costs stop there: :attr:`BagAnalysis.complete` is False and
+:attr:`BagAnalysis.steps_analyzed` says how far they go.
+
+Figures (PNG, :mod:`dot_assign_ros.figures`): ``cumulative_cost.png`` (swarm
+cost over time normalised by the predicted optimum), ``trajectories_3d.png``
+and ``trajectories_xy.png``. Over several bags (a dyn and an emd bag of one
+scenario) every figure draws all of them, and the table has one column each.
+"""
+
+from __future__ import annotations
+
+import argparse
+import bisect
+from dataclasses import dataclass, field
+import json
+import math
+from pathlib import Path
+import re
+import sys
+import tempfile
+
+import numpy as np
+import yaml
+
+from . import bag_io
+from . import msg_conversions as conv
+from .core.lqt import zoh_discretize
+from .core.models import BUILTIN_MODELS, get_model
+from .core.planning import count_switches, make_plan, Pricing
+from .core.scenario import agent_name, Scenario, target_name
+
+__all__ = ['AnalysisError', 'BagAnalysis', 'analyze_bag', 'analyze_bags', 'comparison_table',
+           'write_figures', 'main']
+
+LABELS = {'dyn': 'Dyn', 'emd': 'EMD'}
+_ENTITY_TOPIC = re.compile(r'^/(agent|target)_(0|[1-9][0-9]*)/(odom|state|cmd|goal)$')
+
+
+class AnalysisError(ValueError):
+    """A bag cannot be analysed (the message says what is missing)."""
+
+
+@dataclass
+class BagAnalysis:
+    """What a bag says about its run.
+
+    Attributes
+    ----------
+    path : str
+        The bag analysed (``recovered_from`` names the original if it had to be
+        recovered first).
+    policy : str
+        'dyn' or 'emd' (from the plans).
+    times : array (K + 1,)
+        Step times t_k = k h (s).
+    agent_costs : array (K + 1, n)
+        Each agent's cumulative cost up to t_k; NaN after ``steps_analyzed``.
+    agent_trajectories, target_trajectories : arrays (K + 1, n | m, d)
+        Recorded states, NaN where an entity was inactive or not recorded.
+    total_cost : float
+        Σ of the agents' costs at ``steps_analyzed``.
+    switches, plans, captures : int
+    assignment_time : float
+        Σ compute time (s) of the plans the world adopted.
+    predicted_optimum : float
+        Σ C[i, σ*(i)] of the optimal plan from the step-0 states.
+    summary : dict
+        The live ``/sim/summary`` (text values, ``agent_costs`` floats), empty if absent.
+    """
+
+    path: str
+    scenario: str
+    policy: str
+    storage: str
+    control_period: float
+    num_steps: int
+    steps_analyzed: int
+    complete: bool
+    times: np.ndarray
+    agent_costs: np.ndarray
+    agent_trajectories: np.ndarray
+    target_trajectories: np.ndarray
+    position_indices: tuple
+    total_cost: float
+    switches: int
+    plans: int
+    plans_published: int
+    captures: int
+    capture_list: list
+    assignment_time: float
+    predicted_optimum: float
+    final_assignment: dict
+    message_counts: dict
+    summary: dict = field(default_factory=dict)
+    recovered_from: str = ''
+    scenario_source: str = '/sim/scenario'
+    notes: list = field(default_factory=list)
+    figures: dict = field(default_factory=dict)
+
+    @property
+    def label(self) -> str:
+        return LABELS.get(self.policy, self.policy)
+
+    @property
+    def final_costs(self) -> np.ndarray:
+        """Each agent's cost at ``steps_analyzed`` (n,)."""
+        return self.agent_costs[self.steps_analyzed]
+
+    def live_differences(self) -> dict:
+        """Analysis minus live summary: relative cost errors and count differences.
+
+        Empty when the bag has no ``/sim/summary``.
+        """
+        s = self.summary
+        if not s:
+            return {}
+        live_total = float(s['total_cost'])
+        live_agents = np.asarray(s.get('agent_costs', []), dtype=float)
+        out = {'total_cost': _relative(self.total_cost, live_total),
+               'switches': self.switches - int(s['switches']),
+               'plans': self.plans - int(s['plans']),
+               'captures': self.captures - int(s['captures']),
+               'assignment_time': _relative(self.assignment_time,
+                                            float(s['assignment_time']))}
+        if live_agents.shape == self.final_costs.shape:
+            out['agent_costs'] = max((_relative(a, b) for a, b in
+                                      zip(self.final_costs, live_agents)), default=0.0)
+        return out
+
+    def as_dict(self) -> dict:
+        """JSON-ready headline numbers (no arrays but the final per-agent costs)."""
+        return {
+            'path': self.path, 'recovered_from': self.recovered_from,
+            'scenario': self.scenario, 'scenario_source': self.scenario_source,
+            'policy': self.policy, 'storage': self.storage,
+            'control_period': self.control_period, 'num_steps': self.num_steps,
+            'steps_analyzed': self.steps_analyzed, 'complete': self.complete,
+            'agents': int(self.agent_costs.shape[1]),
+            'targets': int(self.target_trajectories.shape[1]),
+            'total_cost': self.total_cost, 'agent_costs': self.final_costs.tolist(),
+            'predicted_optimum': self.predicted_optimum,
+            'total_over_optimum': self.total_cost / self.predicted_optimum
+            if self.predicted_optimum else float('nan'),
+            'switches': self.switches, 'plans': self.plans,
+            'plans_published': self.plans_published, 'captures': self.captures,
+            'capture_list': self.capture_list, 'assignment_time': self.assignment_time,
+            'final_assignment': {str(k): v for k, v in self.final_assignment.items()},
+            'message_counts': self.message_counts,
+            'live_summary': {k: v for k, v in self.summary.items()},
+            'live_differences': self.live_differences(),
+            'notes': list(self.notes), 'figures': dict(self.figures),
+        }
+
+
+def _relative(a: float, b: float) -> float:
+    scale = max(abs(a), abs(b))
+    return 0.0 if scale == 0 else abs(a - b) / scale
+
+
+# ------------------------------------------------------------------ reading
+@dataclass
+class _Setup:
+    name: str
+    models: dict
+    agent_models: list
+    target_models: list
+    period: float
+    num_steps: int
+    goals: np.ndarray | None
+    source: str
+    notes: list
+
+
+class _Recorded:
+    """Everything the analysis takes from the bag, by topic and step."""
+
+    def __init__(self):
+        self.scenario_yaml = None
+        self.states: dict = {}          # topic → {step: state}
+        self.goals: dict = {}           # target → goal
+        self.commands: dict = {}        # agent → {step: u}
+        self.adopted: list = []         # (adoption step, plan)
+        self.plans: list = []           # plans on /plan
+        self.events: list = []
+        self.summary: dict = {}
+        self.clock_ns: list = []
+        self.joint_names: dict = {}     # /<entity>/state → first JointState names
+        self.counts: dict = {}
+
+
+def _command(msg, model) -> np.ndarray:
+    """u (du,) of an AccelStamped / WrenchStamped (rosbags) message for ``model``."""
+    kind = conv.command_message_type(model).__name__
+    if kind == 'AccelStamped':
+        return conv.point_to_array(msg.accel.linear, 'AccelStamped.accel.linear')
+    force = conv.point_to_array(msg.wrench.force, 'WrenchStamped.wrench.force')
+    torque = conv.point_to_array(msg.wrench.torque, 'WrenchStamped.wrench.torque')
+    return np.concatenate([force[2:], torque])
+
+
+def _open(path: Path):
+    from rosbags.highlevel import AnyReader
+    return AnyReader([path])
+
+
+def _messages(reader, connections):
+    """reader.messages over ``connections`` only (AnyReader reads everything for [])."""
+    return reader.messages(connections=connections) if connections else iter(())
+
+
+def _read_scenario_yaml(path: Path):
+    with _open(path) as reader:
+        connections = [c for c in reader.connections if c.topic == '/sim/scenario']
+        for connection, _, raw in _messages(reader, connections):
+            return reader.deserialize(raw, connection.msgtype).data
+    return None
+
+
+def _setup_from_scenario(text: str) -> _Setup:
+    scenario = Scenario.from_dict(yaml.safe_load(text))
+    return _Setup(scenario.name, scenario.models, list(scenario.agent_models),
+                  list(scenario.target_models), scenario.control_period, scenario.num_steps,
+                  scenario.target_goals, '/sim/scenario', [])
+
+
+def _infer_setup(reader) -> _Setup:
+    """Entities, built-in models and period from topic names, state names and /clock."""
+    entities = {'agent': {}, 'target': {}}
+    for connection in reader.connections:
+        match = _ENTITY_TOPIC.match(connection.topic)
+        if match:
+            kind, index, leaf = match.group(1), int(match.group(2)), match.group(3)
+            entities[kind].setdefault(index, set()).add(leaf)
+    if not entities['agent'] or not entities['target']:
+        raise AnalysisError('the bag has no /sim/scenario and no /agent_<i> and '
+                            '/target_<j> topics to infer the entities from')
+    names = {}
+    state_topics = [c for c in reader.connections if c.topic.endswith('/state')]
+    for connection, _, raw in _messages(reader, state_topics):
+        if connection.topic not in names:
+            names[connection.topic] = tuple(reader.deserialize(raw, connection.msgtype).name)
+    by_names = {tuple(get_model(m).state_names): m for m in BUILTIN_MODELS}
+    point_mass = by_names.get(conv.POINT_MASS_STATES)
+
+    def model_of(kind, index):
+        topic = f'/{kind}_{index}/state'
+        if topic in names:
+            if names[topic] not in by_names:
+                raise AnalysisError(f'{topic} names states {names[topic]} of no built-in model '
+                                    'and the bag has no /sim/scenario')
+            return by_names[names[topic]]
+        return point_mass
+
+    clock = []
+    for connection, _, raw in _messages(
+            reader, [c for c in reader.connections if c.topic == '/clock']):
+        clock.append(bag_io.message_stamp_ns(connection.msgtype, raw))
+    if len(clock) < 2:
+        raise AnalysisError('the bag has no /sim/scenario and too little /clock to find the '
+                            'control period')
+    period = float(np.median(np.diff(np.array(sorted(clock), dtype=np.int64)))) / 1e9
+    agents = [model_of('agent', i) for i in range(max(entities['agent']) + 1)]
+    targets = [model_of('target', j) for j in range(max(entities['target']) + 1)]
+    models = {m: get_model(m) for m in set(agents + targets)}
+    steps = int(round((max(clock) - min(clock)) / 1e9 / period))
+    return _Setup('(inferred)', models, agents, targets, period, steps, None, 'inferred',
+                  ['no /sim/scenario: models inferred from state names as built-ins with '
+                   f'their built-in parameters, control period {period!r} s from /clock'])
+
+
+def _read(path: Path, setup_text: str | None) -> tuple[_Setup, _Recorded]:
+    rec = _Recorded()
+    with _open(path) as reader:
+        setup = (_setup_from_scenario(setup_text) if setup_text is not None
+                 else _infer_setup(reader))
+        period = setup.period
+        models = setup.models
+        kinds = {}
+        for i, name in enumerate(setup.agent_models):
+            model = models[name]
+            leaf = 'odom' if conv.odometry_is_exact(model) else 'state'
+            kinds[f'/{agent_name(i)}/{leaf}'] = ('state', model)
+            kinds[f'/{agent_name(i)}/cmd'] = ('cmd', model, i)
+        for j, name in enumerate(setup.target_models):
+            model = models[name]
+            leaf = 'odom' if conv.odometry_is_exact(model) else 'state'
+            kinds[f'/{target_name(j)}/{leaf}'] = ('state', model)
+            kinds[f'/{target_name(j)}/goal'] = ('goal', model, j)
+        kinds.update({'/plan': ('plan',), '/sim/active_plan': ('adopted',),
+                      '/sim/captures': ('event',), '/sim/summary': ('summary',),
+                      '/clock': ('clock',)})
+        rec.counts = {c.topic: c.msgcount for c in reader.connections}
+        wanted = [c for c in reader.connections if c.topic in kinds]
+        for connection, _, raw in _messages(reader, wanted):
+            kind = kinds[connection.topic]
+            if kind[0] == 'clock':
+                rec.clock_ns.append(bag_io.message_stamp_ns(connection.msgtype, raw))
+                continue
+            msg = reader.deserialize(raw, connection.msgtype)
+            try:
+                if kind[0] == 'state':
+                    step = conv.stamp_to_step(msg.header.stamp, period)
+                    rec.states.setdefault(connection.topic, {})[step] = \
+                        _state(msg, kind[1])
+                elif kind[0] == 'cmd':
+                    step = conv.stamp_to_step(msg.header.stamp, period)
+                    rec.commands.setdefault(kind[2], {})[step] = _command(msg, kind[1])
+                elif kind[0] == 'goal':
+                    rec.goals[kind[2]] = _state(msg, kind[1])
+                elif kind[0] == 'plan':
+                    rec.plans.append(conv.msg_to_plan(msg)[0])
+                elif kind[0] == 'adopted':
+                    step = conv.stamp_to_step(msg.header.stamp, period)
+                    rec.adopted.append((step, conv.msg_to_plan(msg)[0]))
+                elif kind[0] == 'event':
+                    rec.events.append(conv.msg_to_event(msg))
+                elif kind[0] == 'summary':
+                    rec.summary = conv.msg_to_summary(msg)
+            except conv.ConversionError as err:
+                raise AnalysisError(f'{connection.topic}: {err}') from None
+    return setup, rec
+
+
+def _state(msg, model) -> np.ndarray:
+    if hasattr(msg, 'pose'):
+        return conv.odometry_to_state(msg, model)
+    return conv.joint_state_to_state(msg, model)
+
+
+# ------------------------------------------------------------------ analysis
+def _activity(setup: _Setup, events: list):
+    """Per entity, the steps it is active in: [start, stop) for agents and targets."""
+    h = setup.period
+    n, m = len(setup.agent_models), len(setup.target_models)
+    agent_stop = [math.inf] * n
+    target_start, target_stop = [0] * m, [math.inf] * m
+    appears = {e['target'] for e in events if e['event'] == 'appeared' and 'target' in e}
+    for j in appears:
+        target_start[j] = math.inf
+    for e in events:
+        step = int(round(e['time'] / h))
+        if e['event'] in ('captured', 'lost', 'removed') and 'agent' in e:
+            agent_stop[e['agent']] = min(agent_stop[e['agent']], step)
+        if e['event'] == 'captured' and 'target' in e:
+            target_stop[e['target']] = min(target_stop[e['target']], step)
+        if e['event'] == 'appeared' and 'target' in e:
+            target_start[e['target']] = min(target_start[e['target']], step)
+    return agent_stop, target_start, target_stop
+
+
+def _plan_schedule(rec: _Recorded, period: float):
+    """A function step → plan in force (None if none), and the adopted plans in order."""
+    if rec.adopted:
+        adopted = sorted(rec.adopted, key=lambda a: (a[0], a[1].time, a[1].plan_id))
+        unique, seen = [], set()
+        for step, plan in adopted:
+            if plan.plan_id not in seen:
+                seen.add(plan.plan_id)
+                unique.append((step, plan))
+
+        steps = [step for step, _ in unique]
+
+        def at(k):
+            index = bisect.bisect_right(steps, k)
+            return unique[index - 1][1] if index else None
+        return at, unique
+    # No /sim/active_plan: the sim's rule over every plan heard on /plan.
+    plans = {p.plan_id: p for p in rec.plans}
+
+    def at(k):
+        t = k * period
+        eps = 1e-9 * max(1.0, t)
+        valid = [p for p in plans.values() if p.time <= t + eps and t < p.valid_until - eps]
+        return max(valid, key=lambda p: (p.time, p.plan_id)) if valid else None
+    order, last = [], None
+    for k in range(int(round(max([p.time for p in plans.values()] or [0]) / period)) + 1):
+        plan = at(k)
+        if plan is not None and (last is None or plan.plan_id != last.plan_id):
+            order.append((k, plan))
+            last = plan
+    return at, order
+
+
+def _analyze(path: Path, storage: str, setup: _Setup, rec: _Recorded) -> BagAnalysis:
+    sc_models = setup.models
+    n, m = len(setup.agent_models), len(setup.target_models)
+    K, h = setup.num_steps, setup.period
+    d = next(iter(sc_models.values())).state_dim
+    pricing = Pricing(sc_models, 'digital', h)
+    agent_stop, target_start, target_stop = _activity(setup, rec.events)
+    plan_at, adopted = _plan_schedule(rec, h)
+    if not adopted:
+        raise AnalysisError(f'{path}: no plan in the bag (/sim/active_plan or /plan)')
+
+    def topic(kind, index, model_name):
+        leaf = 'odom' if conv.odometry_is_exact(sc_models[model_name]) else 'state'
+        return f'/{kind}_{index}/{leaf}'
+    agent_states = [rec.states.get(topic('agent', i, name), {})
+                    for i, name in enumerate(setup.agent_models)]
+    target_states = [rec.states.get(topic('target', j, name), {})
+                     for j, name in enumerate(setup.target_models)]
+    goals = {}
+    for j in range(m):
+        if j in rec.goals:
+            goals[j] = rec.goals[j]
+        elif setup.goals is not None:
+            goals[j] = setup.goals[j]
+
+    times = np.arange(K + 1) * h
+    agent_traj = np.full((K + 1, n, d), np.nan)
+    target_traj = np.full((K + 1, m, d), np.nan)
+    for trajectory, table in ((agent_traj, agent_states), (target_traj, target_states)):
+        for index, states in enumerate(table):
+            for step, state in states.items():
+                if 0 <= step <= K:
+                    trajectory[step, index] = state
+
+    commands = {i: dict(rec.commands.get(i, {})) for i in range(n)}
+    zoh = {name: zoh_discretize(sc_models[name], h) for name in set(setup.agent_models)}
+    reconstructed = 0
+
+    def command(i, k):
+        """u_k of agent i: recorded, else solved from x_{k+1} = Φ x_k + Γ u_k."""
+        nonlocal reconstructed
+        u = commands[i].get(k)
+        x0, x1 = agent_states[i].get(k), agent_states[i].get(k + 1)
+        if u is None and x0 is not None and x1 is not None:
+            Phi, Gamma = zoh[setup.agent_models[i]]
+            if np.linalg.matrix_rank(Gamma) == Gamma.shape[1]:
+                u = np.linalg.lstsq(Gamma, x1 - Phi @ x0, rcond=None)[0]
+                commands[i][k] = u
+                reconstructed += 1
+        return u
+
+    cumulative = np.full((K + 1, n), np.nan)
+    cumulative[0] = 0.0
+    notes = list(setup.notes)
+    steps_analyzed = K
+    for k in range(K):
+        plan = plan_at(k)
+        missing = []
+        if plan is None:
+            missing.append('a plan in force')
+        groups = {}
+        for i in range(n):
+            if not k < agent_stop[i] or plan is None:
+                continue
+            j = plan.assignment.get(i)
+            if j is None or not target_start[j] <= k < target_stop[j]:
+                continue
+            need = [(agent_states[i].get(k), f'{agent_name(i)} state'),
+                    (target_states[j].get(k), f'{target_name(j)} state'),
+                    (goals.get(j), f'{target_name(j)} goal'),
+                    (command(i, k), f'{agent_name(i)} command')]
+            absent = [what for value, what in need if value is None]
+            if absent:
+                missing += absent
+                continue
+            groups.setdefault((setup.agent_models[i], setup.target_models[j]), []).append(
+                (i, j))
+        if missing:
+            steps_analyzed = k
+            notes.append(f'step {k} (t = {k * h!r} s) lacks {", ".join(missing)}: costs stop '
+                         'there')
+            break
+        cost = np.zeros(n)
+        for (a_model, t_model), pairs in groups.items():
+            lqt = pricing.pair(a_model, t_model)
+            rows = np.array([i for i, _ in pairs])
+            x = np.array([agent_states[i][k] for i, _ in pairs])
+            y = np.array([target_states[j][k] for _, j in pairs])
+            g = np.array([goals[j] for _, j in pairs])
+            u = np.array([commands[i][k] for i, _ in pairs])
+            cost[rows] = lqt.interval_cost(lqt.shifted(x, y, g), u)
+        cumulative[k + 1] = cumulative[k] + cost
+
+    switches, previous = 0, None
+    for step, plan in adopted:
+        if previous is not None:
+            active = {i for i in range(n) if step < agent_stop[i]}
+            switches += count_switches({a: t for a, t in previous.assignment.items()
+                                        if a in active}, plan.assignment)
+        previous = plan
+    final_plan = plan_at(K) or adopted[-1][1]
+    final_assignment = {i: j for i, j in final_plan.assignment.items() if K < agent_stop[i]}
+
+    optimum = float('nan')
+    agents0 = [i for i in range(n) if 0 < agent_stop[i] and 0 in agent_states[i]]
+    targets0 = [j for j in range(m) if target_start[j] <= 0 < target_stop[j]
+                and 0 in target_states[j] and j in goals]
+    if agents0 and targets0:
+        optimum = make_plan(
+            pricing, 'dyn', 0.0, agents=agents0,
+            agent_models=[setup.agent_models[i] for i in agents0],
+            agent_states=np.array([agent_states[i][0] for i in agents0]), targets=targets0,
+            target_models=[setup.target_models[j] for j in targets0],
+            target_states=np.array([target_states[j][0] for j in targets0]),
+            goals=np.array([goals[j] for j in targets0])).predicted_cost
+    if reconstructed:
+        notes.append(f'{reconstructed} command(s) missing from the bag were solved from '
+                     'consecutive states (x_{k+1} = Φ x_k + Γ u_k; exact to rounding)')
+    captures = [e for e in rec.events if e['event'] == 'captured']
+    if rec.clock_ns and len(rec.clock_ns) > 1:
+        spacing = float(np.median(np.diff(np.array(sorted(rec.clock_ns), dtype=np.int64))))
+        if abs(spacing / 1e9 - h) > 1e-9:
+            notes.append(f'/clock spacing {spacing / 1e9!r} s differs from the control '
+                         f'period {h!r} s')
+    positions = sc_models[setup.agent_models[0]].position_indices
+    return BagAnalysis(
+        path=str(path), scenario=setup.name, policy=adopted[0][1].policy, storage=storage,
+        control_period=h, num_steps=K, steps_analyzed=steps_analyzed,
+        complete=steps_analyzed == K, times=times, agent_costs=cumulative,
+        agent_trajectories=agent_traj, target_trajectories=target_traj,
+        position_indices=tuple(positions),
+        total_cost=float(cumulative[steps_analyzed].sum()), switches=switches,
+        plans=len(adopted), plans_published=len({p.plan_id for p in rec.plans}),
+        captures=len(captures),
+        capture_list=[{'time': e['time'], 'agent': e['agent'], 'target': e['target']}
+                      for e in captures],
+        assignment_time=float(sum(plan.compute_time for _, plan in adopted)),
+        predicted_optimum=float(optimum), final_assignment=final_assignment,
+        message_counts=rec.counts, summary=rec.summary, scenario_source=setup.source,
+        notes=notes)
+
+
+def analyze_bag(path, out_dir=None) -> BagAnalysis:
+    """Analyse one bag (see module docstring); with ``out_dir``, also write its figures
+    and ``analysis.json`` there.
+
+    A bag that does not open as is (its recorder was killed) is first recovered into
+    a temporary copy (:func:`bag_io.recover_bag`); ``recovered_from`` then says so.
+    """
+    from rosbags.highlevel import AnyReaderError
+    from rosbags.rosbag2 import ReaderError
+    path = Path(path)
+    if not path.is_dir():
+        raise AnalysisError(f'{str(path)!r} is not a bag directory')
+    _, storage = bag_io.storage_file(path)
+    with tempfile.TemporaryDirectory(prefix='dot-assign-bag-') as scratch:
+        source, recovered_from = path, ''
+        try:
+            if not bag_io.bag_is_complete(path):
+                raise bag_io.BagError('incomplete')
+            text = _read_scenario_yaml(path)
+        except (bag_io.BagError, AnyReaderError, ReaderError, OSError):
+            source = bag_io.recover_bag(path, Path(scratch) / path.name)
+            recovered_from = str(path)
+            text = _read_scenario_yaml(source)
+        setup, rec = _read(source, text)
+        result = _analyze(path, storage, setup, rec)
+    result.recovered_from = recovered_from
+    if recovered_from:
+        result.notes.insert(0, 'the bag did not open as is (its recorder died); analysed '
+                               'what recover_bag could read')
+    if out_dir is not None:
+        write_figures([result], out_dir)
+        _write_json([result], Path(out_dir) / 'analysis.json')
+    return result
+
+
+def analyze_bags(paths, out_dir=None) -> list:
+    """Analyse several bags (e.g. a dyn and an emd bag of one scenario) and, with
+    ``out_dir``, draw them on shared figures and write ``analysis.json``."""
+    results = [analyze_bag(p) for p in paths]
+    if out_dir is not None:
+        write_figures(results, out_dir)
+        _write_json(results, Path(out_dir) / 'analysis.json')
+    return results
+
+
+# ------------------------------------------------------------------ output
+def _labels(results) -> list:
+    labels = [r.label for r in results]
+    if len(set(labels)) != len(labels):
+        labels = [f'{r.label} ({Path(r.path).name})' for r in results]
+    return labels
+
+
+def write_figures(results, out_dir, dpi: int = 100) -> dict:
+    """cumulative_cost.png, trajectories_3d.png, trajectories_xy.png for the bags, all
+    drawn together; returns name → path and sets each result's ``figures``."""
+    from . import figures
+    out_dir = Path(out_dir)
+    labels = _labels(results)
+    optimum = next((r.predicted_optimum for r in results
+                    if math.isfinite(r.predicted_optimum)), None)
+    title = f'{results[0].scenario}: ' + ' vs '.join(labels)
+    written = {}
+    fig = figures.cumulative_cost_figure(
+        {label: (r.times[:r.steps_analyzed + 1], r.agent_costs[:r.steps_analyzed + 1])
+         for label, r in zip(labels, results)}, optimum, normalize=optimum is not None,
+        title=title)
+    written['cumulative_cost'] = str(figures.save_figure(fig, out_dir / 'cumulative_cost.png',
+                                                         dpi))
+    panels = {label: (r.agent_trajectories, r.target_trajectories)
+              for label, r in zip(labels, results)}
+    assignments = {label: r.final_assignment for label, r in zip(labels, results)}
+    for projection in ('3d', 'xy'):
+        fig = figures.trajectory_comparison_figure(
+            panels, results[0].position_indices, projection, assignments,
+            title=title + ('' if projection == '3d' else ', X–Y projection'))
+        written[f'trajectories_{projection}'] = str(figures.save_figure(
+            fig, out_dir / f'trajectories_{projection}.png', dpi))
+    for r in results:
+        r.figures = dict(written)
+    return written
+
+
+def _write_json(results, path: Path):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps([r.as_dict() for r in results], indent=2, default=_jsonable))
+
+
+def _jsonable(value):
+    if isinstance(value, (np.floating, np.integer)):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    return str(value)
+
+
+def _fmt(value, spec='.9g') -> str:
+    if value is None:
+        return '-'
+    if isinstance(value, float):
+        return format(value, spec)
+    return str(value)
+
+
+def comparison_table(results) -> str:
+    """One column per bag: recomputed totals, the live summary's, and their differences."""
+    labels = _labels(results)
+    rows = [('bag', [Path(r.path).name for r in results]),
+            ('scenario', [r.scenario for r in results]),
+            ('storage', [r.storage + (' (recovered)' if r.recovered_from else '')
+                         for r in results]),
+            ('agents × targets', [f'{r.agent_costs.shape[1]} × {r.target_trajectories.shape[1]}'
+                                  for r in results]),
+            ('steps analysed', [f'{r.steps_analyzed} / {r.num_steps}' for r in results]),
+            ('total cost', [_fmt(r.total_cost) for r in results]),
+            ('live total cost', [_fmt(float(r.summary['total_cost'])) if r.summary else '-'
+                                 for r in results]),
+            ('relative difference', [_fmt(r.live_differences().get('total_cost'), '.2e')
+                                     for r in results]),
+            ('max agent rel. diff.', [_fmt(r.live_differences().get('agent_costs'), '.2e')
+                                      for r in results]),
+            ('predicted optimum', [_fmt(r.predicted_optimum) for r in results]),
+            ('total / optimum', [_fmt(r.total_cost / r.predicted_optimum, '.6f')
+                                 for r in results]),
+            ('switches (live)', [f'{r.switches} ({r.summary.get("switches", "-")})'
+                                 for r in results]),
+            ('plans adopted (live)', [f'{r.plans} ({r.summary.get("plans", "-")})'
+                                      for r in results]),
+            ('captures (live)', [f'{r.captures} ({r.summary.get("captures", "-")})'
+                                 for r in results]),
+            ('assignment time', [f'{1e3 * r.assignment_time:.2f} ms' for r in results]),
+            ('messages', [str(sum(r.message_counts.values())) for r in results])]
+    n = results[0].agent_costs.shape[1]
+    if all(r.agent_costs.shape[1] == n for r in results) and n <= 20:
+        rows += [(f'cost {agent_name(i)}', [_fmt(float(r.final_costs[i])) for r in results])
+                 for i in range(n)]
+    if len(results) > 1 and results[0].total_cost:
+        base = results[0].total_cost
+        rows.append((f'excess over {labels[0]}',
+                     [f'{100 * (r.total_cost - base) / base:+.3f} %' for r in results]))
+    width = max(len(k) for k, _ in rows)
+    columns = [max(len(label), *(len(v[c]) for _, v in rows)) for c, label in
+               enumerate(labels)]
+    lines = [' ' * width + '  ' + '  '.join(f'{label:>{w}}' for label, w in
+                                            zip(labels, columns))]
+    for key, values in rows:
+        lines.append(f'{key:<{width}}  ' + '  '.join(f'{v:>{w}}' for v, w in
+                                                     zip(values, columns)))
+    notes = [f'{label}: {note}' for label, r in zip(labels, results) for note in r.notes]
+    return '\n'.join(lines + notes)
+
+
+def main(argv=None) -> int:
+    """``dot-assign analyze BAG [BAG ...] [--out DIR] [--json]``."""
+    parser = argparse.ArgumentParser(
+        prog='dot-assign analyze',
+        description="Recompute a recorded run's costs, switches, captures and assignment "
+                    'time from its bag; several bags (dyn and emd of one scenario) are '
+                    'compared side by side and drawn on the same figures.')
+    parser.add_argument('bags', nargs='+', metavar='BAG', help='rosbag2 directories')
+    parser.add_argument('--out', metavar='DIR',
+                        help='where the figures and analysis.json go (default: '
+                             '<first BAG>_analysis)')
+    parser.add_argument('--json', action='store_true', help='print the analysis as JSON')
+    args = parser.parse_args(sys.argv[1:] if argv is None else list(argv))
+    out = Path(args.out) if args.out else Path(str(Path(args.bags[0])) + '_analysis')
+    try:
+        results = analyze_bags(args.bags, out)
+    except (AnalysisError, bag_io.BagError) as err:
+        print(f'dot-assign analyze: error: {err}', file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps([r.as_dict() for r in results], indent=2, default=_jsonable))
+    else:
+        print(comparison_table(results))
+        print('figures: ' + ', '.join(sorted(results[0].figures.values())))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
