@@ -132,6 +132,18 @@ def _offered_qos(infos):
     return subscription, offered
 
 
+def _graph_scenario(node, scenario: str):
+    """The scenario named by ``scenario`` and, for a built-in, the usual ``agents``,
+    ``targets`` and ``seed`` parameters (declared as by every node of the graph)."""
+    from .core.scenario import BUILTIN_SCENARIOS, builtin_scenario, load_scenario
+    agents = node.declare_parameter('agents', 5).value
+    targets = node.declare_parameter('targets', 0).value
+    seed = node.declare_parameter('seed', 0).value
+    if scenario in BUILTIN_SCENARIOS:
+        return builtin_scenario(scenario, agents, targets or None, seed)
+    return load_scenario(scenario)
+
+
 class RecorderNode(Node):
     """Records the graph into ``bag`` (see module docstring).
 
@@ -210,8 +222,7 @@ class RecorderNode(Node):
                           if scenario else None)
 
         if scenario:
-            from .core.scenario import load_scenario
-            sc = load_scenario(scenario)
+            sc = _graph_scenario(self, scenario)
             for topic, (msg_class, profile) in graph_topics(sc).items():
                 if self._wanted(topic):
                     depth = max(profile.depth, SUBSCRIPTION_DEPTH)

@@ -132,10 +132,11 @@ def predicted_optimum(scenario: Scenario, backend: str = 'pot') -> float:
 
 
 def ros_environment(domain_id: int) -> dict:
-    """The environment every process of a run gets."""
+    """The environment every process of a run gets: the run's domain and, unless the
+    caller chose otherwise, localhost-only discovery."""
     env = dict(os.environ)
     env['ROS_DOMAIN_ID'] = str(domain_id)
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
     env['PYTHONUNBUFFERED'] = '1'
     return env
@@ -249,6 +250,8 @@ class GraphRun:
         """Start the listener and every process."""
         from ._listener import RunListener
         self._started = time.monotonic()
+        # The listener in this process must discover like the graph's processes do.
+        os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
         self._listener = RunListener(self.domain_id)
         self._env = ros_environment(self.domain_id)
         self._commands = self.commands()
@@ -303,7 +306,18 @@ class GraphRun:
         return False
 
     def stop(self, grace: float = 10.0) -> dict:
-        """SIGINT every process, escalate to SIGTERM then SIGKILL; return exit codes."""
+        """SIGINT every process, escalate to SIGTERM then SIGKILL; return exit codes.
+
+        The recorder goes first, and alone: it drains what the graph has published
+        before anything it records from stops.
+        """
+        recorder = self.processes.get('recorder')
+        if recorder is not None and recorder.poll() is None:
+            _signal(recorder, signal.SIGINT)
+            try:
+                recorder.wait(grace)
+            except subprocess.TimeoutExpired:
+                pass
         for name, proc in self.processes.items():
             if proc.poll() is None:
                 _signal(proc, signal.SIGINT)
