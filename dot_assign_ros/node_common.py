@@ -18,7 +18,8 @@ from rcl_interfaces.msg import ParameterDescriptor
 from . import msg_conversions as conv
 from .core.scenario import BUILTIN_SCENARIOS, builtin_scenario, load_scenario
 
-__all__ = ['declare_scenario', 'StateChannel', 'StepBuffer', 'command_frame', 'diagnostics_msg', 'EXECUTORS', 'make_executor', 'spin_until', 'state_channel', 'limit_blas_threads',
+__all__ = ['declare_scenario', 'StateChannel', 'StepBuffer', 'command_frame', 'diagnostics_msg',
+           'EXECUTORS', 'make_executor', 'spin_until', 'state_channel', 'limit_blas_threads',
            'DropCounter']
 
 

@@ -237,8 +237,9 @@ class GraphRun:
         n, k = self.scenario.num_agents, self.controller_processes
         for p in range(k):
             agents = [str(i) for i in range(p, n, k)]
-            commands[f'controllers_{p}'] = py + ['dot_assign_ros.controller_node', '--agents', *agents,
-                                                 '--executor', self.executor] + ros
+            commands[f'controllers_{p}'] = py + [
+                'dot_assign_ros.controller_node', '--agents', *agents,
+                '--executor', self.executor] + ros
         if self.bag is not None:
             commands['recorder'] = py + ['dot_assign_ros.recorder_node', str(self.bag),
                                          '--storage', self.bag_storage] + ros + sim_time

@@ -155,7 +155,6 @@ class SimNode(Node):
     def _publish_goals(self):
         sc = self.scenario
         for j, pub in enumerate(self.goal_pubs):
-            model = sc.models[sc.target_models[j]]
             pub.publish(self.target_channels[j].to_msg(
                 sc.target_goals[j], 0.0, self.world_frame, f'{sc.target_names[j]}/goal'))
 

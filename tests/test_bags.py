@@ -281,29 +281,6 @@ def test_recorder_alone_discovers_topics_and_keeps_the_cdr(tmp_path):
 
 
 # ------------------------------------------------------------------ recorded graph runs
-def _recorder_first(cls):
-    """GraphRun whose stop() interrupts the recorders first and waits for them.
-
-    GraphRun.stop interrupts every process at once. A recorder that trails the
-    sim (a loaded machine) then loses the end of the run: the sim's depth-1
-    reliable writers die before they have delivered it. Interrupting the recorders
-    first lets them drain while the graph is still up. (runner.py should do this.)
-    """
-    class RecorderFirst(cls):
-        def stop(self, grace: float = 10.0) -> dict:
-            recorders = [p for name, p in self.processes.items()
-                         if name.startswith('recorder') and p.poll() is None]
-            for proc in recorders:
-                proc.send_signal(signal.SIGINT)
-            for proc in recorders:
-                try:
-                    proc.wait(grace)
-                except subprocess.TimeoutExpired:
-                    pass
-            return super().stop(grace)
-    return RecorderFirst
-
-
 @pytest.fixture(scope='module')
 def recorded(tmp_path_factory):
     """One dyn run into mcap and one emd run into sqlite3, same scenario."""
@@ -312,7 +289,7 @@ def recorded(tmp_path_factory):
     runs = {}
     for offset, (policy, storage) in enumerate((('dyn', 'mcap'), ('emd', 'sqlite3'))):
         bag = root / f'{policy}_{storage}'
-        run = _recorder_first(GraphRun)(
+        run = GraphRun(
             _scenario(), policy, domain_id=_DOMAIN_BASE + offset, bag=bag,
             bag_storage=storage, log_dir=root / f'{policy}_logs')
         result = run.run(timeout=120)

@@ -206,7 +206,7 @@ def test_digital_design_solves_the_dare_and_is_optimal(name, period):
     lqt = DigitalLQT(m, m, period)
     n = lqt.Phi.shape[0]
     W = lqt.W
-    Q1, N1, R1 = W[:n, :n], W[:n, n:], W[n:, n:]
+    N1, R1 = W[:n, n:], W[n:, n:]
     Phi, Gamma, P = lqt.Phi, lqt.Gamma, lqt.P
     K = np.linalg.solve(R1 + Gamma.T @ P @ Gamma, Gamma.T @ P @ Phi + N1.T)
     np.testing.assert_allclose(lqt.K, K, rtol=1e-7, atol=1e-9 * np.abs(K).max())

@@ -77,7 +77,7 @@ class World:
         self.x = scenario.agent_states.copy()
         self.y = scenario.target_states.copy()
         self.goals = scenario.target_goals
-        n, m = scenario.num_agents, scenario.num_targets
+        n = scenario.num_agents
         self.agent_models = list(scenario.agent_models)
         self.target_models = list(scenario.target_models)
         self.agent_status = [ACTIVE] * n
