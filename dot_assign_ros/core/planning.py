@@ -66,6 +66,10 @@ class Pricing:
         ``agent_models`` (n,) and ``target_models`` (m,) name each row's model;
         one block of C per model-class pair.
         """
+        agent_kinds, target_kinds = set(agent_models), set(target_models)
+        if len(agent_kinds) == 1 and len(target_kinds) == 1:   # one block: the usual swarm
+            return self.pair(agent_kinds.pop(), target_kinds.pop()).cost_matrix(
+                agent_states, target_states, goals)
         agent_models = np.asarray(agent_models)
         target_models = np.asarray(target_models)
         C = np.empty((len(agent_models), len(target_models)))
@@ -73,11 +77,8 @@ class Pricing:
             rows = np.flatnonzero(agent_models == a_name)
             for t_name in np.unique(target_models):
                 cols = np.flatnonzero(target_models == t_name)
-                block = self.pair(str(a_name), str(t_name)).cost_matrix(
+                C[np.ix_(rows, cols)] = self.pair(str(a_name), str(t_name)).cost_matrix(
                     agent_states[rows], target_states[cols], goals[cols])
-                if len(rows) == len(agent_models) and len(cols) == len(target_models):
-                    return block
-                C[np.ix_(rows, cols)] = block
         return C
 
     def pair_costs(self, agent_models, agent_states, target_models, target_states, goals):
