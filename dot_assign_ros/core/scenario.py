@@ -8,6 +8,7 @@ simulator and the node graph read the same files. Entities are named
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,6 +32,12 @@ EVENT_TYPES = ('agent_removed', 'target_appears')
 
 class ScenarioError(ValueError):
     """A scenario field is missing, malformed or inconsistent (the message names it)."""
+
+
+@functools.lru_cache(maxsize=64)
+def _names(prefix: str, count: int) -> tuple:
+    # Nodes look names up every step for hundreds of entities.
+    return tuple(f'{prefix}_{i}' for i in range(count))
 
 
 def agent_name(index: int) -> str:
@@ -223,12 +230,12 @@ class Scenario:
         return int(round(self.duration / self.control_period))
 
     @property
-    def agent_names(self) -> list:
-        return [agent_name(i) for i in range(self.num_agents)]
+    def agent_names(self) -> tuple:
+        return _names('agent', self.num_agents)
 
     @property
-    def target_names(self) -> list:
-        return [target_name(j) for j in range(self.num_targets)]
+    def target_names(self) -> tuple:
+        return _names('target', self.num_targets)
 
     def step_of(self, time: float) -> int:
         return int(round(time / self.control_period))
