@@ -125,8 +125,9 @@ def main(argv=None) -> int:
     run.add_argument('--backend', choices=('pot', 'scipy'), default='pot')
     run.add_argument('--domain-id', type=int, help='ROS_DOMAIN_ID (default: the '
                                                    'environment\'s, else 0)')
-    run.add_argument('--processes', type=int, default=1,
-                     help='processes the controllers are split over (default: 1)')
+    run.add_argument('--processes', type=int,
+                     help='processes the controllers are split over (default: 1 up to 50 '
+                          'agents, else 2)')
     run.add_argument('--executor', choices=('events', 'single'), default='events',
                      help='executor of the controller processes (default: %(default)s)')
     run.add_argument('--real-time', action='store_true', help='pace to the wall clock')

@@ -84,7 +84,7 @@ def _message_class(type_name: str):
 def graph_topics(scenario) -> dict:
     """Topic → (message class, QoS) of every topic the graph of ``scenario`` uses.
 
-    The table of ``docs/GRAPH.md``, built with the helpers the nodes use.
+    The topic table of README (*The node graph*), built with the helpers the nodes use.
     """
     from diagnostic_msgs.msg import DiagnosticArray
     from nav_msgs.msg import Odometry

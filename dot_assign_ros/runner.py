@@ -32,8 +32,12 @@ from .core.world import World
 
 __all__ = ['RunStatus', 'GraphResult', 'GraphRun', 'predicted_optimum', 'ros_environment']
 
-#: The default split of controllers over processes for a 2-core machine (see README).
-DEFAULT_CONTROLLER_PROCESSES = 1
+
+
+def default_controller_processes(num_agents: int) -> int:
+    """Controller processes for a 2-core machine (README, *Benchmarks*): one up to 50
+    agents (splitting gains nothing at 10v10), two above (1.35× at 100v100)."""
+    return 1 if num_agents <= 50 else 2
 
 
 class RunStatus(enum.Enum):
@@ -151,8 +155,9 @@ class GraphRun:
     policy : {'dyn', 'emd'}
     domain_id : int, optional
         ROS_DOMAIN_ID for every process (default: the environment's, else 0).
-    controller_processes : int
-        Processes the controllers are split over.
+    controller_processes : int, optional
+        Processes the controllers are split over (default:
+        :func:`default_controller_processes`).
     real_time : bool
         Pace the simulator to the wall clock instead of lockstep-as-fast-as-possible.
     bag : str or Path, optional
@@ -172,7 +177,7 @@ class GraphRun:
     """
 
     def __init__(self, scenario: Scenario, policy: str = 'dyn', domain_id: int | None = None,
-                 controller_processes: int = DEFAULT_CONTROLLER_PROCESSES,
+                 controller_processes: int | None = None,
                  real_time: bool = False, bag=None, bag_storage: str = 'mcap',
                  backend: str = 'pot', executor: str = 'events',
                  command_timeout: float = 5.0, log_dir=None, extra_processes=None,
@@ -183,6 +188,8 @@ class GraphRun:
             domain_id = int(os.environ.get('ROS_DOMAIN_ID', '0'))
         if not 0 <= domain_id <= 232:
             raise ValueError(f'domain_id must be in 0..232, got {domain_id}')
+        if controller_processes is None:
+            controller_processes = default_controller_processes(scenario.num_agents)
         if controller_processes < 1:
             raise ValueError(f'controller_processes must be ≥ 1, got {controller_processes}')
         self.scenario = scenario
