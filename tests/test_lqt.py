@@ -418,3 +418,30 @@ def test_pricing_solves_one_riccati_for_a_homogeneous_swarm():
         assert pricing.riccati_solves == 1
     with pytest.raises(ValueError, match='mode'):
         Pricing({'quadcopter': mod}, 'analog')
+
+
+def test_cost_matrix_rejects_bad_inputs_naming_them():
+    from dot_assign_ros.core.models import ModelError
+    from dot_assign_ros.core.planning import Pricing
+    from dot_assign_ros.core.scenario import builtin_scenario
+    sc = builtin_scenario('double_integrator', 3, seed=0)
+    pricing = Pricing(sc.models, 'digital', sc.control_period)
+    args = [sc.agent_models, sc.agent_states, sc.target_models, sc.target_states,
+            sc.target_goals]
+    bad = list(args)
+    bad[1] = sc.agent_states.copy()
+    bad[1][1, 4] = float('nan')
+    with pytest.raises(ModelError, match=r'agent_states\[1, 4\] is nan'):
+        pricing.cost_matrix(*bad)
+    bad = list(args)
+    bad[3] = sc.target_states[:, :5]
+    with pytest.raises(ModelError, match=r'target_states must have shape \(k, 6\)'):
+        pricing.cost_matrix(*bad)
+    bad = list(args)
+    bad[4] = sc.target_goals[:2]
+    with pytest.raises(ModelError, match=r'goals must have shape \(3, 6\), got \(2, 6\)'):
+        pricing.cost_matrix(*bad)
+    bad = list(args)
+    bad[1] = np.vstack([sc.agent_states, sc.agent_states[:1] + np.inf])
+    with pytest.raises(ModelError, match=r'agent_states\[3, 0\] is inf'):
+        pricing.cost_matrix(*bad)

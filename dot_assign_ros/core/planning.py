@@ -15,6 +15,7 @@ import numpy as np
 
 from .assignment import distance_cost_matrix, solve_assignment
 from .lqt import ContinuousLQT, DigitalLQT, TargetRegulator
+from .models import ModelError
 
 __all__ = ['POLICIES', 'MODES', 'Pricing', 'Plan', 'make_plan', 'count_switches']
 
@@ -66,6 +67,8 @@ class Pricing:
         ``agent_models`` (n,) and ``target_models`` (m,) name each row's model;
         one block of C per model-class pair.
         """
+        agent_states, target_states, goals = self._check(agent_models, agent_states,
+                                                         target_models, target_states, goals)
         agent_kinds, target_kinds = set(agent_models), set(target_models)
         if len(agent_kinds) == 1 and len(target_kinds) == 1:   # one block: the usual swarm
             return self.pair(agent_kinds.pop(), target_kinds.pop()).cost_matrix(
@@ -80,6 +83,26 @@ class Pricing:
                 C[np.ix_(rows, cols)] = self.pair(str(a_name), str(t_name)).cost_matrix(
                     agent_states[rows], target_states[cols], goals[cols])
         return C
+
+    def _check(self, agent_models, agent_states, target_models, target_states, goals):
+        """Validate shapes and values, naming the bad argument (ModelError)."""
+        for name in set(agent_models) | set(target_models):
+            if name not in self.models:
+                raise ModelError(f'unknown model {name!r}; this pricing knows '
+                                 f'{sorted(self.models)}')
+        some = self.models[next(iter(agent_models))] if len(agent_models) else None
+        if some is None or not len(target_models):
+            raise ModelError('cost_matrix needs at least one agent and one target')
+        agent_states = some.check_states('agent_states', agent_states)
+        target_states = some.check_states('target_states', target_states)
+        goals = some.check_states('goals', goals)
+        for name, array, rows in (('agent_states', agent_states, len(agent_models)),
+                                  ('target_states', target_states, len(target_models)),
+                                  ('goals', goals, len(target_models))):
+            if array.ndim != 2 or array.shape[0] != rows:
+                raise ModelError(f'{name} must have shape ({rows}, {some.state_dim}), got '
+                                 f'{array.shape}')
+        return agent_states, target_states, goals
 
     def pair_costs(self, agent_models, agent_states, target_models, target_states, goals):
         """Cost-to-go (k,) of paired rows (agent k tracks target k)."""
