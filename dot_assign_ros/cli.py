@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import signal
 import sys
 
@@ -42,8 +43,8 @@ def scenario_from_args(args):
     if args.duration is not None:
         overrides['duration'] = args.duration
     if args.rate is not None:
-        if not args.rate > 0:
-            raise ScenarioError(f'--rate must be > 0 Hz, got {args.rate}')
+        if not (args.rate > 0 and math.isfinite(args.rate)):
+            raise ScenarioError(f'--rate must be a finite number > 0 Hz, got {args.rate}')
         overrides['control_period'] = 1.0 / args.rate
     if args.capture_radius is not None:
         overrides['capture_radius'] = args.capture_radius
@@ -64,6 +65,8 @@ def _interrupt(signum, frame):
 def _cmd_run(args) -> int:
     from .runner import GraphRun, RunStatus
     scenario = scenario_from_args(args)
+    if args.timeout is not None and not args.timeout > 0:
+        raise ValueError(f'--timeout must be > 0 s, got {args.timeout}')
     run = GraphRun(scenario, policy=args.policy, domain_id=args.domain_id,
                    controller_processes=args.processes, real_time=args.real_time,
                    bag=args.bag, bag_storage=args.storage, backend=args.backend,

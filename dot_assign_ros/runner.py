@@ -26,9 +26,7 @@ from pathlib import Path
 
 import yaml
 
-from .core.planning import Pricing, make_plan
 from .core.scenario import Scenario
-from .core.world import World
 
 __all__ = ['RunStatus', 'GraphResult', 'GraphRun', 'predicted_optimum', 'ros_environment']
 
@@ -129,6 +127,10 @@ class GraphResult:
 
 def predicted_optimum(scenario: Scenario, backend: str = 'pot') -> float:
     """Σ C[i, σ(i)] of the optimal digital-LQT plan at t = 0 (core, no ROS)."""
+    # Imported here: the solvers (POT, python-control) take seconds to import, and a
+    # GraphRun that refuses its arguments should say so at once.
+    from .core.planning import Pricing, make_plan
+    from .core.world import World
     pricing = Pricing(scenario.models, 'digital', scenario.control_period)
     world = World(scenario, pricing)
     world.apply_due_events()
@@ -192,6 +194,9 @@ class GraphRun:
             controller_processes = default_controller_processes(scenario.num_agents)
         if controller_processes < 1:
             raise ValueError(f'controller_processes must be ≥ 1, got {controller_processes}')
+        if not 0 < command_timeout < float('inf'):
+            raise ValueError(f'command_timeout must be a finite number > 0 s, got '
+                             f'{command_timeout}')
         self.scenario = scenario
         self.policy = policy
         self.domain_id = domain_id

@@ -121,7 +121,7 @@ def _states(shape, where=None, value=np.nan):
     (dict(target_models=['di_heavy', 'double_integrator', 'quadcopter']),
      r"target_models\[2\] = 'quadcopter' is not in models"),
     (dict(models={'double_integrator': 'double_integrator', 'di_heavy': 'bicycle'}),
-     r"models: unknown model 'bicycle'"),
+     r"models: di_heavy = 'bicycle' is not a built-in model"),
     (dict(models={'double_integrator': 'double_integrator',
                   'di_heavy': {'base': 'double_integrator', 'R': [[0.0] * 3] * 3}}),
      r'models: di_heavy\.R must be positive definite'),

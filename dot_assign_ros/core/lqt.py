@@ -31,11 +31,18 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import control
 import numpy as np
 from scipy.linalg import expm
 
 from .models import LinearModel, ModelError
+
+
+def _control():
+    """python-control, imported when a Riccati equation is first solved: it pulls in
+    matplotlib and scipy.signal (2 s; 10 s on a loaded machine), which scenario checks and
+    a command line that refuses its input should not wait for."""
+    import control
+    return control
 
 __all__ = [
     'TargetRegulator',
@@ -88,7 +95,7 @@ class TargetRegulator:
 
     @classmethod
     def design(cls, model: LinearModel) -> 'TargetRegulator':
-        K, _, _ = control.lqr(model.A, model.B, model.Q, model.R)
+        K, _, _ = _control().lqr(model.A, model.B, model.Q, model.R)
         K = np.asarray(K)
         return cls(model=model, K=K, A_cl=model.A - model.B @ K)
 
@@ -192,7 +199,7 @@ class ContinuousLQT(_LQTBase):
 
     def __init__(self, agent_model: LinearModel, target_model: LinearModel):
         self._setup(agent_model, target_model)
-        P, _, K = control.care(self.F, self.G, self.Q_z, agent_model.R)
+        P, _, K = _control().care(self.F, self.G, self.Q_z, agent_model.R)
         self.P = np.asarray(P)
         self.P = 0.5 * (self.P + self.P.T)
         self.K = np.asarray(K)
@@ -232,7 +239,7 @@ class DigitalLQT(_LQTBase):
                                                 self.period)
         n = self.F.shape[0]
         Q1, N1, R1 = self.W[:n, :n], self.W[:n, n:], self.W[n:, n:]
-        P, _, K = control.dare(self.Phi, self.Gamma, Q1, R1, S=N1)
+        P, _, K = _control().dare(self.Phi, self.Gamma, Q1, R1, S=N1)
         self.P = np.asarray(P)
         self.P = 0.5 * (self.P + self.P.T)
         self.K = np.asarray(K)

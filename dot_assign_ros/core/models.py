@@ -40,16 +40,25 @@ def _finite_matrix(name: str, value, shape=None) -> np.ndarray:
     return array
 
 
-def is_stabilizable(A: np.ndarray, B: np.ndarray, tol: float = 1e-9) -> bool:
-    """PBH test: every eigenvalue with Re(λ) ≥ 0 is controllable through B."""
+def _uncontrollable_mode(A: np.ndarray, B: np.ndarray, tol: float = 1e-9):
+    """PBH test: an eigenvalue with Re(λ) ≥ 0 that B does not reach, or None."""
     n = A.shape[0]
     for lam in np.linalg.eigvals(A):
         if lam.real < -tol:
             continue
         pbh = np.hstack([A - lam * np.eye(n), B])
         if np.linalg.matrix_rank(pbh, tol=tol * max(1.0, np.abs(pbh).max())) < n:
-            return False
-    return True
+            return lam
+    return None
+
+
+def _format_eigenvalue(lam) -> str:
+    return f'{lam.real:g}' if abs(lam.imag) < 1e-12 else f'{lam:g}'
+
+
+def is_stabilizable(A: np.ndarray, B: np.ndarray, tol: float = 1e-9) -> bool:
+    """PBH test: every eigenvalue with Re(λ) ≥ 0 is controllable through B."""
+    return _uncontrollable_mode(A, B, tol) is None
 
 
 def is_detectable(A: np.ndarray, Q: np.ndarray, tol: float = 1e-9) -> bool:
@@ -117,12 +126,15 @@ class LinearModel:
             raise ModelError(f'{self.name}.state_names must have {d} names')
         if len(input_names) != du:
             raise ModelError(f'{self.name}.input_names must have {du} names')
-        if not is_stabilizable(A, B):
+        lam = _uncontrollable_mode(A, B)
+        if lam is not None:
             raise ModelError(f'model {self.name!r} is not stabilizable: (A, B) has an '
-                             'uncontrollable mode with Re(λ) ≥ 0')
-        if not is_detectable(A, Q):
-            raise ModelError(f'model {self.name!r} is not detectable: (Q, A) leaves a mode '
-                             'with Re(λ) ≥ 0 unweighted')
+                             f'uncontrollable mode λ = {_format_eigenvalue(lam)} with '
+                             'Re(λ) ≥ 0')
+        lam = _uncontrollable_mode(A.T, Q.T)
+        if lam is not None:
+            raise ModelError(f'model {self.name!r} is not detectable: (Q, A) leaves the mode '
+                             f'λ = {_format_eigenvalue(lam)} with Re(λ) ≥ 0 unweighted')
         for attr, value in (('A', A), ('B', B), ('Q', Q), ('R', R)):
             value.setflags(write=False)
             object.__setattr__(self, attr, value)
@@ -222,6 +234,9 @@ def model_from_dict(name: str, spec) -> LinearModel:
     ``A, B, Q, R`` and optionally ``position_indices``, ``state_names``, ``input_names``.
     """
     if isinstance(spec, str):
+        if spec not in BUILTIN_MODELS:
+            raise ModelError(f'{name} = {spec!r} is not a built-in model; built-ins '
+                             f'are {sorted(BUILTIN_MODELS)}')
         model = get_model(spec)
         return model if name == spec else _renamed(model, name)
     if not isinstance(spec, dict):

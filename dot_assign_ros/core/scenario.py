@@ -295,8 +295,8 @@ class Scenario:
             try:
                 fields[key] = np.array(data[key], dtype=float)
             except (TypeError, ValueError):
-                raise ScenarioError(f'{key} must be a list of equal-length number lists') \
-                    from None
+                raise ScenarioError(f'{key} must be a list of equal-length number lists'
+                                    f'{_first_bad_row(data[key])}') from None
         fields.setdefault('events', [])
         return cls(**fields)
 
@@ -316,6 +316,24 @@ class Scenario:
             raise ScenarioError(f'scenario file {str(path)!r} is not valid YAML: {err}') \
                 from None
         return cls.from_dict(data)
+
+
+def _first_bad_row(rows) -> str:
+    """Where a list of state rows stops being rectangular and numeric (for messages)."""
+    if not isinstance(rows, (list, tuple)):
+        return f', got {rows!r}'
+    width = None
+    for i, row in enumerate(rows):
+        if not isinstance(row, (list, tuple)):
+            return f': row [{i}] is {row!r}'
+        for k, value in enumerate(row):
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                return f': [{i}][{k}] is {value!r}'
+        if width is None:
+            width = len(row)
+        elif len(row) != width:
+            return f': row [{i}] has {len(row)} values, row [0] has {width}'
+    return ''
 
 
 def _sample(rng, low_high, shape):
