@@ -109,7 +109,7 @@ class AssignmentNode(Node):
                 self.state_subscriptions.append(self.create_subscription(
                     channel.msg_type, f'/{name}/{channel.topic}',
                     lambda m, t=table, k=kind, i=index, c=channel: self._on_state(t, k, i, c, m),
-                    qos.STATE))
+                    qos.STATE_IN))
 
     def _unsubscribe_states(self):
         """Under dyn nothing is planned until an event: stop taking n + m states a step."""
@@ -131,6 +131,12 @@ class AssignmentNode(Node):
         if self.status is not None and step < self.status['step'] - 2:
             self.drops.drop('stale_stamp', f'{kind}_{index} state for step {step} at step '
                                            f'{self.status["step"]}')
+            return
+        # Likewise a state may overtake its step's status; a state further ahead is
+        # none the sim has published, and it would sit in the step buffer for good.
+        if self.status is not None and step > self.status['step'] + 2:
+            self.drops.drop('future_stamp', f'{kind}_{index} state for step {step} at step '
+                                            f'{self.status["step"]}')
             return
         table.setdefault(index, StepBuffer()).put(step, state)
         self._try_plan()

@@ -80,7 +80,7 @@ class ControllerNode(Node):
         self.cmd_pub = self.create_publisher(conv.command_message_type(self.model), 'cmd',
                                              qos.COMMAND)
         self.create_subscription(self.channel.msg_type, self.channel.topic, self._on_own,
-                                 qos.STATE)
+                                 qos.STATE_IN)
         self.create_subscription(DiagnosticArray, 'assigned_target', self._on_plan,
                                  qos.LATCHED)
 
@@ -110,6 +110,15 @@ class ControllerNode(Node):
         except conv.ConversionError as err:
             self.drops.drop('bad_plan', str(err))
             return
+        sc = self.scenario
+        target = plan.assignment.get(self.agent)
+        if target is not None and not 0 <= target < sc.num_targets:
+            # Checked before adopting it: a plan naming a target that does not exist
+            # would leave this agent without a command and the sim would mark it lost.
+            self.drops.drop('unknown_entity', f'plan {plan.plan_id} assigns {self.name} to '
+                                              f'target_{target}; the scenario has '
+                                              f'{sc.num_targets} targets')
+            return
         if self.plan is not None and (plan.time, plan.plan_id) < (self.plan.time,
                                                                    self.plan.plan_id):
             return
@@ -124,16 +133,13 @@ class ControllerNode(Node):
         if target in self.target_subscriptions:
             return
         sc = self.scenario
-        if not 0 <= target < sc.num_targets:
-            self.drops.drop('unknown_target', f'plan names target_{target}')
-            return
         model = sc.models[sc.target_models[target]]
         channel = StateChannel(model)
         name = sc.target_names[target]
         self.target_subscriptions[target] = (
             self.create_subscription(channel.msg_type, f'/{name}/{channel.topic}',
                                      lambda m: self._on_target(target, channel, m),
-                                     qos.STATE),
+                                     qos.STATE_IN),
             self.create_subscription(channel.msg_type, f'/{name}/goal',
                                      lambda m: self._on_goal(target, channel, m),
                                      qos.LATCHED))

@@ -4,6 +4,12 @@
   the graph runs in lockstep, so exactly one state per entity is in flight,
   none may be lost, and a node that joins late (a restarted controller) must
   see the current state or the step never completes.
+* ``STATE_IN``: what the nodes subscribe to STATE topics with: the same, but a
+  reader queue of 4. Depth does not take part in QoS matching; a late joiner
+  still gets only the writer's current sample, but a stray sample from another
+  publisher (a bad or stale state) can no longer displace the sim's state from
+  a depth-1 queue before the callback has taken it (the step would then wait for
+  ``command_timeout`` and lose the agent).
 * ``LATCHED``: facts that hold until replaced (goals, plans, per-agent
   targets, the sim's status and summary). RELIABLE + TRANSIENT_LOCAL, depth 1.
 * ``PLANS``: ``/plan``, RELIABLE + TRANSIENT_LOCAL, depth 100: under ``emd`` a
@@ -18,11 +24,14 @@
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-__all__ = ['STATE', 'LATCHED', 'PLANS', 'EVENTS', 'COMMAND', 'CLOCK']
+__all__ = ['STATE', 'STATE_IN', 'LATCHED', 'PLANS', 'EVENTS', 'COMMAND', 'CLOCK']
 
 STATE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                    reliability=ReliabilityPolicy.RELIABLE,
                    durability=DurabilityPolicy.TRANSIENT_LOCAL)
+STATE_IN = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=4,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)

@@ -239,6 +239,15 @@ class SimNode(Node):
         except conv.ConversionError as err:
             self.drops.drop('bad_plan', str(err))
             return
+        sc = self.scenario
+        unknown = ([f'agent_{i}' for i in plan.agents if not 0 <= i < sc.num_agents]
+                   + [f'target_{j}' for j in plan.targets if not 0 <= j < sc.num_targets]
+                   + [f'agent_{i}:target_{j}' for i, j in plan.assignment.items()
+                      if not (0 <= i < sc.num_agents and 0 <= j < sc.num_targets)])
+        if unknown:
+            self.drops.drop('unknown_entity', f'plan {plan.plan_id} names {unknown}, not in '
+                                              f'the scenario')
+            return
         self.plans[plan.plan_id] = (plan, msg)
         if self._adopt_plan() and not self.real_time:
             self._try_advance()
