@@ -166,6 +166,11 @@ def main(argv=None) -> int:
     except (ScenarioError, ModelError, ValueError) as err:
         print(f'dot-assign {args.command}: error: {err}', file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        # Before the graph started, or after its result was in (GraphRun.run handles
+        # an interrupt in between and stops every process it started).
+        print(f'dot-assign {args.command}: interrupted', file=sys.stderr)
+        return 130
 
 
 if __name__ == '__main__':

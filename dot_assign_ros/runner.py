@@ -20,6 +20,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -215,6 +216,12 @@ class GraphRun:
         self._commands: dict = {}
         self._env: dict = {}
         self.restarted: dict = {}
+        self.killed: set = set()
+        self._failure = ''
+        self._stopped = None
+        self._stopping = False
+        self._spawn_active = False        # a helper thread is in Popen (start_process)
+        self.interrupts = 0               # KeyboardInterrupts the run has had
         self._logs = []
         self._listener = None
         self._started = None
@@ -285,16 +292,39 @@ class GraphRun:
             raise RuntimeError(f'process {name!r} is still running')
         log = open(self.log_dir / f'{name}.log', 'a')
         self._logs.append(log)
-        self.processes[name] = subprocess.Popen(
-            self._commands[name], env=self._env, stdout=log, stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL, start_new_session=True)
         if previous is not None:
             self.restarted.setdefault(name, []).append(previous.returncode)
+        self.killed.discard(name)
+        failed = []
+
+        def spawn():
+            # Flag first, then look: stop() sets _stopping first, then looks at the flag,
+            # so either this spawn sees the stop or the stop waits for this spawn.
+            self._spawn_active = True
+            try:
+                if not self._stopping:
+                    self.processes[name] = subprocess.Popen(
+                        self._commands[name], env=self._env, stdout=log,
+                        stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                        start_new_session=True)
+            except OSError as err:
+                failed.append(err)
+            finally:
+                self._spawn_active = False
+        # Popen runs in a helper thread: a KeyboardInterrupt (raised in the main thread
+        # only) could otherwise land after the fork and before the child is recorded,
+        # and stop() would never know of it.
+        thread = threading.Thread(target=spawn, name=f'spawn {name}', daemon=True)
+        thread.start()
+        thread.join()
+        if failed:
+            raise failed[0]
         return self.processes[name]
 
     def kill_process(self, name: str, sig=signal.SIGKILL, timeout: float = 10.0) -> int:
         """Send ``sig`` to one process and wait for it to end; returns its exit code."""
         proc = self.processes[name]
+        self.killed.add(name)
         _signal(proc, sig)
         code = proc.wait(timeout)
         if sig == signal.SIGKILL:
@@ -310,8 +340,9 @@ class GraphRun:
         while time.monotonic() < deadline:
             if self._listener.summary_event.wait(0.1):
                 return True
+            # A process stopped with kill_process is a fault the run is meant to survive.
             dead = {n: p.returncode for n, p in self.processes.items()
-                    if p.poll() is not None and p.returncode != 0}
+                    if n not in self.killed and p.poll() is not None and p.returncode != 0}
             if dead:
                 self._failure = f'process exited early: {dead}'
                 return False
@@ -322,41 +353,66 @@ class GraphRun:
         """SIGINT every process, escalate to SIGTERM then SIGKILL; return exit codes.
 
         The recorder goes first, and alone: it drains what the graph has published
-        before anything it records from stops.
+        before anything it records from stops. Calling it again (a ``finally`` after
+        :meth:`run`) only returns the codes.
         """
+        if self._stopped is not None:
+            return dict(self._stopped)
+        self._stopping = True
+        while self._spawn_active:         # a start_process that an interrupt cut short
+            try:
+                time.sleep(0.01)
+            except KeyboardInterrupt:
+                self.interrupts += 1
         recorder = self.processes.get('recorder')
         if recorder is not None and recorder.poll() is None:
-            _signal(recorder, signal.SIGINT)
             try:
+                _signal(recorder, signal.SIGINT)
                 recorder.wait(grace)
             except subprocess.TimeoutExpired:
                 pass
-        for name, proc in self.processes.items():
-            if proc.poll() is None:
-                _signal(proc, signal.SIGINT)
+            except KeyboardInterrupt:
+                self.interrupts += 1
         killed = False
-        for sig, wait_s in ((None, grace), (signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0)):
-            if sig is not None:
-                for proc in self.processes.values():
-                    if proc.poll() is None:
-                        _signal(proc, sig)
-                        killed = killed or sig == signal.SIGKILL
-            deadline = time.monotonic() + wait_s
-            for proc in self.processes.values():
-                remaining = max(0.0, deadline - time.monotonic())
-                try:
-                    proc.wait(remaining)
-                except subprocess.TimeoutExpired:
-                    pass
-            if all(p.poll() is not None for p in self.processes.values()):
-                break
+        procs = list(self.processes.values())
+        # Interrupts while stopping (the one that cancelled the run arriving as the run
+        # ends, or Ctrl-C pressed again) must not leave processes behind: the first lets
+        # the graceful stop go on; the next skips to SIGKILL.
+        phases = ((signal.SIGINT, grace), (signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0))
+        phase, sent, deadline = 0, -1, 0.0
+        while phase < len(phases) and any(p.poll() is None for p in procs):
+            sig, wait_s = phases[phase]
+            try:
+                if sent < phase:
+                    sent, deadline = phase, time.monotonic() + wait_s
+                    for proc in procs:
+                        if proc.poll() is None and not (sig == signal.SIGINT
+                                                        and proc is recorder):
+                            _signal(proc, sig)
+                            killed = killed or sig == signal.SIGKILL
+                for proc in procs:
+                    try:
+                        proc.wait(max(0.0, deadline - time.monotonic()))
+                    except subprocess.TimeoutExpired:
+                        pass
+                phase += 1
+            except KeyboardInterrupt:
+                self.interrupts += 1
+                if self.interrupts > 1:
+                    phase = len(phases) - 1
+        for proc in self.processes.values():
+            if proc.poll() is None:           # interrupted while sending SIGKILL
+                _signal(proc, signal.SIGKILL)
+                killed = True
+                proc.wait()
         if killed:
             _clean_shared_memory()
         if self._listener is not None:
             self._listener.close()
         for log in self._logs:
             log.close()
-        return {name: proc.returncode for name, proc in self.processes.items()}
+        self._stopped = {name: proc.returncode for name, proc in self.processes.items()}
+        return dict(self._stopped)
 
     def run(self, timeout: float | None = None) -> GraphResult:
         """Start, wait for the end, stop; the result says how it went."""
@@ -369,19 +425,31 @@ class GraphRun:
             status = RunStatus.SUCCEEDED if finished else RunStatus.FAILED
         except KeyboardInterrupt:
             status, self._failure = RunStatus.CANCELED, 'interrupted'
+            self.interrupts += 1
             optimum = float('nan')
         finally:
             codes = self.stop()
+        if self.interrupts and status != RunStatus.SUCCEEDED:
+            status, self._failure = RunStatus.CANCELED, 'interrupted'
+        return self.result(status, codes, optimum)
+
+    def result(self, status: RunStatus, codes: dict,
+               optimum: float = float('nan')) -> GraphResult:
+        """The result of a run driven with :meth:`start`, :meth:`wait` and :meth:`stop`
+        (``codes`` is what :meth:`stop` returned); :meth:`run` returns it too."""
         listener = self._listener
-        if status == RunStatus.SUCCEEDED and any(c != 0 for c in codes.values()):
-            status, self._failure = RunStatus.FAILED, f'non-zero exit codes {codes}'
+        message = self._failure
+        # Processes stopped with kill_process are faults the run was meant to survive.
+        if status == RunStatus.SUCCEEDED and any(c != 0 for n, c in codes.items()
+                                                 if n not in self.killed):
+            status, message = RunStatus.FAILED, f'non-zero exit codes {codes}'
         return GraphResult(
             status=status, scenario=self.scenario.name, policy=self.policy,
             summary=listener.summary if listener else {}, predicted_optimum=optimum,
             plans=list(listener.plans) if listener else [],
             events=list(listener.events) if listener else [], exit_codes=codes,
             wall_time=time.monotonic() - (self._started or time.monotonic()),
-            log_dir=str(self.log_dir), message=self._failure)
+            log_dir=str(self.log_dir), message=message)
 
     def log_tail(self, name: str, lines: int = 30) -> str:
         path = self.log_dir / f'{name}.log'
