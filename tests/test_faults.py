@@ -1,0 +1,570 @@
+"""Faults, bad input and event-driven re-planning, with real processes over Fast DDS.
+
+* Bad messages from a real publisher during a run are logged, dropped and counted
+  (``/diagnostics``) by the node that receives them, which keeps running; the run's
+  result is still the reference simulator's.
+* A controller process killed mid-run: its agent is marked lost after
+  ``command_timeout``, the assignment node re-plans once over the others.
+* The assignment node killed and restarted recovers the plan in force without
+  re-assigning anyone; a late-joining controller gets its latched target; two runs
+  in two domains never cross.
+* Scheduled events (a target appears, an agent is removed) cause exactly one
+  re-plan each, and nothing else does.
+* SIGINT to ``dot-assign run`` at any moment stops everything, reports exit codes
+  and leaves no process behind; consecutive runs leak neither processes nor memory.
+
+Every wait has a deadline; the runs are 2–3 agents and ≤ 2 s of sim time.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import AccelStamped
+from nav_msgs.msg import Odometry
+from rosgraph_msgs.msg import Clock
+
+from dot_assign_ros import msg_conversions as conv
+from dot_assign_ros import qos
+from dot_assign_ros.core.planning import Plan
+from dot_assign_ros.core.scenario import Scenario, builtin_scenario
+from dot_assign_ros.core.simulator import simulate
+from dot_assign_ros.runner import GraphRun, RunStatus
+
+from .rosutil import Observer
+
+DIAGNOSTICS_QOS = 10
+
+
+# ----------------------------------------------------------------------------- helpers
+def _close(a, b, rel=1e-6):
+    return abs(a - b) <= rel * max(abs(a), abs(b), 1e-300)
+
+
+def _assert_equals_reference(result, scenario, policy='dyn'):
+    """The graph's result is the reference simulator's (digital), to 1e-6."""
+    reference = simulate(scenario, policy, 'digital')
+    assert result.summary, f'no summary: {result.message}'
+    assert int(result.summary['steps']) == scenario.num_steps
+    assert result.final_assignment == reference.final_assignment
+    assert _close(result.total_cost, reference.total_cost), (result.total_cost,
+                                                             reference.total_cost)
+    np.testing.assert_allclose(result.agent_costs, reference.cumulative_cost[-1], rtol=1e-6)
+    assert result.switches == reference.switches
+    assert result.lost_agents == []
+    return reference
+
+
+def _clock(messages) -> float:
+    clocks = messages.get('/clock') or []
+    return conv.stamp_to_seconds(clocks[-1].clock) if clocks else -1.0
+
+
+def _counter(messages, node: str, key: str) -> int:
+    """The largest value of ``key`` that ``node`` reported on /diagnostics."""
+    best = 0
+    for msg in messages.get('/diagnostics', []):
+        for status in msg.status:
+            if status.name == node:
+                for kv in status.values:
+                    if kv.key == key:
+                        best = max(best, int(kv.value))
+    return best
+
+
+def _finish(run: GraphRun, timeout: float = 120.0):
+    """Wait for the summary, stop every process; the run's result."""
+    try:
+        finished = run.wait(timeout)
+    finally:
+        codes = run.stop()
+    return run.result(RunStatus.SUCCEEDED if finished else RunStatus.FAILED, codes)
+
+
+def _logs(run: GraphRun) -> str:
+    return '\n'.join(f'--- {name}\n{run.log_tail(name, 20)}' for name in run.processes)
+
+
+def _wait_until(predicate, timeout: float, interval: float = 0.05) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(interval)
+    return predicate()
+
+
+def _processes_mentioning(text: str) -> list:
+    """(pid, cmdline) of live processes whose command line contains ``text`` (a /proc scan)."""
+    found = []
+    for entry in Path('/proc').iterdir():
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        try:
+            cmdline = (entry / 'cmdline').read_bytes().replace(b'\0', b' ').decode(
+                errors='replace')
+            state = next((line for line in (entry / 'status').read_text().splitlines()
+                          if line.startswith('State:')), '')
+        except OSError:
+            continue
+        if text in cmdline and 'zombie' not in state:
+            found.append((int(entry.name), cmdline))
+    return found
+
+
+def _rss_kib(pid='self') -> int:
+    for line in Path(f'/proc/{pid}/status').read_text().splitlines():
+        if line.startswith('VmRSS:'):
+            return int(line.split()[1])
+    return 0
+
+
+# -------------------------------------------------------------- bad input during a run
+def _model(sc):
+    return sc.models[sc.agent_models[0]]
+
+
+def _odometry(sc, t, frame='map', child='agent_0/base_link', state=None):
+    state = sc.agent_states[0] if state is None else state
+    return conv.state_to_odometry(state, _model(sc), t, frame, child)
+
+
+def _odometry_with(value):
+    def make(sc, t):
+        msg = _odometry(sc, t)
+        msg.pose.pose.position.y = value
+        return msg
+    return make
+
+
+def _command(sc, t, frame='map'):
+    return conv.command_to_msg(np.zeros(3), _model(sc), t, frame)
+
+
+def _command_with(field, value):
+    def make(sc, t):
+        msg = _command(sc, t)
+        setattr(getattr(msg.accel, field), 'x', value)
+        return msg
+    return make
+
+
+def _plan_naming_target_99(sc, t, only_agent=None):
+    plan = Plan(policy='dyn', time=t, agents=[0, 1], targets=[0, 1, 99],
+                assignment={0: 99, 1: 0}, unassigned_targets=[1], predicted_cost=1.0,
+                pair_costs={0: 0.5, 1: 0.5}, cost_matrix_time=0.0, solve_time=0.0,
+                plan_id=7)
+    models = {0: sc.target_models[0], 1: sc.target_models[1], 99: sc.target_models[0]}
+    return conv.plan_to_msg(plan, models, only_agent=only_agent)
+
+
+@dataclass
+class BadInput:
+    name: str
+    topic: str
+    msg_type: type
+    qos: object
+    make: object               # (scenario, now) -> message
+    node: str                  # the receiving node's fully qualified name
+    reason: str                # its DropCounter reason
+    policy: str = 'dyn'
+    log: str = 'controllers_0'
+
+
+CONTROLLER, SIM, ASSIGNMENT = '/agent_0/controller', '/sim', '/assignment'
+
+BAD_INPUTS = [
+    BadInput('odom NaN', '/agent_0/odom', Odometry, qos.STATE, _odometry_with(math.nan),
+             CONTROLLER, 'bad_state'),
+    BadInput('odom inf', '/agent_0/odom', Odometry, qos.STATE, _odometry_with(math.inf),
+             CONTROLLER, 'bad_state'),
+    BadInput('odom frame_id odom', '/agent_0/odom', Odometry, qos.STATE,
+             lambda sc, t: _odometry(sc, t, frame='odom'), CONTROLLER, 'bad_state'),
+    BadInput('odom of unknown entity agent_99', '/agent_0/odom', Odometry, qos.STATE,
+             lambda sc, t: _odometry(sc, t, child='agent_99/base_link'), CONTROLLER,
+             'bad_state'),
+    BadInput('odom stale stamp', '/agent_0/odom', Odometry, qos.STATE,
+             lambda sc, t: _odometry(sc, 0.0), CONTROLLER, 'stale_stamp'),
+    BadInput('odom future stamp', '/agent_0/odom', Odometry, qos.STATE,
+             lambda sc, t: _odometry(sc, 1000.0), CONTROLLER, 'future_stamp'),
+    BadInput('assigned_target naming target_99', '/agent_0/assigned_target', DiagnosticArray,
+             qos.LATCHED, lambda sc, t: _plan_naming_target_99(sc, t, only_agent=0),
+             CONTROLLER, 'unknown_entity'),
+    BadInput('plan naming target_99', '/plan', DiagnosticArray, qos.PLANS,
+             _plan_naming_target_99, SIM, 'unknown_entity', log='sim'),
+    # The double integrator takes 3 inputs: an AccelStamped with an angular part is a
+    # command of the wrong size. (A WrenchStamped on /agent_0/cmd cannot even be
+    # delivered: DDS matches publishers and subscriptions by type, so it never arrives.)
+    BadInput('cmd of the wrong size', '/agent_0/cmd', AccelStamped, qos.COMMAND,
+             _command_with('angular', 0.5), SIM, 'bad_command', log='sim'),
+    BadInput('cmd NaN', '/agent_0/cmd', AccelStamped, qos.COMMAND,
+             _command_with('linear', math.nan), SIM, 'bad_command', log='sim'),
+    BadInput('cmd frame_id', '/agent_0/cmd', AccelStamped, qos.COMMAND,
+             lambda sc, t: _command(sc, t, frame='agent_0/base_link'), SIM, 'bad_command',
+             log='sim'),
+    BadInput('cmd stale stamp', '/agent_0/cmd', AccelStamped, qos.COMMAND,
+             lambda sc, t: _command(sc, 0.0), SIM, 'stale_or_future_stamp', log='sim'),
+    BadInput('cmd future stamp', '/agent_0/cmd', AccelStamped, qos.COMMAND,
+             lambda sc, t: _command(sc, 1000.0), SIM, 'stale_or_future_stamp', log='sim'),
+    # Under emd the assignment node takes every state, every step.
+    BadInput('assignment: odom NaN', '/agent_0/odom', Odometry, qos.STATE,
+             _odometry_with(math.nan), ASSIGNMENT, 'bad_state', 'emd', 'assignment'),
+    BadInput('assignment: odom stale stamp', '/agent_0/odom', Odometry, qos.STATE,
+             lambda sc, t: _odometry(sc, 0.0), ASSIGNMENT, 'stale_stamp', 'emd',
+             'assignment'),
+    BadInput('assignment: odom future stamp', '/agent_0/odom', Odometry, qos.STATE,
+             lambda sc, t: _odometry(sc, 1000.0), ASSIGNMENT, 'future_stamp', 'emd',
+             'assignment'),
+]
+
+
+@pytest.mark.parametrize('bad', BAD_INPUTS,
+                         ids=[b.name.replace(': ', '-').replace(' ', '-') for b in BAD_INPUTS])
+def test_bad_message_is_dropped_counted_and_changes_nothing(domain_id, bad):
+    # Real time, so the run lasts its sim duration; the assignment node's diagnostics
+    # timer runs on sim time (1 s), so emd runs get 2 s.
+    scenario = builtin_scenario('double_integrator', 2, seed=21,
+                                duration=2.0 if bad.policy == 'emd' else 1.0)
+    observer = Observer(domain_id)
+    try:
+        observer.subscribe(Clock, '/clock', qos.CLOCK)
+        observer.subscribe(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
+        publisher = observer.publisher(bad.msg_type, bad.topic, bad.qos)
+        run = GraphRun(scenario, bad.policy, domain_id=domain_id, real_time=True)
+        run.start()
+        try:
+            assert observer.wait_for(lambda m: _clock(m) >= 0.2, 90.0), _logs(run)
+            assert _wait_until(lambda: publisher.get_subscription_count() > 0, 10.0)
+            publisher.publish(bad.make(scenario, _clock(observer.messages)))
+            key = f'dropped_{bad.reason}'
+            assert observer.wait_for(lambda m: _counter(m, bad.node, key) > 0, 30.0), \
+                _logs(run)
+            # One bad message, counted once, in the node's total too.
+            assert _counter(observer.messages, bad.node, key) == 1
+            assert _counter(observer.messages, bad.node, 'dropped_total') >= 1
+        finally:
+            result = _finish(run)
+    finally:
+        observer.close()
+    assert result.status == RunStatus.SUCCEEDED, result.message + _logs(run)
+    assert set(result.exit_codes.values()) == {0}, result.exit_codes
+    _assert_equals_reference(result, scenario, bad.policy)
+    log = (run.log_dir / f'{bad.log}.log').read_text()
+    assert f'dropped message ({bad.reason}, #1)' in log, log[-3000:]
+    if bad.node == SIM:
+        assert int(result.summary['dropped_messages']) >= 1
+
+
+# --------------------------------------------------------------------------- faults
+def test_killed_controller_is_lost_and_the_rest_replanned_once(domain_id):
+    scenario = builtin_scenario('double_integrator', 3, seed=8, duration=2.0)
+    observer = Observer(domain_id)
+    try:
+        observer.subscribe(Clock, '/clock', qos.CLOCK)
+        observer.subscribe(DiagnosticArray, '/plan', qos.PLANS)
+        run = GraphRun(scenario, 'dyn', domain_id=domain_id, real_time=True,
+                       controller_processes=scenario.num_agents, command_timeout=1.0)
+        run.start()
+        try:
+            assert observer.wait_for(lambda m: _clock(m) >= 0.5, 90.0), _logs(run)
+            assert run.kill_process('controllers_1', signal.SIGKILL) == -signal.SIGKILL
+            killed_at = _clock(observer.messages)
+            finished = run.wait(60.0)
+            assert observer.wait_for(lambda m: len(m['/plan']) >= 2, 10.0)
+        finally:
+            codes = run.stop()
+        plans = [conv.msg_to_plan(m)[0] for m in observer.messages['/plan']]
+    finally:
+        observer.close()
+    assert finished, run._failure + _logs(run)
+    result = run.result(RunStatus.SUCCEEDED, codes)
+    # The killed process does not fail the run; every other process exits 0.
+    assert result.status == RunStatus.SUCCEEDED, result.message
+    assert codes.pop('controllers_1') == -signal.SIGKILL
+    assert set(codes.values()) == {0}, codes
+    assert int(result.summary['steps']) == scenario.num_steps
+    assert result.lost_agents == ['agent_1']
+    lost = [e for e in result.events if e['event'] == 'lost']
+    assert [e['agent'] for e in lost] == [1] and lost[0]['time'] >= killed_at
+    # Exactly two plans: the initial one and one re-plan without agent_1, made after it
+    # was lost; agent_1's target went back into the pool.
+    assert [p.plan_id for p in plans] == [0, 1], plans
+    assert plans[0].agents == [0, 1, 2]
+    assert plans[1].agents == [0, 2] and 1 not in plans[1].assignment
+    assert plans[1].time >= lost[0]['time']
+    assert plans[1].targets == [0, 1, 2]
+    assert int(result.summary['plans']) == 2
+    assert 1 not in result.final_assignment
+    sim_log = (run.log_dir / 'sim.log').read_text()
+    assert "from ['agent_1'] within 1.0 s: marking them lost" in sim_log
+
+
+def test_restarted_assignment_node_recovers_the_plan(domain_id):
+    # Long enough that the new instance (seconds to import and start) joins before the end.
+    scenario = builtin_scenario('double_integrator', 3, seed=9, duration=6.0)
+    observer = Observer(domain_id)
+    try:
+        observer.subscribe(Clock, '/clock', qos.CLOCK)
+        observer.subscribe(DiagnosticArray, '/plan', qos.PLANS)
+        run = GraphRun(scenario, 'dyn', domain_id=domain_id, real_time=True)
+        run.start()
+        try:
+            assert observer.wait_for(lambda m: _clock(m) >= 0.3 and m['/plan'], 90.0), \
+                _logs(run)
+            assert run.kill_process('assignment', signal.SIGKILL) == -signal.SIGKILL
+            log = run.log_dir / 'assignment.log'
+            first_instance = log.read_text()
+            run.start_process('assignment')
+            # The new instance republishes the plan it recovered from /sim/active_plan.
+            assert observer.wait_for(lambda m: len(m['/plan']) >= 2, 60.0), _logs(run)
+            recovered_at = _clock(observer.messages)
+            assert recovered_at < scenario.duration, 'restart the node before the end'
+            result = _finish(run)
+        finally:
+            run.stop()
+        plans = [conv.msg_to_plan(m)[0] for m in observer.messages['/plan']]
+    finally:
+        observer.close()
+    assert result.status == RunStatus.SUCCEEDED, result.message + _logs(run)
+    assert run.restarted == {'assignment': [-signal.SIGKILL]}
+    assert set(result.exit_codes.values()) == {0}, result.exit_codes
+    # Nobody re-assigned: every /plan message is plan 0, with the same assignment.
+    assert {p.plan_id for p in plans} == {0} and len(plans) >= 2
+    assert all(p.assignment == plans[0].assignment for p in plans)
+    assert int(result.summary['plans']) == 1 and result.switches == 0
+    second_instance = log.read_text()[len(first_instance):]
+    assert 'recovered plan 0' in second_instance, second_instance
+    assert 'plan 0 at t' not in second_instance      # it did not plan anew
+    _assert_equals_reference(result, scenario)
+
+
+def test_late_joining_controller_gets_its_target(domain_id):
+    scenario = builtin_scenario('double_integrator', 2, seed=10, duration=0.4)
+    observer = Observer(domain_id)
+    try:
+        observer.subscribe(DiagnosticArray, '/plan', qos.PLANS)
+        observer.subscribe(Clock, '/clock', qos.CLOCK)
+        run = GraphRun(scenario, 'dyn', domain_id=domain_id, controller_processes=2,
+                       deferred=['controllers_1'])
+        run.start()
+        try:
+            assert 'controllers_1' not in run.processes
+            assert observer.wait_for(lambda m: m['/plan'], 90.0), _logs(run)
+            # The sim holds step 0 for agent_1's command (startup_timeout).
+            assert _clock(observer.messages) == 0.0
+            run.start_process('controllers_1')
+            result = _finish(run)
+        finally:
+            run.stop()
+    finally:
+        observer.close()
+    assert result.status == RunStatus.SUCCEEDED, result.message + _logs(run)
+    assert set(result.exit_codes.values()) == {0}, result.exit_codes
+    assert len(result.plans) == 1
+    _assert_equals_reference(result, scenario)
+
+
+def test_two_runs_in_two_domains_never_cross(domain_id):
+    other_domain = domain_id + 100
+    first = builtin_scenario('double_integrator', 2, seed=12, duration=0.6)
+    second = builtin_scenario('double_integrator', 3, seed=13, duration=0.4)
+    runs = [GraphRun(first, 'dyn', domain_id=domain_id),
+            GraphRun(second, 'dyn', domain_id=other_domain)]
+    results = []
+    try:
+        for run in runs:
+            run.start()
+        for run in runs:
+            results.append(_finish(run))
+    finally:
+        for run in runs:
+            run.stop()
+    for run, scenario, result in zip(runs, (first, second), results):
+        assert result.status == RunStatus.SUCCEEDED, result.message + _logs(run)
+        assert result.summary['scenario'] == scenario.name
+        assert int(result.summary['agents']) == scenario.num_agents
+        assert len(result.plans) == 1 and len(result.plans[0].agents) == scenario.num_agents
+        _assert_equals_reference(result, scenario)
+
+
+# --------------------------------------------------------------------------- events
+def _event_scenario() -> Scenario:
+    """3 agents, 4 targets: target_3 appears at 0.2 s, agent_0 is removed at 0.3 s."""
+    base = builtin_scenario('double_integrator', 3, targets=4, seed=35, duration=0.5)
+    data = base.to_dict()
+    data['events'] = [{'time': 0.2, 'type': 'target_appears', 'target': 3},
+                      {'time': 0.3, 'type': 'agent_removed', 'agent': 0}]
+    return Scenario.from_dict(data)
+
+
+def test_events_replan_once_each_and_nothing_else_does(domain_id):
+    scenario = _event_scenario()
+    reference = simulate(scenario, 'dyn', 'digital')
+    assert [p.time for p in reference.plans] == [0.0, 0.2, 0.3]
+    # Seed 35: target_3 draws agent_1 away from target_2, agent_0's removal sends it back.
+    assert reference.switches == 2, 'pick a seed where both re-plans change something'
+    observer = Observer(domain_id)
+    try:
+        observer.subscribe(DiagnosticArray, '/plan', qos.PLANS)
+        run = GraphRun(scenario, 'dyn', domain_id=domain_id)
+        result = run.run(timeout=120)
+        assert observer.wait_for(lambda m: len(m['/plan']) >= 3, 10.0)
+        plans = [conv.msg_to_plan(m)[0] for m in observer.messages['/plan']]
+    finally:
+        observer.close()
+    assert result.status == RunStatus.SUCCEEDED, result.message + _logs(run)
+    # One plan at t = 0 and one at each event, none in between, each valid until the next.
+    assert [(p.plan_id, p.time) for p in plans] == [(0, 0.0), (1, 0.2), (2, 0.3)]
+    assert [p.valid_until for p in plans] == [0.2, 0.3, math.inf]
+    assert plans[0].agents == [0, 1, 2] and plans[0].targets == [0, 1, 2]
+    assert plans[1].agents == [0, 1, 2] and plans[1].targets == [0, 1, 2, 3]
+    assert plans[2].agents == [1, 2] and plans[2].targets == [0, 1, 2, 3]
+    for plan, expected in zip(plans, reference.plans):
+        assert plan.assignment == expected.assignment
+        assert _close(plan.predicted_cost, expected.predicted_cost, 1e-9)
+    assert int(result.summary['plans']) == 3
+    assert result.summary['removed_agents'] == 'agent_0'
+    _assert_equals_reference(result, scenario)
+
+
+# ------------------------------------------------------------------ clean shutdown
+@pytest.fixture
+def cli_processes():
+    """Kills any ``dot-assign run`` a failed test left running (and its graph)."""
+    started = []
+    yield started
+    for proc, log_dir in started:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+        for pid, _ in _processes_mentioning(str(log_dir)):
+            os.kill(pid, signal.SIGKILL)
+
+
+def _start_cli(tmp_path, domain_id, *extra):
+    log_dir = tmp_path / 'logs'
+    argv = [sys.executable, '-m', 'dot_assign_ros.cli', 'run', '--agents', '2', '--seed', '3',
+            '--duration', '2.0', '--real-time', '--domain-id', str(domain_id),
+            '--log-dir', str(log_dir), *extra]
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            stdin=subprocess.DEVNULL)
+    return proc, log_dir
+
+
+def _interrupt_and_check(proc, log_dir, deadline=30.0):
+    proc.send_signal(signal.SIGINT)
+    try:
+        out, err = proc.communicate(timeout=deadline)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, err = proc.communicate()
+        pytest.fail(f'dot-assign run did not stop within {deadline} s:\n{out}\n{err}')
+    leftovers = _processes_mentioning(str(log_dir))
+    for pid, _ in leftovers:
+        os.kill(pid, signal.SIGKILL)
+    assert not leftovers, leftovers
+    return proc.returncode, out, err
+
+
+@pytest.mark.parametrize('moment', ['at once', 'spawning', 'starting up', 'mid-run',
+                                    'while stopping'])
+def test_sigint_stops_everything(tmp_path, domain_id, cli_processes, moment):
+    proc, log_dir = _start_cli(tmp_path, domain_id)
+    cli_processes.append((proc, log_dir))
+    if moment == 'spawning':
+        # The runner is starting the graph's processes (the sim comes last).
+        assert _wait_until(lambda: any(log_dir.glob('*.log')), 30.0, interval=0.002)
+    elif moment == 'starting up':
+        # The graph's processes exist but are still coming up.
+        assert _wait_until(lambda: (log_dir / 'sim.log').exists(), 30.0)
+    elif moment == 'mid-run':
+        observer = Observer(domain_id)
+        try:
+            observer.subscribe(Clock, '/clock', qos.CLOCK)
+            assert observer.wait_for(lambda m: 0.3 <= _clock(m) < 1.5, 90.0)
+        finally:
+            observer.close()
+    elif moment == 'while stopping':
+        # The summary is out: the runner, which hears it too, is about to stop the graph
+        # or is stopping it when the interrupt comes.
+        observer = Observer(domain_id)
+        try:
+            observer.subscribe(DiagnosticArray, '/sim/summary', qos.LATCHED)
+            assert observer.wait_for(lambda m: m['/sim/summary'], 90.0)
+        finally:
+            observer.close()
+    code, out, err = _interrupt_and_check(proc, log_dir)
+    if moment == 'at once':
+        # Before the interpreter has run a line of dot-assign it dies of the signal
+        # (the shell shows 130 for both); from then on it exits 130 itself.
+        assert code in (130, -signal.SIGINT), (code, out, err)
+        return
+    if moment == 'while stopping' and code == 0:
+        assert 'succeeded' in out, out       # it had finished before the signal came
+    else:
+        assert code == 130, (code, out, err)
+        assert 'status' in out and 'canceled' in out, out
+    # It says how each process it started ended (while spawning, maybe none yet).
+    assert 'exit codes' in out, out
+    if moment != 'spawning':
+        assert 'sim=' in out and 'assignment=' in out, out
+    # Its own output has no traceback (after it, a failed run appends each log's tail,
+    # where a node interrupted while still importing shows one).
+    assert 'Traceback' not in err.partition('--- ')[0], err
+    if moment == 'mid-run':
+        assert 'sim=0' in out and 'assignment=0' in out and 'controllers_0=0' in out, out
+
+
+# ------------------------------------------------------------------------- leaks
+def test_consecutive_runs_leak_no_processes_and_little_memory(domain_id):
+    scenario = builtin_scenario('double_integrator', 2, seed=15, duration=0.2)
+    rss = []
+    for _ in range(3):
+        run = GraphRun(scenario, 'dyn', domain_id=domain_id)
+        result = run.run(timeout=120)
+        assert result.status == RunStatus.SUCCEEDED, result.message + _logs(run)
+        assert _processes_mentioning(str(run.log_dir)) == []
+        assert all(p.poll() is not None for p in run.processes.values())
+        rss.append(_rss_kib())
+    # The first run imports rclpy and builds a context; later ones add next to nothing.
+    assert rss[-1] - rss[0] < 50 * 1024, rss
+
+
+def test_sigint_mid_run_leaves_a_readable_bag(tmp_path, domain_id, cli_processes):
+    from rosbags.highlevel import AnyReader
+
+    from dot_assign_ros import bag_io
+    bag = tmp_path / 'bag'
+    proc, log_dir = _start_cli(tmp_path, domain_id, '--bag', str(bag))
+    cli_processes.append((proc, log_dir))
+    observer = Observer(domain_id)
+    try:
+        observer.subscribe(Clock, '/clock', qos.CLOCK)
+        assert observer.wait_for(lambda m: 0.3 <= _clock(m) < 1.5, 90.0)
+        interrupted_at = _clock(observer.messages)
+    finally:
+        observer.close()
+    code, out, err = _interrupt_and_check(proc, log_dir)
+    assert code == 130, (code, out, err)
+    assert 'recorder=0' in out and 'sim=0' in out, out
+    assert bag_io.bag_is_complete(bag)
+    with AnyReader([bag]) as reader:
+        clock = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages()
+                 if c.topic == '/clock']
+        topics = {c.topic for c in reader.connections}
+    assert {'/clock', '/plan', '/agent_0/odom', '/agent_0/cmd'} <= topics, topics
+    times = [conv.stamp_to_seconds(c.clock) for c in clock]
+    assert times and times == sorted(times) and times[0] == 0.0
+    # It holds the run up to the interrupt at least (the recorder stops first and alone,
+    # draining, while the rest of the graph goes on until it is stopped too).
+    assert times[-1] >= interrupted_at, (interrupted_at, times[-1])
