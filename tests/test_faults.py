@@ -485,8 +485,11 @@ def test_sigint_stops_everything(tmp_path, domain_id, cli_processes, moment):
         # The runner is starting the graph's processes (the sim comes last).
         assert _wait_until(lambda: any(log_dir.glob('*.log')), 30.0, interval=0.002)
     elif moment == 'starting up':
-        # The graph's processes exist but are still coming up.
-        assert _wait_until(lambda: (log_dir / 'sim.log').exists(), 30.0)
+        # The graph's processes exist but are still coming up. The sim is spawned last, and
+        # its log file is opened just before: wait for the process itself.
+        assert _wait_until(lambda: any('dot_assign_ros.sim_node' in cmdline for _, cmdline
+                                       in _processes_mentioning(str(log_dir))), 30.0,
+                           interval=0.01)
     elif moment == 'mid-run':
         observer = Observer(domain_id)
         try:
