@@ -94,14 +94,25 @@ def _squared(C: np.ndarray):
     return square, forbidden, columns
 
 
+def _reduced(square: np.ndarray) -> np.ndarray:
+    """Subtract each row's then each column's minimum (a new array, ≥ 0).
+
+    Every permutation's cost drops by the same constant, so the optimal
+    assignments are unchanged; both solvers start nearer the optimum and are
+    measurably faster (benchmarks/bench_plan.py).
+    """
+    reduced = square - square.min(axis=1, keepdims=True)
+    reduced -= reduced.min(axis=0, keepdims=True)
+    return reduced
+
+
 def _solve_pot(square: np.ndarray, forbidden, num_iter_max: int | None) -> np.ndarray:
     N = square.shape[0]
     M = square
     if forbidden is not None:
         # Any plan through a forbidden cell costs more than every plan avoiding one.
         span = float(square.max() - square.min()) if square.size else 0.0
-        M = square.copy()
-        M[forbidden] = square.max() + (span + 1.0) * (N + 1)
+        M[forbidden] = square.max() + (span + 1.0) * (N + 1)     # square is ours to change
     weights = np.full(N, 1.0 / N)
     iterations = num_iter_max if num_iter_max is not None else max(100_000, 50 * N * N)
     plan, log = ot.emd(weights, weights, np.ascontiguousarray(M), numItermax=iterations,
@@ -121,8 +132,7 @@ def _solve_pot(square: np.ndarray, forbidden, num_iter_max: int | None) -> np.nd
 def _solve_scipy(square: np.ndarray, forbidden) -> np.ndarray:
     M = square
     if forbidden is not None:
-        M = square.copy()
-        M[forbidden] = np.inf
+        M[forbidden] = np.inf                                      # square is ours to change
     rows, cols = linear_sum_assignment(M)
     result = np.empty(square.shape[0], dtype=int)
     result[rows] = cols
@@ -148,6 +158,7 @@ def solve_assignment(C, backend: str = 'pot', num_iter_max: int | None = None) -
     n, m = C.shape
     square, forbidden, columns = _squared(C)
     start = time.perf_counter()
+    square = _reduced(square)
     if backend == 'pot':
         rows = _solve_pot(square, forbidden, num_iter_max)
     else:
