@@ -77,6 +77,7 @@ class ControllerNode(Node):
         self.last_step = -1
         self.commands_sent = 0
 
+        self.cmd_msg = None
         self.cmd_pub = self.create_publisher(conv.command_message_type(self.model), 'cmd',
                                              qos.COMMAND)
         self.create_subscription(self.channel.msg_type, self.channel.topic, self._on_own,
@@ -187,8 +188,10 @@ class ControllerNode(Node):
             lqt = self.pricing.pair(self.scenario.agent_models[self.agent],
                                     self.scenario.target_models[target])
             u = lqt.control(x[None], y[None], self.goals[target][None])[0]
-        self.cmd_pub.publish(conv.command_to_msg(u, self.model, t,
-                                                 self._command_frame()))
+        # Refilled each step: rclpy serializes in publish().
+        self.cmd_msg = conv.command_to_msg(u, self.model, t, self._command_frame(),
+                                           out=self.cmd_msg)
+        self.cmd_pub.publish(self.cmd_msg)
         self.last_step = step
         self.commands_sent += 1
         for old in [k for k in self.own.states if k <= step]:

@@ -29,6 +29,7 @@ What Odometry can hold
 from __future__ import annotations
 
 from fractions import Fraction
+import functools
 import math
 import re
 
@@ -100,9 +101,9 @@ def _vector(name: str, values, size: int, expected: str) -> np.ndarray:
     if array.ndim != 1 or array.shape[0] != size:
         count = array.shape[0] if array.ndim == 1 else f'shape {array.shape}'
         raise ConversionError(f'{name} has {count} values, {expected}')
-    bad = np.flatnonzero(~np.isfinite(array))
-    if bad.size:
-        raise ConversionError(f'{name}[{bad[0]}] is {array[bad[0]]}')
+    if not np.isfinite(array).all():
+        bad = np.flatnonzero(~np.isfinite(array))[0]
+        raise ConversionError(f'{name}[{bad}] is {array[bad]}')
     return array
 
 
@@ -112,7 +113,17 @@ def _states(name: str, values, model) -> np.ndarray:
 
 
 def _set_xyz(vector, values) -> None:
-    vector.x, vector.y, vector.z = (float(v) for v in values)
+    vector.x, vector.y, vector.z = (values.tolist() if isinstance(values, np.ndarray)
+                                    else map(float, values))
+
+
+def _finite_fields(message, axes: str, name: str) -> list:
+    """The float fields ``axes`` of ``message``, checked finite (errors name the field)."""
+    values = [float(getattr(message, axis)) for axis in axes]
+    if not all(map(math.isfinite, values)):
+        axis = next(a for a, v in zip(axes, values) if not math.isfinite(v))
+        raise ConversionError(f'{name}.{axis} is {values[axes.index(axis)]}')
+    return values
 
 
 def point_to_array(point, name: str = 'point') -> np.ndarray:
@@ -124,13 +135,13 @@ def point_to_array(point, name: str = 'point') -> np.ndarray:
     name : str
         Field name used in errors, e.g. ``'Odometry.pose.pose.position'``.
     """
-    return np.array([_finite(f'{name}.{axis}', getattr(point, axis)) for axis in 'xyz'])
+    return np.array(_finite_fields(point, 'xyz', name))
 
 
 def _quaternion_to_array(q, name: str) -> np.ndarray:
     """(4,) x y z w of a Quaternion, checked finite and of unit norm."""
-    array = np.array([_finite(f'{name}.{axis}', getattr(q, axis)) for axis in 'xyzw'])
-    norm = float(np.linalg.norm(array))
+    array = np.array(_finite_fields(q, 'xyzw', name))
+    norm = math.sqrt(float(array @ array))
     if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
         raise ConversionError(f'{name} has norm {norm}, must be 1 within '
                               f'{QUATERNION_NORM_TOLERANCE}')
@@ -165,14 +176,23 @@ def _is_quadcopter(model) -> bool:
 
 def to_stamp(seconds: float) -> Time:
     """Sim time ``seconds`` (s, finite, ≥ 0) as a Time, rounded to the nearest ns."""
-    value = float(seconds)
+    sec, nanosec = _stamp_parts(float(seconds))
+    return Time(sec=sec, nanosec=nanosec)
+
+
+def _set_stamp(stamp: Time, seconds: float) -> None:
+    stamp.sec, stamp.nanosec = _stamp_parts(float(seconds))
+
+
+@functools.lru_cache(maxsize=64)   # a step stamps every entity's message with one time
+def _stamp_parts(value: float) -> tuple:
     if not math.isfinite(value) or value < 0:
         raise ConversionError(f'stamp seconds is {value}: must be finite and >= 0')
     ns = round(Fraction(value) * _NS_PER_S)  # exact, unlike value * 1e9
     sec, nanosec = divmod(ns, _NS_PER_S)
     if sec > _MAX_SEC:
         raise ConversionError(f'stamp seconds is {value}: Time.sec holds at most {_MAX_SEC}')
-    return Time(sec=sec, nanosec=nanosec)
+    return sec, nanosec
 
 
 def _stamp_ns(stamp) -> int:
@@ -215,7 +235,7 @@ def odometry_is_exact(model) -> bool:
 
 
 def state_to_odometry(state, model, stamp_seconds: float, frame_id: str = 'map',
-                      child_frame_id: str = '') -> Odometry:
+                      child_frame_id: str = '', out: Odometry | None = None) -> Odometry:
     """The Odometry view of one state.
 
     Parameters
@@ -227,6 +247,10 @@ def state_to_odometry(state, model, stamp_seconds: float, frame_id: str = 'map',
         Sim time (s) for ``header.stamp``.
     frame_id, child_frame_id : str
         World frame of the pose; body frame of the twist (REP-105).
+    out : Odometry, optional
+        A message this function filled before for the same model, to fill again and
+        return instead of a new one (a publisher that sends an entity's state every step
+        reuses one: building an Odometry costs more than filling it).
 
     Returns
     -------
@@ -239,8 +263,8 @@ def state_to_odometry(state, model, stamp_seconds: float, frame_id: str = 'map',
         zero twist. Covariances are zero.
     """
     x = _states('state', state, model)
-    msg = Odometry()
-    msg.header.stamp = to_stamp(stamp_seconds)
+    msg = Odometry() if out is None else out
+    _set_stamp(msg.header.stamp, stamp_seconds)
     msg.header.frame_id = frame_id
     msg.child_frame_id = child_frame_id
     pose, twist = msg.pose.pose, msg.twist.twist
@@ -252,7 +276,7 @@ def state_to_odometry(state, model, stamp_seconds: float, frame_id: str = 'map',
         q = Rotation.from_euler('ZYX', x[3:6]).as_quat()
         q /= np.linalg.norm(q)
         o = pose.orientation
-        o.x, o.y, o.z, o.w = (float(c) for c in q)
+        o.x, o.y, o.z, o.w = q.tolist()
         _set_xyz(twist.linear, x[6:9])
         _set_xyz(twist.angular, x[9:12])
     else:
@@ -290,7 +314,7 @@ def odometry_to_state(msg: Odometry, model) -> np.ndarray:
 # --- exact state -----------------------------------------------------------------------
 
 def state_to_joint_state(state, model, stamp_seconds: float,
-                         frame_id: str = 'map') -> JointState:
+                         frame_id: str = 'map', out: JointState | None = None) -> JointState:
     """The exact state (d,) as a JointState (the ``/<entity>/state`` topic).
 
     Parameters
@@ -302,6 +326,9 @@ def state_to_joint_state(state, model, stamp_seconds: float,
         Sim time (s) for ``header.stamp``.
     frame_id : str
         World frame the state is expressed in (REP-105).
+    out : JointState, optional
+        A message this function filled before for the same model, to fill again and
+        return instead of a new one.
 
     Returns
     -------
@@ -311,10 +338,11 @@ def state_to_joint_state(state, model, stamp_seconds: float,
         with a header), ``velocity`` and ``effort`` empty.
     """
     x = _states('state', state, model)
-    msg = JointState()
-    msg.header.stamp = to_stamp(stamp_seconds)
+    msg = JointState() if out is None else out
+    _set_stamp(msg.header.stamp, stamp_seconds)
     msg.header.frame_id = frame_id
-    msg.name = [str(name) for name in model.state_names]
+    if out is None:
+        msg.name = [str(name) for name in model.state_names]
     msg.position = x.tolist()
     return msg
 
@@ -369,17 +397,19 @@ def command_message_type(model):
                           f'(AccelStamped), {",".join(WRENCH_INPUTS)} (WrenchStamped)')
 
 
-def command_to_msg(u, model, stamp_seconds: float, frame_id: str):
+def command_to_msg(u, model, stamp_seconds: float, frame_id: str, out=None):
     """The command message for input ``u`` (du,) of ``model``, stamped ``stamp_seconds`` s.
 
     AccelStamped: ``accel.linear`` = (ax, ay, az), ``accel.angular`` = 0.
     WrenchStamped: ``wrench.force`` = (0, 0, f_t), ``wrench.torque`` = (τx, τy, τz).
+    ``out``, a message this function filled before for the same model, is filled again
+    and returned instead of a new one.
     """
     kind = command_message_type(model)
     array = _vector(f'{kind.__name__}: command', u, model.input_dim,
                     f'model {model.name!r} takes {model.input_dim}')
-    msg = kind()
-    msg.header.stamp = to_stamp(stamp_seconds)
+    msg = kind() if out is None else out
+    _set_stamp(msg.header.stamp, stamp_seconds)
     msg.header.frame_id = frame_id
     if kind is AccelStamped:
         _set_xyz(msg.accel.linear, array)

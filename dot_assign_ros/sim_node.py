@@ -140,17 +140,26 @@ class SimNode(Node):
 
     # ---------------------------------------------------------------- publishing
     def _state_publishers(self, name, channel):
+        """[(publisher, message reused every step)] for an entity's state topics."""
         from nav_msgs.msg import Odometry
-        pubs = [self.create_publisher(Odometry, f'/{name}/odom', qos.STATE)]
+        from sensor_msgs.msg import JointState
+        pubs = [(self.create_publisher(Odometry, f'/{name}/odom', qos.STATE), Odometry())]
         if not channel.exact_odometry:
-            pubs.append(self.create_publisher(channel.msg_type, f'/{name}/state', qos.STATE))
+            pubs.append((self.create_publisher(JointState, f'/{name}/state', qos.STATE),
+                         None))
         return pubs
 
     def _publish_state(self, pubs, name, model, state, t):
-        pubs[0].publish(conv.state_to_odometry(state, model, t, self.world_frame,
-                                               f'{name}/base_link'))
+        # rclpy serializes in publish(), so one message per topic can be refilled each step.
+        publisher, odometry = pubs[0]
+        publisher.publish(conv.state_to_odometry(state, model, t, self.world_frame,
+                                                 f'{name}/base_link', out=odometry))
         if len(pubs) > 1:
-            pubs[1].publish(conv.state_to_joint_state(state, model, t, self.world_frame))
+            publisher, joint_state = pubs[1]
+            joint_state = conv.state_to_joint_state(state, model, t, self.world_frame,
+                                                    out=joint_state)
+            pubs[1] = (publisher, joint_state)
+            publisher.publish(joint_state)
 
     def _publish_goals(self):
         sc = self.scenario

@@ -187,6 +187,41 @@ def test_double_integrator_odometry_round_trip_is_bit_exact(di):
         assert np.array_equal(back, x)
 
 
+def _fields(msg) -> dict:
+    """Every field of a message, recursively, as plain values (arrays as lists)."""
+    out = {}
+    for name in msg.get_fields_and_field_types():
+        value = getattr(msg, name)
+        if hasattr(value, 'get_fields_and_field_types'):
+            out[name] = _fields(value)
+        elif isinstance(value, (list, tuple)) or hasattr(value, 'tolist'):
+            out[name] = list(value.tolist() if hasattr(value, 'tolist') else value)
+        else:
+            out[name] = value
+    return out
+
+
+@pytest.mark.parametrize('model_name', ['double_integrator', 'quadcopter'])
+def test_refilled_messages_equal_fresh_ones(model_name):
+    """``out=`` (a publisher reusing one message per topic) gives what a new message would."""
+    model = get_model(model_name)
+    rng = np.random.default_rng(11)
+    states = di_states(rng, 5) if model_name == 'double_integrator' else quad_states(rng, 5)
+    odometry, joint_state, command = Odometry(), None, None
+    for k, x in enumerate(states):
+        t = 0.02 * k
+        refilled = state_to_odometry(x, model, t, 'map', 'agent_1/base_link', out=odometry)
+        assert refilled is odometry
+        assert _fields(refilled) == _fields(state_to_odometry(x, model, t, 'map',
+                                                              'agent_1/base_link'))
+        joint_state = state_to_joint_state(x, model, t, 'map', out=joint_state)
+        assert _fields(joint_state) == _fields(state_to_joint_state(x, model, t, 'map'))
+        u = rng.uniform(-5, 5, model.input_dim)
+        command = command_to_msg(u, model, t, 'agent_1/base_link', out=command)
+        assert _fields(command) == _fields(command_to_msg(u, model, t, 'agent_1/base_link'))
+        assert np.array_equal(msg_to_command(command, model), u)
+
+
 def test_quadcopter_odometry_layout(quad):
     x = np.arange(1.0, 13.0) / 10
     msg = state_to_odometry(x, quad, 0.0, frame_id='world', child_frame_id='b')
