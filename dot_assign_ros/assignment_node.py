@@ -16,11 +16,9 @@ from __future__ import annotations
 import sys
 import time
 
-import rclpy
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from . import msg_conversions as conv
@@ -28,8 +26,8 @@ from . import qos
 from .core.assignment import BACKENDS
 from .core.planning import POLICIES, Pricing, make_plan
 from .core.world import ReplanSchedule
-from .node_common import (DropCounter, StateChannel, StepBuffer, declare_scenario,
-                          diagnostics_msg, limit_blas_threads, make_executor, spin_until)
+from .node_common import (declare_scenario, diagnostics_msg, DropCounter, run_nodes,
+                          StateChannel, StepBuffer)
 
 __all__ = ['AssignmentNode', 'main']
 
@@ -270,26 +268,7 @@ class AssignmentNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        with limit_blas_threads():
-            try:
-                node = AssignmentNode()
-            except (ValueError, OSError) as err:
-                print(f'assignment_node: {err}', file=sys.stderr)
-                return 2
-            executor = make_executor('events')
-            executor.add_node(node)
-            spin_until(executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
-
+    return run_nodes('assignment_node', lambda nodes: nodes.append(AssignmentNode()), args)
 
 if __name__ == '__main__':
     sys.exit(main())

@@ -18,19 +18,16 @@ import argparse
 import sys
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 
 from . import msg_conversions as conv
 from . import qos
 from .core.planning import Pricing
-from .node_common import (EXECUTORS, DropCounter, StateChannel, StepBuffer, command_frame,
-                          declare_scenario, diagnostics_msg, limit_blas_threads,
-                          make_executor, spin_until)
+from .node_common import (command_frame, declare_scenario, diagnostics_msg, DropCounter,
+                          EXECUTORS, run_nodes, StateChannel, StepBuffer)
 
 __all__ = ['ControllerNode', 'main', 'main_many']
 
@@ -213,28 +210,12 @@ def _publish_diagnostics(publisher, nodes):
 
 def main(args=None):
     """One controller; set its agent with the namespace: ``-r __ns:=/agent_3``."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        with limit_blas_threads():
-            try:
-                node = ControllerNode()
-            except (ValueError, OSError) as err:
-                print(f'controller_node: {err}', file=sys.stderr)
-                return 2
-            diagnostics = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
-            node.create_timer(1.0, lambda: _publish_diagnostics(diagnostics, [node]))
-            node.get_logger().info(f'controller of {node.name} ({node.model.name})')
-            executor = make_executor('events')
-            executor.add_node(node)
-            spin_until(executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    def build(nodes):
+        node = ControllerNode()
+        nodes.append(node)
+        _publish_diagnostics_every_second(nodes)
+        node.get_logger().info(f'controller of {node.name} ({node.model.name})')
+    return run_nodes('controller_node', build, args)
 
 
 def main_many(args=None):
@@ -247,36 +228,25 @@ def main_many(args=None):
                         help='rclpy executor (default: events, rclpy.experimental.'
                              'EventsExecutor)')
     options = parser.parse_args(remove_ros_args(argv)[1:])
-    rclpy.init(args=argv)
-    nodes = []
-    try:
-        with limit_blas_threads():
-            executor = make_executor(options.executor)
-            pricing = None
-            try:
-                for i in options.agents:
-                    node = ControllerNode(pricing=pricing, namespace=f'/agent_{i}',
-                                          start_parameter_services=False,
-                                          enable_rosout=False)
-                    pricing = node.pricing
-                    nodes.append(node)
-                    executor.add_node(node)
-            except (ValueError, OSError) as err:
-                print(f'controllers: {err}', file=sys.stderr)
-                return 2
-            diagnostics = nodes[0].create_publisher(DiagnosticArray, '/diagnostics', 10)
-            nodes[0].create_timer(1.0, lambda: _publish_diagnostics(diagnostics, nodes))
-            nodes[0].get_logger().info(f'hosting {len(nodes)} controllers: agents '
-                                       f'{options.agents} ({options.executor} executor)')
-            spin_until(executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        for node in nodes:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
 
+    def build(nodes):
+        pricing = None       # one Pricing (one Riccati solve per model pair) for all
+        for i in options.agents:
+            # Parameter services and /rosout on every one of many nodes would multiply
+            # start-up time (about 5x); the process's nodes share one set of parameters.
+            node = ControllerNode(pricing=pricing, namespace=f'/agent_{i}',
+                                  start_parameter_services=False, enable_rosout=False)
+            pricing = node.pricing
+            nodes.append(node)
+        _publish_diagnostics_every_second(nodes)
+        nodes[0].get_logger().info(f'hosting {len(nodes)} controllers: agents '
+                                   f'{options.agents} ({options.executor} executor)')
+    return run_nodes('controllers', build, argv, executor=options.executor)
+
+
+def _publish_diagnostics_every_second(nodes):
+    diagnostics = nodes[0].create_publisher(DiagnosticArray, '/diagnostics', 10)
+    nodes[0].create_timer(1.0, lambda: _publish_diagnostics(diagnostics, nodes))
 
 if __name__ == '__main__':
     sys.exit(main_many() if '--agents' in sys.argv else main())

@@ -11,6 +11,7 @@ Each node declares the same scenario parameters, so one ``--params-file`` (or
 from __future__ import annotations
 
 import functools
+import sys
 
 import threadpoolctl
 from rcl_interfaces.msg import ParameterDescriptor
@@ -19,8 +20,8 @@ from . import msg_conversions as conv
 from .core.scenario import BUILTIN_SCENARIOS, builtin_scenario, load_scenario
 
 __all__ = ['declare_scenario', 'StateChannel', 'StepBuffer', 'command_frame', 'diagnostics_msg',
-           'EXECUTORS', 'make_executor', 'spin_until', 'state_channel', 'limit_blas_threads',
-           'DropCounter']
+           'EXECUTORS', 'make_executor', 'spin_until', 'run_nodes', 'state_channel',
+           'limit_blas_threads', 'DropCounter']
 
 
 def declare_scenario(node):
@@ -169,6 +170,40 @@ def spin_until(executor, done=lambda: False):
             if rclpy.ok():
                 raise
             return
+
+
+def run_nodes(prog: str, build, args=None, executor: str = 'events',
+              done=lambda nodes: False) -> int:
+    """A node executable's whole life; returns its exit code.
+
+    ``rclpy.init(args)``, then ``build(nodes)`` appends the nodes to host (a
+    ``ValueError`` or ``OSError`` from it — a bad parameter or scenario file — prints
+    ``prog: message`` and returns 2), spins them on one executor until ROS shuts
+    down or ``done(nodes)``, and destroys every node built, even after Ctrl-C or an
+    external shutdown (which end the run normally: 0).
+    """
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    rclpy.init(args=args)
+    nodes: list = []
+    try:
+        with limit_blas_threads():
+            rclpy_executor = make_executor(executor)
+            try:
+                build(nodes)
+            except (ValueError, OSError) as err:
+                print(f'{prog}: {err}', file=sys.stderr)
+                return 2
+            for node in nodes:
+                rclpy_executor.add_node(node)
+            spin_until(rclpy_executor, lambda: done(nodes))
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
 
 
 def limit_blas_threads():

@@ -18,12 +18,10 @@ import sys
 import time
 
 import numpy as np
-import rclpy
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
@@ -32,8 +30,8 @@ from . import msg_conversions as conv
 from . import qos
 from .core.planning import Pricing, count_switches
 from .core.world import World
-from .node_common import (DropCounter, StateChannel, command_frame, declare_scenario,
-                          diagnostics_msg, limit_blas_threads, make_executor, spin_until)
+from .node_common import (command_frame, declare_scenario, diagnostics_msg, DropCounter,
+                          run_nodes, StateChannel)
 
 __all__ = ['SimNode', 'main']
 
@@ -391,26 +389,8 @@ class SimNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        with limit_blas_threads():
-            try:
-                node = SimNode()
-            except (ValueError, OSError) as err:
-                print(f'sim_node: {err}', file=sys.stderr)
-                return 2
-            executor = make_executor('events')
-            executor.add_node(node)
-            spin_until(executor, lambda: node.finished and node.exit_when_done)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
-
+    return run_nodes('sim_node', lambda nodes: nodes.append(SimNode()), args,
+                     done=lambda nodes: nodes[0].finished and nodes[0].exit_when_done)
 
 if __name__ == '__main__':
     sys.exit(main())
