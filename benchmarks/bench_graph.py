@@ -1,8 +1,11 @@
 """Lockstep speed of the real node graph: steps per second and real-time factor.
 
 Runs the default (dyn) graph for each case and reads the simulator's own
-timing from its summary (``wall_time`` from the first step to the last, so
-process start-up is excluded and reported separately as the graph's wall time).
+timing from its summary: *lockstep* speed is ``steps_per_second`` from the
+first commanded step to the last (the steady state, which the targets are
+about); the *run* real-time factor also counts the wait for the first plan
+(``wall_time`` from the first published state). Process start-up and shutdown
+are excluded and reported separately as the graph's wall time.
 
     python benchmarks/bench_graph.py                 # the README table
     python benchmarks/bench_graph.py --quick         # 10v10 only, 1 and 2 processes
@@ -39,9 +42,13 @@ def run_case(agents, rate, duration, processes, executor, domain_id):
                 'status': result.status.value, 'message': result.message}
     wall = float(result.summary['wall_time'])
     steps = int(result.summary['steps'])
+    steps_per_second = float(result.summary['steps_per_second'])
     return {'agents': agents, 'rate': rate, 'processes': processes, 'executor': executor,
             'status': 'ok', 'steps': steps, 'sim_wall_time': wall,
-            'steps_per_second': steps / wall, 'real_time_factor': duration / wall,
+            'steps_per_second': steps_per_second,
+            'real_time_factor': steps_per_second / rate,
+            'run_real_time_factor': duration / wall,
+            'assignment_time': float(result.summary['assignment_time']),
             'graph_wall_time': result.wall_time,
             'total_over_optimum': result.total_cost / result.predicted_optimum}
 
@@ -66,17 +73,18 @@ def main(argv=None):
                 print(json.dumps(row), flush=True)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(rows, indent=2))
-    print('\n| swarm | rate | executor | controller processes | steps/s | real-time factor |'
-          ' graph wall (s) |')
-    print('|---|---|---|---|---|---|---|')
+    print('\n| swarm | rate | executor | controller processes | lockstep steps/s |'
+          ' real-time factor | run real-time factor | graph wall (s) |')
+    print('|---|---|---|---|---|---|---|---|')
     for r in rows:
         if r['status'] != 'ok':
             print(f"| {r['agents']}v{r['agents']} | {r['rate']:g} Hz | {r['executor']} | "
-                  f"{r['processes']} | {r['status']} | | |")
+                  f"{r['processes']} | {r['status']} | | | |")
             continue
         print(f"| {r['agents']}v{r['agents']} | {r['rate']:g} Hz | {r['executor']} | "
               f"{r['processes']} | {r['steps_per_second']:.1f} | "
-              f"{r['real_time_factor']:.2f}× | {r['graph_wall_time']:.1f} |")
+              f"{r['real_time_factor']:.2f}× | {r['run_real_time_factor']:.2f}× | "
+              f"{r['graph_wall_time']:.1f} |")
     return 0
 
 

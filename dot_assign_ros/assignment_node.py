@@ -61,6 +61,7 @@ class AssignmentNode(Node):
                              f'{self.backend!r}')
         sc = self.scenario
         self.pricing = Pricing(sc.models, 'digital', sc.control_period)
+        self.pricing.prepare(sc.agent_models, sc.target_models)
         self.schedule = ReplanSchedule(self.policy, sc.step_of(sc.replan_period))
         self.drops = DropCounter(self.get_logger())
         self.agent_states = {}

@@ -58,6 +58,7 @@ class ControllerNode(Node):
         if pricing is None:
             pricing = Pricing(sc.models, 'digital', sc.control_period)
         self.pricing = pricing
+        self.pricing.prepare([sc.agent_models[self.agent]], sc.target_models)
         self.world_frame = self.declare_parameter(
             'world_frame', 'map',
             ParameterDescriptor(description='REP-105 world-fixed frame of all states')).value
@@ -77,8 +78,7 @@ class ControllerNode(Node):
         self.cmd_msg = None
         self.cmd_pub = self.create_publisher(conv.command_message_type(self.model), 'cmd',
                                              qos.COMMAND)
-        self.create_subscription(self.channel.msg_type, self.channel.topic, self._on_own,
-                                 qos.STATE_IN)
+        self.channel.subscribe(self, self.channel.topic, self._on_own, qos.STATE_IN)
         self.create_subscription(DiagnosticArray, 'assigned_target', self._on_plan,
                                  qos.LATCHED)
 
@@ -135,9 +135,8 @@ class ControllerNode(Node):
         channel = StateChannel(model)
         name = sc.target_names[target]
         self.target_subscriptions[target] = (
-            self.create_subscription(channel.msg_type, f'/{name}/{channel.topic}',
-                                     lambda m: self._on_target(target, channel, m),
-                                     qos.STATE_IN),
+            channel.subscribe(self, f'/{name}/{channel.topic}',
+                              lambda m: self._on_target(target, channel, m), qos.STATE_IN),
             self.create_subscription(channel.msg_type, f'/{name}/goal',
                                      lambda m: self._on_goal(target, channel, m),
                                      qos.LATCHED))

@@ -48,6 +48,12 @@ def _load_cached(path: str):
     return load_scenario(path)
 
 
+def _ros_type_name(msg_type) -> str:
+    """'nav_msgs/msg/Odometry' for nav_msgs.msg.Odometry."""
+    package = msg_type.__module__.split('.')[0]
+    return f'{package}/msg/{msg_type.__name__}'
+
+
 class StateChannel:
     """How an entity's exact state travels for its model.
 
@@ -67,6 +73,29 @@ class StateChannel:
             from sensor_msgs.msg import JointState
             self.topic, self.msg_type = 'state', JointState
 
+    def subscribe(self, node, topic: str, callback, qos_profile):
+        """Subscribe ``callback(msg)`` to ``topic`` of this channel's type.
+
+        The subscription takes the CDR bytes (``raw=True``) and rosbags decodes them:
+        rclpy builds every nested message of an Odometry twice when it converts one
+        (~107 µs here), rosbags' decoder takes ~24 µs. ``msg`` then has the ROS
+        message's fields, as a rosbags dataclass; bytes it cannot decode go to
+        ``callback`` as a :class:`conv.ConversionError`.
+        """
+        from .bag_io import typestore
+        store = typestore()
+        typename = _ros_type_name(self.msg_type)
+
+        def on_bytes(data):
+            try:
+                msg = store.deserialize_cdr(data, typename)
+            except Exception as err:          # rosbags raises several kinds on bad bytes
+                msg = conv.ConversionError(f'{typename} on {topic}: undecodable CDR '
+                                           f'({type(err).__name__}: {err})')
+            callback(msg)
+        return node.create_subscription(self.msg_type, topic, on_bytes, qos_profile,
+                                        raw=True)
+
     def to_msg(self, state, stamp_seconds: float, frame_id: str, child_frame_id: str):
         """A message of this channel's type holding ``state`` (d,)."""
         if self.exact_odometry:
@@ -80,6 +109,8 @@ class StateChannel:
         The header's ``frame_id`` must be the world frame and, for Odometry with a
         ``child_frame_id`` given, the body frame must be the expected entity's.
         """
+        if isinstance(msg, conv.ConversionError):
+            raise msg
         if msg.header.frame_id != frame_id:
             raise conv.ConversionError(f'{type(msg).__name__}.header.frame_id is '
                                        f'{msg.header.frame_id!r}, expected {frame_id!r}')

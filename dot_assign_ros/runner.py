@@ -117,6 +117,7 @@ class GraphResult:
                 ('assignment time', f'{1e3 * float(s.get("assignment_time", 0)):.2f} ms'),
                 ('sim wall time', f'{float(s.get("wall_time", 0)):.2f} s'),
                 ('real-time factor', f'{float(s.get("real_time_factor", 0)):.2f}×'),
+                ('lockstep speed', f'{float(s.get("steps_per_second", 0)):.1f} steps/s'),
             ]
         rows += [('graph wall time', f'{self.wall_time:.2f} s'),
                  ('exit codes', ', '.join(f'{k}={v}' for k, v in self.exit_codes.items()))]

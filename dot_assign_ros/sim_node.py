@@ -121,6 +121,7 @@ class SimNode(Node):
         self.wall_start = None
         self.commandable_since = None
         self.last_step_wall = None
+        self.first_step_wall = None      # when step 0's commands were all in (plan made)
 
         self.started = False
         self.created_at = time.monotonic()
@@ -309,6 +310,8 @@ class SimNode(Node):
             if time.monotonic() < due:
                 return
         world = self.world
+        if self.first_step_wall is None:
+            self.first_step_wall = time.monotonic()
         u = np.zeros((len(world.agent_status), world.input_dim))
         for i, (_, command) in self.commands.items():
             u[i] = command
@@ -348,7 +351,9 @@ class SimNode(Node):
     def _finish(self):
         world, sc = self.world, self.scenario
         self.finished = True
-        wall = time.monotonic() - self.wall_start
+        now = time.monotonic()
+        wall = now - self.wall_start
+        stepping = now - self.first_step_wall if self.first_step_wall is not None else 0.0
         summary = {
             'scenario': sc.name, 'agents': sc.num_agents, 'targets': sc.num_targets,
             'steps': world.step_index, 'sim_time': float(world.time),
@@ -364,6 +369,10 @@ class SimNode(Node):
                                  if world.assigned[i] >= 0],
             'wall_time': float(wall),
             'real_time_factor': float(world.time / wall) if wall > 0 else float('inf'),
+            # Lockstep speed once the first plan is in: the benchmarks' steps per second.
+            'stepping_wall_time': float(stepping),
+            'steps_per_second': (float((world.step_index - 1) / stepping) if stepping > 0
+                                 else float('inf')),
             'dropped_messages': self.drops.total,
         }
         self.summary = summary

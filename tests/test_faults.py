@@ -193,6 +193,10 @@ BAD_INPUTS = [
     BadInput('odom of unknown entity agent_99', '/agent_0/odom', Odometry, qos.STATE,
              lambda sc, t: _odometry(sc, t, child='agent_99/base_link'), CONTROLLER,
              'bad_state'),
+    # CDR that no Odometry decodes from (a string length far past the end).
+    BadInput('odom undecodable bytes', '/agent_0/odom', Odometry, qos.STATE,
+             lambda sc, t: bytes([0, 1, 0, 0]) + bytes(8) + b'\xff\xff\xff\x7f',
+             CONTROLLER, 'bad_state'),
     BadInput('odom stale stamp', '/agent_0/odom', Odometry, qos.STATE,
              lambda sc, t: _odometry(sc, 0.0), CONTROLLER, 'stale_stamp'),
     BadInput('odom future stamp', '/agent_0/odom', Odometry, qos.STATE,

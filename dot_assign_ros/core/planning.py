@@ -52,6 +52,17 @@ class Pricing:
                                 if self.mode == 'digital' else ContinuousLQT(a, t))
         return self._pairs[key]
 
+    def prepare(self, agent_models, target_models) -> None:
+        """Design every pair (and target regulator) these models need now, once.
+
+        A node calls this at start-up, so its first plan or command does not carry
+        the one-off Riccati solves.
+        """
+        for target_model in set(target_models):
+            self.regulator(target_model)
+            for agent_model in set(agent_models):
+                self.pair(agent_model, target_model)
+
     def regulator(self, target_model: str) -> TargetRegulator:
         if target_model not in self._regulators:
             self._regulators[target_model] = TargetRegulator.design(self.models[target_model])
