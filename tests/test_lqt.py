@@ -408,6 +408,20 @@ def test_heterogeneous_pricing_matrix_equals_pair_costs(mode, n, m):
     assert pricing.riccati_solves == 4
 
 
+def test_pricing_prepare_designs_each_pair_once_up_front():
+    models = {'double_integrator': get_model('double_integrator'),
+              'quadcopter': get_model('quadcopter')}
+    pricing = Pricing(models, 'digital', 0.01)
+    pricing.prepare(['double_integrator'] * 3, ['double_integrator', 'double_integrator'])
+    assert pricing.riccati_solves == 1
+    pricing.prepare(['quadcopter'], ['quadcopter', 'quadcopter'])
+    assert pricing.riccati_solves == 2
+    for name in models:
+        x, y, g = paper_states(name, np.random.default_rng(1), 4)
+        pricing.cost_matrix([name] * 4, x, [name] * 4, y, g)
+    assert pricing.riccati_solves == 2           # nothing left to design
+
+
 def test_pricing_solves_one_riccati_for_a_homogeneous_swarm():
     mod = get_model('quadcopter')
     pricing = Pricing({'quadcopter': mod}, 'digital', 0.01)
