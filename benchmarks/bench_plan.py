@@ -22,6 +22,9 @@ Prints markdown tables and writes ``benchmarks/results/plan.json``. Sections:
 5. **numItermax**: whether ``ot.emd`` with its default ``numItermax`` stops
    early, whether :func:`solve_assignment` raises then, and how many
    iterations the network simplex needs at 5000 and 10000.
+6. **reduce** (only with ``--sections reduce``): the solve on the cost matrix
+   as priced against the row/column-reduced one :func:`solve_assignment`
+   passes, same optimum, n = 1000 and 5000.
 
 States follow the paper's distributions: an n-agent swarm is stacked from
 ⌈n/1000⌉ seeded built-in scenarios (seeds 0, 1, ...).
@@ -217,12 +220,36 @@ def case_numitermax(n: int, caps: list, check_raises: bool):
             break
 
 
+def case_reduce(model: str, n: int, backend: str):
+    """The solve on the cost matrix as priced vs row/column-reduced (same optimum)."""
+    import numpy as np
+    from dot_assign_ros.core import assignment
+    from dot_assign_ros.core.planning import Pricing
+    (x, y, g), models, period = _states(model, n)
+    C = Pricing(models, 'digital', period).cost_matrix([model] * n, x, [model] * n, y, g)
+    solve = {'pot': lambda M: assignment._solve_pot(M, None, None),
+             'scipy': lambda M: assignment._solve_scipy(M, None)}[backend]
+    record = dict(model=model, n=n, backend=backend)
+    for name, matrix in (('raw', lambda: C.copy()), ('reduced',
+                                                       lambda: assignment._reduced(C))):
+        M = matrix()
+        start = time.perf_counter()
+        rows = solve(M)
+        record[f'{name}_s'] = time.perf_counter() - start
+        record[f'{name}_objective'] = float(C[np.arange(n), rows].sum())
+    record['speedup'] = record['raw_s'] / record['reduced_s']
+    record['objective_rel_diff'] = abs(record['raw_objective'] - record['reduced_objective']) \
+        / abs(record['raw_objective'])
+    _emit(record)
+
+
 def run_case(spec: dict):
     from threadpoolctl import threadpool_limits
     kind = spec.pop('kind')
     threads = spec.pop('blas_threads', None)
     case = {'plan': case_plan, 'write': case_write, 'naive': case_naive,
-            'threads': case_threads, 'numitermax': case_numitermax}[kind]
+            'threads': case_threads, 'numitermax': case_numitermax,
+            'reduce': case_reduce}[kind]
     if kind == 'threads':                       # sets its own limits
         case(**spec)
         return
@@ -387,6 +414,31 @@ def table_naive(rows) -> str:
     return '\n'.join(lines)
 
 
+def bench_reduce(sizes, models, backends, timeout, log):
+    rows = []
+    for model in models:
+        for n in sizes:
+            for backend in backends:
+                result = subprocess_case(dict(kind='reduce', model=model, n=n,
+                                              backend=backend), timeout)
+                row = dict(model=model, n=n, backend=backend, status=result['status'],
+                           **(result['records'][-1] if result['records'] else {}))
+                rows.append(row)
+                log(f'reduce {model} n={n} {backend}: {row["status"]} speedup '
+                    f'{_fmt(row.get("speedup"))}')
+    return rows
+
+
+def table_reduce(rows) -> str:
+    lines = ['| model | n = m | backend | solve as priced (s) | solve reduced (s) | speedup | '
+             'objective rel. diff |', '|---|---|---|---|---|---|---|']
+    for r in rows:
+        lines.append(f'| {r["model"]} | {r["n"]} | {r["backend"]} | {_fmt(r.get("raw_s"))} | '
+                     f'{_fmt(r.get("reduced_s"))} | {_fmt(r.get("speedup"))} | '
+                     f'{_fmt(r.get("objective_rel_diff"), 2)} |')
+    return '\n'.join(lines)
+
+
 def bench_threads(scale, timeout, log):
     out = {}
     for busy in (False, True):
@@ -490,8 +542,11 @@ def main(argv=None) -> int:
                         help='small sizes only (a smoke run, about a minute)')
     parser.add_argument('--timeout', type=float, default=300.0, help='per plan case (s)')
     parser.add_argument('--sections', nargs='+',
-                        choices=('plan', 'write', 'naive', 'threads', 'numitermax'),
-                        default=['plan', 'write', 'naive', 'threads', 'numitermax'])
+                        choices=('plan', 'write', 'naive', 'threads', 'numitermax',
+                                 'reduce'),
+                        default=['plan', 'write', 'naive', 'threads', 'numitermax'],
+                        help='reduce (the solve with and without row/column reduction, '
+                             'n = 1000 and 5000) runs only when named')
     parser.add_argument('--blas-threads', type=int, default=1,
                         help='OpenBLAS threads in the plan, write, naive and numItermax '
                              'cases (default 1, as in the study workers)')
@@ -546,6 +601,11 @@ def main(argv=None) -> int:
     if 'numitermax' in args.sections:
         report['numitermax'] = bench_numitermax(numitermax_sizes, 2 * timeout, log)
         tables.append(('POT numItermax', table_numitermax(report['numitermax'])))
+        save()
+    if 'reduce' in args.sections:
+        report['reduce'] = bench_reduce([1000] if args.quick else [1000, 5000], args.models,
+                                        args.backends, timeout, log)
+        tables.append(('Row/column reduction before the solve', table_reduce(report['reduce'])))
         save()
     report['loadavg_end'] = os.getloadavg()
     save()

@@ -34,9 +34,11 @@ __all__ = ['RunStatus', 'GraphResult', 'GraphRun', 'predicted_optimum', 'ros_env
 
 
 def default_controller_processes(num_agents: int) -> int:
-    """Controller processes for a 2-core machine (README, *Benchmarks*): one up to 50
-    agents (splitting gains nothing at 10v10), two above (1.35× at 100v100)."""
-    return 1 if num_agents <= 50 else 2
+    """Controller processes for a 2-core machine (README, *Benchmarks*): one up to 100
+    agents (the simulator and one controller process keep both cores busy; a second one
+    gained nothing at 10v10 or 100v100), two above (unmeasured: it halves the time to
+    create the nodes)."""
+    return 1 if num_agents <= 100 else 2
 
 
 class RunStatus(enum.Enum):
