@@ -421,8 +421,8 @@ def bench_reduce(sizes, models, backends, timeout, log):
             for backend in backends:
                 result = subprocess_case(dict(kind='reduce', model=model, n=n,
                                               backend=backend), timeout)
-                row = dict(model=model, n=n, backend=backend, status=result['status'],
-                           **(result['records'][-1] if result['records'] else {}))
+                row = dict(model=model, n=n, backend=backend, status=result['status'])
+                row.update(result['records'][-1] if result['records'] else {})
                 rows.append(row)
                 log(f'reduce {model} n={n} {backend}: {row["status"]} speedup '
                     f'{_fmt(row.get("speedup"))}')

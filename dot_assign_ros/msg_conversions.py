@@ -45,6 +45,8 @@ from .core.scenario import agent_name, target_name
 
 __all__ = [
     'ConversionError',
+    'ros_type_name',
+    'is_message_of',
     'to_stamp',
     'stamp_to_seconds',
     'stamp_to_step',
@@ -110,6 +112,19 @@ def _vector(name: str, values, size: int, expected: str) -> np.ndarray:
 def _states(name: str, values, model) -> np.ndarray:
     return _vector(name, values, model.state_dim,
                    f'model {model.name!r} has {model.state_dim} states')
+
+
+def ros_type_name(msg_type) -> str:
+    """'nav_msgs/msg/Odometry' for ``nav_msgs.msg.Odometry``."""
+    package = msg_type.__module__.split('.')[0]
+    return f'{package}/msg/{msg_type.__name__}'
+
+
+def is_message_of(msg, msg_type) -> bool:
+    """Whether ``msg`` is a ``msg_type``: an rclpy message, or the dataclass rosbags
+    decodes one into (same fields, ``__msgtype__`` = the ROS type name)."""
+    return (isinstance(msg, msg_type)
+            or getattr(type(msg), '__msgtype__', None) == ros_type_name(msg_type))
 
 
 def _set_xyz(vector, values) -> None:
@@ -427,7 +442,7 @@ def msg_to_command(msg, model) -> np.ndarray:
     ``force.x``, ``force.y``).
     """
     kind = command_message_type(model)
-    if not isinstance(msg, kind):
+    if not is_message_of(msg, kind):
         raise ConversionError(f'command is {type(msg).__name__}, model {model.name!r} '
                               f'takes {kind.__name__}')
     if kind is AccelStamped:

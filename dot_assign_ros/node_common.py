@@ -20,8 +20,8 @@ from . import msg_conversions as conv
 from .core.scenario import BUILTIN_SCENARIOS, builtin_scenario, load_scenario
 
 __all__ = ['declare_scenario', 'StateChannel', 'StepBuffer', 'command_frame', 'diagnostics_msg',
-           'EXECUTORS', 'make_executor', 'spin_until', 'run_nodes', 'state_channel',
-           'limit_blas_threads', 'DropCounter']
+           'EXECUTORS', 'make_executor', 'spin_until', 'run_nodes', 'subscribe_decoded',
+           'state_channel', 'limit_blas_threads', 'DropCounter']
 
 
 def declare_scenario(node):
@@ -48,10 +48,27 @@ def _load_cached(path: str):
     return load_scenario(path)
 
 
-def _ros_type_name(msg_type) -> str:
-    """'nav_msgs/msg/Odometry' for nav_msgs.msg.Odometry."""
-    package = msg_type.__module__.split('.')[0]
-    return f'{package}/msg/{msg_type.__name__}'
+def subscribe_decoded(node, msg_type, topic: str, callback, qos_profile):
+    """``node.create_subscription`` whose messages rosbags decodes from the CDR bytes.
+
+    The subscription takes the bytes (``raw=True``) and rosbags' decoder turns them
+    into a dataclass with the message's fields: for the messages a lockstep step
+    moves many of, that is 2-4.5x cheaper than rclpy's conversion, which builds every
+    nested message twice (``benchmarks/bench_messages.py``). Bytes that do not decode
+    reach ``callback`` as a :class:`conv.ConversionError`, for it to drop and count.
+    """
+    from .bag_io import typestore
+    store = typestore()
+    typename = conv.ros_type_name(msg_type)
+
+    def on_bytes(data):
+        try:
+            msg = store.deserialize_cdr(data, typename)
+        except Exception as err:          # rosbags raises several kinds on bad bytes
+            msg = conv.ConversionError(f'{typename} on {topic}: undecodable CDR '
+                                       f'({type(err).__name__}: {err})')
+        callback(msg)
+    return node.create_subscription(msg_type, topic, on_bytes, qos_profile, raw=True)
 
 
 class StateChannel:
@@ -74,27 +91,8 @@ class StateChannel:
             self.topic, self.msg_type = 'state', JointState
 
     def subscribe(self, node, topic: str, callback, qos_profile):
-        """Subscribe ``callback(msg)`` to ``topic`` of this channel's type.
-
-        The subscription takes the CDR bytes (``raw=True``) and rosbags decodes them:
-        rclpy builds every nested message of an Odometry twice when it converts one
-        (~107 µs here), rosbags' decoder takes ~24 µs. ``msg`` then has the ROS
-        message's fields, as a rosbags dataclass; bytes it cannot decode go to
-        ``callback`` as a :class:`conv.ConversionError`.
-        """
-        from .bag_io import typestore
-        store = typestore()
-        typename = _ros_type_name(self.msg_type)
-
-        def on_bytes(data):
-            try:
-                msg = store.deserialize_cdr(data, typename)
-            except Exception as err:          # rosbags raises several kinds on bad bytes
-                msg = conv.ConversionError(f'{typename} on {topic}: undecodable CDR '
-                                           f'({type(err).__name__}: {err})')
-            callback(msg)
-        return node.create_subscription(self.msg_type, topic, on_bytes, qos_profile,
-                                        raw=True)
+        """Subscribe ``callback(msg)`` to ``topic`` (:func:`subscribe_decoded`)."""
+        return subscribe_decoded(node, self.msg_type, topic, callback, qos_profile)
 
     def to_msg(self, state, stamp_seconds: float, frame_id: str, child_frame_id: str):
         """A message of this channel's type holding ``state`` (d,)."""
@@ -112,7 +110,7 @@ class StateChannel:
         if isinstance(msg, conv.ConversionError):
             raise msg
         if msg.header.frame_id != frame_id:
-            raise conv.ConversionError(f'{type(msg).__name__}.header.frame_id is '
+            raise conv.ConversionError(f'{self.msg_type.__name__}.header.frame_id is '
                                        f'{msg.header.frame_id!r}, expected {frame_id!r}')
         if self.exact_odometry:
             if child_frame_id is not None and msg.child_frame_id != child_frame_id:

@@ -31,7 +31,7 @@ from . import qos
 from .core.planning import Pricing, count_switches
 from .core.world import World
 from .node_common import (command_frame, declare_scenario, diagnostics_msg, DropCounter,
-                          run_nodes, StateChannel)
+                          run_nodes, StateChannel, subscribe_decoded)
 
 __all__ = ['SimNode', 'main']
 
@@ -101,8 +101,8 @@ class SimNode(Node):
                           for name, ch in zip(sc.target_names, self.target_channels)]
         for i, name in enumerate(sc.agent_names):
             model = sc.models[sc.agent_models[i]]
-            self.create_subscription(conv.command_message_type(model), f'/{name}/cmd',
-                                     lambda msg, i=i: self._on_command(i, msg), qos.COMMAND)
+            subscribe_decoded(self, conv.command_message_type(model), f'/{name}/cmd',
+                              lambda msg, i=i: self._on_command(i, msg), qos.COMMAND)
         self.create_subscription(DiagnosticArray, '/plan', self._on_plan, qos.PLANS)
         self.ready = set()
         self.create_subscription(String, '/sim/ready', self._on_ready, qos.EVENTS)
@@ -217,11 +217,14 @@ class SimNode(Node):
     def _on_command(self, agent, msg):
         model = self.scenario.models[self.scenario.agent_models[agent]]
         try:
+            if isinstance(msg, conv.ConversionError):      # undecodable bytes
+                raise msg
             u = conv.msg_to_command(msg, model)
             step = conv.stamp_to_step(msg.header.stamp, self.scenario.control_period)
             frame = command_frame(model, self.scenario.agent_names[agent], self.world_frame)
             if msg.header.frame_id != frame:
-                raise conv.ConversionError(f'{type(msg).__name__}.header.frame_id is '
+                raise conv.ConversionError(f'{conv.command_message_type(model).__name__}'
+                                           '.header.frame_id is '
                                            f'{msg.header.frame_id!r}, expected {frame!r}')
         except conv.ConversionError as err:
             self.drops.drop('bad_command', f'agent_{agent}: {err}')

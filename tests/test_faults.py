@@ -211,6 +211,9 @@ BAD_INPUTS = [
     # delivered: DDS matches publishers and subscriptions by type, so it never arrives.)
     BadInput('cmd of the wrong size', '/agent_0/cmd', AccelStamped, qos.COMMAND,
              _command_with('angular', 0.5), SIM, 'bad_command', log='sim'),
+    BadInput('cmd undecodable bytes', '/agent_0/cmd', AccelStamped, qos.COMMAND,
+             lambda sc, t: bytes([0, 1, 0, 0]) + bytes(8) + b'\xff\xff\xff\x7f', SIM,
+             'bad_command', log='sim'),
     BadInput('cmd NaN', '/agent_0/cmd', AccelStamped, qos.COMMAND,
              _command_with('linear', math.nan), SIM, 'bad_command', log='sim'),
     BadInput('cmd frame_id', '/agent_0/cmd', AccelStamped, qos.COMMAND,

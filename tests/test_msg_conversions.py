@@ -22,10 +22,10 @@ from dot_assign_ros.core.scenario import builtin_scenario
 from dot_assign_ros.core.world import World
 from dot_assign_ros.msg_conversions import (
     command_message_type, command_to_msg, ConversionError, entity_index, event_to_msg,
-    INACTIVE_STATUSES, joint_state_to_state, msg_to_command, msg_to_event, msg_to_plan,
+    INACTIVE_STATUSES, is_message_of, joint_state_to_state, msg_to_command, msg_to_event, msg_to_plan,
     msg_to_sim_status, msg_to_summary, odometry_is_exact, odometry_to_state, plan_to_msg,
     point_to_array, sim_status_to_msg, stamp_to_seconds, stamp_to_step, state_to_joint_state,
-    state_to_odometry, summary_to_msg, to_stamp)
+    ros_type_name, state_to_odometry, summary_to_msg, to_stamp)
 from geometry_msgs.msg import AccelStamped, WrenchStamped
 from nav_msgs.msg import Odometry
 import numpy as np
@@ -552,6 +552,37 @@ def test_command_to_msg_errors(di, quad):
         command_to_msg(np.zeros(3), di, math.nan, 'map')
     with pytest.raises(ConversionError, match='no command message'):
         command_to_msg(np.zeros(3), single_integrator(), 0.0, 'map')
+
+
+def test_rosbags_decoded_messages_convert_like_rclpy_ones(di, quad):
+    """The nodes' raw subscriptions hand rosbags dataclasses to the same conversions."""
+    from dot_assign_ros.bag_io import typestore
+    from rclpy.serialization import serialize_message
+    store = typestore()
+    rng = np.random.default_rng(5)
+    for model, x in ((di, di_states(rng, 1)[0]), (quad, quad_states(rng, 1)[0])):
+        u = rng.uniform(-3, 3, model.input_dim)
+        command = command_to_msg(u, model, 0.5, 'agent_0/base_link')
+        kind = command_message_type(model)
+        decoded = store.deserialize_cdr(serialize_message(command), ros_type_name(kind))
+        assert is_message_of(decoded, kind) and not is_message_of(decoded, Odometry)
+        assert np.array_equal(msg_to_command(decoded, model), u)
+        # (rclpy's serialize_message pads a JointState past what rosbags accepts; what
+        # DDS delivers decodes, as the quadcopter graph test shows. Build the dataclass.)
+        joint_state = state_to_joint_state(x, model, 0.5)
+        types = store.types
+        decoded = types['sensor_msgs/msg/JointState'](
+            header=types['std_msgs/msg/Header'](
+                stamp=types['builtin_interfaces/msg/Time'](sec=0, nanosec=500_000_000),
+                frame_id='map'),
+            name=list(joint_state.name), position=np.array(joint_state.position),
+            velocity=np.zeros(0), effort=np.zeros(0))
+        assert np.array_equal(joint_state_to_state(decoded, model), x)
+    x = di_states(rng, 1)[0]
+    odometry = state_to_odometry(x, di, 0.5, child_frame_id='agent_0/base_link')
+    decoded = store.deserialize_cdr(serialize_message(odometry), 'nav_msgs/msg/Odometry')
+    assert np.array_equal(odometry_to_state(decoded, di), x)
+    assert ros_type_name(Odometry) == 'nav_msgs/msg/Odometry'
 
 
 def test_msg_to_command_rejects_wrong_type(di, quad):
