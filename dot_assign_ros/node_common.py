@@ -194,11 +194,25 @@ def spin_until(executor, done=lambda: False):
     while rclpy.ok() and not done():
         try:
             executor.spin_once(timeout_sec=0.1)
-        except RuntimeError:
-            # The EventsExecutor may fail a dispatch while SIGINT shuts the context down.
-            if rclpy.ok():
-                raise
+        except RuntimeError as error:
+            # The EventsExecutor may fail a dispatch while SIGINT shuts the context down,
+            # and shuts the context down only on its next spin: give it that spin.
+            _raise_unless_shutting_down(executor, error)
             return
+
+
+def _raise_unless_shutting_down(executor, error, spins: int = 2) -> None:
+    """Return if a few more spins find the context shut down; else raise ``error``."""
+    import rclpy
+    for _ in range(spins):
+        if not rclpy.ok():
+            return
+        try:
+            executor.spin_once(timeout_sec=0.05)
+        except RuntimeError:
+            pass
+    if rclpy.ok():
+        raise error
 
 
 def run_nodes(prog: str, build, args=None, executor: str = 'events',
@@ -215,6 +229,7 @@ def run_nodes(prog: str, build, args=None, executor: str = 'events',
     from rclpy.executors import ExternalShutdownException
     rclpy.init(args=args)
     nodes: list = []
+    rclpy_executor = None
     try:
         with limit_blas_threads():
             rclpy_executor = make_executor(executor)
@@ -229,6 +244,11 @@ def run_nodes(prog: str, build, args=None, executor: str = 'events',
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        # The executor first, while the interpreter is whole: it unregisters the nodes'
+        # callbacks and stops its threads. Left to its destructor, that happens during
+        # interpreter finalization, after the nodes are gone.
+        if rclpy_executor is not None:
+            rclpy_executor.shutdown(timeout_sec=5.0)
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()

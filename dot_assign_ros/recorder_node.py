@@ -392,6 +392,7 @@ def main(args=None):
     previous = {sig: signal.signal(sig, lambda *_: stop.set())
                 for sig in (signal.SIGINT, signal.SIGTERM)}
     node = None
+    executor = None
     try:
         try:
             node = RecorderNode(options.bag, options.storage, options.topics, options.exclude,
@@ -410,6 +411,8 @@ def main(args=None):
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if executor is not None:
+            executor.shutdown(timeout_sec=5.0)     # before the node (see node_common)
         if node is not None:
             node.close()
             node.destroy_node()

@@ -379,6 +379,12 @@ class SimNode(Node):
             'dropped_messages': self.drops.total,
         }
         self.summary = summary
+        # Logged before the summary goes out: a runner that hears it stops the graph at
+        # once, and a log call after that would fail on the shut-down context.
+        self.get_logger().info(
+            f'done: {world.step_index} steps, total cost {summary["total_cost"]:.6g}, '
+            f'{summary["switches"]} switches, {len(world.captures)} captures, '
+            f'wall {wall:.2f} s ({summary["real_time_factor"]:.2f}× real time)')
         clock = Clock()
         clock.clock = conv.to_stamp(world.time)
         self.clock_pub.publish(clock)
@@ -387,10 +393,6 @@ class SimNode(Node):
         if self.exit_when_done:
             # Give subscribers the summary before this process (and its latch) goes.
             self.summary_pub.wait_for_all_acked(Duration(seconds=5.0))
-        self.get_logger().info(
-            f'done: {world.step_index} steps, total cost {summary["total_cost"]:.6g}, '
-            f'{summary["switches"]} switches, {len(world.captures)} captures, '
-            f'wall {wall:.2f} s ({summary["real_time_factor"]:.2f}× real time)')
 
     def _publish_diagnostics(self):
         counts = {'step': self.world.step_index, 'lost_agents': len(self.lost)}
