@@ -263,9 +263,9 @@ def state_to_odometry(state, model, stamp_seconds: float, frame_id: str = 'map',
     frame_id, child_frame_id : str
         World frame of the pose; body frame of the twist (REP-105).
     out : Odometry, optional
-        A message this function filled before for the same model, to fill again and
-        return instead of a new one (a publisher that sends an entity's state every step
-        reuses one: building an Odometry costs more than filling it).
+        An empty Odometry, or one this function filled before for the same model, to fill
+        and return instead of a new one (a publisher that sends an entity's state every
+        step reuses one: building an Odometry costs more than filling it).
 
     Returns
     -------
