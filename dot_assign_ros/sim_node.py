@@ -388,8 +388,15 @@ class SimNode(Node):
         clock = Clock()
         clock.clock = conv.to_stamp(world.time)
         self.clock_pub.publish(clock)
-        self.summary_pub.publish(conv.summary_to_msg(world.time, summary,
-                                                     world.cumulative_cost))
+        try:
+            self.summary_pub.publish(conv.summary_to_msg(world.time, summary,
+                                                         world.cumulative_cost))
+        except Exception:   # rclpy's RCLError
+            # The summary was written, and a runner that heard it stopped the graph while
+            # publish() was returning: the context is gone. Anything else is a real error.
+            if self.context.ok():
+                raise
+            return
         if self.exit_when_done:
             # Give subscribers the summary before this process (and its latch) goes.
             self.summary_pub.wait_for_all_acked(Duration(seconds=5.0))
