@@ -19,6 +19,7 @@ import time
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from . import msg_conversions as conv
@@ -89,8 +90,12 @@ class AssignmentNode(Node):
         self.create_subscription(DiagnosticArray, '/sim/status', self._on_status, qos.LATCHED)
         self.create_subscription(DiagnosticArray, '/sim/active_plan', self._on_active_plan,
                                  qos.LATCHED)
-        self.create_timer(0.1, self._try_plan)
-        self.create_timer(1.0, self._publish_diagnostics)
+        # Wall-clock (steady) timers, though the node runs on sim time: under the
+        # EventsExecutor, a node with sim-time timers now and then ignored SIGINT and
+        # SIGTERM once the clock had stopped (it had to be SIGKILLed, in CI runs).
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(0.1, self._try_plan, clock=steady)
+        self.create_timer(1.0, self._publish_diagnostics, clock=steady)
         self.get_logger().info(f'policy {self.policy} ({self.backend}) over '
                                f'{sc.num_agents} agents, {sc.num_targets} targets')
 
