@@ -274,12 +274,7 @@ class AssignmentNode(Node):
 
 
 def main(args=None):
-    # rclpy's SingleThreadedExecutor, not the EventsExecutor: this node alone runs a timer on
-    # sim time, and with the EventsExecutor it now and then ignored SIGINT and SIGTERM after
-    # the clock had stopped (CI runs; it had to be SIGKILLed). It handles a few messages a
-    # step at most, so the slower executor costs little.
-    return run_nodes('assignment_node', lambda nodes: nodes.append(AssignmentNode()), args,
-                     executor='single')
+    return run_nodes('assignment_node', lambda nodes: nodes.append(AssignmentNode()), args)
 
 if __name__ == '__main__':
     sys.exit(main())
