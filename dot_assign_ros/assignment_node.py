@@ -28,7 +28,7 @@ from .core.assignment import BACKENDS
 from .core.planning import POLICIES, Pricing, make_plan
 from .core.world import ReplanSchedule
 from .node_common import (declare_scenario, diagnostics_msg, DropCounter, run_nodes,
-                          StateChannel, StepBuffer)
+                          RunEnd, StateChannel, StepBuffer)
 
 __all__ = ['AssignmentNode', 'main']
 
@@ -90,6 +90,7 @@ class AssignmentNode(Node):
         self.create_subscription(DiagnosticArray, '/sim/status', self._on_status, qos.LATCHED)
         self.create_subscription(DiagnosticArray, '/sim/active_plan', self._on_active_plan,
                                  qos.LATCHED)
+        self.run_end = RunEnd(self)
         # Wall-clock (steady) timers, though the node runs on sim time: under the
         # EventsExecutor, a node with sim-time timers now and then ignored SIGINT and
         # SIGTERM once the clock had stopped (it had to be SIGKILLed, in CI runs).
@@ -274,7 +275,8 @@ class AssignmentNode(Node):
 
 
 def main(args=None):
-    return run_nodes('assignment_node', lambda nodes: nodes.append(AssignmentNode()), args)
+    return run_nodes('assignment_node', lambda nodes: nodes.append(AssignmentNode()), args,
+                     done=lambda nodes: bool(nodes[0].run_end))
 
 if __name__ == '__main__':
     sys.exit(main())

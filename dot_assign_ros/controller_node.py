@@ -27,7 +27,7 @@ from . import msg_conversions as conv
 from . import qos
 from .core.planning import Pricing
 from .node_common import (command_frame, declare_scenario, diagnostics_msg, DropCounter,
-                          EXECUTORS, run_nodes, StateChannel, StepBuffer)
+                          EXECUTORS, run_nodes, RunEnd, StateChannel, StepBuffer)
 
 __all__ = ['ControllerNode', 'main', 'main_many']
 
@@ -203,18 +203,24 @@ class ControllerNode(Node):
 
 
 def _publish_diagnostics(publisher, nodes):
-    stamp = nodes[0].get_clock().now().to_msg()
+    # Stamped in sim time like the graph's other messages: the time of the newest step
+    # commanded (the controllers keep no /clock subscription, one per node, for it).
+    step = max(0, max(n.last_step for n in nodes))
+    stamp = conv.to_stamp(step * nodes[0].period)
     publisher.publish(diagnostics_msg(stamp, [n.diagnostics_entry() for n in nodes]))
 
 
 def main(args=None):
     """One controller; set its agent with the namespace: ``-r __ns:=/agent_3``."""
+    run_end = []
+
     def build(nodes):
         node = ControllerNode()
         nodes.append(node)
         _publish_diagnostics_every_second(nodes)
+        run_end.append(RunEnd(node))
         node.get_logger().info(f'controller of {node.name} ({node.model.name})')
-    return run_nodes('controller_node', build, args)
+    return run_nodes('controller_node', build, args, done=lambda nodes: any(run_end))
 
 
 def main_many(args=None):
@@ -238,9 +244,12 @@ def main_many(args=None):
             pricing = node.pricing
             nodes.append(node)
         _publish_diagnostics_every_second(nodes)
+        run_end.append(RunEnd(nodes[0]))
         nodes[0].get_logger().info(f'hosting {len(nodes)} controllers: agents '
                                    f'{options.agents} ({options.executor} executor)')
-    return run_nodes('controllers', build, argv, executor=options.executor)
+    run_end = []
+    return run_nodes('controllers', build, argv, executor=options.executor,
+                     done=lambda nodes: any(run_end))
 
 
 def _publish_diagnostics_every_second(nodes):

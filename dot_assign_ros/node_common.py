@@ -11,6 +11,7 @@ Each node declares the same scenario parameters, so one ``--params-file`` (or
 from __future__ import annotations
 
 import functools
+import signal
 import sys
 
 import threadpoolctl
@@ -21,7 +22,8 @@ from .core.scenario import BUILTIN_SCENARIOS, builtin_scenario, load_scenario
 
 __all__ = ['declare_scenario', 'StateChannel', 'StepBuffer', 'command_frame', 'diagnostics_msg',
            'EXECUTORS', 'make_executor', 'spin_until', 'run_nodes', 'subscribe_decoded',
-           'state_channel', 'limit_blas_threads', 'DropCounter']
+           'state_channel', 'limit_blas_threads', 'DropCounter', 'StopRequest',
+           'RunEnd']
 
 
 def declare_scenario(node):
@@ -184,35 +186,81 @@ def make_executor(name: str = 'events'):
     raise ValueError(f'executor must be one of {EXECUTORS}, got {name!r}')
 
 
-def spin_until(executor, done=lambda: False):
-    """Spin until ROS shuts down or ``done()``.
+class RunEnd:
+    """Notices the end of the run on the sim's latched ``/sim/summary``, for a node
+    started on its own (``ros2 run``) to exit with the sim: parameter ``exit_when_done``.
+
+    Only a summary that decodes counts; true once it has come.
+    """
+
+    def __init__(self, node):
+        self.ended = False
+        self.enabled = node.declare_parameter(
+            'exit_when_done', True,
+            ParameterDescriptor(description='exit once the sim\'s /sim/summary says the '
+                                            'run has ended', read_only=True)).value
+        if self.enabled:
+            from diagnostic_msgs.msg import DiagnosticArray
+
+            from . import qos
+            node.create_subscription(DiagnosticArray, '/sim/summary', self._on_summary,
+                                     qos.LATCHED)
+
+    def _on_summary(self, msg):
+        try:
+            conv.msg_to_summary(msg)
+        except conv.ConversionError:
+            return
+        self.ended = True
+
+    def __bool__(self) -> bool:
+        return self.ended
+
+
+class StopRequest:
+    """SIGINT and SIGTERM as a request to stop spinning, taken between callbacks.
+
+    rclpy's own handlers (``rclpy.init``'s default) act where the signal lands: a
+    helper thread shuts the context down under a callback that is still publishing
+    (``[FATAL] … publisher's context is invalid``), and SIGINT's KeyboardInterrupt is
+    raised inside whatever Python code runs, including rclpy's conversion of a message
+    for a callback (``RuntimeError: Unable to convert call argument '0' to Python
+    object`` out of ``EventsExecutor.spin_once``). This handler only sets a flag; the
+    spin loop sees it after the callback in progress, and the node shuts down in order.
+    """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self):
+        self.signal = None
+        self._previous = {}
+
+    def install(self):
+        self._previous = {signum: signal.signal(signum, self._handle)
+                          for signum in self.SIGNALS}
+        return self
+
+    def uninstall(self):
+        for signum, handler in self._previous.items():
+            signal.signal(signum, handler)
+        self._previous = {}
+
+    def _handle(self, signum, frame):
+        self.signal = signum
+
+    def __bool__(self) -> bool:
+        return self.signal is not None
+
+
+def spin_until(executor, done=lambda: False, stop=None):
+    """Spin until ROS shuts down, ``done()`` or ``stop`` (a :class:`StopRequest`).
 
     Uses ``spin_once`` in a loop: on this rclpy, ``EventsExecutor.spin()`` stops
     dispatching and ignores SIGINT once nodes create subscriptions from callbacks.
     """
     import rclpy
-    while rclpy.ok() and not done():
-        try:
-            executor.spin_once(timeout_sec=0.1)
-        except RuntimeError as error:
-            # The EventsExecutor may fail a dispatch while SIGINT shuts the context down,
-            # and shuts the context down only on its next spin: give it that spin.
-            _raise_unless_shutting_down(executor, error)
-            return
-
-
-def _raise_unless_shutting_down(executor, error, spins: int = 2) -> None:
-    """Return if a few more spins find the context shut down; else raise ``error``."""
-    import rclpy
-    for _ in range(spins):
-        if not rclpy.ok():
-            return
-        try:
-            executor.spin_once(timeout_sec=0.05)
-        except RuntimeError:
-            pass
-    if rclpy.ok():
-        raise error
+    while rclpy.ok() and not stop and not done():
+        executor.spin_once(timeout_sec=0.1)
 
 
 def run_nodes(prog: str, build, args=None, executor: str = 'events',
@@ -222,12 +270,15 @@ def run_nodes(prog: str, build, args=None, executor: str = 'events',
     ``rclpy.init(args)``, then ``build(nodes)`` appends the nodes to host (a
     ``ValueError`` or ``OSError`` from it — a bad parameter or scenario file — prints
     ``prog: message`` and returns 2), spins them on one executor until ROS shuts
-    down or ``done(nodes)``, and destroys every node built, even after Ctrl-C or an
-    external shutdown (which end the run normally: 0).
+    down, ``done(nodes)`` or SIGINT/SIGTERM (:class:`StopRequest`), and destroys every
+    node built, in this thread, before shutting rclpy down: a stop ends the run
+    normally (0).
     """
     import rclpy
     from rclpy.executors import ExternalShutdownException
-    rclpy.init(args=args)
+    from rclpy.signals import SignalHandlerOptions
+    stop = StopRequest().install()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     nodes: list = []
     rclpy_executor = None
     try:
@@ -240,7 +291,7 @@ def run_nodes(prog: str, build, args=None, executor: str = 'events',
                 return 2
             for node in nodes:
                 rclpy_executor.add_node(node)
-            spin_until(rclpy_executor, lambda: done(nodes))
+            spin_until(rclpy_executor, lambda: done(nodes), stop)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -252,6 +303,7 @@ def run_nodes(prog: str, build, args=None, executor: str = 'events',
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
+        stop.uninstall()
     return 0
 
 
