@@ -63,6 +63,8 @@ __all__ = ['STORAGES', 'BAG_VERSION', 'CHUNK_BYTES', 'BagError', 'BagWriter', 't
 
 STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 BAG_VERSION = 9
+# What rosbag2 itself writes as the bag's ros_distro on Jazzy (rosbags writes 'rosbags').
+ROS_DISTRO = 'jazzy'
 """rosbag2 metadata version written (Jazzy's)."""
 
 CHUNK_BYTES = 1 << 20
@@ -176,6 +178,7 @@ def _checkpoint_mcap(storage: McapWriter, version: int, metadata: str) -> None:
 
 
 def _checkpoint_sqlite3(storage: Sqlite3Writer, version: int, metadata: str) -> None:
+    storage.cursor.execute('UPDATE schema SET ros_distro = ?', (ROS_DISTRO,))
     storage.cursor.execute('DELETE FROM metadata')
     storage.cursor.execute('INSERT INTO metadata(metadata_version, metadata) VALUES(?, ?)',
                            (version, metadata))
@@ -309,7 +312,7 @@ class BagWriter:
             'compression_format': '', 'compression_mode': '',
             'files': [{'path': name, 'starting_time': {'nanoseconds_since_epoch': start},
                        'duration': {'nanoseconds': duration}, 'message_count': count}],
-            'custom_data': None, 'ros_distro': 'rosbags'})
+            'custom_data': None, 'ros_distro': ROS_DISTRO})
         return head + 'topics_with_message_count:' + ('\n' + topics if topics else ' []\n') \
             + tail
 

@@ -17,6 +17,7 @@ import os
 from pathlib import Path
 import shutil
 import signal
+import sqlite3
 import subprocess
 import sys
 import tracemalloc
@@ -26,7 +27,7 @@ from dot_assign_ros.core.scenario import builtin_scenario
 import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
-from rosbags.rosbag2 import Writer
+from rosbags.rosbag2 import Reader, Writer
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -118,7 +119,15 @@ def test_metadata_is_what_rosbags_writes(tmp_path, storage):
             'rosbag2_bagfile_information']
         info['relative_file_paths'] = info['files'][0]['path'] = None
         return info
-    assert load('ours') == load('theirs')
+    ours_info, theirs_info = load('ours'), load('theirs')
+    # The one difference: ros_distro says what rosbag2 on Jazzy writes, not 'rosbags'.
+    assert (ours_info.pop('ros_distro'), theirs_info.pop('ros_distro')) == ('jazzy', 'rosbags')
+    assert ours_info == theirs_info
+    with Reader(tmp_path / 'ours') as reader:
+        assert reader.ros_distro == 'jazzy'
+    if storage == 'sqlite3':
+        with sqlite3.connect(bag_io.storage_file(tmp_path / 'ours')[0]) as conn:
+            assert conn.execute('SELECT ros_distro FROM schema').fetchall() == [('jazzy',)]
 
 
 _KILLED_WRITER = """
