@@ -1,4 +1,8 @@
-"""The runner's own ROS node: hears the plan, the events and the summary of a run."""
+"""The runner's own ROS node: hears the plan, the events and the summary of a run.
+
+Like every node of the graph it drops and counts a message it cannot decode (a
+malformed ``/plan`` from another publisher, say) and keeps listening.
+"""
 
 from __future__ import annotations
 
@@ -30,6 +34,7 @@ class RunListener:
         self.summary_event = threading.Event()
         self.plans: list = []
         self.events: list = []
+        self.dropped: dict = {}           # reason → messages dropped
         self._lock = threading.Lock()
         self.node.create_subscription(DiagnosticArray, '/sim/summary', self._on_summary,
                                       qos.LATCHED)
@@ -48,10 +53,12 @@ class RunListener:
             try:
                 self.executor.spin_once(timeout_sec=0.1)
                 self._report_ready()
-            except Exception:  # noqa: BLE001 - shutting down under us
+            except Exception as err:  # noqa: BLE001 - shutting down under us, or a bug
                 if not self.context.ok():
                     return
-                raise
+                # The thread is the run's only ear: a callback that fails on one message
+                # must not leave the runner waiting for a summary nobody hears.
+                self._drop('callback_error', f'{type(err).__name__}: {err}')
 
     def _report_ready(self):
         """Tell the sim (``wait_for: [runner]``) once the summary, event and plan topics
@@ -63,20 +70,52 @@ class RunListener:
             self.ready_pub.publish(String(data=READY_NAME))
             self.reported_ready = True
 
-    def _on_summary(self, msg):
+    def _drop(self, reason: str, detail: str):
         with self._lock:
-            self.summary = conv.msg_to_summary(msg)
+            n = self.dropped[reason] = self.dropped.get(reason, 0) + 1
+        if n <= 5 or n % 100 == 0:
+            self.node.get_logger().warning(f'dropped message ({reason}, #{n}): {detail}')
+
+    def _on_summary(self, msg):
+        try:
+            summary = conv.msg_to_summary(msg)
+        except conv.ConversionError as err:
+            self._drop('bad_summary', str(err))
+            return
+        with self._lock:
+            self.summary = summary
         self.summary_event.set()
 
     def _on_plan(self, msg):
-        plan, _ = conv.msg_to_plan(msg)
+        try:
+            plan, _ = conv.msg_to_plan(msg)
+        except conv.ConversionError as err:
+            self._drop('bad_plan', str(err))
+            return
         with self._lock:
             if all(p.plan_id != plan.plan_id for p in self.plans):
                 self.plans.append(plan)
 
-    def _on_event(self, msg):
+    def adopted_plans(self) -> list:
+        """The plans the sim adopted, in order: those of the summary's ``plan_ids`` (a
+        plan the sim dropped, heard on ``/plan`` all the same, is not one); before the
+        summary, every plan heard."""
         with self._lock:
-            self.events.append(conv.msg_to_event(msg))
+            plans, summary = list(self.plans), dict(self.summary)
+        if 'plan_ids' not in summary:
+            return plans
+        by_id = {p.plan_id: p for p in plans}
+        ids = [int(k) for k in summary['plan_ids'].split(',') if k]
+        return [by_id[k] for k in ids if k in by_id]
+
+    def _on_event(self, msg):
+        try:
+            event = conv.msg_to_event(msg)
+        except conv.ConversionError as err:
+            self._drop('bad_event', str(err))
+            return
+        with self._lock:
+            self.events.append(event)
 
     def close(self):
         if self.context.ok():

@@ -9,13 +9,19 @@ split over ``controller_processes`` processes (``controllers --agents …``).
 Every process gets the run's ``ROS_DOMAIN_ID`` and
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``; the runner itself listens on the
 same domain for the plan, the events and the summary.
+
+Faults: a controller process that dies, however it dies (``kill -9`` from another
+shell, a crash, :meth:`GraphRun.kill_process`), is a loss the run survives: the sim
+marks its agents lost after ``command_timeout`` and the run completes
+(``GraphResult.died``). Any other process that dies before the summary fails the run.
+What a process killed by a signal leaves in ``/dev/shm`` (Fast DDS segments and ports)
+is removed, and only that (:mod:`._fastdds_shm`).
 """
 
 from __future__ import annotations
 
 import enum
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -27,6 +33,7 @@ from pathlib import Path
 
 import yaml
 
+from . import _fastdds_shm
 from .core.scenario import Scenario
 
 __all__ = ['RunStatus', 'GraphResult', 'GraphRun', 'predicted_optimum', 'ros_environment']
@@ -59,6 +66,8 @@ class GraphResult:
     plans: list = field(default_factory=list)
     events: list = field(default_factory=list)
     exit_codes: dict = field(default_factory=dict)
+    died: dict = field(default_factory=dict)
+    listener_dropped: dict = field(default_factory=dict)
     wall_time: float = 0.0
     log_dir: str = ''
     message: str = ''
@@ -95,7 +104,9 @@ class GraphResult:
     def as_dict(self) -> dict:
         return {'status': self.status.value, 'scenario': self.scenario, 'policy': self.policy,
                 'predicted_optimum': self.predicted_optimum, 'summary': self.summary,
-                'exit_codes': self.exit_codes, 'wall_time': self.wall_time,
+                'exit_codes': self.exit_codes, 'died': self.died,
+                'listener_dropped': self.listener_dropped,
+                'wall_time': self.wall_time,
                 'plans': len(self.plans), 'message': self.message}
 
     def report(self) -> str:
@@ -123,6 +134,9 @@ class GraphResult:
             ]
         rows += [('graph wall time', f'{self.wall_time:.2f} s'),
                  ('exit codes', ', '.join(f'{k}={v}' for k, v in self.exit_codes.items()))]
+        if self.died:
+            rows.append(('died mid-run', ', '.join(f'{k} (exit {v})'
+                                                   for k, v in self.died.items())))
         if self.message:
             rows.append(('note', self.message))
         width = max(len(k) for k, _ in rows)
@@ -220,6 +234,11 @@ class GraphRun:
         self._env: dict = {}
         self.restarted: dict = {}
         self.killed: set = set()
+        self.died: dict = {}              # controller processes that died mid-run: code
+        self._shm_locks: dict = {}        # process name → Fast DDS lock files it held
+        self._shm_lock = threading.Lock()
+        self._shm_done = threading.Event()
+        self.shm_removed: list = []       # /dev/shm files removed after dead processes
         self._failure = ''
         self._stopped = None
         self._stopping = False
@@ -254,14 +273,15 @@ class GraphRun:
                 '-p', f'real_time:={str(self.real_time).lower()}',
                 '-p', f'command_timeout:={float(self.command_timeout)}'],
             'assignment': py + ['dot_assign_ros.assignment_node'] + ros + sim_time + [
-                '-p', f'policy:={self.policy}', '-p', f'backend:={self.backend}'],
+                '-p', f'policy:={self.policy}', '-p', f'backend:={self.backend}',
+                '-p', 'exit_when_done:=false'],
         }
         n, k = self.scenario.num_agents, self.controller_processes
         for p in range(k):
             agents = [str(i) for i in range(p, n, k)]
             commands[f'controllers_{p}'] = py + [
                 'dot_assign_ros.controller_node', '--agents', *agents,
-                '--executor', self.executor] + ros
+                '--executor', self.executor] + ros + ['-p', 'exit_when_done:=false']
         if self.bag is not None:
             commands['recorder'] = py + ['dot_assign_ros.recorder_node', str(self.bag),
                                          '--storage', self.bag_storage] + ros + sim_time
@@ -283,6 +303,8 @@ class GraphRun:
             raise ValueError(f'deferred names unknown processes {sorted(unknown)}')
         # The recorder first, so it sees the first messages; the sim last.
         order = sorted(self._commands, key=lambda n: (n != 'recorder', n == 'sim'))
+        threading.Thread(target=self._note_shared_memory_loop, name='shm watch',
+                         daemon=True).start()
         for name in order:
             if name not in self.deferred:
                 self.start_process(name)
@@ -328,11 +350,56 @@ class GraphRun:
         """Send ``sig`` to one process and wait for it to end; returns its exit code."""
         proc = self.processes[name]
         self.killed.add(name)
+        self._note_shared_memory(name)
         _signal(proc, sig)
         code = proc.wait(timeout)
-        if sig == signal.SIGKILL:
-            _clean_shared_memory()
+        self._release_shared_memory(name)
         return code
+
+    # ------------------------------------------------------------- dead processes
+    def _note_shared_memory(self, name: str):
+        """Record the Fast DDS lock files process ``name`` holds (while it lives)."""
+        proc = self.processes.get(name)
+        if proc is not None and proc.poll() is None:
+            held = _fastdds_shm.owned_lock_files(proc.pid)
+            if proc.poll() is None:      # not a pid reused after it died
+                with self._shm_lock:
+                    self._shm_locks.setdefault(name, set()).update(held)
+
+    def _note_shared_memory_loop(self, period: float = 0.5):
+        # A thread: the processes make their participants seconds after they start,
+        # and one may be killed before anyone calls wait().
+        while not self._shm_done.wait(period):
+            for name in list(self.processes):
+                self._note_shared_memory(name)
+
+    def _release_shared_memory(self, name: str):
+        """Remove the /dev/shm files that process ``name``, killed, left behind (only
+        its own, and only those no live participant has taken over)."""
+        proc = self.processes.get(name)
+        if proc is None or proc.poll() is None or proc.returncode >= 0:
+            return                       # alive, or exited and cleaned up itself
+        with self._shm_lock:
+            locks = self._shm_locks.pop(name, set())
+        self.shm_removed += _fastdds_shm.remove_stale(locks)
+
+    def _watch(self):
+        """One look at the processes: False if the run has failed. A dead controller
+        process is a loss the run survives (the sim marks its agents lost after
+        ``command_timeout``); any other process that dies fails the run."""
+        for name, proc in self.processes.items():
+            if proc.poll() is None or name in self.killed or name in self.died:
+                continue
+            if name.startswith('controllers_'):
+                self.died[name] = proc.returncode
+                self._release_shared_memory(name)
+            elif proc.returncode != 0:
+                self._release_shared_memory(name)
+                what = 'the simulator' if name == 'sim' else name
+                self._failure = (f'{what} died before the end of the run (exit '
+                                 f'{proc.returncode}): the run failed')
+                return False
+        return True
 
     def wait(self, timeout: float | None = None) -> bool:
         """Block until the summary arrives (True) or a process dies / time runs out."""
@@ -344,10 +411,7 @@ class GraphRun:
             if self._listener.summary_event.wait(0.1):
                 return True
             # A process stopped with kill_process is a fault the run is meant to survive.
-            dead = {n: p.returncode for n, p in self.processes.items()
-                    if n not in self.killed and p.poll() is not None and p.returncode != 0}
-            if dead:
-                self._failure = f'process exited early: {dead}'
+            if not self._watch():
                 return False
         self._failure = f'no summary within {timeout:.0f} s'
         return False
@@ -376,7 +440,8 @@ class GraphRun:
                 pass
             except KeyboardInterrupt:
                 self.interrupts += 1
-        killed = False
+        for name in self.processes:
+            self._note_shared_memory(name)
         procs = list(self.processes.values())
         # Interrupts while stopping (the one that cancelled the run arriving as the run
         # ends, or Ctrl-C pressed again) must not leave processes behind: the first lets
@@ -392,7 +457,6 @@ class GraphRun:
                         if proc.poll() is None and not (sig == signal.SIGINT
                                                         and proc is recorder):
                             _signal(proc, sig)
-                            killed = killed or sig == signal.SIGKILL
                 for proc in procs:
                     try:
                         proc.wait(max(0.0, deadline - time.monotonic()))
@@ -406,10 +470,10 @@ class GraphRun:
         for proc in self.processes.values():
             if proc.poll() is None:           # interrupted while sending SIGKILL
                 _signal(proc, signal.SIGKILL)
-                killed = True
                 proc.wait()
-        if killed:
-            _clean_shared_memory()
+        self._shm_done.set()
+        for name in self.processes:
+            self._release_shared_memory(name)
         if self._listener is not None:
             self._listener.close()
         for log in self._logs:
@@ -442,15 +506,22 @@ class GraphRun:
         (``codes`` is what :meth:`stop` returned); :meth:`run` returns it too."""
         listener = self._listener
         message = self._failure
-        # Processes stopped with kill_process are faults the run was meant to survive.
+        # Processes stopped with kill_process, and controller processes that died, are
+        # faults the run was meant to survive.
         if status == RunStatus.SUCCEEDED and any(c != 0 for n, c in codes.items()
-                                                 if n not in self.killed):
+                                                 if n not in self.killed
+                                                 and n not in self.died):
             status, message = RunStatus.FAILED, f'non-zero exit codes {codes}'
+        if status == RunStatus.SUCCEEDED and self.died:
+            message = '; '.join(f'{n} died mid-run (exit {c}): its agents were lost'
+                                for n, c in self.died.items())
         return GraphResult(
             status=status, scenario=self.scenario.name, policy=self.policy,
             summary=listener.summary if listener else {}, predicted_optimum=optimum,
-            plans=list(listener.plans) if listener else [],
+            plans=listener.adopted_plans() if listener else [],
             events=list(listener.events) if listener else [], exit_codes=codes,
+            died=dict(self.died),
+            listener_dropped=dict(listener.dropped) if listener else {},
             wall_time=time.monotonic() - (self._started or time.monotonic()),
             log_dir=str(self.log_dir), message=message)
 
@@ -466,14 +537,6 @@ def _signal(proc, sig):
         os.killpg(proc.pid, sig)
     except (ProcessLookupError, PermissionError):
         pass
-
-
-def _clean_shared_memory():
-    """SIGKILLed Fast DDS processes leave /dev/shm segments behind; clear stale ones."""
-    fastdds = shutil.which('fastdds') or str(Path(sys.executable).with_name('fastdds'))
-    if Path(fastdds).exists():
-        subprocess.run([fastdds, 'shm', 'clean'], stdout=subprocess.DEVNULL,
-                       stderr=subprocess.DEVNULL, timeout=30, check=False)
 
 
 def run_graph(scenario: Scenario, **kwargs) -> GraphResult:

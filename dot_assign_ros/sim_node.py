@@ -113,6 +113,7 @@ class SimNode(Node):
         self.current_plan_msg = None
         self.switches = 0
         self.adopted_plans = 0
+        self.adopted_plan_ids = []
         self.assignment_time = 0.0
         self.lost = []
         self.removed = []
@@ -287,6 +288,7 @@ class SimNode(Node):
                 self.switches += count_switches(previous, plan.assignment)
             self.current_plan = plan
             self.adopted_plans += 1
+            self.adopted_plan_ids.append(plan.plan_id)
             self.assignment_time += plan.compute_time
             self.world.set_assignment({a: t for a, t in plan.assignment.items()
                                        if self.world.agent_status[a] == 'active'})
@@ -363,6 +365,7 @@ class SimNode(Node):
             'total_cost': float(world.cumulative_cost.sum()),
             'remaining_cost': float(world.remaining_cost()),
             'switches': self.switches, 'plans': self.adopted_plans,
+            'plan_ids': list(self.adopted_plan_ids),
             'assignment_time': float(self.assignment_time),
             'captures': len(world.captures),
             'capture_list': [f'{c.time!r}:{c.agent}:{c.target}' for c in world.captures],

@@ -18,6 +18,7 @@ Every wait has a deadline; the runs are 2–3 agents and ≤ 2 s of sim time.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import signal
@@ -34,12 +35,13 @@ from geometry_msgs.msg import AccelStamped
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 
+from dot_assign_ros import _fastdds_shm
 from dot_assign_ros import msg_conversions as conv
 from dot_assign_ros import qos
 from dot_assign_ros.core.planning import Plan
 from dot_assign_ros.core.scenario import Scenario, builtin_scenario
 from dot_assign_ros.core.simulator import simulate
-from dot_assign_ros.runner import GraphRun, RunStatus
+from dot_assign_ros.runner import GraphRun, ros_environment, RunStatus
 
 from .rosutil import Observer
 
@@ -578,3 +580,234 @@ def test_sigint_mid_run_leaves_a_readable_bag(tmp_path, domain_id, cli_processes
     # It holds the run up to the interrupt at least (the recorder stops first and alone,
     # draining, while the rest of the graph goes on until it is stopped too).
     assert times[-1] >= interrupted_at, (interrupted_at, times[-1])
+
+
+# ------------------------------------------------- processes that die from outside
+def _cli_argv(log_dir, domain_id, *extra):
+    return [sys.executable, '-m', 'dot_assign_ros.cli', 'run', '--domain-id', str(domain_id),
+            '--log-dir', str(log_dir), '--json', *extra]
+
+
+def _cli_result(out: str) -> dict:
+    """The JSON result after ``dot-assign run --json``'s one 'running …' line."""
+    return json.loads(out[out.index('{'):])
+
+
+def _pid_of(log_dir, module: str, *args: str) -> int:
+    """The pid of the run's process running ``module`` with ``args`` (a /proc scan)."""
+    found = [pid for pid, cmdline in _processes_mentioning(str(log_dir))
+             if module in cmdline and ' '.join(args) in cmdline]
+    assert len(found) == 1, (module, args, _processes_mentioning(str(log_dir)))
+    return found[0]
+
+
+def _own_shm_files(pid: int) -> list:
+    """The /dev/shm files Fast DDS made for process ``pid`` (those of the lock files it
+    holds), which exist now."""
+    return [path for lock in _fastdds_shm.owned_lock_files(pid)
+            for path in _fastdds_shm.files_of(lock) if path.exists()]
+
+
+@pytest.fixture
+def stale_lookalike():
+    """A stale-looking Fast DDS segment of no process of ours (another run's, say):
+    nobody holds its lock. The runner must not remove it."""
+    name = f'fastrtps_{os.getpid():08x}dead{time.monotonic_ns() % 10**4:04d}'
+    files = [_fastdds_shm.SHM_DIR / name, _fastdds_shm.SHM_DIR / f'{name}_el']
+    for path in files:
+        path.write_bytes(b'')
+    yield files
+    for path in files:
+        path.unlink(missing_ok=True)
+
+
+@pytest.mark.parametrize('processes', [1, 2])
+def test_controllers_killed_from_outside_are_lost_and_leave_no_shared_memory(
+        tmp_path, domain_id, cli_processes, stale_lookalike, processes):
+    log_dir = tmp_path / 'logs'
+    proc = subprocess.Popen(
+        _cli_argv(log_dir, domain_id, '--agents', '4', '--seed', '5', '--duration', '2.0',
+                  '--real-time', '--processes', str(processes), '--command-timeout', '1.0'),
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
+    cli_processes.append((proc, log_dir))
+    # Killed: the process hosting agents 1 and 3 (of 2 processes), or all agents (of 1).
+    victim, agents = ('controllers_1', ['1', '3']) if processes == 2 else \
+        ('controllers_0', ['0', '1', '2', '3'])
+    observer = Observer(domain_id)
+    try:
+        observer.subscribe(Clock, '/clock', qos.CLOCK)
+        assert observer.wait_for(lambda m: _clock(m) >= 0.5, 90.0), proc.poll()
+    finally:
+        observer.close()
+    pid = _pid_of(log_dir, 'dot_assign_ros.controller_node', '--agents', *agents,
+                  '--executor')
+    own = _own_shm_files(pid)
+    assert own, 'Fast DDS made no shared-memory files for the controllers'
+    os.kill(pid, signal.SIGKILL)        # from outside: not GraphRun.kill_process
+    out, err = proc.communicate(timeout=90)
+    result = _cli_result(out)
+    assert proc.returncode == 0, (proc.returncode, out, err)
+    assert result['status'] == 'succeeded', result
+    assert result['exit_codes'].pop(victim) == -signal.SIGKILL
+    assert set(result['exit_codes'].values()) == {0}, result['exit_codes']
+    assert result['died'] == {victim: -signal.SIGKILL}
+    assert f'{victim} died mid-run (exit -9): its agents were lost' in result['message']
+    summary = result['summary']
+    assert int(summary['steps']) == 100
+    assert sorted(summary['lost_agents'].split(',')) == [f'agent_{a}' for a in agents]
+    # What the killed process left in /dev/shm is gone; a stale-looking segment of
+    # nobody we know is not ours to remove.
+    assert [path for path in own if path.exists()] == [], own
+    assert all(path.exists() for path in stale_lookalike)
+    assert not _processes_mentioning(str(log_dir))
+
+
+def test_a_dead_sim_fails_the_run_clearly(domain_id):
+    scenario = builtin_scenario('double_integrator', 2, seed=6, duration=3.0)
+    observer = Observer(domain_id)
+    run = GraphRun(scenario, 'dyn', domain_id=domain_id, real_time=True)
+    try:
+        observer.subscribe(Clock, '/clock', qos.CLOCK)
+        run.start()
+        try:
+            assert observer.wait_for(lambda m: _clock(m) >= 0.3, 90.0), _logs(run)
+            sim = run.processes['sim']
+            own = _own_shm_files(sim.pid)
+            os.kill(sim.pid, signal.SIGKILL)
+            finished = run.wait(30.0)
+        finally:
+            codes = run.stop()
+    finally:
+        observer.close()
+    assert not finished
+    result = run.result(RunStatus.FAILED, codes)
+    assert result.status == RunStatus.FAILED
+    assert result.message == ('the simulator died before the end of the run (exit -9): '
+                              'the run failed'), result.message
+    assert codes.pop('sim') == -signal.SIGKILL and set(codes.values()) == {0}, codes
+    assert own and [path for path in own if path.exists()] == [], own
+
+
+# ------------------------------------------------------- the runner's own listener
+_OUTSIDE_PLAN_PUBLISHER = """
+import sys
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.duration import Duration
+from dot_assign_ros import qos
+from dot_assign_ros.core.scenario import builtin_scenario
+from tests.test_faults import _plan_naming_target_99
+rclpy.init(domain_id=int(sys.argv[1]))
+node = rclpy.create_node('outsider')
+pub = node.create_publisher(DiagnosticArray, '/plan', qos.PLANS)
+deadline = node.get_clock().now() + Duration(seconds=30)
+# The sim and the runner's listener listen on /plan.
+while pub.get_subscription_count() < 2 and node.get_clock().now() < deadline:
+    rclpy.spin_once(node, timeout_sec=0.05)
+sc = builtin_scenario('double_integrator', 2, seed=22)
+pub.publish(DiagnosticArray())                   # no status: not a plan
+pub.publish(_plan_naming_target_99(sc, 0.5))     # a plan, which the sim drops
+print('acked' if pub.wait_for_all_acked(Duration(seconds=20)) else 'not acked', flush=True)
+node.destroy_node()
+rclpy.shutdown()
+"""
+
+
+def test_malformed_plan_from_another_process_leaves_the_runner_listening(domain_id):
+    scenario = builtin_scenario('double_integrator', 2, seed=22, duration=2.0)
+    observer = Observer(domain_id)
+    run = GraphRun(scenario, 'dyn', domain_id=domain_id, real_time=True)
+    try:
+        observer.subscribe(Clock, '/clock', qos.CLOCK)
+        observer.subscribe(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
+        run.start()
+        try:
+            assert observer.wait_for(lambda m: _clock(m) >= 0.2, 90.0), _logs(run)
+            outsider = subprocess.run(
+                [sys.executable, '-c', _OUTSIDE_PLAN_PUBLISHER, str(domain_id)],
+                capture_output=True, text=True, timeout=60,
+                cwd=Path(__file__).resolve().parents[1], env=run._env)
+            assert outsider.stdout.strip() == 'acked', outsider.stdout + outsider.stderr
+            # A controller's diagnostics, stamped in sim time like everything else.
+            assert observer.wait_for(lambda m: any(
+                s.name == CONTROLLER for d in m['/diagnostics'] for s in d.status), 30.0)
+            finished = run.wait(60.0)
+        finally:
+            codes = run.stop()
+    finally:
+        observer.close()
+    assert finished, run._failure + _logs(run)
+    result = run.result(RunStatus.SUCCEEDED, codes)
+    assert result.status == RunStatus.SUCCEEDED, result.message
+    assert set(codes.values()) == {0}, codes
+    # The listener dropped and counted the malformed one and heard the summary; the
+    # plan the sim dropped is not among the run's plans.
+    assert result.listener_dropped == {'bad_plan': 1}, result.listener_dropped
+    assert len(result.plans) == int(result.summary['plans']) == 1
+    assert [p.plan_id for p in result.plans] == [0]
+    assert 'dropped message (unknown_entity, #1)' in (run.log_dir / 'sim.log').read_text()
+    _assert_equals_reference(result, scenario)
+    sim_end = float(result.summary['sim_time'])
+    stamps = [conv.stamp_to_seconds(d.header.stamp) for d in observer.messages['/diagnostics']
+              if any(s.name == CONTROLLER for s in d.status)]
+    assert stamps and all(0.0 <= t <= sim_end for t in stamps), (stamps, sim_end)
+
+
+# ------------------------------------------------------------- stopping cleanly
+def test_sigterm_mid_lockstep_stops_every_node_cleanly(domain_id):
+    # emd: the assignment node takes every state every step, so a signal is likely to
+    # land while rclpy converts a message for a callback, or while the sim publishes.
+    scenario = builtin_scenario('double_integrator', 4, seed=12, duration=30.0)
+    observer = Observer(domain_id)
+    run = GraphRun(scenario, 'emd', domain_id=domain_id)
+    try:
+        observer.subscribe(Clock, '/clock', qos.CLOCK)
+        run.start()
+        try:
+            assert observer.wait_for(lambda m: _clock(m) >= 0.3, 90.0), _logs(run)
+            for proc in run.processes.values():          # from outside, all at once
+                os.killpg(proc.pid, signal.SIGTERM)
+            for name, proc in run.processes.items():
+                try:
+                    proc.wait(20.0)
+                except subprocess.TimeoutExpired:
+                    pytest.fail(f'{name} ignored SIGTERM for 20 s\n{_logs(run)}')
+        finally:
+            codes = run.stop()
+    finally:
+        observer.close()
+    assert codes == {name: 0 for name in codes}, (codes, _logs(run))
+    for name in codes:
+        log = (run.log_dir / f'{name}.log').read_text()
+        for bad in ('[FATAL]', 'Traceback', 'context is invalid', 'Unable to convert'):
+            assert bad not in log, f'{name}.log:\n{log[-3000:]}'
+
+
+def test_nodes_started_alone_exit_when_the_run_ends(tmp_path, domain_id):
+    scenario = builtin_scenario('double_integrator', 2, seed=9, duration=0.3)
+    path = tmp_path / 'scenario.yaml'
+    scenario.to_yaml(path)
+    params = ['--ros-args', '-p', f'scenario:={path}']
+    argv = {'sim': ['dot_assign_ros.sim_node', *params],
+            'assignment': ['dot_assign_ros.assignment_node', *params,
+                           '-p', 'use_sim_time:=true'],
+            'controllers': ['dot_assign_ros.controller_node', '--agents', '0', '1', *params]}
+    env = ros_environment(domain_id)
+    procs = {name: subprocess.Popen([sys.executable, '-m', *args], env=env,
+                                    stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                    stdin=subprocess.DEVNULL, text=True)
+             for name, args in argv.items()}
+    outputs = {}
+    try:
+        for name, proc in procs.items():
+            try:
+                outputs[name] = proc.communicate(timeout=150)[0]
+            except subprocess.TimeoutExpired:
+                pytest.fail(f'{name} still running after the run ended')
+    finally:
+        for proc in procs.values():
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
+    assert {n: p.returncode for n, p in procs.items()} == {n: 0 for n in procs}, outputs
+    assert 'done: 15 steps' in outputs['sim'], outputs['sim']
