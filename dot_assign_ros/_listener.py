@@ -123,3 +123,4 @@ class RunListener:
         self._thread.join(timeout=5.0)
         self.executor.shutdown()
         self.node.destroy_node()
+        self.context.destroy()          # the DDS participant, now rather than at exit

@@ -303,6 +303,10 @@ def run_nodes(prog: str, build, args=None, executor: str = 'events',
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
+        # Delete the DDS participant now, in order: rmw_shutdown only flags the context,
+        # and left to the interpreter's exit the participant's threads die wherever
+        # they are, maybe inside the shared-memory port of a peer still shutting down.
+        rclpy.get_default_context().destroy()
         stop.uninstall()
     return 0
 
