@@ -11,10 +11,15 @@ The process that created a segment or listens on a port holds an exclusive ``flo
 its ``_el`` file as long as it lives (``/proc/locks``: ``FLOCK ADVISORY WRITE``); the
 processes that only write into it map it but hold no lock. A process that exits cleanly
 removes its files; a SIGKILLed one leaves them, and nothing else removes them: the
-``_el`` files a process holds open are the files it owns.
+``_el`` files a process holds open are the files it owns. A killed process also leaves
+its peers' port files behind: each port counts the processes that use it, the killed
+one is never uncounted, and the port's owner then exits without removing its file and
+semaphore (8 port files and 8 semaphores after one controllers process of a 4-process
+graph was killed, 0 after a run without a kill).
 
 So a supervisor records, while a child lives, the ``_el`` files it holds open, and once
-the child is dead removes those of them whose lock nobody holds (a new participant may
+the child is dead (and, at the end, every child) removes the files of those whose lock
+nobody holds (a new participant may
 have taken over a port of the same number: it holds the lock, and its files stay). Files
 of other processes, of other runs on this machine, are never touched, stale or not.
 """
@@ -64,10 +69,15 @@ def remove_stale(lock_files) -> list:
     paths removed. Call it only for lock files a dead process held."""
     removed = []
     for lock_file in sorted(lock_files):
+        if not any(path.exists() for path in files_of(lock_file)):
+            continue
         try:
-            fd = os.open(lock_file, os.O_RDONLY)
+            # Created if its owner removed it but not the port: Fast DDS leaves a port's
+            # file and semaphore while it counts another user of the port, and a killed
+            # user is never uncounted.
+            fd = os.open(lock_file, os.O_RDONLY | os.O_CREAT, 0o644)
         except OSError:
-            continue            # gone already, or not ours to open
+            continue            # not ours to open
         try:
             # Held while removing, so that no participant takes the name over meanwhile.
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)

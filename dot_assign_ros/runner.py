@@ -238,6 +238,7 @@ class GraphRun:
         self._shm_locks: dict = {}        # process name → Fast DDS lock files it held
         self._shm_lock = threading.Lock()
         self._shm_done = threading.Event()
+        self._listener_locks: set = set()
         self.shm_removed: list = []       # /dev/shm files removed after dead processes
         self._failure = ''
         self._stopped = None
@@ -295,7 +296,9 @@ class GraphRun:
         self._started = time.monotonic()
         # The listener in this process must discover like the graph's processes do.
         os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+        held = _fastdds_shm.owned_lock_files(os.getpid())
         self._listener = RunListener(self.domain_id)
+        self._listener_locks = _fastdds_shm.owned_lock_files(os.getpid()) - held
         self._env = ros_environment(self.domain_id)
         self._commands = self.commands()
         unknown = self.deferred - set(self._commands)
@@ -373,12 +376,13 @@ class GraphRun:
             for name in list(self.processes):
                 self._note_shared_memory(name)
 
-    def _release_shared_memory(self, name: str):
-        """Remove the /dev/shm files that process ``name``, killed, left behind (only
-        its own, and only those no live participant has taken over)."""
+    def _release_shared_memory(self, name: str, killed_only: bool = True):
+        """Remove the /dev/shm files that process ``name``, killed (or, at the end of the
+        run, any), left behind: only its own, and only those no live participant has
+        taken over."""
         proc = self.processes.get(name)
-        if proc is None or proc.poll() is None or proc.returncode >= 0:
-            return                       # alive, or exited and cleaned up itself
+        if proc is None or proc.poll() is None or (killed_only and proc.returncode >= 0):
+            return
         with self._shm_lock:
             locks = self._shm_locks.pop(name, set())
         self.shm_removed += _fastdds_shm.remove_stale(locks)
@@ -472,10 +476,12 @@ class GraphRun:
                 _signal(proc, signal.SIGKILL)
                 proc.wait()
         self._shm_done.set()
+        # Every process of the run: a killed one leaves its peers' ports behind too.
         for name in self.processes:
-            self._release_shared_memory(name)
+            self._release_shared_memory(name, killed_only=False)
         if self._listener is not None:
             self._listener.close()
+            self.shm_removed += _fastdds_shm.remove_stale(self._listener_locks)
         for log in self._logs:
             log.close()
         self._stopped = {name: proc.returncode for name, proc in self.processes.items()}

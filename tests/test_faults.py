@@ -643,6 +643,10 @@ def test_controllers_killed_from_outside_are_lost_and_leave_no_shared_memory(
                   '--executor')
     own = _own_shm_files(pid)
     assert own, 'Fast DDS made no shared-memory files for the controllers'
+    # The files of every process of the run, the runner's too: a killed process also
+    # leaves its peers' ports behind (they count it as a user until the end).
+    run_files = [path for p in [proc.pid] + [p for p, _ in _processes_mentioning(str(log_dir))]
+                 for path in _own_shm_files(p)]
     os.kill(pid, signal.SIGKILL)        # from outside: not GraphRun.kill_process
     out, err = proc.communicate(timeout=90)
     result = _cli_result(out)
@@ -658,6 +662,8 @@ def test_controllers_killed_from_outside_are_lost_and_leave_no_shared_memory(
     # What the killed process left in /dev/shm is gone; a stale-looking segment of
     # nobody we know is not ours to remove.
     assert [path for path in own if path.exists()] == [], own
+    assert len(run_files) > len(own)
+    assert [path for path in run_files if path.exists()] == [], run_files
     assert all(path.exists() for path in stale_lookalike)
     assert not _processes_mentioning(str(log_dir))
 
