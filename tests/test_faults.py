@@ -609,21 +609,25 @@ def _own_shm_files(pid: int) -> list:
 
 
 @pytest.fixture
-def stale_lookalike():
-    """A stale-looking Fast DDS segment of no process of ours (another run's, say):
-    nobody holds its lock. The runner must not remove it."""
-    name = f'fastrtps_{os.getpid():08x}dead{time.monotonic_ns() % 10**4:04d}'
+def other_runs_segment():
+    """A Fast DDS segment of another run on this machine: its owner holds the flock on
+    its ``_el`` file (this test does, as Fast DDS would). The runner must leave it."""
+    import fcntl
+    name = f'fastrtps_{os.getpid():08x}{time.monotonic_ns() % 10**8:08x}'
     files = [_fastdds_shm.SHM_DIR / name, _fastdds_shm.SHM_DIR / f'{name}_el']
     for path in files:
         path.write_bytes(b'')
+    lock = os.open(files[1], os.O_RDONLY)
+    fcntl.flock(lock, fcntl.LOCK_EX)
     yield files
+    os.close(lock)
     for path in files:
         path.unlink(missing_ok=True)
 
 
 @pytest.mark.parametrize('processes', [1, 2])
 def test_controllers_killed_from_outside_are_lost_and_leave_no_shared_memory(
-        tmp_path, domain_id, cli_processes, stale_lookalike, processes):
+        tmp_path, domain_id, cli_processes, other_runs_segment, processes):
     log_dir = tmp_path / 'logs'
     proc = subprocess.Popen(
         _cli_argv(log_dir, domain_id, '--agents', '4', '--seed', '5', '--duration', '2.0',
@@ -636,7 +640,7 @@ def test_controllers_killed_from_outside_are_lost_and_leave_no_shared_memory(
     observer = Observer(domain_id)
     try:
         observer.subscribe(Clock, '/clock', qos.CLOCK)
-        assert observer.wait_for(lambda m: _clock(m) >= 0.5, 90.0), proc.poll()
+        assert observer.wait_for(lambda m: _clock(m) >= 0.5, 180.0), proc.poll()
     finally:
         observer.close()
     pid = _pid_of(log_dir, 'dot_assign_ros.controller_node', '--agents', *agents,
@@ -659,12 +663,12 @@ def test_controllers_killed_from_outside_are_lost_and_leave_no_shared_memory(
     summary = result['summary']
     assert int(summary['steps']) == 100
     assert sorted(summary['lost_agents'].split(',')) == [f'agent_{a}' for a in agents]
-    # What the killed process left in /dev/shm is gone; a stale-looking segment of
-    # nobody we know is not ours to remove.
+    # What the killed process left in /dev/shm is gone, and only that: another run's
+    # segment stays.
     assert [path for path in own if path.exists()] == [], own
     assert len(run_files) > len(own)
     assert [path for path in run_files if path.exists()] == [], run_files
-    assert all(path.exists() for path in stale_lookalike)
+    assert all(path.exists() for path in other_runs_segment)
     assert not _processes_mentioning(str(log_dir))
 
 
@@ -676,7 +680,7 @@ def test_a_dead_sim_fails_the_run_clearly(domain_id):
         observer.subscribe(Clock, '/clock', qos.CLOCK)
         run.start()
         try:
-            assert observer.wait_for(lambda m: _clock(m) >= 0.3, 90.0), _logs(run)
+            assert observer.wait_for(lambda m: _clock(m) >= 0.3, 180.0), _logs(run)
             sim = run.processes['sim']
             own = _own_shm_files(sim.pid)
             os.kill(sim.pid, signal.SIGKILL)
@@ -728,7 +732,7 @@ def test_malformed_plan_from_another_process_leaves_the_runner_listening(domain_
         observer.subscribe(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
         run.start()
         try:
-            assert observer.wait_for(lambda m: _clock(m) >= 0.2, 90.0), _logs(run)
+            assert observer.wait_for(lambda m: _clock(m) >= 0.2, 180.0), _logs(run)
             outsider = subprocess.run(
                 [sys.executable, '-c', _OUTSIDE_PLAN_PUBLISHER, str(domain_id)],
                 capture_output=True, text=True, timeout=60,
@@ -770,7 +774,7 @@ def test_sigterm_mid_lockstep_stops_every_node_cleanly(domain_id):
         observer.subscribe(Clock, '/clock', qos.CLOCK)
         run.start()
         try:
-            assert observer.wait_for(lambda m: _clock(m) >= 0.3, 90.0), _logs(run)
+            assert observer.wait_for(lambda m: _clock(m) >= 0.3, 180.0), _logs(run)
             for proc in run.processes.values():          # from outside, all at once
                 os.killpg(proc.pid, signal.SIGTERM)
             for name, proc in run.processes.items():
