@@ -391,6 +391,9 @@ class SimNode(Node):
         clock = Clock()
         clock.clock = conv.to_stamp(world.time)
         self.clock_pub.publish(clock)
+        # The summary tells the runner to stop the graph: the final /clock must be
+        # delivered before it, or a subscriber may never see the run's last time.
+        self.clock_pub.wait_for_all_acked(Duration(seconds=2.0))
         try:
             self.summary_pub.publish(conv.summary_to_msg(world.time, summary,
                                                          world.cumulative_cost))

@@ -119,8 +119,9 @@ def test_topics_carry_what_they_should(domain_id):
             assert len(plans) == 1
             target = observer.messages['/agent_0/assigned_target'][-1]
             assert target.status[1].message == f'target_{reference.final_assignment[0]}'
-            clocks = observer.messages['/clock']
-            assert conv.stamp_to_seconds(clocks[-1].clock) == pytest.approx(sc.duration)
+            assert observer.wait_for(lambda m: m['/clock'] and conv.stamp_to_seconds(
+                m['/clock'][-1].clock) == pytest.approx(sc.duration), 10.0), \
+                conv.stamp_to_seconds(observer.messages['/clock'][-1].clock)
             if sc is quad:
                 states = observer.messages['/agent_0/state']
                 np.testing.assert_array_equal(conv.joint_state_to_state(states[0], model),
