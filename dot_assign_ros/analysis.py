@@ -58,14 +58,13 @@ import sys
 import tempfile
 
 import numpy as np
-import yaml
 
 from . import bag_io
 from . import msg_conversions as conv
 from .core.lqt import zoh_discretize
 from .core.models import BUILTIN_MODELS, get_model
 from .core.planning import count_switches, make_plan, Pricing
-from .core.scenario import agent_name, Scenario, target_name
+from .core.scenario import agent_name, safe_yaml, Scenario, ScenarioError, target_name
 
 __all__ = ['AnalysisError', 'BagAnalysis', 'analyze_bag', 'analyze_bags', 'comparison_table',
            'write_figures', 'main']
@@ -255,7 +254,7 @@ def _read_scenario_yaml(path: Path):
 
 
 def _setup_from_scenario(text: str) -> _Setup:
-    scenario = Scenario.from_dict(yaml.safe_load(text))
+    scenario = Scenario.from_dict(safe_yaml(text, 'the bag\'s /sim/scenario'))
     return _Setup(scenario.name, scenario.models, list(scenario.agent_models),
                   list(scenario.target_models), scenario.control_period, scenario.num_steps,
                   scenario.target_goals, '/sim/scenario', [])
@@ -729,7 +728,7 @@ def main(argv=None) -> int:
     out = Path(args.out) if args.out else Path(str(Path(args.bags[0])) + '_analysis')
     try:
         results = analyze_bags(args.bags, out)
-    except (AnalysisError, bag_io.BagError) as err:
+    except (AnalysisError, bag_io.BagError, ScenarioError) as err:
         print(f'dot-assign analyze: error: {err}', file=sys.stderr)
         return 2
     if args.json:

@@ -111,7 +111,7 @@ def test_too_many_entities_in_a_file(tmp_path):
     data = builtin_scenario('double_integrator', MAX_ENTITIES // 2, seed=0,
                             duration=0.2).to_dict()
     for key in ('agent_models', 'agent_states'):
-        data[key].append(data[key][0])
+        data[key].append(copy.copy(data[key][0]))    # a copy: a shared one is an alias
     bad = tmp_path / 'big.yaml'
     bad.write_text(yaml.safe_dump(data))
     proc, took = _run(['dot_assign_ros.cli', 'run', '--scenario', str(bad)])

@@ -20,14 +20,24 @@ from .lqt import check_goals, recommended_control_period
 from .models import LinearModel, ModelError, get_model, model_from_dict, model_to_dict
 
 __all__ = ['ScenarioError', 'Scenario', 'Event', 'EVENT_TYPES', 'MAX_ENTITIES',
-           'paper_double_integrator', 'paper_quadcopter', 'builtin_scenario',
-           'BUILTIN_SCENARIOS', 'load_scenario', 'agent_name', 'target_name']
+           'MAX_FILE_BYTES', 'MAX_YAML_DEPTH', 'safe_yaml', 'paper_double_integrator',
+           'paper_quadcopter', 'builtin_scenario', 'BUILTIN_SCENARIOS', 'load_scenario', 'agent_name', 'target_name']
 
 #: Largest swarm a scenario may hold (agents + targets); the graph runs one
 #: controller node per agent, so this bounds processes' memory and discovery.
 MAX_ENTITIES = 2000
 
 EVENT_TYPES = ('agent_removed', 'target_appears')
+
+#: Largest scenario file read (bytes), checked before parsing. A MAX_ENTITIES
+#: quadcopter scenario written by :meth:`Scenario.to_yaml` is 0.7 MB.
+MAX_FILE_BYTES = 2 * 1024 * 1024
+
+#: Deepest nesting of YAML collections accepted; a scenario needs 4
+#: (models → model → matrix → row).
+MAX_YAML_DEPTH = 16
+
+_YAML_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
 
 
 class ScenarioError(ValueError):
@@ -132,12 +142,21 @@ class Scenario:
     def validate(self):
         """Raise :class:`ScenarioError` naming the first bad field and value."""
         if not isinstance(self.name, str) or not self.name:
-            raise ScenarioError(f'name must be a non-empty string, got {self.name!r}')
+            raise ScenarioError(f'name must be a non-empty string, got {_short(self.name)}')
         if not isinstance(self.models, dict) or not self.models:
             raise ScenarioError('models must map model names to models')
         for key, model in self.models.items():
             if not isinstance(model, LinearModel):
                 raise ScenarioError(f'models.{key} must be a LinearModel, got {type(model)}')
+        for field_name in ('agent_models', 'target_models'):
+            names = getattr(self, field_name)
+            if not isinstance(names, (list, tuple)):
+                raise ScenarioError(f'{field_name} must be a list of model names, got '
+                                    f'{_short(names)}')
+            for i, model_name in enumerate(names):
+                if not isinstance(model_name, str):
+                    raise ScenarioError(f'{field_name}[{i}] must be a model name (a string), '
+                                        f'got {_short(model_name)}')
         n, m = len(self.agent_models), len(self.target_models)
         if n < 1:
             raise ScenarioError('agent_models must list at least one agent, got 0')
@@ -179,12 +198,19 @@ class Scenario:
         self.control_period = _number('control_period', self.control_period, positive=True)
         self.capture_radius = _number('capture_radius', self.capture_radius, nonnegative=True)
         self.replan_period = _number('replan_period', self.replan_period, positive=True)
-        if self.emd_exponent not in (1, 2):
+        if self.seed is not None and (isinstance(self.seed, bool)
+                                      or not isinstance(self.seed, (int, np.integer))
+                                      or self.seed < 0):
+            raise ScenarioError(f'seed must be a whole number ≥ 0 or null, got '
+                                f'{_short(self.seed)}')
+        if self.seed is not None:
+            self.seed = int(self.seed)
+        if isinstance(self.emd_exponent, bool) or self.emd_exponent not in (1, 2):
             raise ScenarioError(f'emd_exponent must be 1 or 2, got {self.emd_exponent!r}')
         self._check_multiple('duration', self.duration)
         self._check_multiple('replan_period', self.replan_period)
         if not isinstance(self.events, (list, tuple)):
-            raise ScenarioError(f'events must be a list of mappings, got {self.events!r}')
+            raise ScenarioError(f'events must be a list of mappings, got {_short(self.events)}')
         events = []
         for i, event in enumerate(self.events):
             events.append(self._event(i, event, n, m))
@@ -214,6 +240,9 @@ class Scenario:
             raise ScenarioError(f'events[{i}].time = {time} must be before duration = '
                                 f'{self.duration}')
         self._check_multiple(f'events[{i}].time', time)
+        unknown = set(event) - {'time', 'type', key}
+        if unknown:
+            raise ScenarioError(f'events[{i}] has unknown fields {sorted(map(str, unknown))}')
         return Event(time=time, type=kind, index=index)
 
     # ------------------------------------------------------------- properties
@@ -284,7 +313,10 @@ class Scenario:
             raise ScenarioError(f'scenario is missing fields {sorted(missing)}')
         models = data['models']
         if not isinstance(models, dict):
-            raise ScenarioError(f'models must be a mapping, got {models!r}')
+            raise ScenarioError(f'models must be a mapping, got {_short(models)}')
+        for key in models:
+            if not isinstance(key, str):
+                raise ScenarioError(f'models: model names must be strings, got {key!r}')
         try:
             built = {key: model_from_dict(key, spec) for key, spec in models.items()}
         except ModelError as err:
@@ -307,15 +339,64 @@ class Scenario:
 
     @classmethod
     def from_yaml(cls, path) -> 'Scenario':
+        """Read a scenario file: at most MAX_FILE_BYTES, parsed by :func:`safe_yaml`."""
         path = Path(path)
+        where = f'scenario file {str(path)!r}'
         try:
-            data = yaml.safe_load(path.read_text())
+            with path.open('rb') as stream:
+                # One byte past the limit tells "too big" without reading the rest.
+                data = stream.read(MAX_FILE_BYTES + 1)
         except OSError as err:
-            raise ScenarioError(f'cannot read scenario file {str(path)!r}: {err}') from None
-        except yaml.YAMLError as err:
-            raise ScenarioError(f'scenario file {str(path)!r} is not valid YAML: {err}') \
-                from None
-        return cls.from_dict(data)
+            raise ScenarioError(f'cannot read {where}: {err}') from None
+        if len(data) > MAX_FILE_BYTES:
+            raise ScenarioError(f'{where} is larger than the limit of {MAX_FILE_BYTES} bytes')
+        try:
+            text = data.decode('utf-8')
+        except UnicodeDecodeError as err:
+            raise ScenarioError(f'{where} is not UTF-8 text: {err}') from None
+        return cls.from_dict(safe_yaml(text, where))
+
+
+def safe_yaml(text: str, where: str = 'YAML'):
+    """Parse YAML ``text`` that may be hostile; ScenarioError naming the problem.
+
+    Refused before anything is built: aliases (``*name``; an alias bomb expands
+    a few hundred bytes to gigabytes), nesting deeper than MAX_YAML_DEPTH (deep
+    nesting exhausts the recursion of the constructor) and text longer than
+    MAX_FILE_BYTES. Tags beyond YAML's standard types are refused by the safe
+    loader itself.
+    """
+    if len(text) > MAX_FILE_BYTES:
+        raise ScenarioError(f'{where} is larger than the limit of {MAX_FILE_BYTES} bytes')
+    try:
+        depth = 0
+        # The event stream (libyaml, iterative) is read first; nothing is built from
+        # it, so the checks cost one pass and stop at the first offence.
+        for event in yaml.parse(text, Loader=_YAML_LOADER):
+            if isinstance(event, yaml.AliasEvent):
+                raise ScenarioError(f'{where}: YAML aliases are not allowed (alias '
+                                    f'*{event.anchor} at {_mark(event)})')
+            if isinstance(event, (yaml.MappingStartEvent, yaml.SequenceStartEvent)):
+                depth += 1
+                if depth > MAX_YAML_DEPTH:
+                    raise ScenarioError(f'{where}: YAML nested deeper than '
+                                        f'{MAX_YAML_DEPTH} levels (at {_mark(event)})')
+            elif isinstance(event, (yaml.MappingEndEvent, yaml.SequenceEndEvent)):
+                depth -= 1
+        return yaml.load(text, Loader=_YAML_LOADER)
+    except yaml.YAMLError as err:
+        raise ScenarioError(f'{where} is not valid YAML: {err}') from None
+
+
+def _short(value, limit: int = 80) -> str:
+    """``repr(value)``, cut to ``limit`` characters (for messages about hostile input)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + '...'
+
+
+def _mark(event) -> str:
+    mark = event.start_mark
+    return f'line {mark.line + 1}, column {mark.column + 1}' if mark else 'unknown position'
 
 
 def _first_bad_row(rows) -> str:

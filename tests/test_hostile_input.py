@@ -1,0 +1,142 @@
+"""Hostile input from outside the project: files that are not scenarios, parameter
+changes through the standard parameter services, commands and plans from strangers.
+
+Files go through the real command line in a subprocess; parameters and messages
+come from a separate rclpy process (this test process) on the graph's own
+topics and services, default QoS, while a real graph runs.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+
+import pytest
+import yaml
+
+from dot_assign_ros.core.scenario import (builtin_scenario, MAX_FILE_BYTES, MAX_YAML_DEPTH,
+                                          Scenario, ScenarioError)
+
+#: A refusal must come back long before a graph could start (the interpreter and
+#: package imports take ~2 s of it on a loaded 2-core machine).
+FAST = 10.0
+
+
+def _run(argv, timeout=120.0):
+    start = time.monotonic()
+    proc = subprocess.run([sys.executable, '-m', *argv], capture_output=True, text=True,
+                          timeout=timeout, stdin=subprocess.DEVNULL)
+    return proc, time.monotonic() - start
+
+
+def _alias_bomb() -> str:
+    """'Billion laughs': 9 levels of 9 aliases each, 9^9 strings from 342 bytes."""
+    lines = ['a: &a ["lol","lol","lol","lol","lol","lol","lol","lol","lol"]']
+    for previous, name in zip('abcdefgh', 'bcdefghi'):
+        lines.append(f'{name}: &{name} [' + ','.join([f'*{previous}'] * 9) + ']')
+    return '\n'.join(lines) + '\n'
+
+
+def _many_agents(n: int) -> str:
+    return ('name: big\nmodels: {double_integrator: double_integrator}\n'
+            'agent_models: [' + ','.join(['double_integrator'] * n) + ']\n')
+
+
+def _with(**fields) -> str:
+    data = builtin_scenario('double_integrator', 2, seed=1, duration=0.2).to_dict()
+    data.update(fields)
+    return yaml.safe_dump(data, sort_keys=False)
+
+
+# The issue's four files, through `dot-assign run` (case, file text, what stderr must name).
+HOSTILE_FILES = [
+    ('deep nesting', '[' * 100_000, ['nesting depth']),
+    ('alias bomb', _alias_bomb(), ['aliases are not allowed', '*a', 'line 2']),
+    ('10^6 agents, 18 MB', _many_agents(10 ** 6), ['larger than the limit',
+                                                   str(MAX_FILE_BYTES)]),
+    ('seed abc', _with(seed='abc'), ['seed', "'abc'"]),
+]
+
+# More of the kind, read in process (Scenario.from_yaml is what the commands call).
+MORE_HOSTILE_FILES = [
+    ('nesting past the depth limit', '[' * (MAX_YAML_DEPTH + 1) + ']' * (MAX_YAML_DEPTH + 1),
+     [f'nested deeper than {MAX_YAML_DEPTH} levels']),
+    ('one alias', _with().replace('name: ', 'name: &n ', 1) + 'x: *n\n',
+     ['aliases are not allowed', '*n']),
+    ('seed true', _with(seed=True), ['seed', 'True']),
+    ('seed -1', _with(seed=-1), ['seed', '-1']),
+    ('seed 1.5', _with(seed=1.5), ['seed', '1.5']),
+    ('emd_exponent true', _with(emd_exponent=True), ['emd_exponent', 'True']),
+    ('name a list', _with(name=['a']), ['name', "['a']"]),
+    ('agent_models a string', _with(agent_models='double_integrator'),
+     ['agent_models must be a list', "'double_integrator'"]),
+    ('agent_models[1] a number', _with(agent_models=['double_integrator', 7]),
+     ['agent_models[1]', '7']),
+    ('model name a number', _with(models={1: 'double_integrator'}),
+     ['model names must be strings', '1']),
+    ('events a mapping', _with(events={'time': 0.1}), ['events must be a list']),
+    ('unknown event field', _with(duration=1.0, events=[
+        {'time': 0.5, 'type': 'agent_removed', 'agent': 0, 'extra': 1}]),
+     ['events[0]', "'extra'"]),
+    ('a python tag', _with() + 'x: !!python/object/apply:os.system ["true"]\n',
+     ['not valid YAML', 'python/object/apply']),
+    ('just over the size limit', 'name: x\n' + '#' * MAX_FILE_BYTES + '\n',
+     ['larger than the limit']),
+]
+
+
+@pytest.mark.parametrize('name,text,names', HOSTILE_FILES, ids=[c[0] for c in HOSTILE_FILES])
+def test_hostile_scenario_file_exits_2_at_once(tmp_path, name, text, names):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text(text)
+    logs = tmp_path / 'logs'
+    proc, took = _run(['dot_assign_ros.cli', 'run', '--scenario', str(bad), '--log-dir',
+                       str(logs)])
+    assert proc.returncode == 2, (proc.returncode, proc.stdout, proc.stderr[-2000:])
+    assert proc.stderr.startswith('dot-assign run: error: '), proc.stderr[-2000:]
+    assert 'Traceback' not in proc.stderr, proc.stderr[-2000:]
+    for expected in names:
+        assert expected in proc.stderr, (expected, proc.stderr)
+    assert 'running' not in proc.stdout and not logs.exists(), proc.stdout
+    assert took < FAST, took
+
+
+@pytest.mark.parametrize('name,text,names', MORE_HOSTILE_FILES,
+                         ids=[c[0] for c in MORE_HOSTILE_FILES])
+def test_hostile_scenario_file_is_refused_naming_the_problem(tmp_path, name, text, names):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text(text)
+    start = time.monotonic()
+    with pytest.raises(ScenarioError) as error:
+        Scenario.from_yaml(bad)
+    assert time.monotonic() - start < 1.0
+    for expected in names:
+        assert expected in str(error.value), (expected, str(error.value))
+
+
+def test_reference_refuses_bytes_that_are_not_utf8(tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_bytes(b'name: \xff\xfe\n')
+    proc, took = _run(['dot_assign_ros.cli', 'reference', '--scenario', str(bad)])
+    assert proc.returncode == 2 and 'not UTF-8' in proc.stderr, proc.stderr[-2000:]
+    assert took < FAST, took
+
+
+def test_a_node_refuses_a_hostile_scenario_file(tmp_path, domain_id, monkeypatch):
+    bad = tmp_path / 'bomb.yaml'
+    bad.write_text(_alias_bomb())
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(domain_id))
+    proc, took = _run(['dot_assign_ros.sim_node', '--ros-args', '-p', f'scenario:={bad}'])
+    assert proc.returncode == 2, (proc.returncode, proc.stderr[-2000:])
+    assert proc.stderr.startswith('sim_node: '), proc.stderr[-2000:]
+    assert 'aliases are not allowed' in proc.stderr, proc.stderr
+    assert took < 2 * FAST, took
+
+
+def test_largest_allowed_scenario_still_loads(tmp_path):
+    """The limits leave room: 1000 quadcopters chasing 1000 (the entity limit) load."""
+    from dot_assign_ros.core.scenario import MAX_ENTITIES, paper_quadcopter
+    path = paper_quadcopter(MAX_ENTITIES // 2, MAX_ENTITIES // 2).to_yaml(tmp_path / 'q.yaml')
+    assert path.stat().st_size < MAX_FILE_BYTES / 2
+    assert Scenario.from_yaml(path).num_agents == MAX_ENTITIES // 2
