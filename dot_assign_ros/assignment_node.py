@@ -18,7 +18,6 @@ import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
@@ -27,8 +26,8 @@ from . import qos
 from .core.assignment import BACKENDS
 from .core.planning import POLICIES, Pricing, make_plan
 from .core.world import ReplanSchedule
-from .node_common import (declare_scenario, diagnostics_msg, DropCounter, run_nodes,
-                          StateChannel, StepBuffer)
+from .node_common import (declare_scenario, diagnostics_msg, DropCounter, read_only,
+                          run_nodes, StateChannel, StepBuffer)
 
 __all__ = ['AssignmentNode', 'main']
 
@@ -41,22 +40,22 @@ class AssignmentNode(Node):
         self.scenario = declare_scenario(self)
         self.policy = self.declare_parameter(
             'policy', 'dyn',
-            ParameterDescriptor(description=f'assignment policy {POLICIES}: dyn = exact LQT '
-                                            'cost, planned once; emd = distance, re-planned '
-                                            'every replan_period')).value
+            read_only(description=f'assignment policy {POLICIES}: dyn = exact LQT '
+                                  'cost, planned once; emd = distance, re-planned '
+                                  'every replan_period')).value
         self.backend = self.declare_parameter(
             'backend', 'pot',
-            ParameterDescriptor(description=f'assignment solver {BACKENDS}')).value
+            read_only(description=f'assignment solver {BACKENDS}')).value
         self.recovery_timeout = self.declare_parameter(
             'recovery_timeout', 2.0,
-            ParameterDescriptor(description='wall seconds a late-started instance waits for '
-                                            'the plan in force before planning anew')).value
+            read_only(description='wall seconds a late-started instance waits for '
+                                  'the plan in force before planning anew')).value
         if self.policy not in POLICIES:
             raise ValueError(f'parameter policy must be one of {POLICIES}, got '
                              f'{self.policy!r}')
         self.world_frame = self.declare_parameter(
             'world_frame', 'map',
-            ParameterDescriptor(description='REP-105 world-fixed frame of all states')).value
+            read_only(description='REP-105 world-fixed frame of all states')).value
         if self.backend not in BACKENDS:
             raise ValueError(f'parameter backend must be one of {BACKENDS}, got '
                              f'{self.backend!r}')

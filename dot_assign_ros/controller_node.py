@@ -19,7 +19,6 @@ import sys
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 
@@ -27,7 +26,7 @@ from . import msg_conversions as conv
 from . import qos
 from .core.planning import Pricing
 from .node_common import (command_frame, declare_scenario, diagnostics_msg, DropCounter,
-                          EXECUTORS, run_nodes, StateChannel, StepBuffer)
+                          EXECUTORS, read_only, run_nodes, StateChannel, StepBuffer)
 
 __all__ = ['ControllerNode', 'main', 'main_many']
 
@@ -61,7 +60,7 @@ class ControllerNode(Node):
         self.pricing.prepare([sc.agent_models[self.agent]], sc.target_models)
         self.world_frame = self.declare_parameter(
             'world_frame', 'map',
-            ParameterDescriptor(description='REP-105 world-fixed frame of all states')).value
+            read_only(description='REP-105 world-fixed frame of all states')).value
         self.period = sc.control_period
         self.name = sc.agent_names[self.agent]
         self.drops = DropCounter(self.get_logger())

@@ -19,24 +19,30 @@ from rcl_interfaces.msg import ParameterDescriptor
 from . import msg_conversions as conv
 from .core.scenario import BUILTIN_SCENARIOS, builtin_scenario, load_scenario
 
-__all__ = ['declare_scenario', 'StateChannel', 'StepBuffer', 'command_frame', 'diagnostics_msg',
-           'EXECUTORS', 'make_executor', 'spin_until', 'run_nodes', 'subscribe_decoded',
-           'state_channel', 'limit_blas_threads', 'DropCounter']
+__all__ = ['read_only', 'declare_scenario', 'StateChannel', 'StepBuffer', 'command_frame',
+           'diagnostics_msg', 'EXECUTORS', 'make_executor', 'spin_until', 'run_nodes',
+           'subscribe_decoded', 'state_channel', 'limit_blas_threads', 'DropCounter']
+
+
+def read_only(description: str) -> ParameterDescriptor:
+    """Descriptor of a parameter read once at start-up: ``ros2 param set`` is refused
+    (it would report success and change nothing)."""
+    return ParameterDescriptor(description=description, read_only=True)
 
 
 def declare_scenario(node):
     """Declare the scenario parameters on ``node`` and return the Scenario they name."""
     scenario = node.declare_parameter(
         'scenario', 'double_integrator',
-        ParameterDescriptor(description='scenario YAML path, or a built-in model name '
-                                        f'{sorted(BUILTIN_SCENARIOS)}')).value
+        read_only(description='scenario YAML path, or a built-in model name '
+                              f'{sorted(BUILTIN_SCENARIOS)}')).value
     agents = node.declare_parameter(
-        'agents', 5, ParameterDescriptor(description='agents of a built-in scenario')).value
+        'agents', 5, read_only(description='agents of a built-in scenario')).value
     targets = node.declare_parameter(
-        'targets', 0, ParameterDescriptor(description='targets of a built-in scenario '
-                                                      '(0: as many as agents)')).value
+        'targets', 0, read_only(description='targets of a built-in scenario '
+                                            '(0: as many as agents)')).value
     seed = node.declare_parameter(
-        'seed', 0, ParameterDescriptor(description='seed of a built-in scenario')).value
+        'seed', 0, read_only(description='seed of a built-in scenario')).value
     if scenario in BUILTIN_SCENARIOS:
         return builtin_scenario(scenario, agents, targets or None, seed)
     return _load_cached(scenario)

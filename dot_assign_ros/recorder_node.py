@@ -48,7 +48,6 @@ import sys
 import threading
 import time
 
-from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -59,6 +58,7 @@ from rclpy.utilities import remove_ros_args
 from std_msgs.msg import String
 
 from . import bag_io
+from .node_common import read_only
 from . import qos
 
 __all__ = ['RecorderNode', 'graph_topics', 'main']
@@ -136,9 +136,11 @@ def _graph_scenario(node, scenario: str):
     """The scenario named by ``scenario`` and, for a built-in, the usual ``agents``,
     ``targets`` and ``seed`` parameters (declared as by every node of the graph)."""
     from .core.scenario import BUILTIN_SCENARIOS, builtin_scenario, load_scenario
-    agents = node.declare_parameter('agents', 5).value
-    targets = node.declare_parameter('targets', 0).value
-    seed = node.declare_parameter('seed', 0).value
+    agents = node.declare_parameter(
+        'agents', 5, read_only('agents of a built-in scenario')).value
+    targets = node.declare_parameter(
+        'targets', 0, read_only('targets of a built-in scenario (0: as many as agents)')).value
+    seed = node.declare_parameter('seed', 0, read_only('seed of a built-in scenario')).value
     if scenario in BUILTIN_SCENARIOS:
         return builtin_scenario(scenario, agents, targets or None, seed)
     return load_scenario(scenario)
@@ -163,42 +165,42 @@ class RecorderNode(Node):
         super().__init__('recorder', **kwargs)
         self.discovery_period = self.declare_parameter(
             'discovery_period', 0.5,
-            ParameterDescriptor(description='wall s between looks for new topics')).value
+            read_only(description='wall s between looks for new topics')).value
         self.checkpoint_period = self.declare_parameter(
             'checkpoint_period', 0.5,
-            ParameterDescriptor(description='wall s between checkpoints: a killed recorder '
-                                            'loses at most this much')).value
+            read_only(description='wall s between checkpoints: a killed recorder '
+                                  'loses at most this much')).value
         self.drain_quiet = self.declare_parameter(
             'drain_quiet', 0.2,
-            ParameterDescriptor(description='on SIGINT, wall s without a new message '
-                                            'before closing the bag')).value
+            read_only(description='on SIGINT, wall s without a new message '
+                                  'before closing the bag')).value
         self.drain_timeout = self.declare_parameter(
             'drain_timeout', 5.0,
-            ParameterDescriptor(description='on SIGINT, most wall s spent draining')).value
+            read_only(description='on SIGINT, most wall s spent draining')).value
         self.max_stamp_skew = self.declare_parameter(
             'max_stamp_skew', 3600.0,
-            ParameterDescriptor(description="s: a stamp further than this from the recorder's "
-                                            'clock is on another clock (wall-stamped '
-                                            'diagnostics) and is not used as the bag '
-                                            'timestamp')).value
+            read_only(description="s: a stamp further than this from the recorder's "
+                                  'clock is on another clock (wall-stamped '
+                                  'diagnostics) and is not used as the bag '
+                                  'timestamp')).value
         self.ready_timeout = self.declare_parameter(
             'ready_timeout', 60.0,
-            ParameterDescriptor(description='wall s to wait for a publisher on every topic '
-                                            'of the scenario before reporting ready anyway')).value
+            read_only(description='wall s to wait for a publisher on every topic '
+                                  'of the scenario before reporting ready anyway')).value
         self.ready_settle = self.declare_parameter(
             'ready_settle', 0.3,
-            ParameterDescriptor(description='wall s between every expected topic matching '
-                                            'here and reporting ready, for the publishers '
-                                            'to match this node too')).value
+            read_only(description='wall s between every expected topic matching '
+                                  'here and reporting ready, for the publishers '
+                                  'to match this node too')).value
         self.ready_name = self.declare_parameter(
             'ready_name', 'recorder',
-            ParameterDescriptor(description='name reported on /sim/ready once subscribed '
-                                            "(the sim's wait_for lists it)")).value
+            read_only(description='name reported on /sim/ready once subscribed '
+                                  "(the sim's wait_for lists it)")).value
         scenario = self.declare_parameter(
             'scenario', '',
-            ParameterDescriptor(description='scenario YAML (or built-in name) of the graph: '
-                                            'subscribe to its topics before they are '
-                                            'published; empty: discovery only')).value
+            read_only(description='scenario YAML (or built-in name) of the graph: '
+                                  'subscribe to its topics before they are '
+                                  'published; empty: discovery only')).value
         for name in ('discovery_period', 'checkpoint_period', 'drain_quiet', 'drain_timeout',
                      'max_stamp_skew', 'ready_timeout', 'ready_settle'):
             if not getattr(self, name) > 0:

@@ -14,6 +14,7 @@ world, its target is freed, and the assignment node re-plans.
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 
@@ -31,7 +32,7 @@ from . import qos
 from .core.planning import Pricing, count_switches
 from .core.world import World
 from .node_common import (command_frame, declare_scenario, diagnostics_msg, DropCounter,
-                          run_nodes, StateChannel, subscribe_decoded)
+                          read_only, run_nodes, StateChannel, subscribe_decoded)
 
 __all__ = ['SimNode', 'main']
 
@@ -44,37 +45,40 @@ class SimNode(Node):
         self.scenario = declare_scenario(self)
         self.real_time = self.declare_parameter(
             'real_time', False,
-            ParameterDescriptor(description='pace steps to the wall clock')).value
+            read_only(description='pace steps to the wall clock')).value
+        # The two parameters that may change during a run (see _on_set_parameters).
         self.real_time_factor = self.declare_parameter(
             'real_time_factor', 1.0,
             ParameterDescriptor(description='sim seconds per wall second in real-time '
-                                            'mode')).value
+                                            'mode (> 0; may change during a run)')).value
         self.command_timeout = self.declare_parameter(
             'command_timeout', 5.0,
             ParameterDescriptor(description='wall seconds to wait for a step\'s commands '
-                                            'before marking agents lost')).value
+                                            'before marking agents lost (> 0; may change '
+                                            'during a run)')).value
         self.startup_timeout = self.declare_parameter(
             'startup_timeout', 120.0,
-            ParameterDescriptor(description='wall seconds to wait for the first step\'s '
-                                            'commands (graph start-up)')).value
+            read_only(description='wall seconds to wait for the first step\'s '
+                                  'commands (graph start-up)')).value
         self.world_frame = self.declare_parameter(
             'world_frame', 'map',
-            ParameterDescriptor(description='REP-105 world-fixed frame of all states')).value
+            read_only(description='REP-105 world-fixed frame of all states')).value
         self.exit_when_done = self.declare_parameter(
             'exit_when_done', True,
-            ParameterDescriptor(description='stop spinning once the summary is '
-                                            'delivered')).value
+            read_only(description='stop spinning once the summary is '
+                                  'delivered')).value
         self.wait_for = list(self.declare_parameter(
             'wait_for', [''],
-            ParameterDescriptor(description='names that must report on /sim/ready before '
-                                            'the first step (a recorder, the runner); '
-                                            'bounded by startup_timeout')).value)
+            read_only(description='names that must report on /sim/ready before '
+                                  'the first step (a recorder, the runner); '
+                                  'bounded by startup_timeout')).value)
         self.wait_for = [name for name in self.wait_for if name]
         for name, value in (('real_time_factor', self.real_time_factor),
                             ('command_timeout', self.command_timeout),
                             ('startup_timeout', self.startup_timeout)):
-            if not value > 0:
-                raise ValueError(f'parameter {name} must be > 0, got {value}')
+            problem = _positive_seconds_problem(name, value)
+            if problem:
+                raise ValueError(problem)
 
         sc = self.scenario
         self.pricing = Pricing(sc.models, 'digital', sc.control_period)
@@ -125,13 +129,15 @@ class SimNode(Node):
 
         self.started = False
         self.created_at = time.monotonic()
+        self.add_on_set_parameters_callback(self._on_set_parameters)
         self.scenario_pub.publish(String(data=yaml.safe_dump(sc.to_dict(), sort_keys=False)))
         self._publish_goals()
         self.create_timer(0.05, self._check_deadline)
         self.create_timer(1.0, self._publish_diagnostics)
+        self.pace_timer = None
         if self.real_time:
             period = sc.control_period / self.real_time_factor
-            self.create_timer(period, self._try_advance)
+            self.pace_timer = self.create_timer(period, self._try_advance)
         self.get_logger().info(
             f'scenario {sc.name!r}: {sc.num_agents} agents, {sc.num_targets} targets, '
             f'{sc.num_steps} steps of {sc.control_period} s'
@@ -195,6 +201,42 @@ class SimNode(Node):
         if self.wall_start is None:
             self.wall_start = time.monotonic()
         self._adopt_plan()
+
+    # ------------------------------------------------------------- parameters
+    def _on_set_parameters(self, parameters):
+        """Validate and apply ``real_time_factor`` and ``command_timeout`` set at run
+        time (``ros2 param set``); the others are read-only. All or none apply."""
+        from rcl_interfaces.msg import SetParametersResult
+        changes = {}
+        for parameter in parameters:
+            if parameter.name not in ('real_time_factor', 'command_timeout'):
+                continue
+            problem = _positive_seconds_problem(parameter.name, parameter.value)
+            if problem is None and parameter.name == 'real_time_factor' and not self.real_time:
+                problem = ('real_time_factor has no effect: this sim steps in lockstep '
+                           '(real_time is false)')
+            if problem:
+                self.get_logger().warning(f'refused parameter change: {problem}')
+                return SetParametersResult(successful=False, reason=problem)
+            changes[parameter.name] = float(parameter.value)
+        if 'real_time_factor' in changes:
+            self._set_real_time_factor(changes['real_time_factor'])
+        if 'command_timeout' in changes:
+            self.command_timeout = changes['command_timeout']
+        if changes:
+            self.get_logger().info(f'parameters changed: {changes}')
+        return SetParametersResult(successful=True)
+
+    def _set_real_time_factor(self, factor: float):
+        """Pace from now on at ``factor``: the wall anchor moves so that the current
+        sim time is due now, and the pacing timer ticks at the new step period."""
+        now = time.monotonic()
+        if self.wall_start is not None:
+            due = self.wall_start + self.world.time / self.real_time_factor
+            self.wall_start = min(now, due) - self.world.time / factor
+        self.real_time_factor = factor
+        self.pace_timer.timer_period_ns = int(round(1e9 * self.scenario.control_period
+                                                    / factor))
 
     # ----------------------------------------------------------------- inputs
     def _on_ready(self, msg):
@@ -407,6 +449,15 @@ class SimNode(Node):
         self.diagnostics_pub.publish(diagnostics_msg(
             self.get_clock().now().to_msg(),
             [(self.get_fully_qualified_name(), f'step {self.world.step_index}', counts)]))
+
+
+def _positive_seconds_problem(name: str, value) -> str | None:
+    """Why ``value`` is no good for parameter ``name`` (finite, > 0), or None."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return f'parameter {name} must be a number, got {value!r}'
+    if not (math.isfinite(value) and value > 0):
+        return f'parameter {name} must be finite and > 0, got {value}'
+    return None
 
 
 def main(args=None):

@@ -8,15 +8,28 @@ topics and services, default QoS, while a real graph runs.
 
 from __future__ import annotations
 
+import math
+import os
+import signal
 import subprocess
 import sys
+import threading
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray
 import pytest
+from rosgraph_msgs.msg import Clock
 import yaml
+
+from dot_assign_ros import msg_conversions as conv
+from dot_assign_ros import qos
+from dot_assign_ros.runner import GraphRun, RunStatus
 
 from dot_assign_ros.core.scenario import (builtin_scenario, MAX_FILE_BYTES, MAX_YAML_DEPTH,
                                           Scenario, ScenarioError)
+
+from .rosutil import Observer
+from .test_faults import _clock, _finish, _logs
 
 #: A refusal must come back long before a graph could start (the interpreter and
 #: package imports take ~2 s of it on a loaded 2-core machine).
@@ -140,3 +153,96 @@ def test_largest_allowed_scenario_still_loads(tmp_path):
     path = paper_quadcopter(MAX_ENTITIES // 2, MAX_ENTITIES // 2).to_yaml(tmp_path / 'q.yaml')
     assert path.stat().st_size < MAX_FILE_BYTES / 2
     assert Scenario.from_yaml(path).num_agents == MAX_ENTITIES // 2
+
+
+# ------------------------------------------------------------------- parameters at run time
+def _call(observer, client, request, timeout: float = 20.0):
+    """The response of a service call, spun by the observer's thread; fails on timeout."""
+    done = threading.Event()
+    future = client.call_async(request)
+    future.add_done_callback(lambda _: done.set())
+    assert done.wait(timeout), f'no response from {client.srv_name} within {timeout} s'
+    return future.result()
+
+
+def _set(observer, client, name, value):
+    """``ros2 param set /sim name value``: the SetParameters call; its one result."""
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+    request = SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])
+    results = _call(observer, client, request).results
+    assert len(results) == 1
+    return results[0]
+
+
+def _events(messages, kind: str) -> int:
+    return sum(1 for m in messages.get('/sim/captures', [])
+               if conv.msg_to_event(m)['event'] == kind)
+
+
+def _wall_to_advance(observer, start: float, stop: float, timeout: float) -> float:
+    """Wall seconds the sim clock takes to go from ``start`` to ``stop`` (s of sim time)."""
+    assert observer.wait_for(lambda m: _clock(m) >= start, timeout)
+    began = time.monotonic()
+    assert observer.wait_for(lambda m: _clock(m) >= stop, timeout)
+    return time.monotonic() - began
+
+
+def test_run_time_parameters_take_effect_and_bad_values_are_refused(domain_id):
+    """What ``ros2 param set /sim …`` does, from a separate rclpy process."""
+    from rcl_interfaces.srv import SetParameters
+    scenario = builtin_scenario('double_integrator', 2, seed=3, duration=4.0)
+    observer = Observer(domain_id)
+    try:
+        observer.subscribe(Clock, '/clock', qos.CLOCK)
+        observer.subscribe(DiagnosticArray, '/sim/captures', qos.EVENTS)
+        client = observer.node.create_client(SetParameters, '/sim/set_parameters')
+        run = GraphRun(scenario, 'dyn', domain_id=domain_id, real_time=True)
+        run.start()
+        try:
+            assert observer.wait_for(lambda m: _clock(m) >= 0.2, 90.0), _logs(run)
+            assert client.wait_for_service(timeout_sec=20.0)
+            # Refused, with the reason: bad values, a wrong type, a start-up parameter.
+            for name, value, reason in (
+                    ('command_timeout', -1.0, 'command_timeout must be finite and > 0'),
+                    ('command_timeout', math.inf, 'command_timeout must be finite'),
+                    ('real_time_factor', 0.0, 'real_time_factor must be finite and > 0'),
+                    ('real_time_factor', 10, 'type'),
+                    ('scenario', 'quadcopter', 'read-only'),
+                    ('real_time', False, 'read-only')):
+                result = _set(observer, client, name, value)
+                assert not result.successful, (name, value)
+                assert reason in result.reason, (name, value, result.reason)
+            # Accepted and in force: a shorter command timeout; pacing at 1/4, then 2x
+            # (lockstep tops out near 6x here: 2x is within reach on a loaded machine).
+            assert _set(observer, client, 'command_timeout', 1.0).successful
+            paced = {}
+            for factor, start, stop in ((1.0, 0.3, 0.6), (0.25, 0.7, 1.2), (2.0, 1.3, 2.3)):
+                if factor != 1.0:
+                    result = _set(observer, client, 'real_time_factor', factor)
+                    assert result.successful, result.reason
+                paced[factor] = _wall_to_advance(observer, start, stop, 30.0) / (stop - start)
+            # Wall seconds per sim second: 1, 4, 0.5 nominally.
+            assert 0.8 < paced[1.0] < 1.6, paced
+            assert 3.5 < paced[0.25] < 5.0, paced
+            assert paced[2.0] < 0.8, paced
+            # A stopped controllers process: lost after the new timeout, not the old 5 s.
+            controllers = run.processes['controllers_0']
+            os.kill(controllers.pid, signal.SIGSTOP)
+            stopped = time.monotonic()
+            try:
+                assert observer.wait_for(lambda m: _events(m, 'lost') == 2, 30.0), _logs(run)
+                lost_after = time.monotonic() - stopped
+            finally:
+                os.kill(controllers.pid, signal.SIGCONT)
+            assert 0.9 < lost_after < 4.0, lost_after
+        finally:
+            result = _finish(run)
+    finally:
+        observer.close()
+    assert result.status == RunStatus.SUCCEEDED, result.message + _logs(run)
+    assert set(result.exit_codes.values()) == {0}, result.exit_codes
+    assert sorted(result.lost_agents) == ['agent_0', 'agent_1']
+    log = (run.log_dir / 'sim.log').read_text()
+    assert 'refused parameter change: parameter command_timeout must be finite and > 0, ' \
+           'got -1.0' in log, log[-3000:]

@@ -21,7 +21,8 @@ from .models import LinearModel, ModelError, get_model, model_from_dict, model_t
 
 __all__ = ['ScenarioError', 'Scenario', 'Event', 'EVENT_TYPES', 'MAX_ENTITIES',
            'MAX_FILE_BYTES', 'MAX_YAML_DEPTH', 'safe_yaml', 'paper_double_integrator',
-           'paper_quadcopter', 'builtin_scenario', 'BUILTIN_SCENARIOS', 'load_scenario', 'agent_name', 'target_name']
+           'paper_quadcopter', 'builtin_scenario', 'BUILTIN_SCENARIOS', 'load_scenario',
+           'agent_name', 'target_name']
 
 #: Largest swarm a scenario may hold (agents + targets); the graph runs one
 #: controller node per agent, so this bounds processes' memory and discovery.
