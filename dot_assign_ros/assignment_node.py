@@ -24,7 +24,7 @@ from rclpy.node import Node
 from . import msg_conversions as conv
 from . import qos
 from .core.assignment import BACKENDS
-from .core.planning import POLICIES, Pricing, make_plan
+from .core.planning import check_plan, make_plan, PlanError, POLICIES, Pricing
 from .core.world import ReplanSchedule
 from .node_common import (declare_scenario, diagnostics_msg, DropCounter, read_only,
                           run_nodes, StateChannel, StepBuffer)
@@ -172,6 +172,12 @@ class AssignmentNode(Node):
             plan, _ = conv.msg_to_plan(msg)
         except conv.ConversionError as err:
             self.drops.drop('bad_plan', str(err))
+            return
+        sc = self.scenario
+        try:
+            check_plan(plan, sc.num_agents, sc.num_targets, sc.control_period)
+        except PlanError as err:
+            self.drops.drop(err.reason, str(err))
             return
         self._adopt(plan, recovered=True)
 

@@ -24,7 +24,7 @@ from rclpy.utilities import remove_ros_args
 
 from . import msg_conversions as conv
 from . import qos
-from .core.planning import Pricing
+from .core.planning import check_plan, PlanError, Pricing
 from .node_common import (command_frame, declare_scenario, diagnostics_msg, DropCounter,
                           EXECUTORS, read_only, run_nodes, StateChannel, StepBuffer)
 
@@ -108,13 +108,13 @@ class ControllerNode(Node):
             self.drops.drop('bad_plan', str(err))
             return
         sc = self.scenario
-        target = plan.assignment.get(self.agent)
-        if target is not None and not 0 <= target < sc.num_targets:
+        try:
             # Checked before adopting it: a plan naming a target that does not exist
             # would leave this agent without a command and the sim would mark it lost.
-            self.drops.drop('unknown_entity', f'plan {plan.plan_id} assigns {self.name} to '
-                                              f'target_{target}; the scenario has '
-                                              f'{sc.num_targets} targets')
+            check_plan(plan, sc.num_agents, sc.num_targets, sc.control_period,
+                       only_agent=self.agent)
+        except PlanError as err:
+            self.drops.drop(err.reason, str(err))
             return
         if self.plan is not None and (plan.time, plan.plan_id) < (self.plan.time,
                                                                    self.plan.plan_id):

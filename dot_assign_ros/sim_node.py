@@ -29,7 +29,7 @@ from std_msgs.msg import String
 
 from . import msg_conversions as conv
 from . import qos
-from .core.planning import Pricing, count_switches
+from .core.planning import check_plan, count_switches, PlanError, Pricing
 from .core.world import World
 from .node_common import (command_frame, declare_scenario, diagnostics_msg, DropCounter,
                           read_only, run_nodes, StateChannel, subscribe_decoded)
@@ -293,13 +293,11 @@ class SimNode(Node):
             self.drops.drop('bad_plan', str(err))
             return
         sc = self.scenario
-        unknown = ([f'agent_{i}' for i in plan.agents if not 0 <= i < sc.num_agents]
-                   + [f'target_{j}' for j in plan.targets if not 0 <= j < sc.num_targets]
-                   + [f'agent_{i}:target_{j}' for i, j in plan.assignment.items()
-                      if not (0 <= i < sc.num_agents and 0 <= j < sc.num_targets)])
-        if unknown:
-            self.drops.drop('unknown_entity', f'plan {plan.plan_id} names {unknown}, not in '
-                                              f'the scenario')
+        try:
+            check_plan(plan, sc.num_agents, sc.num_targets, sc.control_period,
+                       active_agents=self.world.active_agents(), now=self.world.time)
+        except PlanError as err:
+            self.drops.drop(err.reason, str(err))
             return
         self.plans[plan.plan_id] = (plan, msg)
         if self._adopt_plan() and not self.real_time:

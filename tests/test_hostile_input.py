@@ -8,6 +8,7 @@ topics and services, default QoS, while a real graph runs.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import signal
@@ -17,6 +18,7 @@ import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
+import numpy as np
 import pytest
 from rosgraph_msgs.msg import Clock
 import yaml
@@ -29,7 +31,9 @@ from dot_assign_ros.core.scenario import (builtin_scenario, MAX_FILE_BYTES, MAX_
                                           Scenario, ScenarioError)
 
 from .rosutil import Observer
-from .test_faults import _clock, _finish, _logs
+from .test_faults import _clock, _finish, _logs, BadInput
+# The bad-input run of test_faults, under a name pytest does not collect twice.
+from .test_faults import test_bad_message_is_dropped_counted_and_changes_nothing as _bad_input_run
 
 #: A refusal must come back long before a graph could start (the interpreter and
 #: package imports take ~2 s of it on a loaded 2-core machine).
@@ -246,3 +250,88 @@ def test_run_time_parameters_take_effect_and_bad_values_are_refused(domain_id):
     log = (run.log_dir / 'sim.log').read_text()
     assert 'refused parameter change: parameter command_timeout must be finite and > 0, ' \
            'got -1.0' in log, log[-3000:]
+
+
+# ------------------------------------------------------------------ plans as assignments
+def _made_plan(n: int, m: int, seed: int = 0):
+    from dot_assign_ros.core.planning import make_plan, Pricing
+    sc = builtin_scenario('double_integrator', n, m, seed=seed)
+    pricing = Pricing(sc.models, 'digital', sc.control_period)
+    plan = make_plan(pricing, 'dyn', 0.0, agents=list(range(n)), agent_models=sc.agent_models,
+                     agent_states=sc.agent_states, targets=list(range(m)),
+                     target_models=sc.target_models, target_states=sc.target_states,
+                     goals=sc.target_goals)
+    return sc, plan
+
+
+@pytest.mark.parametrize('n,m', [(1, 1), (3, 5), (5, 5), (7, 3), (9, 2), (4, 1)])
+def test_every_plan_the_planner_makes_passes_check_plan(n, m):
+    """The oracle: make_plan's assignments (n < m, n = m, n > m) are valid as they are,
+    whole and as each agent's part, and the balanced capacities hold."""
+    from dot_assign_ros.core.planning import check_plan
+    sc, plan = _made_plan(n, m, seed=n * 10 + m)
+    check_plan(plan, n, m, sc.control_period, active_agents=range(n), now=0.0)
+    for i in range(n):
+        part, _ = conv.msg_to_plan(conv.plan_to_msg(plan, sc.target_models, only_agent=i))
+        check_plan(part, n, m, sc.control_period, only_agent=i)
+    counts = np.bincount(list(plan.assignment.values()), minlength=m)
+    assert counts.max() <= max(1, -(-n // m)) and (n <= m or counts.min() >= n // m)
+
+
+def _changed(plan, **fields):
+    return dataclasses.replace(plan, **fields)
+
+
+BAD_PLANS = [
+    ('two agents on one target', lambda p: _changed(p, assignment={0: 0, 1: 0, 2: 2},
+                                                    unassigned_targets=[1]),
+     'over_capacity', 'targets [0] [2] agents; each must take 0..1'),
+    ('an agent without a target', lambda p: _changed(p, assignment={0: 0, 1: 1}),
+     'uncovered_agent', 'leaves agents [2] without a target'),
+    ('an active agent not covered', lambda p: _changed(p, agents=[0, 1],
+                                                       assignment={0: 0, 1: 1},
+                                                       unassigned_targets=[2]),
+     'uncovered_agent', 'does not cover active agents [2]'),
+    ('target_99', lambda p: _changed(p, assignment={**p.assignment, 0: 99}),
+     'unknown_entity', 'target_99'),
+    ('agent_99', lambda p: _changed(p, agents=[0, 1, 2, 99]), 'unknown_entity', '[99]'),
+    ('an agent listed twice', lambda p: _changed(p, agents=[0, 1, 2, 2]),
+     'inconsistent_plan', 'twice'),
+    ('assigned to an unlisted target', lambda p: _changed(p, targets=[0, 1]),
+     'inconsistent_plan', 'does not list'),
+    ('wrong unassigned targets', lambda p: _changed(p, unassigned_targets=[0]),
+     'inconsistent_plan', 'nobody takes []'),
+    ('negative plan id', lambda p: _changed(p, plan_id=-1), 'bad_plan_id', 'plan_id'),
+    ('time off the step grid', lambda p: _changed(p, time=0.013), 'bad_plan_time',
+     'multiple of the control period'),
+    ('time in the future', lambda p: _changed(p, time=1.0), 'bad_plan_time', 'after now'),
+    ('time NaN', lambda p: _changed(p, time=math.nan), 'bad_plan_time', 'finite'),
+    ('valid_until before time', lambda p: _changed(p, valid_until=0.0), 'bad_plan_time',
+     'valid_until'),
+]
+
+
+@pytest.mark.parametrize('name,change,reason,text', BAD_PLANS, ids=[c[0] for c in BAD_PLANS])
+def test_a_plan_that_is_not_an_assignment_is_refused(name, change, reason, text):
+    from dot_assign_ros.core.planning import check_plan, PlanError
+    sc, plan = _made_plan(3, 3)
+    with pytest.raises(PlanError) as error:
+        check_plan(change(plan), 3, 3, sc.control_period, active_agents=[0, 1, 2], now=0.5)
+    assert error.value.reason == reason
+    assert text in str(error.value), str(error.value)
+
+
+def _plan_sharing_target_0(sc, t):
+    from dot_assign_ros.core.planning import Plan
+    plan = Plan(policy='dyn', time=t, agents=[0, 1], targets=[0, 1], assignment={0: 0, 1: 0},
+                unassigned_targets=[1], predicted_cost=1.0, pair_costs={0: 0.5, 1: 0.5},
+                cost_matrix_time=0.0, solve_time=0.0, plan_id=7)
+    return conv.plan_to_msg(plan, list(sc.target_models))
+
+
+def test_a_plan_sharing_a_target_is_dropped_and_changes_nothing(domain_id):
+    """The issue's plan (0:0, 1:0 over 2 agents, 2 targets) on /plan from a separate
+    process: the sim drops and counts it; the run is the reference simulator's."""
+    _bad_input_run(domain_id, BadInput('plan sharing target_0', '/plan', DiagnosticArray,
+                                       qos.PLANS, _plan_sharing_target_0, '/sim',
+                                       'over_capacity', log='sim'))

@@ -3,11 +3,13 @@
 :class:`Pricing` owns one LQT design per (agent model, target model) pair:
 one Riccati solve per pair, however many agents and targets use it.
 :func:`make_plan` builds the capability-aware (``dyn``) or distance-based
-(``emd``) plan over the active agents and targets.
+(``emd``) plan over the active agents and targets. :func:`check_plan` is the
+rule a received plan must pass before anyone adopts it.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -17,7 +19,8 @@ from .assignment import distance_cost_matrix, solve_assignment
 from .lqt import ContinuousLQT, DigitalLQT, TargetRegulator
 from .models import ModelError
 
-__all__ = ['POLICIES', 'MODES', 'Pricing', 'Plan', 'make_plan', 'count_switches']
+__all__ = ['POLICIES', 'MODES', 'Pricing', 'Plan', 'make_plan', 'count_switches', 'PlanError',
+           'check_plan']
 
 POLICIES = ('dyn', 'emd')
 MODES = ('digital', 'continuous')
@@ -214,3 +217,96 @@ def count_switches(previous: dict, current: dict) -> int:
     """Agents present in both plans whose target changed."""
     return sum(1 for agent, target in current.items()
                if agent in previous and previous[agent] != target)
+
+
+class PlanError(ValueError):
+    """A plan that is not an assignment the world can adopt.
+
+    ``reason`` is a short code (``unknown_entity``, ``uncovered_agent``,
+    ``over_capacity``, ``inconsistent_plan``, ``bad_plan_time``, ``bad_plan_id``)
+    for drop counters; the message says what and where.
+    """
+
+    def __init__(self, reason: str, message: str):
+        super().__init__(message)
+        self.reason = reason
+
+
+def check_plan(plan: Plan, num_agents: int, num_targets: int, control_period: float, *,
+               active_agents=(), now: float | None = None,
+               only_agent: int | None = None) -> None:
+    """Raise :class:`PlanError` unless ``plan`` is an assignment that can be adopted.
+
+    The rule (what :func:`make_plan` always produces):
+
+    * ``plan_id`` is an int ≥ 0; ``time`` is finite, ≥ 0, on the control-period grid
+      and, given ``now`` (s), not in the future; ``valid_until`` > ``time``;
+    * every agent and target index is in the scenario (0..n−1, 0..m−1), none twice;
+      every assignment maps a listed agent to a listed target;
+    * every agent of ``active_agents`` is covered (listed), and with at least one
+      target every listed agent is assigned;
+    * capacities: with n' listed agents and m' listed targets, a target takes at most
+      one agent if n' ≤ m', else ⌊n'/m'⌋ or ⌈n'/m'⌉ (balanced sharing);
+      ``unassigned_targets`` are exactly the listed targets nobody took.
+
+    ``only_agent``: the plan is one agent's part (``/<agent>/assigned_target``);
+    the capacity and unassigned checks, which need the whole assignment, are skipped.
+    """
+    def fail(reason, message):
+        raise PlanError(reason, f'plan {plan.plan_id!r}: {message}')
+
+    if isinstance(plan.plan_id, bool) or not isinstance(plan.plan_id, int) or plan.plan_id < 0:
+        fail('bad_plan_id', 'plan_id must be an int >= 0')
+    t = plan.time
+    if not (math.isfinite(t) and t >= 0):
+        fail('bad_plan_time', f'time {t} must be finite and >= 0')
+    steps = t / control_period
+    if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+        fail('bad_plan_time', f'time {t!r} s is not a multiple of the control period '
+                              f'{control_period} s')
+    if now is not None and t > now + 1e-9 * max(1.0, now):
+        fail('bad_plan_time', f'time {t!r} s is after now ({now!r} s)')
+    if not plan.valid_until > t:
+        fail('bad_plan_time', f'valid_until {plan.valid_until!r} must be after time {t!r}')
+    for kind, indices, limit in (('agent', plan.agents, num_agents),
+                                 ('target', plan.targets, num_targets),
+                                 ('target', plan.unassigned_targets, num_targets)):
+        unknown = [i for i in indices if not 0 <= i < limit]
+        if unknown:
+            fail('unknown_entity', f'names {kind}s {unknown}; the scenario has {limit}')
+        if len(set(indices)) != len(indices):
+            fail('inconsistent_plan', f'lists a {kind} twice: {list(indices)}')
+    agents, targets = set(plan.agents), set(plan.targets)
+    for agent, target in plan.assignment.items():
+        if not 0 <= target < num_targets:
+            fail('unknown_entity', f'assigns agent_{agent} to target_{target}; the scenario '
+                                   f'has {num_targets} targets')
+        if agent not in agents or target not in targets:
+            fail('inconsistent_plan', f'assigns agent_{agent} to target_{target}, which it '
+                                      'does not list')
+    uncovered = sorted(set(active_agents) - agents)
+    if uncovered:
+        fail('uncovered_agent', f'does not cover active agents {uncovered}')
+    expected = agents if only_agent is None else agents & {only_agent}
+    if only_agent is not None and set(plan.assignment) - {only_agent}:
+        fail('inconsistent_plan', f'is agent_{only_agent}\'s part but assigns '
+                                  f'{sorted(set(plan.assignment) - {only_agent})}')
+    unassigned = sorted(expected - set(plan.assignment)) if targets else []
+    if unassigned:
+        fail('uncovered_agent', f'leaves agents {unassigned} without a target')
+    if only_agent is not None:
+        return
+    n, m = len(agents), len(targets)
+    takers = {j: 0 for j in targets}
+    for target in plan.assignment.values():
+        takers[target] += 1
+    low, high = (0, 1) if n <= m else (n // m, -(-n // m))
+    crowded = {j: k for j, k in takers.items() if not low <= k <= high}
+    if crowded:
+        fail('over_capacity', f'over {n} agents and {m} targets gives targets '
+                              f'{sorted(crowded)} {sorted(set(crowded.values()))} agents; each '
+                              f'must take {low}..{high}')
+    idle = sorted(j for j, k in takers.items() if k == 0)
+    if sorted(plan.unassigned_targets) != idle:
+        fail('inconsistent_plan', f'lists unassigned targets {sorted(plan.unassigned_targets)}'
+                                  f', but nobody takes {idle}')
