@@ -26,7 +26,8 @@ from . import msg_conversions as conv
 from . import qos
 from .core.planning import check_plan, PlanError, Pricing
 from .node_common import (command_frame, declare_scenario, diagnostics_msg, DropCounter,
-                          EXECUTORS, read_only, run_nodes, StateChannel, StepBuffer)
+                          EXECUTORS, PublisherGate, read_only, run_nodes, StateChannel,
+                          StepBuffer, subscribe_attributed)
 
 __all__ = ['ControllerNode', 'main', 'main_many']
 
@@ -78,8 +79,12 @@ class ControllerNode(Node):
         self.cmd_pub = self.create_publisher(conv.command_message_type(self.model), 'cmd',
                                              qos.COMMAND)
         self.channel.subscribe(self, self.channel.topic, self._on_own, qos.STATE_IN)
-        self.create_subscription(DiagnosticArray, 'assigned_target', self._on_plan,
-                                 qos.LATCHED)
+        # Only the assignment node may assign this agent (see sim_node's PublisherGate).
+        subscribe_attributed(self, DiagnosticArray, 'assigned_target', self._on_plan,
+                             qos.LATCHED, decoder='rclpy')
+        self.plan_gate = PublisherGate(self, self.resolve_topic_name('assigned_target'),
+                                       '/assignment')
+        self.held_plan = None         # (msg, gid) from a publisher the graph has not named
 
     # ----------------------------------------------------------------- inputs
     def _on_own(self, msg):
@@ -101,8 +106,10 @@ class ControllerNode(Node):
         self.own.put(step, state)
         self._try_command()
 
-    def _on_plan(self, msg):
+    def _on_plan(self, msg, gid):
         try:
+            if isinstance(msg, conv.ConversionError):      # undecodable bytes
+                raise msg
             plan, target_models = conv.msg_to_plan(msg)
         except conv.ConversionError as err:
             self.drops.drop('bad_plan', str(err))
@@ -115,6 +122,16 @@ class ControllerNode(Node):
                        only_agent=self.agent)
         except PlanError as err:
             self.drops.drop(err.reason, str(err))
+            return
+        verdict = self.plan_gate.verdict(gid)
+        if verdict is None:
+            self.held_plan = (msg, gid)
+            return
+        self.held_plan = None
+        if not verdict:
+            self.drops.drop('foreign_publisher', f'plan {plan.plan_id} on {self.plan_gate.topic} '
+                                                 f'from {self.plan_gate.foreign[gid]}, not '
+                                                 f'{self.plan_gate.expected}')
             return
         if self.plan is not None and (plan.time, plan.plan_id) < (self.plan.time,
                                                                    self.plan.plan_id):
@@ -183,17 +200,29 @@ class ControllerNode(Node):
             lqt = self.pricing.pair(self.scenario.agent_models[self.agent],
                                     self.scenario.target_models[target])
             u = lqt.control(x[None], y[None], self.goals[target][None])[0]
-        # Refilled each step: rclpy serializes in publish().
-        self.cmd_msg = conv.command_to_msg(u, self.model, t, self._command_frame(),
-                                           out=self.cmd_msg)
-        self.cmd_pub.publish(self.cmd_msg)
+        try:
+            # Refilled each step: rclpy serializes in publish().
+            self.cmd_msg = conv.command_to_msg(u, self.model, t, self._command_frame(),
+                                               out=self.cmd_msg)
+        except conv.ConversionError as err:
+            # Finite but huge states (bad input upstream) can overflow the policy to ±inf:
+            # no command for this step; the sim's loss rule decides what happens next.
+            self.cmd_msg = None
+            self.drops.drop('unsendable_command', f'step {step}: {err}')
+        else:
+            self.cmd_pub.publish(self.cmd_msg)
+            self.commands_sent += 1
         self.last_step = step
-        self.commands_sent += 1
         for old in [k for k in self.own.states if k <= step]:
             del self.own.states[old]
 
     def _command_frame(self) -> str:
         return command_frame(self.model, self.name, self.world_frame)
+
+    def release_held_plan(self):
+        """Decide a held plan once the graph names its publisher (timer, 0.05 s)."""
+        if self.held_plan is not None:
+            self._on_plan(*self.held_plan)
 
     def diagnostics_entry(self):
         counts = {'commands_sent': self.commands_sent, 'last_step': self.last_step}
@@ -245,6 +274,12 @@ def main_many(args=None):
 def _publish_diagnostics_every_second(nodes):
     diagnostics = nodes[0].create_publisher(DiagnosticArray, '/diagnostics', 10)
     nodes[0].create_timer(1.0, lambda: _publish_diagnostics(diagnostics, nodes))
+    nodes[0].create_timer(0.05, lambda: _release_held_plans(nodes))
+
+
+def _release_held_plans(nodes):
+    for node in nodes:
+        node.release_held_plan()
 
 if __name__ == '__main__':
     sys.exit(main_many() if '--agents' in sys.argv else main())

@@ -15,13 +15,15 @@ import sys
 
 import threadpoolctl
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.waitable import NumberOfEntities, Waitable
 
 from . import msg_conversions as conv
 from .core.scenario import BUILTIN_SCENARIOS, builtin_scenario, load_scenario
 
 __all__ = ['read_only', 'declare_scenario', 'StateChannel', 'StepBuffer', 'command_frame',
            'diagnostics_msg', 'EXECUTORS', 'make_executor', 'spin_until', 'run_nodes',
-           'subscribe_decoded', 'state_channel', 'limit_blas_threads', 'DropCounter']
+           'subscribe_decoded', 'subscribe_attributed', 'PublisherGate', 'state_channel',
+           'limit_blas_threads', 'DropCounter']
 
 
 def read_only(description: str) -> ParameterDescriptor:
@@ -287,3 +289,208 @@ class DropCounter:
 
     def as_values(self) -> dict:
         return {f'dropped_{k}': v for k, v in self.counts.items()}
+
+
+# ------------------------------------------------------------ who published a message
+# rclpy 7.1 (Jazzy) gives a subscription callback its MessageInfo as a dict of
+# timestamps and sequence numbers only: rmw's publisher_gid is dropped. The
+# subscription below takes each message itself, through rcl's C API, with the
+# whole rmw_message_info_t (layout of rmw 7.3, Jazzy: a 16-byte GID).
+
+_GID_SIZE = 16          # RMW_GID_STORAGE_SIZE
+_RCL_RET_OK, _RCL_RET_SUBSCRIPTION_TAKE_FAILED = 0, 401
+
+
+@functools.lru_cache(maxsize=1)
+def _rcl():
+    """ctypes bindings for taking a serialized message with its rmw message info."""
+    import ctypes
+
+    class Gid(ctypes.Structure):
+        _fields_ = [('implementation_identifier', ctypes.c_char_p),
+                    ('data', ctypes.c_uint8 * _GID_SIZE)]
+
+    class MessageInfo(ctypes.Structure):
+        _fields_ = [('source_timestamp', ctypes.c_int64),
+                    ('received_timestamp', ctypes.c_int64),
+                    ('publication_sequence_number', ctypes.c_uint64),
+                    ('reception_sequence_number', ctypes.c_uint64),
+                    ('publisher_gid', Gid), ('from_intra_process', ctypes.c_bool)]
+
+    class Allocator(ctypes.Structure):
+        _fields_ = [('allocate', ctypes.c_void_p), ('deallocate', ctypes.c_void_p),
+                    ('reallocate', ctypes.c_void_p), ('zero_allocate', ctypes.c_void_p),
+                    ('state', ctypes.c_void_p)]
+
+    class Bytes(ctypes.Structure):          # rcutils_uint8_array_t
+        _fields_ = [('buffer', ctypes.POINTER(ctypes.c_uint8)),
+                    ('buffer_length', ctypes.c_size_t), ('buffer_capacity', ctypes.c_size_t),
+                    ('allocator', Allocator)]
+
+    # rclpy has loaded both libraries already: dlopen returns those.
+    rcl, rcutils = ctypes.CDLL('librcl.so'), ctypes.CDLL('librcutils.so')
+    rcutils.rcutils_get_default_allocator.restype = Allocator
+    rcutils.rcutils_uint8_array_init.argtypes = [ctypes.POINTER(Bytes), ctypes.c_size_t,
+                                                 ctypes.POINTER(Allocator)]
+    rcutils.rcutils_uint8_array_init.restype = ctypes.c_int32
+    rcutils.rcutils_uint8_array_fini.argtypes = [ctypes.POINTER(Bytes)]
+    rcutils.rcutils_uint8_array_fini.restype = ctypes.c_int32
+    rcl.rcl_take_serialized_message.argtypes = [ctypes.c_void_p, ctypes.POINTER(Bytes),
+                                                ctypes.POINTER(MessageInfo), ctypes.c_void_p]
+    rcl.rcl_take_serialized_message.restype = ctypes.c_int32
+    return ctypes, rcl, rcutils, Bytes, MessageInfo
+
+
+def subscribe_attributed(node, msg_type, topic: str, callback, qos_profile,
+                         decoder: str = 'rosbags'):
+    """A subscription whose ``callback(msg, publisher_gid)`` learns who published each
+    message (``publisher_gid``: 16 bytes, as in the graph's endpoint info).
+
+    ``decoder``: ``rosbags`` (as :func:`subscribe_decoded`: cheap, a dataclass) or
+    ``rclpy`` (an rclpy message, which can be republished). Undecodable bytes reach
+    ``callback`` as a :class:`conv.ConversionError`. Works under every executor
+    (it is a Waitable holding one rcl subscription).
+    """
+    return _AttributedSubscription(node, msg_type, topic, callback, qos_profile, decoder)
+
+
+class _AttributedSubscription(Waitable):
+
+    def __init__(self, node, msg_type, topic, callback, qos_profile, decoder):
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+        from rclpy.type_support import check_is_valid_msg_type
+        super().__init__(node.default_callback_group)
+        check_is_valid_msg_type(msg_type)
+        with node.handle:
+            self.handle = _rclpy.Subscription(node.handle, msg_type, topic,
+                                              qos_profile.get_c_qos_profile())
+        self.topic = topic
+        self.callback = callback
+        self._decode = self._decoder(msg_type, decoder)
+        ctypes, _, rcutils, Bytes, MessageInfo = _rcl()
+        self._bytes, self._info = Bytes(), MessageInfo()
+        allocator = rcutils.rcutils_get_default_allocator()
+        if rcutils.rcutils_uint8_array_init(ctypes.byref(self._bytes), 512,
+                                            ctypes.byref(allocator)) != 0:
+            raise MemoryError('cannot allocate a message buffer')
+        self._index = None
+        self._node = node
+        node.add_waitable(self)
+
+    def _decoder(self, msg_type, decoder):
+        typename = conv.ros_type_name(msg_type)
+        if decoder == 'rosbags':
+            from .bag_io import typestore
+            store = typestore()
+            return lambda data: store.deserialize_cdr(data, typename)
+        if decoder == 'rclpy':
+            from rclpy.serialization import deserialize_message
+            return lambda data: deserialize_message(data, msg_type)
+        raise ValueError(f'decoder must be rosbags or rclpy, got {decoder!r}')
+
+    # The Waitable protocol (rclpy.waitable): one subscription in the wait set.
+    def get_num_entities(self):
+        return NumberOfEntities(num_subs=1)
+
+    def add_to_wait_set(self, wait_set):
+        with self.handle:
+            self._index = wait_set.add_subscription(self.handle)
+
+    def is_ready(self, wait_set):
+        return self._index is not None and wait_set.is_ready('subscription', self._index)
+
+    def take_data(self):
+        ctypes, rcl, _, _, _ = _rcl()
+        with self.handle:
+            ret = rcl.rcl_take_serialized_message(self.handle.pointer,
+                                                  ctypes.byref(self._bytes),
+                                                  ctypes.byref(self._info), None)
+        if ret == _RCL_RET_SUBSCRIPTION_TAKE_FAILED:
+            return None
+        if ret != _RCL_RET_OK:
+            raise RuntimeError(f'rcl_take_serialized_message on {self.topic} returned {ret}')
+        return (ctypes.string_at(self._bytes.buffer, self._bytes.buffer_length),
+                bytes(self._info.publisher_gid.data))
+
+    async def execute(self, taken):
+        if taken is None:
+            return
+        data, gid = taken
+        try:
+            msg = self._decode(data)
+        except Exception as err:          # either decoder raises several kinds on bad bytes
+            msg = conv.ConversionError(f'{self.topic}: undecodable CDR '
+                                       f'({type(err).__name__}: {err})')
+        self.callback(msg, gid)
+
+    def destroy(self):
+        """Remove from the node and free the rcl subscription and the buffer."""
+        ctypes, _, rcutils, _, _ = _rcl()
+        self._node.remove_waitable(self)
+        self.handle.destroy_when_not_in_use()
+        rcutils.rcutils_uint8_array_fini(ctypes.byref(self._bytes))
+
+
+class PublisherGate:
+    """Accepts a topic's messages only from the publishers of one expected node.
+
+    A message's publisher GID (:func:`subscribe_attributed`) is matched against
+    the graph's endpoint info for ``topic``: trusted if that endpoint belongs to
+    ``expected`` (a node's fully qualified name, e.g. ``/agent_3/controller``),
+    foreign if it belongs to any other node. An endpoint the graph does not name
+    yet (discovery lags the data) is neither: :meth:`verdict` says ``None`` and
+    the caller may hold the message and ask again (:meth:`verdict` re-reads the
+    graph at most every ``recheck`` s per unknown GID).
+    """
+
+    def __init__(self, node, topic: str, expected: str, recheck: float = 0.05):
+        self.node = node
+        self.topic = topic
+        self.expected = expected
+        self.recheck = recheck
+        self.trusted: set = set()
+        self.foreign: dict = {}              # gid → node name
+        self.dropped = 0                     # messages from foreign publishers
+        self._looked = {}                    # unknown gid → monotonic time of last look
+
+    def verdict(self, gid: bytes):
+        """True: the expected node's; False: another node's; None: not known yet."""
+        import time
+        if gid in self.trusted:
+            return True
+        if gid in self.foreign:
+            self.dropped += 1
+            return False
+        now = time.monotonic()
+        if now - self._looked.get(gid, -1e9) >= self.recheck:
+            self._looked[gid] = now
+            self._read_graph()
+        if gid in self.trusted or gid in self.foreign:
+            self._looked.pop(gid, None)
+        if gid in self.foreign:
+            self.dropped += 1
+            return False
+        return True if gid in self.trusted else None
+
+    def _read_graph(self):
+        for info in self.node.get_publishers_info_by_topic(self.topic):
+            if info.node_name.startswith('_NODE_'):     # _NODE_NAME_UNKNOWN_: not named yet
+                continue
+            name = '/'.join(p for p in (info.node_namespace.strip('/'), info.node_name) if p)
+            gid = bytes(info.endpoint_gid)[:_GID_SIZE]
+            if '/' + name == self.expected:
+                self.trusted.add(gid)
+            elif gid not in self.foreign:
+                self.foreign[gid] = '/' + name
+                self.node.get_logger().error(
+                    f'a second publisher on {self.topic}: {"/" + name} (only '
+                    f'{self.expected} may publish there); its messages are dropped')
+
+    def diagnostics_entry(self, owner: str):
+        """(name, text, counts) for :func:`diagnostics_msg`, or None if no stranger."""
+        if not self.foreign:
+            return None
+        return (f'{owner}: {self.topic}',
+                f'foreign publishers {sorted(set(self.foreign.values()))}',
+                {'foreign_publishers': len(self.foreign),
+                 'dropped_foreign_publisher': self.dropped})

@@ -32,7 +32,8 @@ from . import qos
 from .core.planning import check_plan, count_switches, PlanError, Pricing
 from .core.world import World
 from .node_common import (command_frame, declare_scenario, diagnostics_msg, DropCounter,
-                          read_only, run_nodes, StateChannel, subscribe_decoded)
+                          PublisherGate, read_only, run_nodes, StateChannel,
+                          subscribe_attributed)
 
 __all__ = ['SimNode', 'main']
 
@@ -103,11 +104,21 @@ class SimNode(Node):
                             for name, ch in zip(sc.target_names, self.target_channels)]
         self.goal_pubs = [self.create_publisher(ch.msg_type, f'/{name}/goal', qos.LATCHED)
                           for name, ch in zip(sc.target_names, self.target_channels)]
+        # Commands and plans are taken with their publisher's GID: only the agent's own
+        # controller may command it, only the assignment node may plan (PublisherGate).
+        self.command_gates = []
         for i, name in enumerate(sc.agent_names):
             model = sc.models[sc.agent_models[i]]
-            subscribe_decoded(self, conv.command_message_type(model), f'/{name}/cmd',
-                              lambda msg, i=i: self._on_command(i, msg), qos.COMMAND)
-        self.create_subscription(DiagnosticArray, '/plan', self._on_plan, qos.PLANS)
+            subscribe_attributed(self, conv.command_message_type(model), f'/{name}/cmd',
+                                 lambda msg, gid, i=i: self._on_command(i, msg, gid),
+                                 qos.COMMAND)
+            self.command_gates.append(PublisherGate(self, f'/{name}/cmd',
+                                                    f'/{name}/controller'))
+        subscribe_attributed(self, DiagnosticArray, '/plan', self._on_plan, qos.PLANS,
+                             decoder='rclpy')
+        self.plan_gate = PublisherGate(self, '/plan', '/assignment')
+        self.held_commands = {}     # agent → (gid, step, u) from a publisher not yet named
+        self.held_plans = []        # [(gid, plan, msg)], likewise
         self.ready = set()
         self.create_subscription(String, '/sim/ready', self._on_ready, qos.EVENTS)
 
@@ -256,7 +267,7 @@ class SimNode(Node):
         self.started = True
         self._begin_step()
 
-    def _on_command(self, agent, msg):
+    def _on_command(self, agent, msg, gid):
         model = self.scenario.models[self.scenario.agent_models[agent]]
         try:
             if isinstance(msg, conv.ConversionError):      # undecodable bytes
@@ -282,12 +293,52 @@ class SimNode(Node):
                             f'agent_{agent} command for step {step} at step '
                             f'{self.world.step_index}')
             return
+        verdict = self.command_gates[agent].verdict(gid)
+        if verdict is None:
+            self.held_commands[agent] = (gid, step, u)
+            return
+        if not verdict:
+            self._drop_foreign(self.command_gates[agent], gid, f'command for agent_{agent}')
+            return
+        self._accept_command(agent, step, u)
+
+    def _accept_command(self, agent, step, u):
         self.commands[agent] = (step, u)
         if not self.real_time:
             self._try_advance()
 
-    def _on_plan(self, msg):
+    def _drop_foreign(self, gate, gid, what):
+        self.drops.drop('foreign_publisher', f'{what} on {gate.topic} from '
+                                             f'{gate.foreign[gid]}, not {gate.expected}')
+
+    def _release_held(self):
+        """Decide the held messages whose publishers the graph now names."""
+        for agent, (gid, step, u) in list(self.held_commands.items()):
+            gate = self.command_gates[agent]
+            verdict = gate.verdict(gid)
+            if verdict is None:
+                continue
+            del self.held_commands[agent]
+            if not verdict:
+                self._drop_foreign(gate, gid, f'command for agent_{agent}')
+            elif (step == self.world.step_index and not self.finished
+                  and self.world.agent_status[agent] == 'active'):
+                self._accept_command(agent, step, u)
+        for held in list(self.held_plans):
+            gid, plan, msg = held
+            verdict = self.plan_gate.verdict(gid)
+            if verdict is None:
+                continue
+            self.held_plans.remove(held)
+            if not verdict:
+                self._drop_foreign(self.plan_gate, gid, f'plan {plan.plan_id}')
+            else:
+                self._take_plan(plan, msg)
+
+    def _on_plan(self, msg, gid):
         try:
+            if isinstance(msg, conv.ConversionError):      # undecodable bytes
+                raise msg
             plan, _ = conv.msg_to_plan(msg)
         except conv.ConversionError as err:
             self.drops.drop('bad_plan', str(err))
@@ -299,6 +350,16 @@ class SimNode(Node):
         except PlanError as err:
             self.drops.drop(err.reason, str(err))
             return
+        verdict = self.plan_gate.verdict(gid)
+        if verdict is None:
+            self.held_plans = self.held_plans[-3:] + [(gid, plan, msg)]
+            return
+        if not verdict:
+            self._drop_foreign(self.plan_gate, gid, f'plan {plan.plan_id}')
+            return
+        self._take_plan(plan, msg)
+
+    def _take_plan(self, plan, msg):
         self.plans[plan.plan_id] = (plan, msg)
         if self._adopt_plan() and not self.real_time:
             self._try_advance()
@@ -372,6 +433,8 @@ class SimNode(Node):
 
     def _check_deadline(self):
         self._maybe_start()
+        if self.held_commands or self.held_plans:
+            self._release_held()
         if self.finished or self.commandable_since is None:
             return
         limit = self.startup_timeout if self.world.step_index == 0 else self.command_timeout
@@ -442,11 +505,17 @@ class SimNode(Node):
             self.summary_pub.wait_for_all_acked(Duration(seconds=5.0))
 
     def _publish_diagnostics(self):
-        counts = {'step': self.world.step_index, 'lost_agents': len(self.lost)}
+        counts = {'step': self.world.step_index, 'lost_agents': len(self.lost),
+                  'clamped_commands': self.world.clamped_commands}
         counts.update(self.drops.as_values())
-        self.diagnostics_pub.publish(diagnostics_msg(
-            self.get_clock().now().to_msg(),
-            [(self.get_fully_qualified_name(), f'step {self.world.step_index}', counts)]))
+        name = self.get_fully_qualified_name()
+        entries = [(name, f'step {self.world.step_index}', counts)]
+        # A second publisher on a command topic or /plan gets a status of its own.
+        for gate in self.command_gates + [self.plan_gate]:
+            entry = gate.diagnostics_entry(name)
+            if entry is not None:
+                entries.append(entry)
+        self.diagnostics_pub.publish(diagnostics_msg(self.get_clock().now().to_msg(), entries))
 
 
 def _positive_seconds_problem(name: str, value) -> str | None:

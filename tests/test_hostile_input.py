@@ -18,6 +18,8 @@ import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import AccelStamped
+from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
 from rosgraph_msgs.msg import Clock
@@ -31,7 +33,8 @@ from dot_assign_ros.core.scenario import (builtin_scenario, MAX_FILE_BYTES, MAX_
                                           Scenario, ScenarioError)
 
 from .rosutil import Observer
-from .test_faults import _clock, _finish, _logs, BadInput
+from .test_faults import (_assert_equals_reference, _clock, _counter, _finish, _logs,
+                          _wait_until, BadInput)
 # The bad-input run of test_faults, under a name pytest does not collect twice.
 from .test_faults import test_bad_message_is_dropped_counted_and_changes_nothing as _bad_input_run
 
@@ -335,3 +338,194 @@ def test_a_plan_sharing_a_target_is_dropped_and_changes_nothing(domain_id):
     _bad_input_run(domain_id, BadInput('plan sharing target_0', '/plan', DiagnosticArray,
                                        qos.PLANS, _plan_sharing_target_0, '/sim',
                                        'over_capacity', log='sim'))
+
+
+# --------------------------------------------------------- commands and plans from strangers
+def _commands_for_steps(agent: int, value: float, steps: int = 10):
+    """AccelStamped of ``value`` for ``agent`` stamped for the next ``steps`` steps: one
+    of them is for the step the sim is at when they arrive. Latest step first: a
+    default-QoS publisher keeps the last 10, so the current step's must come last."""
+    def make(sc, t):
+        model = sc.models[sc.agent_models[agent]]
+        k = int(round(t / sc.control_period))
+        return [conv.command_to_msg(np.full(3, value), model, (k + s) * sc.control_period,
+                                    'map') for s in reversed(range(steps))]
+    return make
+
+
+def _diagnostic_status(messages, name: str):
+    return [s for m in messages.get('/diagnostics', []) for s in m.status if s.name == name]
+
+
+@pytest.mark.parametrize('value', [1e6, 1.7e308])
+def test_commands_from_a_stranger_are_dropped_and_flagged(domain_id, value):
+    """The issue's takeover: a well-formed AccelStamped on /agent_1/cmd for the current
+    step from a separate process. The sim takes only agent_1's controller's commands:
+    it drops and counts the stranger's, flags the second publisher on /diagnostics,
+    and the run is the reference simulator's (nobody died, nothing changed)."""
+    scenario = builtin_scenario('double_integrator', 2, seed=21, duration=1.0)
+    observer = Observer(domain_id, name='intruder')
+    try:
+        observer.subscribe(Clock, '/clock', qos.CLOCK)
+        observer.subscribe(DiagnosticArray, '/diagnostics', 10)
+        publisher = observer.publisher(AccelStamped, '/agent_1/cmd', 10)   # default QoS
+        run = GraphRun(scenario, 'dyn', domain_id=domain_id, real_time=True)
+        run.start()
+        try:
+            assert observer.wait_for(lambda m: _clock(m) >= 0.2, 90.0), _logs(run)
+            assert _wait_until(lambda: publisher.get_subscription_count() > 0, 10.0)
+            for msg in _commands_for_steps(1, value)(scenario, _clock(observer.messages)):
+                publisher.publish(msg)
+            flagged = '/sim: /agent_1/cmd'
+            assert observer.wait_for(lambda m: _diagnostic_status(m, flagged), 30.0), \
+                _logs(run)
+            assert observer.wait_for(
+                lambda m: _counter(m, '/sim', 'dropped_foreign_publisher') >= 1, 30.0), \
+                _logs(run)
+        finally:
+            result = _finish(run)
+    finally:
+        observer.close()
+    assert result.status == RunStatus.SUCCEEDED, result.message + _logs(run)
+    assert set(result.exit_codes.values()) == {0}, result.exit_codes
+    _assert_equals_reference(result, scenario)
+    status = _diagnostic_status(observer.messages, flagged)[-1]
+    assert status.message == "foreign publishers ['/intruder']", status.message
+    values = {kv.key: kv.value for kv in status.values}
+    assert values['foreign_publishers'] == '1' and int(values['dropped_foreign_publisher']) >= 1
+    log = (run.log_dir / 'sim.log').read_text()
+    assert 'a second publisher on /agent_1/cmd: /intruder (only /agent_1/controller' in log
+    assert 'dropped message (foreign_publisher, #1)' in log, log[-3000:]
+
+
+def _plan(sc, t, assignment, only_agent=None):
+    from dot_assign_ros.core.planning import Plan
+    plan = Plan(policy='dyn', time=t, agents=sorted(assignment), targets=list(range(2)),
+                assignment=assignment,
+                unassigned_targets=sorted(set(range(2)) - set(assignment.values())),
+                predicted_cost=1.0, pair_costs={i: 0.5 for i in assignment},
+                cost_matrix_time=0.0, solve_time=0.0, plan_id=99)
+    return conv.plan_to_msg(plan, list(sc.target_models), only_agent=only_agent)
+
+
+STRANGER_PLANS = [
+    # A valid assignment (each agent on the other's target): only the publisher is wrong.
+    BadInput('valid plan from a stranger', '/plan', DiagnosticArray, qos.PLANS,
+             lambda sc, t: _plan(sc, t, {0: 1, 1: 0}), '/sim', 'foreign_publisher',
+             log='sim'),
+    BadInput('valid assigned_target from a stranger', '/agent_0/assigned_target',
+             DiagnosticArray, qos.LATCHED, lambda sc, t: _plan(sc, t, {0: 1, 1: 0}, 0),
+             '/agent_0/controller', 'foreign_publisher'),
+]
+
+
+@pytest.mark.parametrize('bad', STRANGER_PLANS, ids=[b.name.replace(' ', '-')
+                                                     for b in STRANGER_PLANS])
+def test_plans_from_a_stranger_are_dropped(domain_id, bad):
+    _bad_input_run(domain_id, bad)
+
+
+def test_a_controller_survives_states_that_overflow_its_command(domain_id, monkeypatch):
+    """States of ±1.7e308 (finite, so they pass every check) make the LQT command -inf:
+    the controller logs and counts it, sends nothing for that step, and commands the
+    next step as usual. Its plan comes from a node named /assignment, the one
+    publisher the controller takes plans from."""
+    sc = builtin_scenario('double_integrator', 1, seed=2)
+    model = sc.models[sc.agent_models[0]]
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(domain_id))
+    log = []
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'dot_assign_ros.controller_node', '--ros-args', '-r',
+         '__ns:=/agent_0', '-p', 'agents:=1', '-p', 'seed:=2'],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    planner = Observer(domain_id, name='assignment')
+    try:
+        planner.subscribe(AccelStamped, '/agent_0/cmd', qos.COMMAND)
+        plan_pub = planner.publisher(DiagnosticArray, '/agent_0/assigned_target', qos.LATCHED)
+        goal_pub = planner.publisher(Odometry, '/target_0/goal', qos.LATCHED)
+        own_pub = planner.publisher(Odometry, '/agent_0/odom', qos.STATE)
+        target_pub = planner.publisher(Odometry, '/target_0/odom', qos.STATE)
+        from dot_assign_ros.core.planning import Plan
+        plan = Plan(policy='dyn', time=0.0, agents=[0], targets=[0], assignment={0: 0},
+                    unassigned_targets=[], predicted_cost=1.0, pair_costs={0: 1.0},
+                    cost_matrix_time=0.0, solve_time=0.0, plan_id=0)
+        plan_pub.publish(conv.plan_to_msg(plan, list(sc.target_models), only_agent=0))
+        goal_pub.publish(conv.state_to_odometry(sc.target_goals[0], model, 0.0, 'map',
+                                                'target_0/goal'))
+        assert _wait_until(lambda: own_pub.get_subscription_count() > 0
+                           and target_pub.get_subscription_count() > 0, 60.0)
+        huge = np.zeros(6)
+        huge[0] = 1.7e308
+        period = sc.control_period
+
+        def send_states(step, own, target):
+            t = step * period
+            target_pub.publish(conv.state_to_odometry(target, model, t, 'map',
+                                                      'target_0/base_link'))
+            own_pub.publish(conv.state_to_odometry(own, model, t, 'map',
+                                                   'agent_0/base_link'))
+        # Step 0 overflows. Latched plan and goal may still be on their way: resend
+        # step 0's states until the controller has logged the unsendable command.
+
+        def logged(text):
+            return any(text in line for line in log)
+
+        reader = threading.Thread(target=lambda: log.extend(iter(proc.stdout.readline, '')),
+                                  daemon=True)
+        reader.start()
+        deadline = time.monotonic() + 60.0
+        while not logged('unsendable_command') and time.monotonic() < deadline:
+            send_states(0, huge, -huge)
+            _wait_until(lambda: logged('unsendable_command'), 0.5)
+        assert logged('dropped message (unsendable_command, #1): step 0'), ''.join(log)
+        assert proc.poll() is None, ''.join(log)
+        # Step 1: sane states, and the command comes.
+        send_states(1, sc.agent_states[0], sc.target_states[0])
+        assert planner.wait_for(lambda m: m['/agent_0/cmd'], 30.0), ''.join(log)
+        cmd = planner.messages['/agent_0/cmd'][0]
+        assert conv.stamp_to_step(cmd.header.stamp, period) == 1
+        assert np.isfinite(conv.msg_to_command(cmd, model)).all()
+    finally:
+        planner.close()
+        proc.send_signal(signal.SIGINT)
+        try:
+            code = proc.wait(30.0)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            code = proc.wait()
+    assert code == 0, (code, ''.join(log))
+
+
+# ------------------------------------------------------------------------- input limits
+def test_declared_input_limits_clamp_commands_in_the_world():
+    """The stated rule: a model may declare input_limits; each command component is
+    clamped to ±limit (saturation) where the world applies it, and counted."""
+    from dot_assign_ros.core.planning import Pricing
+    from dot_assign_ros.core.world import World
+    data = builtin_scenario('double_integrator', 2, seed=4).to_dict()
+    data['models'] = {'double_integrator': {'base': 'double_integrator',
+                                            'input_limits': [10.0, 10.0, math.inf]}}
+    limited = Scenario.from_dict(data)
+    assert limited.models['double_integrator'].input_limits == (10.0, 10.0, math.inf)
+    round_trip = Scenario.from_dict(limited.to_dict()).models['double_integrator']
+    assert round_trip.input_limits == (10.0, 10.0, math.inf)
+    free = builtin_scenario('double_integrator', 2, seed=4)
+    u = np.array([[1e6, -3.0, -1e6], [5.0, -50.0, 2.0]])
+    worlds = []
+    for sc in (limited, free):
+        world = World(sc, Pricing(sc.models, 'digital', sc.control_period))
+        world.step(u)
+        worlds.append(world)
+    expected = World(free, Pricing(free.models, 'digital', free.control_period))
+    expected.step(np.array([[10.0, -3.0, -1e6], [5.0, -10.0, 2.0]]))
+    np.testing.assert_array_equal(worlds[0].x, expected.x)
+    assert worlds[0].clamped_commands == 2 and worlds[1].clamped_commands == 0
+    assert not np.array_equal(worlds[1].x, expected.x)
+
+
+@pytest.mark.parametrize('limits', [[1.0, 1.0], [1.0, 0.0, 1.0], [1.0, math.nan, 1.0],
+                                    ['a', 1, 1]])
+def test_bad_input_limits_are_refused(limits):
+    from dot_assign_ros.core.models import ModelError, model_from_dict
+    with pytest.raises(ModelError, match='input_limits must be 3 numbers > 0'):
+        model_from_dict('di', {'base': 'double_integrator', 'input_limits': limits})

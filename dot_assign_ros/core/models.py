@@ -7,6 +7,7 @@ by ``position_indices`` (metres, REP-103); every built-in has them first.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -83,6 +84,10 @@ class LinearModel:
     position_indices : tuple of 3 ints
         State components that are the x, y, z position in metres.
     state_names, input_names : tuple of str
+    input_limits : tuple of du floats > 0, optional
+        Actuator limits: component k of a command is clamped to
+        ``[-input_limits[k], input_limits[k]]`` (saturation; inf: unlimited).
+        Empty (the default, and every built-in): no limits, the paper's setting.
     """
 
     name: str
@@ -93,6 +98,7 @@ class LinearModel:
     position_indices: tuple = (0, 1, 2)
     state_names: tuple = field(default=())
     input_names: tuple = field(default=())
+    input_limits: tuple = field(default=())
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name:
@@ -126,6 +132,14 @@ class LinearModel:
             raise ModelError(f'{self.name}.state_names must have {d} names')
         if len(input_names) != du:
             raise ModelError(f'{self.name}.input_names must have {du} names')
+        try:
+            limits = tuple(float(v) for v in np.asarray(self.input_limits, dtype=float).ravel())
+        except (TypeError, ValueError):
+            limits = (math.nan,)
+        if limits and (len(limits) != du or not all(v > 0 for v in limits)):
+            raise ModelError(f'{self.name}.input_limits must be {du} numbers > 0 (inf: '
+                             f'unlimited), got {list(self.input_limits)!r}')
+        object.__setattr__(self, 'input_limits', limits)
         lam = _uncontrollable_mode(A, B)
         if lam is not None:
             raise ModelError(f'model {self.name!r} is not stabilizable: (A, B) has an '
@@ -166,6 +180,15 @@ class LinearModel:
             raise ModelError(f'{name}{where.tolist()} is {array[tuple(where)]}: '
                              'states must be finite')
         return array
+
+    def limit_inputs(self, u: np.ndarray):
+        """Commands (k, du) clamped to ``input_limits``, and how many rows were clamped."""
+        u = np.asarray(u, dtype=float)
+        if not self.input_limits:
+            return u, 0
+        limits = np.asarray(self.input_limits)
+        clamped = np.clip(u, -limits, limits)
+        return clamped, int(np.any(clamped != u, axis=-1).sum())
 
     def equilibrium_residual(self, state: np.ndarray) -> float:
         """‖A g‖ relative to ‖A‖‖g‖: zero when ``g`` is a rest state with u = 0."""
@@ -241,7 +264,8 @@ def model_from_dict(name: str, spec) -> LinearModel:
         return model if name == spec else _renamed(model, name)
     if not isinstance(spec, dict):
         raise ModelError(f'models.{name} must be a built-in name or a mapping, got {spec!r}')
-    known = {'base', 'A', 'B', 'Q', 'R', 'position_indices', 'state_names', 'input_names'}
+    known = {'base', 'A', 'B', 'Q', 'R', 'position_indices', 'state_names', 'input_names',
+             'input_limits'}
     unknown = set(spec) - known
     if unknown:
         raise ModelError(f'models.{name} has unknown fields {sorted(unknown)}')
@@ -262,15 +286,20 @@ def model_from_dict(name: str, spec) -> LinearModel:
 def _renamed(model: LinearModel, name: str) -> LinearModel:
     return LinearModel(name=name, A=model.A, B=model.B, Q=model.Q, R=model.R,
                        position_indices=model.position_indices,
-                       state_names=model.state_names, input_names=model.input_names)
+                       state_names=model.state_names, input_names=model.input_names,
+                       input_limits=model.input_limits)
 
 
 def model_to_dict(model: LinearModel):
     """The inverse of :func:`model_from_dict`: a built-in name or plain lists."""
     if model.name in BUILTIN_MODELS:
         builtin = get_model(model.name)
-        if all(np.array_equal(getattr(builtin, k), getattr(model, k)) for k in 'ABQR'):
+        if (all(np.array_equal(getattr(builtin, k), getattr(model, k)) for k in 'ABQR')
+                and not model.input_limits):
             return model.name
-    return {'A': model.A.tolist(), 'B': model.B.tolist(), 'Q': model.Q.tolist(),
+    spec = {'A': model.A.tolist(), 'B': model.B.tolist(), 'Q': model.Q.tolist(),
             'R': model.R.tolist(), 'position_indices': list(model.position_indices),
             'state_names': list(model.state_names), 'input_names': list(model.input_names)}
+    if model.input_limits:
+        spec['input_limits'] = list(model.input_limits)
+    return spec

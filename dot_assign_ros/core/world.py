@@ -85,6 +85,7 @@ class World:
                               for a in scenario.initially_active_targets()]
         self.assigned = np.full(n, -1)
         self.cumulative_cost = np.zeros(n)
+        self.clamped_commands = 0          # agent-steps whose command hit an input limit
         self.captures: list = []
         self._agent_zoh = {name: zoh_discretize(scenario.models[name], self.period)
                            for name in set(self.agent_models)}
@@ -176,7 +177,7 @@ class World:
 
         Returns the captures made at the new time.
         """
-        u = np.asarray(u, dtype=float)
+        u = self._limited(np.asarray(u, dtype=float))
         for lqt, rows, cols in self._assigned_groups():
             z = lqt.shifted(self.x[rows], self.y[cols], self.goals[cols])
             self.cumulative_cost[rows] += lqt.interval_cost(z, u[rows])
@@ -187,6 +188,21 @@ class World:
         self._step_targets(self._target_transition)
         self.step_index += 1
         return self.check_captures()
+
+    def _limited(self, u: np.ndarray) -> np.ndarray:
+        """Commands clamped to each agent model's input limits (counted in
+        ``clamped_commands``); models without limits pass through."""
+        models = self.scenario.models
+        limited = [name for name in self._agent_zoh if models[name].input_limits]
+        if not limited:
+            return u
+        u = u.copy()
+        for name in limited:
+            rows = [i for i in self.active_agents() if self.agent_models[i] == name]
+            if rows:
+                u[rows], clamped = models[name].limit_inputs(u[rows])
+                self.clamped_commands += clamped
+        return u
 
     def _step_targets(self, transitions):
         for name, E in transitions.items():
