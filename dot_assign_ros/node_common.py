@@ -23,7 +23,8 @@ from .core.scenario import BUILTIN_SCENARIOS, builtin_scenario, load_scenario
 
 __all__ = ['read_only', 'declare_scenario', 'StateChannel', 'StepBuffer', 'command_frame',
            'diagnostics_msg', 'EXECUTORS', 'make_executor', 'spin_until', 'run_nodes',
-           'subscribe_decoded', 'subscribe_attributed', 'PublisherGate', 'state_channel',
+           'subscribe_decoded', 'subscribe_attributed', 'destroy_attributed', 'PublisherGate',
+           'state_channel',
            'limit_blas_threads', 'DropCounter', 'StopRequest', 'RunEnd']
 
 
@@ -308,6 +309,7 @@ def run_nodes(prog: str, build, args=None, executor: str = 'events',
         if rclpy_executor is not None:
             rclpy_executor.shutdown(timeout_sec=5.0)
         for node in nodes:
+            destroy_attributed(node)
             node.destroy_node()
         rclpy.try_shutdown()
         # Delete the DDS participant now, in order: rmw_shutdown only flags the context,
@@ -429,6 +431,7 @@ class _AttributedSubscription(Waitable):
                                             ctypes.byref(allocator)) != 0:
             raise MemoryError('cannot allocate a message buffer')
         self._index = None
+        self._destroyed = False
         self._node = node
         node.add_waitable(self)
 
@@ -448,13 +451,18 @@ class _AttributedSubscription(Waitable):
         return NumberOfEntities(num_subs=1)
 
     def add_to_wait_set(self, wait_set):
+        if self._destroyed:
+            return
         with self.handle:
             self._index = wait_set.add_subscription(self.handle)
 
     def is_ready(self, wait_set):
-        return self._index is not None and wait_set.is_ready('subscription', self._index)
+        return (self._index is not None and not self._destroyed
+                and wait_set.is_ready('subscription', self._index))
 
     def take_data(self):
+        if self._destroyed:
+            return None
         ctypes, rcl, _, _, _ = _rcl()
         with self.handle:
             ret = rcl.rcl_take_serialized_message(self.handle.pointer,
@@ -479,11 +487,27 @@ class _AttributedSubscription(Waitable):
         self.callback(msg, gid)
 
     def destroy(self):
-        """Remove from the node and free the rcl subscription and the buffer."""
+        """Remove from the node and free the rcl subscription and the buffer (once).
+
+        Node.destroy_node leaves waitables alone, and this one holds the node (and so
+        the context and its DDS participant) alive until it goes: see
+        :func:`destroy_attributed`. Call after the executor has let go of the node.
+        """
+        if self._destroyed:
+            return
+        self._destroyed = True
         ctypes, _, rcutils, _, _ = _rcl()
-        self._node.remove_waitable(self)
+        if self in list(self._node.waitables):
+            self._node.remove_waitable(self)
         self.handle.destroy_when_not_in_use()
         rcutils.rcutils_uint8_array_fini(ctypes.byref(self._bytes))
+
+
+def destroy_attributed(node) -> None:
+    """Destroy the :func:`subscribe_attributed` subscriptions of ``node``."""
+    for waitable in list(node.waitables):
+        if isinstance(waitable, _AttributedSubscription):
+            waitable.destroy()
 
 
 class PublisherGate:
