@@ -229,9 +229,10 @@ def test_run_time_parameters_take_effect_and_bad_values_are_refused(domain_id):
                     result = _set(observer, client, 'real_time_factor', factor)
                     assert result.successful, result.reason
                 paced[factor] = _wall_to_advance(observer, start, stop, 30.0) / (stop - start)
-            # Wall seconds per sim second: 1, 4, 0.5 nominally.
-            assert 0.8 < paced[1.0] < 1.6, paced
-            assert 3.5 < paced[0.25] < 5.0, paced
+            # Wall seconds per sim second: 1, 4, 0.5 nominally (measured 1.58, 3.99, 0.54
+            # at load average 31: pacing can fall behind, never run ahead).
+            assert 0.8 < paced[1.0] < 3.0, paced
+            assert 3.5 < paced[0.25] < 8.0, paced
             assert paced[2.0] < 0.8, paced
             # A stopped controllers process: lost after the new timeout, not the old 5 s.
             controllers = run.processes['controllers_0']
