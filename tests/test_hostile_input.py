@@ -38,9 +38,11 @@ from .test_faults import (_assert_equals_reference, _clock, _counter, _finish, _
 # The bad-input run of test_faults, under a name pytest does not collect twice.
 from .test_faults import test_bad_message_is_dropped_counted_and_changes_nothing as _bad_input_run
 
-#: A refusal must come back long before a graph could start (the interpreter and
-#: package imports take ~2 s of it on a loaded 2-core machine).
-FAST = 10.0
+#: The command's whole life: the interpreter and package imports take 2 s on an idle
+#: 2-core machine and up to 19 s at load average 30; the refusal itself is timed in
+#: process against LOAD_LIMIT (the files took 21 s and 37 s to load before).
+FAST = 30.0
+LOAD_LIMIT = 2.0
 
 
 def _run(argv, timeout=120.0):
@@ -120,6 +122,10 @@ def test_hostile_scenario_file_exits_2_at_once(tmp_path, name, text, names):
         assert expected in proc.stderr, (expected, proc.stderr)
     assert 'running' not in proc.stdout and not logs.exists(), proc.stdout
     assert took < FAST, took
+    start = time.monotonic()
+    with pytest.raises(ScenarioError):
+        Scenario.from_yaml(bad)
+    assert time.monotonic() - start < LOAD_LIMIT
 
 
 @pytest.mark.parametrize('name,text,names', MORE_HOSTILE_FILES,
@@ -130,7 +136,7 @@ def test_hostile_scenario_file_is_refused_naming_the_problem(tmp_path, name, tex
     start = time.monotonic()
     with pytest.raises(ScenarioError) as error:
         Scenario.from_yaml(bad)
-    assert time.monotonic() - start < 1.0
+    assert time.monotonic() - start < LOAD_LIMIT
     for expected in names:
         assert expected in str(error.value), (expected, str(error.value))
 
