@@ -99,8 +99,9 @@ def plot_excess_histograms(ax, excess: Mapping, bins: int = 20, title: str | Non
 
     Parameters
     ----------
-    excess : mapping of int → array (runs,)
-        Size n → excess of each realization, in percent.
+    excess : mapping of int or str → array (runs,)
+        Size n (labelled ``nvn``) or a label of its own (e.g. size and grid point)
+        → excess of each realization, in percent.
     """
     values = [np.asarray(v, dtype=float) for v in excess.values()]
     finite = np.concatenate([v[np.isfinite(v)] for v in values]) if values else np.array([])
@@ -114,8 +115,9 @@ def plot_excess_histograms(ax, excess: Mapping, bins: int = 20, title: str | Non
     for index, (n, v) in enumerate(excess.items()):
         v = np.asarray(v, dtype=float)
         v = v[np.isfinite(v)]
-        colour = f'C{index}'
-        label = f'{n}v{n} (mean {v.mean():.1f} %)' if v.size else f'{n}v{n}'
+        colour = f'C{index % 10}'
+        name = f'{n}v{n}' if isinstance(n, (int, np.integer)) else str(n)
+        label = f'{name} (mean {v.mean():.1f} %)' if v.size else name
         ax.hist(v, bins=edges, color=colour, alpha=0.35, label=label)
         ax.hist(v, bins=edges, color=colour, histtype='step', linewidth=1.5)
     ax.set_xlabel('EMD excess cost (EMD − Dyn) / Dyn (%)')
@@ -128,19 +130,33 @@ def plot_excess_histograms(ax, excess: Mapping, bins: int = 20, title: str | Non
 
 
 def plot_average_switches(ax, sizes, mean_switches, std=None, title: str | None = None):
-    """Average number of EMD assignment switches per run against system size."""
+    """Average number of EMD assignment switches per run against system size.
+
+    ``mean_switches`` (and ``std``) are one value per size, or a mapping of group
+    label (e.g. a grid point) → one value per size; groups are drawn as bars side by
+    side within each size.
+    """
     sizes = [int(n) for n in sizes]
-    mean_switches = np.asarray(mean_switches, dtype=float)
+    grouped = isinstance(mean_switches, Mapping)
+    means = dict(mean_switches) if grouped else {None: mean_switches}
+    spreads = (dict(std) if grouped else {None: std}) if std is not None else {}
     positions = np.arange(len(sizes))
-    yerr = None
-    if std is not None:
-        std = np.asarray(std, dtype=float)
-        yerr = np.vstack([np.minimum(std, mean_switches), std])   # ± 1 s.d., clipped at 0
-    ax.bar(positions, mean_switches, yerr=yerr, capsize=6, color='c', edgecolor='k',
-           width=0.6, label='mean' + ('' if std is None else ' ± 1 s.d.'))
-    for x, value in zip(positions, mean_switches):
-        ax.annotate(f'{value:.1f}', (x, value), textcoords='offset points', xytext=(8, 3),
-                    ha='left')
+    width = 0.6 / len(means)
+    for index, (label, values) in enumerate(means.items()):
+        values = np.asarray(values, dtype=float)
+        yerr = None
+        if label in spreads:
+            spread = np.asarray(spreads[label], dtype=float)
+            yerr = np.vstack([np.minimum(spread, values), spread])   # ± 1 s.d., clipped at 0
+        x = positions + (index - (len(means) - 1) / 2) * width
+        name = 'mean' + ('' if yerr is None else ' ± 1 s.d.')
+        ax.bar(x, values, yerr=yerr, capsize=6 if not grouped else 3,
+               color='c' if not grouped else f'C{index % 10}', edgecolor='k', width=width,
+               label=name if not grouped else label)
+        for xi, value in zip(x, values):
+            ax.annotate(f'{value:.1f}', (xi, value), textcoords='offset points',
+                        xytext=(8, 3) if not grouped else (0, 3),
+                        ha='left' if not grouped else 'center')
     ax.set_xticks(positions, [f'{n}v{n}' for n in sizes])
     ax.set_xlabel('system size')
     ax.set_ylabel('average switches per run (EMD)')

@@ -4,8 +4,17 @@ For each size n, ``realizations`` seeded n-vs-n double-integrator scenarios
 (seed = base seed + realization index) are run under the capability-aware
 (``dyn``) and the distance-based (``emd``) policy, on the same scenario; plus
 one large ``big``-vs-``big`` double-integrator run and ``quad_realizations``
-5-vs-5 linearized-quadcopter runs. Runs go in parallel over the cores
-(:class:`concurrent.futures.ProcessPoolExecutor`, one BLAS thread per worker).
+5-vs-5 linearized-quadcopter runs. A ``grid`` of scenario fields (e.g.
+``control_period``, ``capture_radius``) repeats all of it at every grid point.
+
+Every run is an independent task (scenario, policy, mode) → result row, run
+through ``dask.distributed``: by default on a ``LocalCluster`` of worker
+processes on this machine (loopback only), or on an existing cluster given by
+its scheduler address. The client builds the scenarios and ships them with the
+tasks (workers need the package installed, no files); each worker process uses
+one BLAS thread. A worker that dies has its tasks re-run by Dask. Results do
+not depend on where a task ran: the same seeds give the same ``results.csv``,
+bit for bit, sorted by grid point, model, group, n, seed and policy.
 
 How the policies are compared
 -----------------------------
@@ -23,42 +32,55 @@ reduction" is the same comparison seen from the EMD side,
 ``reduction = (J_EMD − J_Dyn) / J_EMD = 1 − J_Dyn / J_EMD``; an excess of
 100 % is a 50 % reduction.
 
-Outputs in ``out_dir``: ``results.csv`` (one row per run), ``summary.json``
-and the paper's figures as PNG (see :data:`FIGURES`).
+Outputs in ``out_dir``: ``results.csv`` (one row per run, no timings, so
+that it is reproducible), ``timings.csv`` (the runs' wall and assignment times
+and the worker that ran each), ``summary.json`` and the paper's figures as PNG
+(see :data:`FIGURES`).
 """
 
 from __future__ import annotations
 
 import argparse
-from concurrent.futures import as_completed, ProcessPoolExecutor
 import csv
 from dataclasses import dataclass
+import itertools
 import json
-import multiprocessing
+import logging
+import math
 import os
 from pathlib import Path
 import platform
 import sys
 import time
+import uuid
 
+from distributed import WorkerPlugin
 import numpy as np
 from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
-from .core.planning import MODES, Pricing
-from .core.scenario import builtin_scenario
+from .core.planning import MODES, POLICIES, Pricing
+from .core.scenario import builtin_scenario, Scenario, ScenarioError
 from .core.simulator import simulate
 
-__all__ = ['RunSpec', 'run_study', 'summarize', 'write_figures', 'main', 'CSV_FIELDS',
-           'FIGURES', 'QUAD_SIZE']
+__all__ = ['RunSpec', 'StudyTask', 'run_task', 'run_study', 'summarize', 'write_figures',
+           'parse_grid', 'main', 'CSV_FIELDS', 'TIMING_FIELDS', 'GRID_FIELDS', 'FIGURES',
+           'QUAD_SIZE']
 
 DI, QUAD = 'double_integrator', 'quadcopter'
 #: Size of the quadcopter engagement (the paper's 5 vs 5).
 QUAD_SIZE = 5
 #: Preferred size of the double-integrator trajectory example (the paper's 5 vs 5).
 TRAJECTORY_SIZE = 5
+#: Columns of ``results.csv`` (grid fields, if any, follow ``policy``): the run's
+#: results only, reproducible bit for bit.
 CSV_FIELDS = ('model', 'n', 'seed', 'policy', 'total_cost', 'predicted_optimum',
-              'remaining_cost', 'switches', 'replans', 'assignment_time', 'wall_time')
+              'remaining_cost', 'switches', 'replans')
+#: Columns of ``timings.csv`` after the run's key columns (measured, so never reproducible).
+TIMING_FIELDS = ('assignment_time', 'wall_time', 'worker')
+#: Scenario fields a ``--grid`` may sweep (numbers; see :class:`Scenario`).
+GRID_FIELDS = ('control_period', 'capture_radius', 'replan_period', 'duration',
+               'emd_exponent')
 #: Figure key → file name pattern (``{big}``, ``{n}`` filled in).
 FIGURES = {
     'big_cumulative_cost': 'di_{big}v{big}_cumulative_cost.png',
@@ -78,6 +100,7 @@ LABEL = {'dyn': 'Dyn', 'emd': 'EMD'}
 class RunSpec:
     """One simulation: a built-in scenario ``model`` n-vs-n with ``seed`` under ``policy``.
 
+    ``grid`` holds the grid point's scenario overrides as (field, value) pairs;
     ``keep`` returns the time series (for figures) besides the CSV row.
     """
 
@@ -88,6 +111,23 @@ class RunSpec:
     mode: str
     group: str = 'mc'
     keep: bool = False
+    grid: tuple = ()
+
+    def scenario(self) -> Scenario:
+        """The seeded scenario this run simulates (ScenarioError if a grid value is bad)."""
+        return builtin_scenario(self.model, self.n, seed=self.seed, **dict(self.grid))
+
+    def key(self) -> tuple:
+        """What identifies the run's row: (model, n, seed, policy, grid values...)."""
+        return (self.model, self.n, self.seed, self.policy) + tuple(v for _, v in self.grid)
+
+
+@dataclass(frozen=True)
+class StudyTask:
+    """What a worker receives: the spec and the scenario itself (workers read no files)."""
+
+    spec: RunSpec
+    scenario: Scenario
 
 
 _PRICING: dict = {}
@@ -101,17 +141,26 @@ def _pricing(scenario, mode: str) -> Pricing:
     return _PRICING[key]
 
 
-def run_one(spec: RunSpec) -> dict:
-    """Simulate ``spec``; returns ``{'spec', 'row'}`` and, if kept, ``'series'``."""
-    scenario = builtin_scenario(spec.model, spec.n, seed=spec.seed)
-    result = simulate(scenario, spec.policy, spec.mode,
-                      pricing=_pricing(scenario, spec.mode))
+def _worker_name() -> str:
+    try:
+        from distributed import get_worker
+        return get_worker().address
+    except (ImportError, ValueError):
+        return f'pid {os.getpid()}'
+
+
+def run_task(task: StudyTask) -> dict:
+    """Simulate one task; returns ``{'spec', 'row', 'timing'}`` and, if kept, ``'series'``."""
+    spec, scenario = task.spec, task.scenario
+    result = simulate(scenario, spec.policy, spec.mode, pricing=_pricing(scenario, spec.mode))
     row = dict(model=spec.model, n=spec.n, seed=spec.seed, policy=spec.policy,
-               total_cost=result.total_cost, predicted_optimum=result.predicted_optimum,
+               **dict(spec.grid), total_cost=result.total_cost,
+               predicted_optimum=result.predicted_optimum,
                remaining_cost=result.remaining_cost, switches=result.switches,
-               replans=len(result.plans), assignment_time=result.assignment_time,
-               wall_time=result.wall_time)
-    out = {'spec': spec, 'row': row}
+               replans=len(result.plans))
+    timing = dict(assignment_time=result.assignment_time, wall_time=result.wall_time,
+                  worker=_worker_name())
+    out = {'spec': spec, 'row': row, 'timing': timing}
     if spec.keep:
         model = scenario.models[scenario.agent_models[0]]
         out['series'] = dict(times=result.times, cumulative_cost=result.cumulative_cost,
@@ -122,50 +171,106 @@ def run_one(spec: RunSpec) -> dict:
     return out
 
 
-def _init_worker():
-    # Small linear algebra is ~10x slower with 2 BLAS threads when every core is busy.
-    threadpool_limits(1)
+def run_one(spec: RunSpec) -> dict:
+    """:func:`run_task` of ``spec`` with its scenario built here."""
+    return run_task(StudyTask(spec, spec.scenario()))
 
 
-class _Runner:
-    """Runs specs in one reused process pool, or in this process when ``workers`` is 1."""
+class OneBlasThread(WorkerPlugin):
+    """One BLAS thread in every worker process of the cluster, present and future.
 
-    def __init__(self, workers: int):
+    Small linear algebra is ~10x slower with 2 BLAS threads when every core is busy.
+    The scheduler keeps the plugin and sets it up on workers that join (or restart) later.
+    """
+
+    name = 'dot-assign-one-blas-thread'
+
+    def setup(self, worker):
+        threadpool_limits(1)
+
+
+class StudyCluster:
+    """A dask.distributed client for a study, as a context manager.
+
+    ``scheduler`` (``tcp://host:port``) uses that existing cluster; otherwise a
+    ``LocalCluster`` of ``workers`` processes on 127.0.0.1 is started (and stopped
+    on exit); ``workers`` = 1 runs the tasks in one thread of this process.
+    """
+
+    def __init__(self, workers: int = 1, scheduler: str | None = None,
+                 connect_timeout: float = 30.0):
         self.workers = workers
-        self._pool = None
+        self.scheduler = scheduler
+        self.connect_timeout = connect_timeout
+        self.client = None
+        self._cluster = None
         self._limits = None
 
     def __enter__(self):
-        if self.workers > 1:
-            # spawn: workers start clean (no inherited BLAS threads, ROS contexts or locks).
-            self._pool = ProcessPoolExecutor(
-                max_workers=self.workers, mp_context=multiprocessing.get_context('spawn'),
-                initializer=_init_worker)
+        from distributed import Client, LocalCluster
+        if self.scheduler:
+            try:
+                self.client = Client(self.scheduler, timeout=self.connect_timeout)
+            except OSError as err:
+                raise StudyError(f'cannot reach the Dask scheduler at {self.scheduler!r}: '
+                                 f'{err}') from None
         else:
-            self._limits = threadpool_limits(1)
+            # workers = 1: a worker thread in this process, BLAS limited for the run only;
+            # else spawned worker processes (no inherited BLAS threads, ROS contexts or
+            # locks). Everything, the scheduler's HTTP routes too, listens on loopback only.
+            in_process = self.workers == 1
+            if in_process:
+                self._limits = threadpool_limits(1)
+            self._cluster = LocalCluster(
+                n_workers=self.workers, threads_per_worker=1, processes=not in_process,
+                host='127.0.0.1', protocol='tcp://', dashboard_address=None,
+                scheduler_kwargs={'dashboard_address': '127.0.0.1:0'},
+                silence_logs=logging.ERROR)
+            self.client = Client(self._cluster)
+        if self._limits is None:
+            self.client.register_plugin(OneBlasThread(), name=OneBlasThread.name)
         return self
 
     def __exit__(self, *exc):
-        if self._pool is not None:
-            self._pool.shutdown(cancel_futures=True)
+        if self.client is not None:
+            self.client.close()
+        if self._cluster is not None:
+            self._cluster.close()
         if self._limits is not None:
             self._limits.restore_original_limits()
         return False
 
-    def run(self, specs, progress: bool = False, desc: str = 'study') -> list:
-        """Outputs of :func:`run_one` for every spec, in completion order."""
+    @property
+    def description(self) -> str:
+        if self.scheduler:
+            return f'scheduler {self.scheduler}'
+        return f'LocalCluster of {self.workers} worker{"s" * (self.workers > 1)}'
+
+    def worker_count(self) -> int:
+        return len(self.client.scheduler_info(n_workers=-1)['workers'])
+
+    def run(self, tasks, progress: bool = False, desc: str = 'study') -> list:
+        """Outputs of :func:`run_task` for every task, in completion order."""
+        from distributed import as_completed
+        prefix = f'dot-assign-study-{uuid.uuid4().hex[:8]}'
+        # Submitted in order; the scheduler runs earlier submissions first.
+        futures = [self.client.submit(run_task, task, key=f'{prefix}-{index}', pure=False)
+                   for index, task in enumerate(tasks)]
         outputs = []
-        with tqdm(total=len(specs), desc=desc, unit='run', disable=not progress,
-                  dynamic_ncols=True) as bar:
-            if self._pool is None:
-                for spec in specs:
-                    outputs.append(run_one(spec))
-                    bar.update()
-            else:
-                for future in as_completed([self._pool.submit(run_one, s) for s in specs]):
+        try:
+            with tqdm(total=len(futures), desc=desc, unit='run', disable=not progress,
+                      dynamic_ncols=True) as bar:
+                for future in as_completed(futures):
                     outputs.append(future.result())
+                    future.release()
                     bar.update()
+        finally:
+            self.client.cancel(futures)
         return outputs
+
+
+class StudyError(RuntimeError):
+    """A study that cannot run (e.g. no scheduler at the given address)."""
 
 
 # ------------------------------------------------------------------ statistics
@@ -234,11 +339,7 @@ def _single(pair) -> dict:
     return out
 
 
-def summarize(rows, sizes, big: int, quad_realizations: int) -> dict:
-    """Per-size statistics of the Monte Carlo, the big run and the quadcopter runs.
-
-    ``rows`` are CSV rows with a ``_group`` key: ``'mc'``, ``'big'`` or ``'quad'``.
-    """
+def _point_summary(rows, sizes, big: int, quad_realizations: int) -> dict:
     def group(name):
         return [r for r in rows if r['_group'] == name]
 
@@ -255,20 +356,58 @@ def summarize(rows, sizes, big: int, quad_realizations: int) -> dict:
     return summary
 
 
+def summarize(rows, sizes, big: int, quad_realizations: int, points=((),)) -> dict:
+    """Per-size statistics of the Monte Carlo, the big run and the quadcopter runs.
+
+    ``rows`` are result rows (with timings) with a ``_group`` key (``'mc'``,
+    ``'big'`` or ``'quad'``) and a ``_point`` key (the grid point, ``()`` without a
+    grid). Without a grid the statistics are the summary's top level; with one they
+    are listed per point under ``grid.points``, each with its ``values``.
+    """
+    points = [tuple(p) for p in points]
+    if points == [()]:
+        return _point_summary(rows, sizes, big, quad_realizations)
+    fields = [name for name, _ in points[0]]
+    return {'grid': {'fields': fields, 'points': [
+        dict(values=dict(point), **_point_summary([r for r in rows if r['_point'] == point],
+                                                  sizes, big, quad_realizations))
+        for point in points]}}
+
+
+def point_summaries(summary: dict) -> list:
+    """(grid point label, that point's statistics) for every point ('' without a grid)."""
+    if 'grid' not in summary:
+        return [('', summary)]
+    return [(_point_label(tuple(p['values'].items())), p) for p in summary['grid']['points']]
+
+
+def _point_label(point) -> str:
+    return ', '.join(f'{name}={value:g}' for name, value in point)
+
+
+def _point_suffix(point) -> str:
+    return ''.join(f'__{name}_{value:g}' for name, value in point)
+
+
 # ------------------------------------------------------------------ figures
 def _collect(outputs):
-    """CSV rows (with their ``_group``) and kept series by group and policy."""
+    """Rows (with timings, ``_group`` and ``_point``) and kept series.
+
+    Series are keyed by grid point, group and policy (Dyn first).
+    """
     rows, kept = [], {}
     for out in outputs:
         spec = out['spec']
-        rows.append(dict(out['row'], _group=spec.group))
+        rows.append(dict(out['row'], **out.get('timing', {}), _group=spec.group,
+                         _point=spec.grid))
         if 'series' in out:
-            kept.setdefault(spec.group, {})[spec.policy] = dict(
+            kept.setdefault(spec.grid, {}).setdefault(spec.group, {})[spec.policy] = dict(
                 out['series'], predicted_optimum=out['row']['predicted_optimum'],
                 seed=spec.seed)
-    # Pool results arrive in completion order; figures always show Dyn first.
-    kept = {group: {p: series[p] for p in LABEL if p in series}
-            for group, series in kept.items()}
+    # Results arrive in completion order; figures always show Dyn first.
+    kept = {point: {group: {p: series[p] for p in LABEL if p in series}
+                    for group, series in groups.items()}
+            for point, groups in kept.items()}
     return rows, kept
 
 
@@ -284,14 +423,30 @@ def _panels(series_by_policy):
             {LABEL[p]: s['final_assignment'] for p, s in series_by_policy.items()})
 
 
-def write_figures(out_dir: Path, kept: dict, summary: dict, sizes, dpi: int = 100) -> dict:
-    """Render the study's PNG figures; returns figure key → file name."""
-    # Imported here so that pool workers, which only simulate, skip matplotlib.
+def write_figures(out_dir: Path, kept: dict, summary: dict, sizes, dpi: int = 100,
+                  pairs: dict | None = None) -> dict:
+    """Render the study's PNG figures; returns figure key → file name.
+
+    ``kept`` is grid point → group → policy → series (see :func:`_collect`),
+    ``pairs`` grid point → n → (dyn row, emd row) pairs of the Monte Carlo. With a
+    grid, the excess histogram and the switches figure show every point side by
+    side, and the single-run figures are drawn per point (key ``name[point]``, the
+    point appended to the file name).
+    """
+    # Imported here so that workers, which only simulate, skip matplotlib.
     from . import figures
     written = {}
+    points = [tuple(p) for p in kept] if kept else [()]
+    if 'grid' in summary:
+        points = [tuple(p['values'].items()) for p in summary['grid']['points']]
+    by_point = dict(zip(points, (s for _, s in point_summaries(summary))))
+    pairs = pairs or {}
 
-    def save(key, fig, **names):
+    def save(key, fig, point=(), **names):
         name = FIGURES[key].format(**names)
+        if point:
+            name = name[:-len('.png')] + _point_suffix(point) + '.png'
+            key = f'{key}[{_point_label(point)}]'
         figures.save_figure(fig, out_dir / name, dpi=dpi)
         written[key] = name
 
@@ -301,48 +456,150 @@ def write_figures(out_dir: Path, kept: dict, summary: dict, sizes, dpi: int = 10
         optimum = next(iter(series_by_policy.values()))['predicted_optimum']
         return figures.cumulative_cost_figure(series, optimum, normalize=True, title=title)
 
-    if 'big' in kept:
-        n = summary['big']['n']
-        save('big_cumulative_cost',
-             cumulative(kept['big'], f'Double integrators, {n} agents vs {n} targets'), big=n)
-    mc = summary['double_integrator']
-    if mc:
-        excess = {int(n): [] for n in sizes}
-        for n in sizes:
-            excess[int(n)] = [100 * _comparison(*p)['excess'] for p in kept['pairs'][n]]
+    def titled(text, point):
+        return f'{text} ({_point_label(point)})' if point else text
+
+    sizes = [int(n) for n in sizes]
+    if sizes and all(s['double_integrator'] for s in by_point.values()):
+        excess, switches, spread = {}, {}, {}
+        for point in points:
+            label = _point_label(point)
+            for n in sizes:
+                name = f'{n}v{n}, {label}' if point else n
+                excess[name] = [100 * _comparison(*p)['excess']
+                                for p in pairs.get(point, {}).get(n, [])]
+            mc = by_point[point]['double_integrator']
+            switches[label] = [mc[str(n)]['emd_switches']['mean'] for n in sizes]
+            spread[label] = [mc[str(n)]['emd_switches']['std'] for n in sizes]
+        runs = by_point[points[0]]['double_integrator'][str(sizes[0])]['runs']
         save('excess_histogram', figures.excess_histogram_figure(
-            excess, title=f'EMD excess cost, {mc[str(sizes[0])]["runs"]} realizations per size'))
-        save('switches', figures.switches_figure(
-            sizes, [mc[str(n)]['emd_switches']['mean'] for n in sizes],
-            [mc[str(n)]['emd_switches']['std'] for n in sizes],
-            title='EMD assignment switches'))
-    for key, model_tag, group in (('di', 'Double integrators', 'di_traj'),
-                                  ('quad', 'Linearized quadcopters', 'quad')):
-        if group not in kept:
-            continue
-        series_by_policy = kept[group]
-        any_series = next(iter(series_by_policy.values()))
-        n = any_series['cumulative_cost'].shape[1]
-        seed = any_series['seed']
-        panels, assignments = _panels(series_by_policy)
-        positions = any_series['position_indices']
-        for projection in ('3d', 'xy'):
-            where = '' if projection == '3d' else ', X–Y projection'
-            fig = figures.trajectory_comparison_figure(
-                panels, positions, projection, assignments,
-                title=f'{model_tag}, {n} vs {n} (seed {seed}){where}')
-            save(f'{key}_trajectories_{projection}', fig, n=n, q=n)
-        if key == 'quad':
-            save('quad_cumulative_cost', cumulative(
-                series_by_policy, f'Linearized quadcopters, {n} vs {n} (seed {seed})'), q=n)
+            excess, title=f'EMD excess cost, {runs} realizations per size'))
+        if points == [()]:
+            switches, spread = switches[''], spread['']
+        save('switches', figures.switches_figure(sizes, switches, spread,
+                                                 title='EMD assignment switches'))
+    for point in points:
+        groups = kept.get(point, {})
+        if 'big' in groups and by_point[point]['big']:
+            n = by_point[point]['big']['n']
+            save('big_cumulative_cost', cumulative(
+                groups['big'], titled(f'Double integrators, {n} agents vs {n} targets', point)),
+                point, big=n)
+        for key, model_tag, group in (('di', 'Double integrators', 'di_traj'),
+                                      ('quad', 'Linearized quadcopters', 'quad')):
+            if group not in groups:
+                continue
+            series_by_policy = groups[group]
+            any_series = next(iter(series_by_policy.values()))
+            n = any_series['cumulative_cost'].shape[1]
+            seed = any_series['seed']
+            panels, assignments = _panels(series_by_policy)
+            positions = any_series['position_indices']
+            for projection in ('3d', 'xy'):
+                where = '' if projection == '3d' else ', X–Y projection'
+                fig = figures.trajectory_comparison_figure(
+                    panels, positions, projection, assignments,
+                    title=titled(f'{model_tag}, {n} vs {n} (seed {seed}){where}', point))
+                save(f'{key}_trajectories_{projection}', fig, point, n=n, q=n)
+            if key == 'quad':
+                save('quad_cumulative_cost', cumulative(
+                    series_by_policy,
+                    titled(f'Linearized quadcopters, {n} vs {n} (seed {seed})', point)),
+                    point, q=n)
     return written
 
 
+# ------------------------------------------------------------------ the grid
+def parse_grid(items) -> dict:
+    """``['field=v1,v2', ...]`` → ``{field: [v1, v2], ...}`` (floats), in the given order.
+
+    Raises ValueError naming the bad item: an unknown field (see
+    :data:`GRID_FIELDS`), a field given twice, or a value that is not a finite number.
+    """
+    grid = {}
+    for item in items or ():
+        name, sep, values = str(item).partition('=')
+        name = name.strip()
+        if not sep or not name:
+            raise ValueError(f'--grid {item!r}: expected FIELD=V1,V2,… with FIELD one of '
+                             f'{list(GRID_FIELDS)}')
+        if name not in GRID_FIELDS:
+            raise ValueError(f'--grid {item!r}: unknown scenario field {name!r}; a grid '
+                             f'sweeps one of {list(GRID_FIELDS)}')
+        if name in grid:
+            raise ValueError(f'--grid {item!r}: field {name!r} given twice')
+        parsed = []
+        for text in values.split(','):
+            try:
+                value = float(text)
+            except ValueError:
+                raise ValueError(f'--grid {item!r}: {name} value {text.strip()!r} is not a '
+                                 'number') from None
+            if not math.isfinite(value):
+                raise ValueError(f'--grid {item!r}: {name} value {text.strip()!r} is not '
+                                 'finite')
+            if value in parsed:
+                raise ValueError(f'--grid {item!r}: {name} value {value:g} given twice')
+            parsed.append(value)
+        grid[name] = parsed
+    return grid
+
+
+def _grid_points(grid) -> list:
+    """Every combination of the grid's values as a tuple of (field, value) pairs."""
+    if not grid:
+        return [()]
+    if isinstance(grid, (list, tuple)):
+        grid = parse_grid(grid)
+    for name, values in grid.items():
+        if name not in GRID_FIELDS:
+            raise ValueError(f'grid: unknown scenario field {name!r}; a grid sweeps one of '
+                             f'{list(GRID_FIELDS)}')
+        if not values:
+            raise ValueError(f'grid: {name} has no values')
+    names = list(grid)
+    return [tuple(zip(names, (float(v) for v in combo)))
+            for combo in itertools.product(*(grid[name] for name in names))]
+
+
+def _check_point(point, models) -> None:
+    """ScenarioError naming the grid point if one of the study's scenarios refuses it."""
+    for model in models:
+        try:
+            builtin_scenario(model, 1, seed=0, **dict(point))
+        except ScenarioError as err:
+            raise ScenarioError(f'--grid {_point_label(point)} is not a valid {model} '
+                                f'scenario: {err}') from None
+
+
 # ------------------------------------------------------------------ the study
+def study_specs(sizes, realizations: int, big: int, quad_realizations: int, mode: str,
+                seed: int = 0, points=((),)) -> list:
+    """The study's runs (before the trajectory examples), largest first, per grid point."""
+    specs = []
+    for point in points:
+        for policy in POLICIES:
+            if big:
+                specs.append(RunSpec(DI, big, seed, policy, mode, 'big', True, point))
+        specs += [RunSpec(QUAD, QUAD_SIZE, seed + r, p, mode, 'quad', r == 0, point)
+                  for r in range(quad_realizations) for p in POLICIES]
+    # Largest first, so that the slowest runs do not trail at the end.
+    specs += [RunSpec(DI, n, seed + r, p, mode, grid=point)
+              for n in sorted(sizes, reverse=True) for point in points
+              for r in range(realizations) for p in POLICIES]
+    return specs
+
+
+def _row_order(row):
+    return (row['_point'], row['model'], row['_group'] != 'big', row['n'], row['seed'],
+            row['policy'])
+
+
 def run_study(sizes=(5, 10, 20), realizations: int = 100, big: int = 100,
               quad_realizations: int = 1, mode: str = 'continuous', workers: int | None = None,
               out_dir='results/study', seed: int = 0, progress: bool = True,
-              dpi: int = 100) -> dict:
+              dpi: int = 100, scheduler: str | None = None, grid=None,
+              figures: bool = True) -> dict:
     """Run the Monte Carlo study and write ``results.csv``, ``summary.json`` and figures.
 
     Parameters
@@ -359,12 +616,21 @@ def run_study(sizes=(5, 10, 20), realizations: int = 100, big: int = 100,
         ``continuous``: RK45 on the continuous LQT policy (the paper);
         ``digital``: zero-order-hold controllers at the control period.
     workers : int, optional
-        Worker processes (default ``os.cpu_count()``); 1 runs in this process.
+        Worker processes of the LocalCluster (default ``os.cpu_count()``); 1 runs the
+        tasks in a thread of this process. Ignored with ``scheduler``.
     out_dir : path
     seed : int
         Base seed.
     progress : bool
         Show a tqdm progress bar on stderr.
+    scheduler : str, optional
+        Address (``tcp://host:port``) of an existing Dask scheduler to run the tasks
+        on instead of a LocalCluster.
+    grid : mapping of str → sequence of float, or list of ``'field=v1,v2'``, optional
+        Scenario fields (:data:`GRID_FIELDS`) to sweep: the whole study runs at every
+        combination of values, with the same seeds.
+    figures : bool
+        Render the figures (False: no figures, no trajectory-example runs).
 
     Returns
     -------
@@ -379,47 +645,61 @@ def run_study(sizes=(5, 10, 20), realizations: int = 100, big: int = 100,
                          f'{realizations}')
     if big < 0 or quad_realizations < 0:
         raise ValueError('big and quad_realizations must be ≥ 0')
+    points = _grid_points(grid)
+    models = ([DI] if sizes or big else []) + ([QUAD] if quad_realizations else [])
+    for point in points:
+        _check_point(point, models)
     workers = int(workers or os.cpu_count() or 1)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
 
-    specs = []
-    policies = ('dyn', 'emd')
-    if big:
-        specs += [RunSpec(DI, big, seed, p, mode, 'big', keep=True) for p in policies]
-    specs += [RunSpec(QUAD, QUAD_SIZE, seed + r, p, mode, 'quad', keep=(r == 0))
-              for r in range(quad_realizations) for p in policies]
-    # Largest first, so that the slowest runs do not trail at the end.
-    specs += [RunSpec(DI, n, seed + r, p, mode) for n in sorted(sizes, reverse=True)
-              for r in range(realizations) for p in policies]
-    with _Runner(workers) as runner:
-        outputs = runner.run(specs, progress, f'study ({mode})')
+    specs = study_specs(sizes, realizations, big, quad_realizations, mode, seed, points)
+    with StudyCluster(workers, scheduler) as cluster:
+        cluster_workers = cluster.worker_count()
+        outputs = cluster.run([StudyTask(s, s.scenario()) for s in specs], progress,
+                              f'study ({mode})')
         rows, kept = _collect(outputs)
-        rows.sort(key=lambda r: (r['model'], r['_group'] != 'big', r['n'], r['seed'],
-                                 r['policy']))
-        kept['pairs'] = {n: _pairs([r for r in rows if r['_group'] == 'mc'], DI, n)
-                         for n in sizes}
+        rows.sort(key=_row_order)
+        pairs = {point: {n: _pairs([r for r in rows if r['_group'] == 'mc'
+                                    and r['_point'] == point], DI, n) for n in sizes}
+                 for point in points}
         # A typical double-integrator example for the trajectory figures: the
         # median-excess realization of the paper's 5 vs 5 (or of the smallest size run).
-        if sizes:
+        examples = {}
+        if sizes and figures:
             traj_n = TRAJECTORY_SIZE if TRAJECTORY_SIZE in sizes else min(sizes)
-            traj_seed = _median_seed(kept['pairs'][traj_n])
-            _, traj = _collect(runner.run([RunSpec(DI, traj_n, traj_seed, p, mode, 'di_traj',
-                                                   keep=True) for p in policies]))
-            kept.update(traj)
+            examples = {point: _median_seed(pairs[point][traj_n]) for point in points}
+            traj_specs = [RunSpec(DI, traj_n, examples[point], p, mode, 'di_traj', True,
+                                  point) for point in points for p in POLICIES]
+            _, traj = _collect(cluster.run([StudyTask(s, s.scenario()) for s in traj_specs]))
+            for point, groups in traj.items():
+                kept.setdefault(point, {}).update(groups)
+    run_time = time.perf_counter() - start
 
+    fields = [name for name, _ in points[0]]
+    key_fields = list(CSV_FIELDS[:4]) + fields
     with open(out_dir / 'results.csv', 'w', newline='') as stream:
-        writer = csv.DictWriter(stream, fieldnames=CSV_FIELDS, extrasaction='ignore')
+        writer = csv.DictWriter(stream, fieldnames=key_fields + list(CSV_FIELDS[4:]),
+                                extrasaction='ignore')
+        writer.writeheader()
+        writer.writerows(rows)
+    with open(out_dir / 'timings.csv', 'w', newline='') as stream:
+        writer = csv.DictWriter(stream, fieldnames=key_fields + list(TIMING_FIELDS),
+                                extrasaction='ignore')
         writer.writeheader()
         writer.writerows(rows)
 
-    summary = summarize(rows, sizes, big, quad_realizations)
-    run_time = time.perf_counter() - start
+    summary = summarize(rows, sizes, big, quad_realizations, points)
     summary['config'] = {
         'sizes': sizes, 'realizations': realizations, 'big': big,
         'quad_realizations': quad_realizations, 'quad_size': QUAD_SIZE, 'mode': mode,
-        'seed': seed, 'workers': workers, 'policies': list(policies),
+        'seed': seed, 'policies': list(POLICIES),
+        'grid': {name: sorted({v for p in points for n, v in p if n == name})
+                 for name in fields},
+        'cluster': 'scheduler' if scheduler else 'LocalCluster',
+        'scheduler': scheduler, 'workers': cluster_workers,
+        'tasks': len(specs) + len(points) * len(POLICIES) * bool(examples),
         'scenario': _scenario_settings(mode),
         'python': platform.python_version(),
         'numpy': np.__version__,
@@ -435,9 +715,11 @@ def run_study(sizes=(5, 10, 20), realizations: int = 100, big: int = 100,
         'trajectory_example': 'the realization with the median excess among the '
                               f'{TRAJECTORY_SIZE}v{TRAJECTORY_SIZE} runs',
     }
-    if 'di_traj' in kept:
-        summary['trajectory_example'] = {'n': traj_n, 'seed': traj_seed}
-    summary['figures'] = write_figures(out_dir, kept, summary, sizes, dpi=dpi)
+    for (_, point_summary), point in zip(point_summaries(summary), points):
+        if point in examples:
+            point_summary['trajectory_example'] = {'n': traj_n, 'seed': examples[point]}
+    summary['figures'] = (write_figures(out_dir, kept, summary, sizes, dpi=dpi, pairs=pairs)
+                          if figures else {})
     summary['wall_time_s'] = run_time
     summary['wall_time_with_figures_s'] = time.perf_counter() - start
     with open(out_dir / 'summary.json', 'w') as stream:
@@ -459,28 +741,35 @@ def _scenario_settings(mode: str) -> dict:
 
 
 def format_table(summary: dict) -> str:
-    """The headline numbers as a markdown table."""
-    lines = ['| system | runs | excess mean % | excess median % | excess std % | '
-             'reduction mean % | EMD/Dyn mean | EMD switches mean |',
-             '|---|---|---|---|---|---|---|---|']
+    """The headline numbers as a markdown table (a grid column when there is a grid)."""
+    grid = 'grid' in summary
+    lines = [('| grid ' if grid else '') + '| system | runs | excess mean % | '
+             'excess median % | excess std % | reduction mean % | EMD/Dyn mean | '
+             'EMD switches mean |',
+             ('|---' if grid else '') + '|---|---|---|---|---|---|---|---|']
 
-    def line(name, group):
-        lines.append(f'| {name} | {group["runs"]} | {group["excess_pct"]["mean"]:.1f} | '
-                     f'{group["excess_pct"]["median"]:.1f} | {group["excess_pct"]["std"]:.1f} '
-                     f'| {group["reduction_pct"]["mean"]:.1f} | '
-                     f'{group["emd_over_dyn"]["mean"]:.3f} | '
-                     f'{group["emd_switches"]["mean"]:.1f} |')
+    for label, point in point_summaries(summary):
+        first = f'| {label} ' if grid else ''
 
-    for n, group in summary['double_integrator'].items():
-        line(f'DI {n}v{n}', group)
-    big = summary.get('big')
-    if big:
-        lines.append(f'| DI {big["n"]}v{big["n"]} (seed {big["seed"]}) | 1 | '
-                     f'{big["excess_pct"]:.1f} | – | – | {big["reduction_pct"]:.1f} | '
-                     f'{big["emd_over_dyn"]:.3f} | {big["emd_switches"]} |')
-    quad = summary.get('quadcopter')
-    if quad:
-        line(f'quad {quad["n"]}v{quad["n"]}', quad)
+        def line(name, group):
+            lines.append(f'{first}| {name} | {group["runs"]} | '
+                         f'{group["excess_pct"]["mean"]:.1f} | '
+                         f'{group["excess_pct"]["median"]:.1f} | '
+                         f'{group["excess_pct"]["std"]:.1f} '
+                         f'| {group["reduction_pct"]["mean"]:.1f} | '
+                         f'{group["emd_over_dyn"]["mean"]:.3f} | '
+                         f'{group["emd_switches"]["mean"]:.1f} |')
+
+        for n, group in point['double_integrator'].items():
+            line(f'DI {n}v{n}', group)
+        big = point.get('big')
+        if big:
+            lines.append(f'{first}| DI {big["n"]}v{big["n"]} (seed {big["seed"]}) | 1 | '
+                         f'{big["excess_pct"]:.1f} | – | – | {big["reduction_pct"]:.1f} | '
+                         f'{big["emd_over_dyn"]:.3f} | {big["emd_switches"]} |')
+        quad = point.get('quadcopter')
+        if quad:
+            line(f'quad {quad["n"]}v{quad["n"]}', quad)
     return '\n'.join(lines)
 
 
@@ -503,7 +792,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog='dot-assign study',
         description='Monte Carlo of capability-aware (Dyn) vs distance-based (EMD) '
-                    "assignment on the reference simulator (the paper's simulation study).")
+                    "assignment on the reference simulator (the paper's simulation study), "
+                    'run on a Dask cluster (by default a LocalCluster on this machine).')
     parser.add_argument('--sizes', type=_positive, nargs='+', default=[5, 10, 20],
                         help='double-integrator sizes n (n vs n) (default: 5 10 20)')
     parser.add_argument('--realizations', type=_positive, default=100,
@@ -515,31 +805,55 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--mode', choices=MODES, default='continuous',
                         help='continuous: RK45 (the paper); digital: ZOH at the control '
                              'period (default: continuous)')
+    parser.add_argument('--grid', action='append', metavar='FIELD=V1,V2,…', default=[],
+                        help='sweep a scenario field over values; repeat for a product grid '
+                             f'(fields: {", ".join(GRID_FIELDS)})')
     parser.add_argument('--workers', type=_positive, default=None,
-                        help='worker processes (default: all cores)')
+                        help='LocalCluster worker processes (default: all cores)')
+    parser.add_argument('--scheduler', metavar='tcp://HOST:PORT',
+                        help='run on this existing Dask scheduler instead of a LocalCluster '
+                             '(default: $DASK_SCHEDULER_ADDRESS if set)')
     parser.add_argument('--out', default='results/study', help='output directory')
     parser.add_argument('--seed', type=int, default=0, help='base seed (default: 0)')
     parser.add_argument('--dpi', type=_positive, default=100, help='PNG resolution')
+    parser.add_argument('--no-figures', action='store_true',
+                        help='write results.csv, timings.csv and summary.json only')
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
     return parser
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
-    summary = run_study(sizes=args.sizes, realizations=args.realizations, big=args.big,
-                        quad_realizations=args.quad, mode=args.mode, workers=args.workers,
-                        out_dir=args.out, seed=args.seed, progress=not args.no_progress,
-                        dpi=args.dpi)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        grid = parse_grid(args.grid)
+    except ValueError as err:
+        parser.error(str(err))
+    import dask
+    scheduler = args.scheduler or dask.config.get('scheduler-address', None)
+    try:
+        summary = run_study(sizes=args.sizes, realizations=args.realizations, big=args.big,
+                            quad_realizations=args.quad, mode=args.mode,
+                            workers=args.workers, out_dir=args.out, seed=args.seed,
+                            progress=not args.no_progress, dpi=args.dpi,
+                            scheduler=scheduler, grid=grid, figures=not args.no_figures)
+    except (ValueError, StudyError) as err:
+        print(f'{parser.prog}: error: {err}', file=sys.stderr)
+        return 2
     print(format_table(summary))
-    print(f'\n{summary["config"]["mode"]} mode, {summary["config"]["workers"]} workers, '
+    config = summary['config']
+    where = (f'scheduler {config["scheduler"]}' if config['scheduler']
+             else 'LocalCluster')
+    workers = f'{config["workers"]} worker' + 's' * (config['workers'] != 1)
+    print(f'\n{config["mode"]} mode, {config["tasks"]} tasks on {where} ({workers}), '
           f'{summary["wall_time_s"]:.1f} s simulation, '
           f'{summary["wall_time_with_figures_s"]:.1f} s total; wrote {args.out}/results.csv, '
-          f'summary.json and {len(summary["figures"])} figures')
+          f'timings.csv, summary.json and {len(summary["figures"])} figures')
     return 0
 
 
 if __name__ == '__main__':
     # Call the importable module's main, not this __main__ copy's, so that what the
-    # spawn workers unpickle (run_one, RunSpec) resolves to dot_assign_ros.studies.
+    # workers unpickle (run_task, StudyTask) resolves to dot_assign_ros.studies.
     from dot_assign_ros.studies import main as _main
     sys.exit(_main())

@@ -1,17 +1,25 @@
-"""Smoke test of the Monte Carlo study: a tiny run writes consistent results and figures."""
+"""The Monte Carlo study: a tiny run writes consistent results and figures; it gives the
+same rows, bit for bit, in this process, on a LocalCluster, on a real `dask scheduler` with
+two `dask worker` processes, and when one of those workers is killed mid-study."""
 
 import csv
 import json
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
 import time
 
 import numpy as np
 import pytest
 
 from dot_assign_ros import figures
-from dot_assign_ros.studies import CSV_FIELDS, FIGURES, main, run_study
+from dot_assign_ros.studies import (CSV_FIELDS, FIGURES, main, run_study, StudyCluster,
+                                    StudyError, TIMING_FIELDS)
 
 PNG_SIGNATURE = b'\x89PNG\r\n\x1a\n'
-BUDGET_S = 30.0
+BUDGET_S = 60.0      # generous: a shared 2-core machine; speed targets live in benchmarks/
 
 
 @pytest.fixture(scope='module')
@@ -98,18 +106,26 @@ def test_every_figure_is_a_png(study):
         assert data[:8] == PNG_SIGNATURE, name
 
 
-def test_process_pool_gives_the_same_rows(study, tmp_path):
-    # Two spawn workers (BLAS limited to one thread each) must reproduce the serial run.
+def test_timings_are_kept_apart_one_per_row(study):
     out, _, _ = study
-    run_study(sizes=(3,), realizations=2, big=4, quad_realizations=1, mode='digital',
-              workers=2, out_dir=tmp_path, progress=False)
-    serial, pooled = _rows(out), _rows(tmp_path)
-    assert len(pooled) == len(serial)
-    for a, b in zip(serial, pooled):
-        assert (a['model'], a['n'], a['seed'], a['policy']) == \
-            (b['model'], b['n'], b['seed'], b['policy'])
-        for key in ('total_cost', 'predicted_optimum', 'switches'):
-            assert float(a[key]) == pytest.approx(float(b[key]), rel=1e-12), key
+    with open(out / 'timings.csv', newline='') as stream:
+        reader = csv.DictReader(stream)
+        assert tuple(reader.fieldnames) == CSV_FIELDS[:4] + TIMING_FIELDS
+        timings = list(reader)
+    rows = _rows(out)
+    assert [t['seed'] for t in timings] == [r['seed'] for r in rows]
+    assert all(float(t['wall_time']) > 0 for t in timings)
+
+
+def test_local_cluster_processes_give_identical_rows(study, tmp_path):
+    # Two LocalCluster worker processes (one BLAS thread each) reproduce the in-process
+    # run bit for bit, in the same order.
+    out, _, _ = study
+    summary = run_study(sizes=(3,), realizations=2, big=4, quad_realizations=1,
+                        mode='digital', workers=2, out_dir=tmp_path, progress=False,
+                        figures=False)
+    assert summary['config']['workers'] == 2 and summary['figures'] == {}
+    assert (tmp_path / 'results.csv').read_bytes() == (out / 'results.csv').read_bytes()
 
 
 def test_figure_functions_take_plain_arrays(tmp_path):
@@ -132,10 +148,201 @@ def test_command_line_rejects_bad_sizes(capsys):
 
 
 def test_kept_series_are_ordered_dyn_then_emd():
-    # Pool results arrive in completion order; the figures must not depend on it.
+    # Results arrive in completion order; the figures must not depend on it.
     from dot_assign_ros.studies import _collect, RunSpec
     outputs = [{'spec': RunSpec('double_integrator', 2, 0, policy, 'digital', 'big', True),
                 'row': {'predicted_optimum': 1.0}, 'series': {'policy': policy}}
                for policy in ('emd', 'dyn')]
     _, kept = _collect(outputs)
-    assert list(kept['big']) == ['dyn', 'emd']
+    assert list(kept[()]['big']) == ['dyn', 'emd']
+
+
+# ------------------------------------------------------------------ parameter grids
+def test_grid_multiplies_the_runs_and_its_default_point_reproduces_the_study(study, tmp_path):
+    out, _, _ = study
+    summary = run_study(sizes=(3,), realizations=2, big=4, quad_realizations=0,
+                        mode='digital', workers=1, out_dir=tmp_path, progress=False,
+                        grid={'capture_radius': [0.0, 300.0]})
+    with open(tmp_path / 'results.csv', newline='') as stream:
+        reader = csv.DictReader(stream)
+        assert reader.fieldnames[:5] == ['model', 'n', 'seed', 'policy', 'capture_radius']
+        gridded = list(reader)
+    plain_di = [r for r in _rows(out) if r['model'] == 'double_integrator']
+    assert len(gridded) == 2 * len(plain_di)
+    # capture_radius 0 is the built-in default: those rows are the plain study's, exactly.
+    at_zero = [{k: v for k, v in r.items() if k != 'capture_radius'}
+               for r in gridded if r['capture_radius'] == '0.0']
+    assert at_zero == plain_di
+    points = summary['grid']['points']
+    assert [p['values'] for p in points] == [{'capture_radius': 0.0},
+                                             {'capture_radius': 300.0}]
+    plain = json.loads((out / 'summary.json').read_text())['double_integrator']['3']
+    assert points[0]['double_integrator']['3']['excess_pct'] == plain['excess_pct']
+    # Agents that capture their targets stop accruing cost: at 300 m some run changed.
+    wide = [r for r in gridded if r['capture_radius'] == '300.0']
+    assert [r['total_cost'] for r in wide] != [r['total_cost'] for r in at_zero]
+    # The Monte Carlo figures show both points; the single-run ones are drawn per point.
+    assert {'excess_histogram', 'switches', 'big_cumulative_cost[capture_radius=0]',
+            'big_cumulative_cost[capture_radius=300]'} <= set(summary['figures'])
+    for name in summary['figures'].values():
+        assert (tmp_path / name).read_bytes()[:8] == PNG_SIGNATURE, name
+    assert 'di_4v4_cumulative_cost__capture_radius_300.png' in summary['figures'].values()
+
+
+@pytest.mark.parametrize('item, named', [
+    ('rate=1,2', "'rate'"),
+    ('control_period=0.02,fast', "'fast'"),
+    ('capture_radius', 'FIELD=V1,V2'),
+    ('duration=5,nan', "'nan'"),
+])
+def test_bad_grid_items_are_refused_by_name(item, named, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(['--grid', item, '--no-progress'])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert named in err and '--grid' in err, err
+
+
+def test_grid_value_that_no_scenario_accepts_is_refused_before_running(tmp_path, capsys):
+    # 0.015 s is not a whole number of the 0.02 s control period: refused, naming both.
+    code = main(['--grid', 'replan_period=0.1,0.015', '--sizes', '3', '--realizations', '1',
+                 '--big', '0', '--quad', '0', '--out', str(tmp_path), '--no-progress'])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert 'replan_period=0.015' in err and 'control_period' in err, err
+    assert not (tmp_path / 'results.csv').exists()
+
+
+def test_unreachable_scheduler_is_a_clear_error():
+    with pytest.raises(StudyError, match='cannot reach the Dask scheduler at'):
+        with StudyCluster(scheduler='tcp://127.0.0.1:9', connect_timeout=2.0):
+            pass
+
+
+# ------------------------------------------------------------------ a real cluster
+SMALL_STUDY = ['--sizes', '3', '--realizations', '2', '--big', '4', '--quad', '1',
+               '--mode', 'digital', '--no-progress', '--no-figures']
+DEADLINE_S = 120.0
+
+
+def _dask(command, *args, log):
+    """Start ``dask scheduler|worker ARGS`` (the venv's `dask` CLI) in its own session."""
+    dask_cli = Path(sys.executable).with_name('dask')
+    argv = ([str(dask_cli), command] if dask_cli.exists()
+            else [sys.executable, '-m', f'distributed.cli.dask_{command}'])
+    return subprocess.Popen(argv + list(args), stdout=log, stderr=subprocess.STDOUT,
+                            start_new_session=True)
+
+
+def _stop(process):
+    if process.poll() is None:
+        os.killpg(process.pid, signal.SIGTERM)
+        try:
+            process.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait(timeout=30)
+
+
+@pytest.fixture(scope='module')
+def dask_cluster(tmp_path_factory):
+    """A real `dask scheduler` and two `dask worker` processes (with nannies) on 127.0.0.1,
+    on free ports; yields (address, log directory)."""
+    distributed = pytest.importorskip('distributed')
+    root = tmp_path_factory.mktemp('dask')
+    scheduler_file = root / 'scheduler.json'
+    processes = []
+    logs = []
+    try:
+        log = open(root / 'scheduler.log', 'w')
+        logs.append(log)
+        processes.append(_dask('scheduler', '--host', '127.0.0.1', '--port', '0',
+                               '--no-dashboard', '--dashboard-address', '127.0.0.1:0',
+                               '--scheduler-file', str(scheduler_file), log=log))
+        deadline = time.monotonic() + DEADLINE_S
+        while not scheduler_file.exists() or not scheduler_file.read_text().strip():
+            assert processes[0].poll() is None, (root / 'scheduler.log').read_text()
+            assert time.monotonic() < deadline, 'the dask scheduler wrote no address'
+            time.sleep(0.1)
+        address = json.loads(scheduler_file.read_text())['address']
+        assert address.startswith('tcp://127.0.0.1:'), address
+        for index in range(2):
+            log = open(root / f'worker{index}.log', 'w')
+            logs.append(log)
+            processes.append(_dask('worker', address, '--host',
+                                   '127.0.0.1', '--nthreads', '1', '--no-dashboard',
+                                   '--name', f'worker{index}', log=log))
+        with distributed.Client(address, timeout=DEADLINE_S) as client:
+            client.wait_for_workers(2, timeout=DEADLINE_S)
+        yield address, root
+    finally:
+        for process in reversed(processes):
+            _stop(process)
+        for log in logs:
+            log.close()
+
+
+def _study_command(out, *extra):
+    return [sys.executable, '-m', 'dot_assign_ros.cli', 'study', *SMALL_STUDY, '--out',
+            str(out), *extra]
+
+
+def _workers_that_ran(out) -> set:
+    with open(out / 'timings.csv', newline='') as stream:
+        return {row['worker'] for row in csv.DictReader(stream)}
+
+
+def test_study_on_a_dask_scheduler_gives_the_local_rows(study, dask_cluster, tmp_path):
+    local, _, _ = study
+    address, root = dask_cluster
+    done = subprocess.run(_study_command(tmp_path, '--scheduler', address),
+                          capture_output=True, text=True, timeout=DEADLINE_S)
+    assert done.returncode == 0, done.stderr
+    assert f'scheduler {address} (2 workers)' in done.stdout
+    assert (tmp_path / 'results.csv').read_bytes() == (local / 'results.csv').read_bytes()
+    ran_on = _workers_that_ran(tmp_path)
+    assert ran_on and all(w.startswith('tcp://127.0.0.1:') for w in ran_on), ran_on
+    assert json.loads((tmp_path / 'summary.json').read_text())['config']['scheduler'] == \
+        address
+
+
+KILL_STUDY = ['--sizes', '5', '--realizations', '8', '--big', '0', '--quad', '0',
+              '--mode', 'digital', '--no-progress', '--no-figures']
+
+
+def test_a_worker_killed_mid_study_has_its_tasks_rerun(dask_cluster, tmp_path):
+    import distributed
+    address, root = dask_cluster
+    reference = tmp_path / 'local'
+    assert main([*KILL_STUDY, '--workers', '1', '--out', str(reference)]) == 0
+    env = dict(os.environ, DASK_SCHEDULER_ADDRESS=address)      # the study's only pointer
+    out = tmp_path / 'cluster'
+    with distributed.Client(address, timeout=DEADLINE_S) as client:
+        pids = client.run(os.getpid)
+        assert len(pids) == 2
+        study_process = subprocess.Popen(
+            [sys.executable, '-m', 'dot_assign_ros.cli', 'study', *KILL_STUDY, '--out',
+             str(out)], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            deadline = time.monotonic() + DEADLINE_S
+            victim = None
+            while victim is None:
+                assert study_process.poll() is None, study_process.communicate()
+                assert time.monotonic() < deadline, 'no worker ever got a study task'
+                busy = [w for w, keys in client.processing().items()
+                        if any(str(k).startswith('dot-assign-study-') for k in keys)]
+                victim = busy[0] if busy else None
+                if victim is None:
+                    time.sleep(0.01)
+            os.kill(pids[victim], signal.SIGKILL)          # from outside, mid-task
+            stdout, stderr = study_process.communicate(timeout=DEADLINE_S)
+        finally:
+            if study_process.poll() is None:
+                study_process.kill()
+                study_process.wait(timeout=30)
+        assert study_process.returncode == 0, stderr
+        with pytest.raises(ProcessLookupError):
+            os.kill(pids[victim], 0)
+        assert victim not in client.scheduler_info(n_workers=-1)['workers']
+    assert (out / 'results.csv').read_bytes() == (reference / 'results.csv').read_bytes()
+    assert len(_rows(out)) == 16
