@@ -117,10 +117,6 @@ class RunSpec:
         """The seeded scenario this run simulates (ScenarioError if a grid value is bad)."""
         return builtin_scenario(self.model, self.n, seed=self.seed, **dict(self.grid))
 
-    def key(self) -> tuple:
-        """What identifies the run's row: (model, n, seed, policy, grid values...)."""
-        return (self.model, self.n, self.seed, self.policy) + tuple(v for _, v in self.grid)
-
 
 @dataclass(frozen=True)
 class StudyTask:
