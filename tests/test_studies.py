@@ -248,7 +248,7 @@ def _stop(process):
 def dask_cluster(tmp_path_factory):
     """A real `dask scheduler` and two `dask worker` processes (with nannies) on 127.0.0.1,
     on free ports; yields (address, log directory)."""
-    distributed = pytest.importorskip('distributed')
+    import distributed
     root = tmp_path_factory.mktemp('dask')
     scheduler_file = root / 'scheduler.json'
     processes = []
@@ -306,6 +306,15 @@ def test_study_on_a_dask_scheduler_gives_the_local_rows(study, dask_cluster, tmp
         address
 
 
+def _alive(pid) -> bool:
+    """Whether ``pid`` runs (a zombie its nanny has not reaped yet does not)."""
+    try:
+        state = Path(f'/proc/{pid}/stat').read_text().rpartition(')')[2].split()[0]
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+    return state != 'Z'
+
+
 KILL_STUDY = ['--sizes', '5', '--realizations', '8', '--big', '0', '--quad', '0',
               '--mode', 'digital', '--no-progress', '--no-figures']
 
@@ -341,8 +350,7 @@ def test_a_worker_killed_mid_study_has_its_tasks_rerun(dask_cluster, tmp_path):
                 study_process.kill()
                 study_process.wait(timeout=30)
         assert study_process.returncode == 0, stderr
-        with pytest.raises(ProcessLookupError):
-            os.kill(pids[victim], 0)
+        assert not _alive(pids[victim])
         assert victim not in client.scheduler_info(n_workers=-1)['workers']
     assert (out / 'results.csv').read_bytes() == (reference / 'results.csv').read_bytes()
     assert len(_rows(out)) == 16
