@@ -19,7 +19,7 @@ from dot_assign_ros.studies import (CSV_FIELDS, FIGURES, main, run_study, StudyC
                                     StudyError, TIMING_FIELDS)
 
 PNG_SIGNATURE = b'\x89PNG\r\n\x1a\n'
-BUDGET_S = 60.0      # generous: a shared 2-core machine; speed targets live in benchmarks/
+BUDGET_S = 180.0     # a hang guard (shared 2-core machine); speed targets live in benchmarks/
 
 
 @pytest.fixture(scope='module')
