@@ -40,15 +40,15 @@ def run_case(agents, rate, duration, processes, executor, domain_id):
     if result.status != RunStatus.SUCCEEDED:
         return {'agents': agents, 'rate': rate, 'processes': processes, 'executor': executor,
                 'status': result.status.value, 'message': result.message}
-    wall = float(result.summary['wall_time'])
-    steps = int(result.summary['steps'])
-    steps_per_second = float(result.summary['steps_per_second'])
+    wall = result.summary.wall_time
+    steps = result.summary.steps
+    steps_per_second = result.summary.steps_per_second
     return {'agents': agents, 'rate': rate, 'processes': processes, 'executor': executor,
             'status': 'ok', 'steps': steps, 'sim_wall_time': wall,
             'steps_per_second': steps_per_second,
             'real_time_factor': steps_per_second / rate,
             'run_real_time_factor': duration / wall,
-            'assignment_time': float(result.summary['assignment_time']),
+            'assignment_time': result.summary.assignment_time,
             'graph_wall_time': result.wall_time,
             'total_over_optimum': result.total_cost / result.predicted_optimum}
 

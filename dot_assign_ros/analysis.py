@@ -31,7 +31,7 @@ agent i whose assigned target j is active,
            \\tilde z_k = [x_k - g_j;\\ y_k - g_j]
 
 (:meth:`DigitalLQT.interval_cost`); switches between consecutive adopted plans
-over the agents still active (:func:`count_switches`), the captures, and the
+over the agents still active (the core's :class:`PlanLedger`), the captures, and the
 assignment compute time (Σ of the adopted plans' cost-matrix + solve times).
 The predicted optimum is re-planned from the step-0 states with the core.
 
@@ -64,14 +64,18 @@ from . import bag_io
 from . import msg_conversions as conv
 from .core.lqt import zoh_discretize
 from .core.models import BUILTIN_MODELS, get_model
-from .core.planning import count_switches, make_plan, Pricing
+from . import topics
+from .core.kinds import EventKind, Mode
+from .core.planning import Pricing
+from .core.run import optimal_plan, PlanLedger
 from .core.scenario import agent_name, Scenario, target_name
+from .core.world import interval_costs
 
 __all__ = ['AnalysisError', 'BagAnalysis', 'analyze_bag', 'analyze_bags', 'comparison_table',
            'write_figures', 'main']
 
 LABELS = {'dyn': 'Dyn', 'emd': 'EMD'}
-_ENTITY_TOPIC = re.compile(r'^/(agent|target)_(0|[1-9][0-9]*)/(odom|state|cmd|goal)$')
+_ENTITY_TOPIC = re.compile(r'^(agent|target)_(0|[1-9][0-9]*)/(odom|state|cmd|goal)$')
 
 
 class AnalysisError(ValueError):
@@ -102,8 +106,10 @@ class BagAnalysis:
         Σ compute time (s) of the plans the world adopted.
     predicted_optimum : float
         Σ C[i, σ*(i)] of the optimal plan from the step-0 states.
-    summary : dict
-        The live ``/sim/summary`` (text values, ``agent_costs`` floats), empty if absent.
+    summary : RunSummary or None
+        The live ``sim/summary``, None if absent.
+    namespace : str
+        The graph namespace the bag's topics are under ('' for the root).
     """
 
     path: str
@@ -129,7 +135,8 @@ class BagAnalysis:
     predicted_optimum: float
     final_assignment: dict
     message_counts: dict
-    summary: dict = field(default_factory=dict)
+    summary: object = None
+    namespace: str = ''
     recovered_from: str = ''
     scenario_source: str = '/sim/scenario'
     notes: list = field(default_factory=list)
@@ -150,16 +157,14 @@ class BagAnalysis:
         Empty when the bag has no ``/sim/summary``.
         """
         s = self.summary
-        if not s:
+        if s is None:
             return {}
-        live_total = float(s['total_cost'])
-        live_agents = np.asarray(s.get('agent_costs', []), dtype=float)
-        out = {'total_cost': _relative(self.total_cost, live_total),
-               'switches': self.switches - int(s['switches']),
-               'plans': self.plans - int(s['plans']),
-               'captures': self.captures - int(s['captures']),
-               'assignment_time': _relative(self.assignment_time,
-                                            float(s['assignment_time']))}
+        live_agents = np.asarray(s.agent_costs, dtype=float)
+        out = {'total_cost': _relative(self.total_cost, s.total_cost),
+               'switches': self.switches - s.switches,
+               'plans': self.plans - s.plans,
+               'captures': self.captures - len(s.captures),
+               'assignment_time': _relative(self.assignment_time, s.assignment_time)}
         if live_agents.shape == self.final_costs.shape:
             out['agent_costs'] = max((_relative(a, b) for a, b in
                                       zip(self.final_costs, live_agents)), default=0.0)
@@ -184,7 +189,8 @@ class BagAnalysis:
             'capture_list': self.capture_list, 'assignment_time': self.assignment_time,
             'final_assignment': {str(k): v for k, v in self.final_assignment.items()},
             'message_counts': self.message_counts,
-            'live_summary': {k: v for k, v in self.summary.items()},
+            'namespace': self.namespace,
+            'live_summary': self.summary.as_dict() if self.summary is not None else {},
             'live_differences': self.live_differences(),
             'notes': list(self.notes), 'figures': dict(self.figures),
         }
@@ -220,7 +226,8 @@ class _Recorded:
         self.adopted: list = []         # (adoption step, plan)
         self.plans: list = []           # plans on /plan
         self.events: list = []
-        self.summary: dict = {}
+        self.summary = None
+        self.namespace = ''
         self.clock_ns: list = []
         self.joint_names: dict = {}     # /<entity>/state → first JointState names
         self.counts: dict = {}
@@ -246,12 +253,25 @@ def _messages(reader, connections):
     return reader.messages(connections=connections) if connections else iter(())
 
 
+def _namespace(reader) -> str:
+    """The graph namespace of the bag's topics ('' for the root), from the sim's own."""
+    for topic in (topics.SCENARIO, topics.SUMMARY, topics.PLAN, topics.CLOCK):
+        suffix = '/' + topic.name
+        for connection in reader.connections:
+            if connection.topic.endswith(suffix):
+                return connection.topic[:-len(suffix)]
+    return ''
+
+
 def _read_scenario_yaml(path: Path):
+    """(scenario YAML or None, graph namespace) of a bag."""
     with _open(path) as reader:
-        connections = [c for c in reader.connections if c.topic == '/sim/scenario']
+        namespace = _namespace(reader)
+        name = topics.SCENARIO.resolve(namespace)
+        connections = [c for c in reader.connections if c.topic == name]
         for connection, _, raw in _messages(reader, connections):
-            return reader.deserialize(raw, connection.msgtype).data
-    return None
+            return reader.deserialize(raw, connection.msgtype).data, namespace
+    return None, namespace
 
 
 def _setup_from_scenario(text: str) -> _Setup:
@@ -261,11 +281,14 @@ def _setup_from_scenario(text: str) -> _Setup:
                   scenario.target_goals, '/sim/scenario', [])
 
 
-def _infer_setup(reader) -> _Setup:
+def _infer_setup(reader, namespace: str) -> _Setup:
     """Entities, built-in models and period from topic names, state names and /clock."""
     entities = {'agent': {}, 'target': {}}
+    prefix = namespace + '/'
     for connection in reader.connections:
-        match = _ENTITY_TOPIC.match(connection.topic)
+        if not connection.topic.startswith(prefix):
+            continue
+        match = _ENTITY_TOPIC.match(connection.topic[len(prefix):])
         if match:
             kind, index, leaf = match.group(1), int(match.group(2)), match.group(3)
             entities[kind].setdefault(index, set()).add(leaf)
@@ -281,7 +304,7 @@ def _infer_setup(reader) -> _Setup:
     point_mass = by_names.get(conv.POINT_MASS_STATES)
 
     def model_of(kind, index):
-        topic = f'/{kind}_{index}/state'
+        topic = topics.STATE.resolve(namespace, entity=f'{kind}_{index}')
         if topic in names:
             if names[topic] not in by_names:
                 raise AnalysisError(f'{topic} names states {names[topic]} of no built-in model '
@@ -291,7 +314,8 @@ def _infer_setup(reader) -> _Setup:
 
     clock = []
     for connection, _, raw in _messages(
-            reader, [c for c in reader.connections if c.topic == '/clock']):
+            reader, [c for c in reader.connections
+                     if c.topic == topics.CLOCK.resolve(namespace)]):
         clock.append(bag_io.message_stamp_ns(connection.msgtype, raw))
     if len(clock) < 2:
         raise AnalysisError('the bag has no /sim/scenario and too little /clock to find the '
@@ -306,27 +330,26 @@ def _infer_setup(reader) -> _Setup:
                    f'their built-in parameters, control period {period!r} s from /clock'])
 
 
-def _read(path: Path, setup_text: str | None) -> tuple[_Setup, _Recorded]:
+def _read(path: Path, setup_text: str | None, namespace: str) -> tuple[_Setup, _Recorded]:
     rec = _Recorded()
+    rec.namespace = namespace
     with _open(path) as reader:
         setup = (_setup_from_scenario(setup_text) if setup_text is not None
-                 else _infer_setup(reader))
+                 else _infer_setup(reader, namespace))
         period = setup.period
         models = setup.models
         kinds = {}
         for i, name in enumerate(setup.agent_models):
             model = models[name]
-            leaf = 'odom' if conv.odometry_is_exact(model) else 'state'
-            kinds[f'/{agent_name(i)}/{leaf}'] = ('state', model)
-            kinds[f'/{agent_name(i)}/cmd'] = ('cmd', model, i)
+            kinds[_state_topic(namespace, agent_name(i), model)] = ('state', model)
+            kinds[topics.CMD.resolve(namespace, agent=agent_name(i))] = ('cmd', model, i)
         for j, name in enumerate(setup.target_models):
             model = models[name]
-            leaf = 'odom' if conv.odometry_is_exact(model) else 'state'
-            kinds[f'/{target_name(j)}/{leaf}'] = ('state', model)
-            kinds[f'/{target_name(j)}/goal'] = ('goal', model, j)
-        kinds.update({'/plan': ('plan',), '/sim/active_plan': ('adopted',),
-                      '/sim/captures': ('event',), '/sim/summary': ('summary',),
-                      '/clock': ('clock',)})
+            kinds[_state_topic(namespace, target_name(j), model)] = ('state', model)
+            kinds[topics.GOAL.resolve(namespace, target=target_name(j))] = ('goal', model, j)
+        kinds.update({topic.resolve(namespace): (kind,) for topic, kind in (
+            (topics.PLAN, 'plan'), (topics.ACTIVE_PLAN, 'adopted'), (topics.EVENTS, 'event'),
+            (topics.SUMMARY, 'summary'), (topics.CLOCK, 'clock'))})
         rec.counts = {c.topic: c.msgcount for c in reader.connections}
         wanted = [c for c in reader.connections if c.topic in kinds]
         for connection, _, raw in _messages(reader, wanted):
@@ -359,6 +382,12 @@ def _read(path: Path, setup_text: str | None) -> tuple[_Setup, _Recorded]:
     return setup, rec
 
 
+def _state_topic(namespace: str, entity: str, model) -> str:
+    """The topic that carries ``entity``'s exact state for its model."""
+    topic = topics.ODOM if conv.odometry_is_exact(model) else topics.STATE
+    return topic.resolve(namespace, entity=entity)
+
+
 def _state(msg, model) -> np.ndarray:
     if hasattr(msg, 'pose'):
         return conv.odometry_to_state(msg, model)
@@ -372,17 +401,18 @@ def _activity(setup: _Setup, events: list):
     n, m = len(setup.agent_models), len(setup.target_models)
     agent_stop = [math.inf] * n
     target_start, target_stop = [0] * m, [math.inf] * m
-    appears = {e['target'] for e in events if e['event'] == 'appeared' and 'target' in e}
+    appears = {e.target for e in events if e.kind == EventKind.APPEARED
+               and e.target is not None}
     for j in appears:
         target_start[j] = math.inf
     for e in events:
-        step = int(round(e['time'] / h))
-        if e['event'] in ('captured', 'lost', 'removed') and 'agent' in e:
-            agent_stop[e['agent']] = min(agent_stop[e['agent']], step)
-        if e['event'] == 'captured' and 'target' in e:
-            target_stop[e['target']] = min(target_stop[e['target']], step)
-        if e['event'] == 'appeared' and 'target' in e:
-            target_start[e['target']] = min(target_start[e['target']], step)
+        step = int(round(e.time / h))
+        if e.kind != EventKind.APPEARED and e.agent is not None:
+            agent_stop[e.agent] = min(agent_stop[e.agent], step)
+        if e.kind == EventKind.CAPTURED and e.target is not None:
+            target_stop[e.target] = min(target_stop[e.target], step)
+        if e.kind == EventKind.APPEARED and e.target is not None:
+            target_start[e.target] = min(target_start[e.target], step)
     return agent_stop, target_start, target_stop
 
 
@@ -402,16 +432,16 @@ def _plan_schedule(rec: _Recorded, period: float):
             index = bisect.bisect_right(steps, k)
             return unique[index - 1][1] if index else None
         return at, unique
-    # No /sim/active_plan: the sim's rule over every plan heard on /plan.
-    plans = {p.plan_id: p for p in rec.plans}
+    # No sim/active_plan: the sim's rule (the core's PlanLedger) over every plan on plan.
+    ledger = PlanLedger()
+    for plan in rec.plans:
+        ledger.receive(plan)
 
     def at(k):
-        t = k * period
-        eps = 1e-9 * max(1.0, t)
-        valid = [p for p in plans.values() if p.time <= t + eps and t < p.valid_until - eps]
-        return max(valid, key=lambda p: (p.time, p.plan_id)) if valid else None
+        found = ledger.in_force(k * period)
+        return None if found is None else found[0]
     order, last = [], None
-    for k in range(int(round(max([p.time for p in plans.values()] or [0]) / period)) + 1):
+    for k in range(int(round(max([p.time for p in rec.plans] or [0]) / period)) + 1):
         plan = at(k)
         if plan is not None and (last is None or plan.plan_id != last.plan_id):
             order.append((k, plan))
@@ -424,18 +454,17 @@ def _analyze(path: Path, storage: str, setup: _Setup, rec: _Recorded) -> BagAnal
     n, m = len(setup.agent_models), len(setup.target_models)
     K, h = setup.num_steps, setup.period
     d = next(iter(sc_models.values())).state_dim
-    pricing = Pricing(sc_models, 'digital', h)
+    pricing = Pricing(sc_models, Mode.DIGITAL, h)
     agent_stop, target_start, target_stop = _activity(setup, rec.events)
     plan_at, adopted = _plan_schedule(rec, h)
     if not adopted:
         raise AnalysisError(f'{path}: no plan in the bag (/sim/active_plan or /plan)')
 
-    def topic(kind, index, model_name):
-        leaf = 'odom' if conv.odometry_is_exact(sc_models[model_name]) else 'state'
-        return f'/{kind}_{index}/{leaf}'
-    agent_states = [rec.states.get(topic('agent', i, name), {})
+    def topic(entity, model_name):
+        return _state_topic(rec.namespace, entity, sc_models[model_name])
+    agent_states = [rec.states.get(topic(agent_name(i), name), {})
                     for i, name in enumerate(setup.agent_models)]
-    target_states = [rec.states.get(topic('target', j, name), {})
+    target_states = [rec.states.get(topic(target_name(j), name), {})
                      for j, name in enumerate(setup.target_models)]
     goals = {}
     for j in range(m):
@@ -479,7 +508,7 @@ def _analyze(path: Path, storage: str, setup: _Setup, rec: _Recorded) -> BagAnal
         missing = []
         if plan is None:
             missing.append('a plan in force')
-        groups = {}
+        rows, cols = [], []
         for i in range(n):
             if not k < agent_stop[i] or plan is None:
                 continue
@@ -494,31 +523,27 @@ def _analyze(path: Path, storage: str, setup: _Setup, rec: _Recorded) -> BagAnal
             if absent:
                 missing += absent
                 continue
-            groups.setdefault((setup.agent_models[i], setup.target_models[j]), []).append(
-                (i, j))
+            rows.append(i)
+            cols.append(j)
         if missing:
             steps_analyzed = k
             notes.append(f'step {k} (t = {k * h!r} s) lacks {", ".join(missing)}: costs stop '
                          'there')
             break
         cost = np.zeros(n)
-        for (a_model, t_model), pairs in groups.items():
-            lqt = pricing.pair(a_model, t_model)
-            rows = np.array([i for i, _ in pairs])
-            x = np.array([agent_states[i][k] for i, _ in pairs])
-            y = np.array([target_states[j][k] for _, j in pairs])
-            g = np.array([goals[j] for _, j in pairs])
-            u = np.array([commands[i][k] for i, _ in pairs])
-            cost[rows] = lqt.interval_cost(lqt.shifted(x, y, g), u)
+        if rows:
+            cost[rows] = interval_costs(
+                pricing, [(setup.agent_models[i], setup.target_models[j])
+                          for i, j in zip(rows, cols)],
+                np.array([agent_states[i][k] for i in rows]),
+                np.array([target_states[j][k] for j in cols]),
+                np.array([goals[j] for j in cols]), np.array([commands[i][k] for i in rows]))
         cumulative[k + 1] = cumulative[k] + cost
 
-    switches, previous = 0, None
+    # Switches and compute time: the adoptions replayed through the core's ledger.
+    ledger = PlanLedger()
     for step, plan in adopted:
-        if previous is not None:
-            active = {i for i in range(n) if step < agent_stop[i]}
-            switches += count_switches({a: t for a, t in previous.assignment.items()
-                                        if a in active}, plan.assignment)
-        previous = plan
+        ledger.adopt(plan, step * h, [i for i in range(n) if step < agent_stop[i]])
     final_plan = plan_at(K) or adopted[-1][1]
     final_assignment = {i: j for i, j in final_plan.assignment.items() if K < agent_stop[i]}
 
@@ -527,17 +552,16 @@ def _analyze(path: Path, storage: str, setup: _Setup, rec: _Recorded) -> BagAnal
     targets0 = [j for j in range(m) if target_start[j] <= 0 < target_stop[j]
                 and 0 in target_states[j] and j in goals]
     if agents0 and targets0:
-        optimum = make_plan(
-            pricing, 'dyn', 0.0, agents=agents0,
-            agent_models=[setup.agent_models[i] for i in agents0],
+        optimum = optimal_plan(pricing, dict(
+            agents=agents0, agent_models=[setup.agent_models[i] for i in agents0],
             agent_states=np.array([agent_states[i][0] for i in agents0]), targets=targets0,
             target_models=[setup.target_models[j] for j in targets0],
             target_states=np.array([target_states[j][0] for j in targets0]),
-            goals=np.array([goals[j] for j in targets0])).predicted_cost
+            goals=np.array([goals[j] for j in targets0]))).predicted_cost
     if reconstructed:
         notes.append(f'{reconstructed} command(s) missing from the bag were solved from '
                      'consecutive states (x_{k+1} = Φ x_k + Γ u_k; exact to rounding)')
-    captures = [e for e in rec.events if e['event'] == 'captured']
+    captures = [e for e in rec.events if e.kind == EventKind.CAPTURED]
     if rec.clock_ns and len(rec.clock_ns) > 1:
         spacing = float(np.median(np.diff(np.array(sorted(rec.clock_ns), dtype=np.int64))))
         if abs(spacing / 1e9 - h) > 1e-9:
@@ -550,15 +574,15 @@ def _analyze(path: Path, storage: str, setup: _Setup, rec: _Recorded) -> BagAnal
         complete=steps_analyzed == K, times=times, agent_costs=cumulative,
         agent_trajectories=agent_traj, target_trajectories=target_traj,
         position_indices=tuple(positions),
-        total_cost=float(cumulative[steps_analyzed].sum()), switches=switches,
+        total_cost=float(cumulative[steps_analyzed].sum()), switches=ledger.switches,
         plans=len(adopted), plans_published=len({p.plan_id for p in rec.plans}),
         captures=len(captures),
-        capture_list=[{'time': e['time'], 'agent': e['agent'], 'target': e['target']}
+        capture_list=[{'time': e.time, 'agent': e.agent, 'target': e.target}
                       for e in captures],
-        assignment_time=float(sum(plan.compute_time for _, plan in adopted)),
+        assignment_time=float(ledger.assignment_time),
         predicted_optimum=float(optimum), final_assignment=final_assignment,
-        message_counts=rec.counts, summary=rec.summary, scenario_source=setup.source,
-        notes=notes)
+        message_counts=rec.counts, summary=rec.summary, namespace=rec.namespace,
+        scenario_source=setup.source, notes=notes)
 
 
 def analyze_bag(path, out_dir=None) -> BagAnalysis:
@@ -579,12 +603,12 @@ def analyze_bag(path, out_dir=None) -> BagAnalysis:
         try:
             if not bag_io.bag_is_complete(path):
                 raise bag_io.BagError('incomplete')
-            text = _read_scenario_yaml(path)
+            text, namespace = _read_scenario_yaml(path)
         except (bag_io.BagError, AnyReaderError, ReaderError, OSError):
             source = bag_io.recover_bag(path, Path(scratch) / path.name)
             recovered_from = str(path)
-            text = _read_scenario_yaml(source)
-        setup, rec = _read(source, text)
+            text, namespace = _read_scenario_yaml(source)
+        setup, rec = _read(source, text, namespace)
         result = _analyze(path, storage, setup, rec)
     result.recovered_from = recovered_from
     if recovered_from:
@@ -665,6 +689,14 @@ def _fmt(value, spec='.9g') -> str:
     return str(value)
 
 
+def _live(result, name: str) -> str:
+    """A count of the live summary, '-' without one."""
+    if result.summary is None:
+        return '-'
+    value = getattr(result.summary, name)
+    return str(len(value) if isinstance(value, list) else value)
+
+
 def comparison_table(results) -> str:
     """One column per bag: recomputed totals, the live summary's, and their differences."""
     labels = _labels(results)
@@ -676,7 +708,7 @@ def comparison_table(results) -> str:
                                   for r in results]),
             ('steps analysed', [f'{r.steps_analyzed} / {r.num_steps}' for r in results]),
             ('total cost', [_fmt(r.total_cost) for r in results]),
-            ('live total cost', [_fmt(float(r.summary['total_cost'])) if r.summary else '-'
+            ('live total cost', [_fmt(r.summary.total_cost) if r.summary else '-'
                                  for r in results]),
             ('relative difference', [_fmt(r.live_differences().get('total_cost'), '.2e')
                                      for r in results]),
@@ -685,11 +717,11 @@ def comparison_table(results) -> str:
             ('predicted optimum', [_fmt(r.predicted_optimum) for r in results]),
             ('total / optimum', [_fmt(r.total_cost / r.predicted_optimum, '.6f')
                                  for r in results]),
-            ('switches (live)', [f'{r.switches} ({r.summary.get("switches", "-")})'
+            ('switches (live)', [f'{r.switches} ({_live(r, "switches")})'
                                  for r in results]),
-            ('plans adopted (live)', [f'{r.plans} ({r.summary.get("plans", "-")})'
+            ('plans adopted (live)', [f'{r.plans} ({_live(r, "plans")})'
                                       for r in results]),
-            ('captures (live)', [f'{r.captures} ({r.summary.get("captures", "-")})'
+            ('captures (live)', [f'{r.captures} ({_live(r, "captures")})'
                                  for r in results]),
             ('assignment time', [f'{1e3 * r.assignment_time:.2f} ms' for r in results]),
             ('messages', [str(sum(r.message_counts.values())) for r in results])]

@@ -24,9 +24,10 @@ from rclpy.node import Node
 
 from . import msg_conversions as conv
 from . import qos
-from .core.assignment import BACKENDS
-from .core.planning import POLICIES, Pricing, make_plan
-from .core.world import ReplanSchedule
+from . import topics
+from .core.kinds import Backend, Mode, Policy, values
+from .core.planning import make_plan, Pricing
+from .core.run import ReplanSchedule
 from .node_common import (declare_scenario, diagnostics_msg, DropCounter, run_nodes,
                           StateChannel, StepBuffer)
 
@@ -41,27 +42,31 @@ class AssignmentNode(Node):
         self.scenario = declare_scenario(self)
         self.policy = self.declare_parameter(
             'policy', 'dyn',
-            ParameterDescriptor(description=f'assignment policy {POLICIES}: dyn = exact LQT '
-                                            'cost, planned once; emd = distance, re-planned '
-                                            'every replan_period')).value
+            ParameterDescriptor(description=f'assignment policy {values(Policy)}: dyn = exact '
+                                            'LQT cost, planned once; emd = distance, '
+                                            're-planned every replan_period',
+                                read_only=True)).value
         self.backend = self.declare_parameter(
             'backend', 'pot',
-            ParameterDescriptor(description=f'assignment solver {BACKENDS}')).value
+            ParameterDescriptor(description=f'assignment solver {values(Backend)}',
+                                read_only=True)).value
         self.recovery_timeout = self.declare_parameter(
             'recovery_timeout', 2.0,
             ParameterDescriptor(description='wall seconds a late-started instance waits for '
-                                            'the plan in force before planning anew')).value
-        if self.policy not in POLICIES:
-            raise ValueError(f'parameter policy must be one of {POLICIES}, got '
+                                            'the plan in force before planning anew',
+                                read_only=True)).value
+        if self.policy not in values(Policy):
+            raise ValueError(f'parameter policy must be one of {values(Policy)}, got '
                              f'{self.policy!r}')
         self.world_frame = self.declare_parameter(
             'world_frame', 'map',
-            ParameterDescriptor(description='REP-105 world-fixed frame of all states')).value
-        if self.backend not in BACKENDS:
-            raise ValueError(f'parameter backend must be one of {BACKENDS}, got '
+            ParameterDescriptor(description='REP-105 world-fixed frame of all states',
+                                read_only=True)).value
+        if self.backend not in values(Backend):
+            raise ValueError(f'parameter backend must be one of {values(Backend)}, got '
                              f'{self.backend!r}')
         sc = self.scenario
-        self.pricing = Pricing(sc.models, 'digital', sc.control_period)
+        self.pricing = Pricing(sc.models, Mode.DIGITAL, sc.control_period)
         self.pricing.prepare(sc.agent_models, sc.target_models)
         self.schedule = ReplanSchedule(self.policy, sc.step_of(sc.replan_period))
         self.drops = DropCounter(self.get_logger())
@@ -71,25 +76,28 @@ class AssignmentNode(Node):
         self.status = None
         self.handled_step = -1
         self.current = None           # the plan in force (core Plan)
-        self.planned_sets = None      # (agents, targets) the current plan covered
         self.plans_made = 0
         self.next_plan_id = 0
         self.first_status_wall = None
 
-        self.plan_pub = self.create_publisher(DiagnosticArray, '/plan', qos.PLANS)
-        self.target_pubs = [self.create_publisher(DiagnosticArray, f'/{n}/assigned_target',
-                                                  qos.LATCHED) for n in sc.agent_names]
-        self.diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.plan_pub = self.create_publisher(DiagnosticArray, topics.PLAN.name,
+                                              topics.PLAN.profile)
+        self.target_pubs = [self.create_publisher(
+            DiagnosticArray, topics.ASSIGNED_TARGET.relative(agent=n),
+            topics.ASSIGNED_TARGET.profile) for n in sc.agent_names]
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS.name,
+                                                     topics.DIAGNOSTICS.profile)
         self.state_subscriptions = []
         self._subscribe_states()
         for j, name in enumerate(sc.target_names):
             channel = StateChannel(sc.models[sc.target_models[j]])
-            self.create_subscription(channel.msg_type, f'/{name}/goal',
+            self.create_subscription(channel.msg_type, topics.GOAL.relative(target=name),
                                      lambda m, j=j, c=channel: self._on_goal(j, c, m),
-                                     qos.LATCHED)
-        self.create_subscription(DiagnosticArray, '/sim/status', self._on_status, qos.LATCHED)
-        self.create_subscription(DiagnosticArray, '/sim/active_plan', self._on_active_plan,
-                                 qos.LATCHED)
+                                     topics.GOAL.profile)
+        self.create_subscription(DiagnosticArray, topics.SIM_STATUS.name, self._on_status,
+                                 topics.SIM_STATUS.profile)
+        self.create_subscription(DiagnosticArray, topics.ACTIVE_PLAN.name,
+                                 self._on_active_plan, topics.ACTIVE_PLAN.profile)
         # Wall-clock (steady) timers, though the node runs on sim time: under the
         # EventsExecutor, a node with sim-time timers now and then ignored SIGINT and
         # SIGTERM once the clock had stopped (it had to be SIGKILLed, in CI runs).
@@ -111,7 +119,7 @@ class AssignmentNode(Node):
             for index, name in enumerate(names):
                 channel = StateChannel(sc.models[models[index]])
                 self.state_subscriptions.append(self.create_subscription(
-                    channel.msg_type, f'/{name}/{channel.topic}',
+                    channel.msg_type, channel.topic.relative(entity=name),
                     lambda m, t=table, k=kind, i=index, c=channel: self._on_state(t, k, i, c, m),
                     qos.STATE_IN))
 
@@ -132,15 +140,15 @@ class AssignmentNode(Node):
             return
         # States and status travel on different topics, so a state may trail the
         # status by a step; only older ones are stale.
-        if self.status is not None and step < self.status['step'] - 2:
+        if self.status is not None and step < self.status.step - 2:
             self.drops.drop('stale_stamp', f'{kind}_{index} state for step {step} at step '
-                                           f'{self.status["step"]}')
+                                           f'{self.status.step}')
             return
         # Likewise a state may overtake its step's status; a state further ahead is
         # none the sim has published, and it would sit in the step buffer for good.
-        if self.status is not None and step > self.status['step'] + 2:
+        if self.status is not None and step > self.status.step + 2:
             self.drops.drop('future_stamp', f'{kind}_{index} state for step {step} at step '
-                                            f'{self.status["step"]}')
+                                            f'{self.status.step}')
             return
         table.setdefault(index, StepBuffer()).put(step, state)
         self._try_plan()
@@ -159,7 +167,7 @@ class AssignmentNode(Node):
         except conv.ConversionError as err:
             self.drops.drop('bad_status', str(err))
             return
-        if status['step'] <= self.handled_step:
+        if status.step <= self.handled_step:
             return
         if self.first_status_wall is None:
             self.first_status_wall = time.monotonic()
@@ -177,41 +185,21 @@ class AssignmentNode(Node):
         self._adopt(plan, recovered=True)
 
     # --------------------------------------------------------------- planning
-    def _active_sets(self):
-        status = self.status
-        agents = [i for i, s in enumerate(status['agent_status']) if s == 'active']
-        targets = [j for j, s in enumerate(status['target_status']) if s == 'active']
-        return agents, targets
-
-    def _event_since_plan(self, agents, targets) -> bool:
-        """A change the plan did not foresee: not a capture of an agent's own target."""
-        if self.current is None:
-            return False
-        planned_agents, planned_targets = self.planned_sets
-        status = self.status
-        if any(status['agent_status'][i] in ('lost', 'removed') for i in planned_agents):
-            return True
-        if set(targets) - set(planned_targets):
-            return True
-        return any(self.current.assignment.get(i) is not None
-                   and status['target_status'][self.current.assignment[i]] != 'active'
-                   for i in agents)
-
     def _try_plan(self):
         status = self.status
-        if status is None or status['step'] <= self.handled_step:
+        if status is None or status.step <= self.handled_step:
             return
-        step, t = status['step'], status['time']
+        step, t = status.step, status.time
         if self.current is None and step > 0:
             # Started mid-run: give the simulator's latched plan a chance to arrive.
             if time.monotonic() - self.first_status_wall < self.recovery_timeout:
                 return
-        agents, targets = self._active_sets()
-        event = self._event_since_plan(agents, targets)
-        expired = self.current is not None and t >= self.current.valid_until - 1e-9
-        if not (self.current is None or event or expired or self.schedule.due(step, False)):
+        reason = self.schedule.reason(step, t, self.current, status.agent_status,
+                                      status.target_status)
+        if not reason:
             self.handled_step = step
             return
+        agents, targets = status.active_agents(), status.active_targets()
         if not self._have_states(step, agents, targets):
             self._subscribe_states()
             return
@@ -224,17 +212,16 @@ class AssignmentNode(Node):
             target_states=self._stack(self.target_states, targets),
             goals=self._stack_goals(targets), backend=self.backend, emd_exponent=sc.emd_exponent,
             plan_id=self.next_plan_id)
-        plan.valid_until = min(self.schedule.valid_until(t, sc.control_period),
-                               status['next_event_time'])
+        plan.valid_until = self.schedule.valid_until(t, sc.control_period,
+                                                     status.next_event_time)
         self.handled_step = step
         self.plans_made += 1
         self.get_logger().info(
             f'plan {plan.plan_id} at t = {t:.3f} s over {len(agents)} agents, '
             f'{len(targets)} targets: predicted cost {plan.predicted_cost:.6g}, '
-            f'{1e3 * plan.compute_time:.2f} ms'
-            + (' (event)' if event else ''))
+            f'{1e3 * plan.compute_time:.2f} ms ({reason})')
         self._adopt(plan, recovered=False)
-        if self.policy == 'dyn':
+        if self.policy == Policy.DYN:
             self._unsubscribe_states()
 
     def _have_states(self, step, agents, targets) -> bool:
@@ -245,7 +232,7 @@ class AssignmentNode(Node):
                 and all(j in self.goals for j in targets))
 
     def _stack(self, table, indices):
-        step = self.status['step']
+        step = self.status.step
         return np.array([table[k].get(step) for k in indices])
 
     def _stack_goals(self, targets):
@@ -253,12 +240,11 @@ class AssignmentNode(Node):
 
     def _adopt(self, plan, recovered: bool):
         self.current = plan
-        self.planned_sets = (list(plan.agents), list(plan.targets))
         self.next_plan_id = plan.plan_id + 1
         if recovered:
             self.get_logger().info(f'recovered plan {plan.plan_id} (made at t = '
                                    f'{plan.time:.3f} s) from /sim/active_plan')
-            if self.policy == 'dyn':
+            if self.policy == Policy.DYN:
                 self._unsubscribe_states()
         models = self.scenario.target_models
         for i in plan.agents:
@@ -275,6 +261,7 @@ class AssignmentNode(Node):
 
 def main(args=None):
     return run_nodes('assignment_node', lambda nodes: nodes.append(AssignmentNode()), args)
+
 
 if __name__ == '__main__':
     sys.exit(main())

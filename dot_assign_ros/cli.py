@@ -14,6 +14,7 @@ import math
 import signal
 import sys
 
+from .core.kinds import Backend, Executor, Mode, Policy, RunStatus, Storage, values
 from .core.models import ModelError
 from .core.scenario import BUILTIN_SCENARIOS, ScenarioError, builtin_scenario, load_scenario
 
@@ -63,7 +64,7 @@ def _interrupt(signum, frame):
 
 
 def _cmd_run(args) -> int:
-    from .runner import GraphRun, RunStatus
+    from .runner import GraphRun
     scenario = scenario_from_args(args)
     if args.timeout is not None and not args.timeout > 0:
         raise ValueError(f'--timeout must be > 0 s, got {args.timeout}')
@@ -71,15 +72,19 @@ def _cmd_run(args) -> int:
                    controller_processes=args.processes, real_time=args.real_time,
                    bag=args.bag, bag_storage=args.storage, backend=args.backend,
                    executor=args.executor, command_timeout=args.command_timeout,
-                   log_dir=args.log_dir)
+                   log_dir=args.log_dir, namespace=args.namespace)
+    # Progress on stderr: with --json, stdout is the JSON alone.
     print(f'running {scenario.name}: {scenario.num_agents} agents, {scenario.num_targets} '
           f'targets, policy {args.policy}, {scenario.num_steps} steps at '
-          f'{1 / scenario.control_period:g} Hz (logs: {run.log_dir})', flush=True)
+          f'{1 / scenario.control_period:g} Hz'
+          + (f' in {run.namespace}' if run.namespace else '')
+          + f' (logs: {run.log_dir})', file=sys.stderr if args.json else sys.stdout,
+          flush=True)
     # SIGTERM (a CI job cancelled, `timeout`) stops the graph as SIGINT does.
     signal.signal(signal.SIGTERM, _interrupt)
     result = run.run(timeout=args.timeout)
     if args.json:
-        print(json.dumps(result.as_dict(), indent=2, default=str))
+        print(json.dumps(result.as_dict(), indent=2))
     else:
         print(result.report())
     if result.status != RunStatus.SUCCEEDED:
@@ -95,16 +100,14 @@ def _cmd_reference(args) -> int:
     from .core.simulator import simulate
     scenario = scenario_from_args(args)
     result = simulate(scenario, args.policy, args.mode, args.backend)
-    summary = result.summary()
+    summary = result.summary().as_dict()
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
         width = max(len(k) for k in summary)
         for key, value in summary.items():
-            if key not in ('final_assignment', 'captures'):
+            if key not in ('final_assignment', 'captures', 'agent_costs'):
                 print(f'{key:<{width}}  {value}')
-        print(f'{"total / optimum":<{width}}  '
-              f'{summary["total_cost"] / summary["predicted_optimum"]:.6f}')
     return 0
 
 
@@ -124,29 +127,32 @@ def main(argv=None) -> int:
 
     run = sub.add_parser('run', help='run the node graph and print its result')
     _add_scenario_arguments(run)
-    run.add_argument('--policy', choices=('dyn', 'emd'), default='dyn')
-    run.add_argument('--backend', choices=('pot', 'scipy'), default='pot')
+    run.add_argument('--policy', choices=values(Policy), default=Policy.DYN)
+    run.add_argument('--backend', choices=values(Backend), default=Backend.POT)
     run.add_argument('--domain-id', type=int, help='ROS_DOMAIN_ID (default: the '
                                                    'environment\'s, else 0)')
+    run.add_argument('--namespace', default='',
+                     help='run the whole graph under this ROS namespace (default: the root)')
     run.add_argument('--processes', type=int,
-                     help='processes the controllers are split over (default: 1 up to 50 '
+                     help='processes the controllers are split over (default: 1 up to 100 '
                           'agents, else 2)')
-    run.add_argument('--executor', choices=('events', 'single'), default='events',
+    run.add_argument('--executor', choices=values(Executor), default=Executor.EVENTS,
                      help='executor of the controller processes (default: %(default)s)')
     run.add_argument('--real-time', action='store_true', help='pace to the wall clock')
     run.add_argument('--bag', metavar='DIR', help='record every topic into this bag')
-    run.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
+    run.add_argument('--storage', choices=values(Storage), default=Storage.MCAP)
     run.add_argument('--command-timeout', type=float, default=5.0,
                      help='wall s before a missing command marks its agent lost')
     run.add_argument('--timeout', type=float, help='wall s to wait for the run to end')
     run.add_argument('--log-dir', help='directory for each process\'s log')
-    run.add_argument('--json', action='store_true', help='print the result as JSON')
+    run.add_argument('--json', action='store_true',
+                     help='print the result as JSON on stdout (progress goes to stderr)')
 
     ref = sub.add_parser('reference', help='run the ROS-free reference simulator')
     _add_scenario_arguments(ref)
-    ref.add_argument('--policy', choices=('dyn', 'emd'), default='dyn')
-    ref.add_argument('--mode', choices=('digital', 'continuous'), default='digital')
-    ref.add_argument('--backend', choices=('pot', 'scipy'), default='pot')
+    ref.add_argument('--policy', choices=values(Policy), default=Policy.DYN)
+    ref.add_argument('--mode', choices=values(Mode), default=Mode.DIGITAL)
+    ref.add_argument('--backend', choices=values(Backend), default=Backend.POT)
     ref.add_argument('--json', action='store_true')
 
     sub.add_parser('study', help='the paper\'s Monte Carlo (see dot-assign study --help)',

@@ -1,10 +1,11 @@
 """controller_node: one agent's digital LQT policy.
 
-Runs in the agent's namespace (``/agent_<i>``): subscribes to its own state,
-its ``assigned_target`` and that target's state and goal; once it holds its
-state and its target's state for the same step, and a plan in force at that
-time, it publishes ``u_k = −K [x − g; y − g]`` on ``cmd`` stamped with the
-step's time. An agent with no target commands zero.
+Runs in the agent's namespace (``<graph>/agent_<i>``, the graph namespace being its
+parent): subscribes to its own state, its ``assigned_target`` and that target's state
+and goal; once it holds its state and its target's state for the same step, and a
+plan in force at that time (:func:`core.run.plan_holds`), it publishes
+``u_k = −K [x − g; y − g]`` on ``cmd`` stamped with the step's time. An agent with no
+target commands zero.
 
 ``controller_node`` runs one agent per process (with parameter services, so
 ``ros2 param`` reaches it); ``controllers --agents 0 1 …`` hosts many in one
@@ -25,9 +26,12 @@ from rclpy.utilities import remove_ros_args
 
 from . import msg_conversions as conv
 from . import qos
+from . import topics
+from .core.kinds import Executor, Mode, values
 from .core.planning import Pricing
+from .core.run import plan_holds
 from .node_common import (command_frame, declare_scenario, diagnostics_msg, DropCounter,
-                          EXECUTORS, run_nodes, StateChannel, StepBuffer)
+                          run_nodes, StateChannel, StepBuffer)
 
 __all__ = ['ControllerNode', 'main', 'main_many']
 
@@ -50,25 +54,26 @@ class ControllerNode(Node):
             self.agent = conv.entity_index(namespace, 'agent')
         except conv.ConversionError:
             raise ValueError(f'controller namespace {self.get_namespace()!r} must be '
-                             '/agent_<index>') from None
+                             '[<graph namespace>]/agent_<index>') from None
+        self.graph_namespace = topics.graph_namespace(self.get_namespace(), 1)
         if not 0 <= self.agent < sc.num_agents:
             raise ValueError(f'controller namespace {self.get_namespace()!r}: scenario '
                              f'{sc.name!r} has agents 0..{sc.num_agents - 1}')
         self.model = sc.models[sc.agent_models[self.agent]]
         if pricing is None:
-            pricing = Pricing(sc.models, 'digital', sc.control_period)
+            pricing = Pricing(sc.models, Mode.DIGITAL, sc.control_period)
         self.pricing = pricing
         self.pricing.prepare([sc.agent_models[self.agent]], sc.target_models)
         self.world_frame = self.declare_parameter(
             'world_frame', 'map',
-            ParameterDescriptor(description='REP-105 world-fixed frame of all states')).value
+            ParameterDescriptor(description='REP-105 world-fixed frame of all states',
+                                read_only=True)).value
         self.period = sc.control_period
         self.name = sc.agent_names[self.agent]
         self.drops = DropCounter(self.get_logger())
         self.channel = StateChannel(self.model)
         self.own = StepBuffer()
         self.plan = None                      # newest core Plan for this agent
-        self.plan_target_models = {}
         self.target_states = {}               # target → StepBuffer
         self.goals = {}
         self.target_subscriptions = {}
@@ -76,11 +81,18 @@ class ControllerNode(Node):
         self.commands_sent = 0
 
         self.cmd_msg = None
-        self.cmd_pub = self.create_publisher(conv.command_message_type(self.model), 'cmd',
-                                             qos.COMMAND)
-        self.channel.subscribe(self, self.channel.topic, self._on_own, qos.STATE_IN)
-        self.create_subscription(DiagnosticArray, 'assigned_target', self._on_plan,
-                                 qos.LATCHED)
+        self.cmd_pub = self.create_publisher(conv.command_message_type(self.model),
+                                             self._topic(topics.CMD, agent=self.name),
+                                             topics.CMD.profile)
+        self.channel.subscribe(self, self._topic(self.channel.topic, entity=self.name),
+                               self._on_own, qos.STATE_IN)
+        self.create_subscription(DiagnosticArray,
+                                 self._topic(topics.ASSIGNED_TARGET, agent=self.name),
+                                 self._on_plan, topics.ASSIGNED_TARGET.profile)
+
+    def _topic(self, topic, **names) -> str:
+        """A table topic's name in this controller's graph namespace."""
+        return topic.resolve(self.graph_namespace, **names)
 
     # ----------------------------------------------------------------- inputs
     def _on_own(self, msg):
@@ -104,7 +116,7 @@ class ControllerNode(Node):
 
     def _on_plan(self, msg):
         try:
-            plan, target_models = conv.msg_to_plan(msg)
+            plan, _ = conv.msg_to_plan(msg)
         except conv.ConversionError as err:
             self.drops.drop('bad_plan', str(err))
             return
@@ -121,13 +133,12 @@ class ControllerNode(Node):
                                                                    self.plan.plan_id):
             return
         self.plan = plan
-        self.plan_target_models = target_models
         target = plan.assignment.get(self.agent)
         if target is not None:
-            self._subscribe_target(target, target_models.get(target, ''))
+            self._subscribe_target(target)
         self._try_command()
 
-    def _subscribe_target(self, target: int, model_name: str):
+    def _subscribe_target(self, target: int):
         if target in self.target_subscriptions:
             return
         sc = self.scenario
@@ -135,11 +146,11 @@ class ControllerNode(Node):
         channel = StateChannel(model)
         name = sc.target_names[target]
         self.target_subscriptions[target] = (
-            channel.subscribe(self, f'/{name}/{channel.topic}',
+            channel.subscribe(self, self._topic(channel.topic, entity=name),
                               lambda m: self._on_target(target, channel, m), qos.STATE_IN),
-            self.create_subscription(channel.msg_type, f'/{name}/goal',
+            self.create_subscription(channel.msg_type, self._topic(topics.GOAL, target=name),
                                      lambda m: self._on_goal(target, channel, m),
-                                     qos.LATCHED))
+                                     topics.GOAL.profile))
 
     def _on_target(self, target, channel, msg):
         try:
@@ -170,8 +181,7 @@ class ControllerNode(Node):
         step = min(pending)
         x = self.own.get(step)
         t = step * self.period
-        eps = 1e-9 * max(1.0, t)
-        if not (self.plan.time <= t + eps and t < self.plan.valid_until - eps):
+        if not plan_holds(self.plan, t):
             return
         target = self.plan.assignment.get(self.agent)
         if target is None:
@@ -223,9 +233,12 @@ def main_many(args=None):
     parser = argparse.ArgumentParser(prog='controllers', description=main_many.__doc__)
     parser.add_argument('--agents', type=int, nargs='+', required=True,
                         help='agent indices to host')
-    parser.add_argument('--executor', choices=EXECUTORS, default='events',
+    parser.add_argument('--executor', choices=values(Executor), default=Executor.EVENTS,
                         help='rclpy executor (default: events, rclpy.experimental.'
                              'EventsExecutor)')
+    parser.add_argument('--namespace', default='',
+                        help="the graph's namespace (default: the root); each controller "
+                             'runs in <namespace>/agent_<i>')
     options = parser.parse_args(remove_ros_args(argv)[1:])
 
     def build(nodes):
@@ -233,7 +246,9 @@ def main_many(args=None):
         for i in options.agents:
             # Parameter services and /rosout on every one of many nodes would multiply
             # start-up time (about 5x); the process's nodes share one set of parameters.
-            node = ControllerNode(pricing=pricing, namespace=f'/agent_{i}',
+            node = ControllerNode(pricing=pricing,
+                                  namespace=f'{topics.graph_namespace(options.namespace)}'
+                                            f'/agent_{i}',
                                   start_parameter_services=False, enable_rosout=False)
             pricing = node.pricing
             nodes.append(node)
@@ -244,8 +259,10 @@ def main_many(args=None):
 
 
 def _publish_diagnostics_every_second(nodes):
-    diagnostics = nodes[0].create_publisher(DiagnosticArray, '/diagnostics', 10)
+    diagnostics = nodes[0].create_publisher(DiagnosticArray, topics.DIAGNOSTICS.name,
+                                            topics.DIAGNOSTICS.profile)
     nodes[0].create_timer(1.0, lambda: _publish_diagnostics(diagnostics, nodes))
+
 
 if __name__ == '__main__':
     sys.exit(main_many() if '--agents' in sys.argv else main())

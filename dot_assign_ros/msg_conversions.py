@@ -41,7 +41,11 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 
+from .core import kinds
+from .core.kinds import EntityStatus, EventKind, Policy
+from .core.run import RunEvent, RunSummary
 from .core.scenario import agent_name, target_name
+from .core.world import WorldStatus
 
 __all__ = [
     'ConversionError',
@@ -342,8 +346,8 @@ def state_to_joint_state(state, model, stamp_seconds: float,
     frame_id : str
         World frame the state is expressed in (REP-105).
     out : JointState, optional
-        A message this function filled before for the same model, to fill again and
-        return instead of a new one.
+        An empty JointState, or one this function filled before for the same model, to
+        fill and return instead of a new one.
 
     Returns
     -------
@@ -356,7 +360,7 @@ def state_to_joint_state(state, model, stamp_seconds: float,
     msg = JointState() if out is None else out
     _set_stamp(msg.header.stamp, stamp_seconds)
     msg.header.frame_id = frame_id
-    if out is None:
+    if out is None or not msg.name:
         msg.name = [str(name) for name in model.state_names]
     msg.position = x.tolist()
     return msg
@@ -471,8 +475,9 @@ def _require_zero(name: str, vector, axes: str, model) -> None:
 PLAN_STATUS = 'plan'
 SIM_STATUS = 'sim'
 SUMMARY_STATUS = 'summary'
+CAPTURE_STATUS = 'capture'
 ENTITY_PREFIXES = ('agent', 'target')
-INACTIVE_STATUSES = ('captured', 'lost', 'removed', 'pending')
+INACTIVE_STATUSES = tuple(s.value for s in EntityStatus if s != EntityStatus.ACTIVE)
 """Entity statuses a sim status message lists (every entity not listed is 'active')."""
 
 _INDEX = re.compile(r'(0|[1-9][0-9]*)')
@@ -597,13 +602,13 @@ def msg_to_plan(msg: DiagnosticArray):
     index → model name for the assigned targets. Every float is bit-exact;
     ``valid_until`` may be inf, the other floats must be finite.
     """
-    from .core.planning import Plan, POLICIES
+    from .core.planning import Plan
     where = 'plan'
     values = _head(msg, PLAN_STATUS, where)
     policy = _text(values, 'policy', where)
-    if policy not in POLICIES:
+    if policy not in kinds.values(Policy):
         raise ConversionError(f"plan: value 'policy' = {policy!r} is not one of "
-                              f'{", ".join(POLICIES)}')
+                              f'{", ".join(kinds.values(Policy))}')
     assignment, pair_costs, target_models = {}, {}, {}
     for status in msg.status[1:]:
         agent = entity_index(status.name, 'agent')
@@ -626,40 +631,38 @@ def msg_to_plan(msg: DiagnosticArray):
     return plan, target_models
 
 
-def sim_status_to_msg(time_s: float, step: int, next_event_time: float,
-                      agent_status: list, target_status: list) -> DiagnosticArray:
-    """The world's per-step status: time, next scheduled event, inactive entities.
+def sim_status_to_msg(status: WorldStatus) -> DiagnosticArray:
+    """The world's per-step status (``sim/status``): time, next event, inactive entities.
 
     Only entities that are not active are listed (status name = entity,
     message = 'captured' / 'lost' / 'removed' / 'pending'), keeping the
     message small for large swarms.
     """
     msg = DiagnosticArray()
-    msg.header.stamp = to_stamp(time_s)
+    msg.header.stamp = to_stamp(status.time)
     head = DiagnosticStatus(level=DiagnosticStatus.OK, name=SIM_STATUS,
-                            message=f'step {step}')
-    head.values = _key_values({'step': step, 'time': float(time_s),
-                               'next_event_time': float(next_event_time),
-                               'agents': len(agent_status), 'targets': len(target_status)})
+                            message=f'step {status.step}')
+    head.values = _key_values({'step': status.step, 'time': float(status.time),
+                               'next_event_time': float(status.next_event_time),
+                               'agents': len(status.agent_status),
+                               'targets': len(status.target_status)})
     msg.status.append(head)
-    for prefix, statuses in (('agent', agent_status), ('target', target_status)):
+    for prefix, statuses in (('agent', status.agent_status),
+                             ('target', status.target_status)):
         for index, state in enumerate(statuses):
-            if state != 'active':
+            if state != EntityStatus.ACTIVE:
                 msg.status.append(DiagnosticStatus(level=DiagnosticStatus.STALE,
-                                                   name=f'{prefix}_{index}', message=state))
+                                                   name=f'{prefix}_{index}',
+                                                   message=str(state)))
     return msg
 
 
-def msg_to_sim_status(msg: DiagnosticArray) -> dict:
-    """Inverse of :func:`sim_status_to_msg`.
-
-    Returns a dict with step, time, next_event_time (inf if none), agent_status and
-    target_status (lists of 'active' / 'captured' / …).
-    """
+def msg_to_sim_status(msg: DiagnosticArray) -> WorldStatus:
+    """Inverse of :func:`sim_status_to_msg`: a :class:`WorldStatus`, floats bit-exact."""
     where = 'sim status'
     values = _head(msg, SIM_STATUS, where)
-    tables = {'agent': ['active'] * _int(values, 'agents', where),
-              'target': ['active'] * _int(values, 'targets', where)}
+    tables = {'agent': [EntityStatus.ACTIVE] * _int(values, 'agents', where),
+              'target': [EntityStatus.ACTIVE] * _int(values, 'targets', where)}
     for status in msg.status[1:]:
         prefix = status.name.rpartition('_')[0]
         if prefix not in ENTITY_PREFIXES:
@@ -673,93 +676,126 @@ def msg_to_sim_status(msg: DiagnosticArray) -> dict:
         if status.message not in INACTIVE_STATUSES:
             raise ConversionError(f'sim status: {status.name} is {status.message!r}, not one '
                                   f'of {", ".join(INACTIVE_STATUSES)}')
-        table[index] = status.message
-    return {'step': _int(values, 'step', where),
-            'time': _float(values, 'time', where),
-            'next_event_time': _float(values, 'next_event_time', where, allow_inf=True),
-            'agent_status': tables['agent'], 'target_status': tables['target']}
+        table[index] = EntityStatus(status.message)
+    return WorldStatus(step=_int(values, 'step', where), time=_float(values, 'time', where),
+                       next_event_time=_float(values, 'next_event_time', where,
+                                              allow_inf=True),
+                       agent_status=tuple(tables['agent']),
+                       target_status=tuple(tables['target']))
 
 
-def event_to_msg(time_s: float, kind: str, agent: int | None = None,
-                 target: int | None = None) -> DiagnosticArray:
-    """One capture / loss / removal / appearance event (at least one of agent, target).
+def event_to_msg(event: RunEvent) -> DiagnosticArray:
+    """One capture / loss / removal / appearance (``sim/events``).
 
-    One status, named after the agent (else the target), message = ``kind``, level
+    One status, named after the agent (else the target), message = the kind, level
     WARN for 'lost'; values ``event``, ``time`` and ``agent`` / ``target`` names.
     """
-    if agent is None and target is None:
-        raise ConversionError(f'event {kind!r} names neither an agent nor a target')
     msg = DiagnosticArray()
-    msg.header.stamp = to_stamp(time_s)
-    name = agent_name(agent) if agent is not None else target_name(target)
-    status = DiagnosticStatus(level=DiagnosticStatus.WARN if kind == 'lost'
-                              else DiagnosticStatus.OK, name=name, message=kind)
-    values = {'event': kind, 'time': float(time_s)}
-    if agent is not None:
-        values['agent'] = agent_name(agent)
-    if target is not None:
-        values['target'] = target_name(target)
-    status.values = _key_values(values)
+    msg.header.stamp = to_stamp(event.time)
+    name = agent_name(event.agent) if event.agent is not None else target_name(event.target)
+    status = DiagnosticStatus(level=DiagnosticStatus.WARN if event.kind == EventKind.LOST
+                              else DiagnosticStatus.OK, name=name, message=str(event.kind))
+    status.values = _key_values(_event_values(event))
     msg.status.append(status)
     return msg
 
 
-def msg_to_event(msg: DiagnosticArray) -> dict:
-    """Inverse of :func:`event_to_msg`.
+def _event_values(event: RunEvent) -> dict:
+    values = {'event': str(event.kind), 'time': float(event.time)}
+    if event.agent is not None:
+        values['agent'] = agent_name(event.agent)
+    if event.target is not None:
+        values['target'] = target_name(event.target)
+    return values
 
-    Returns ``{'event': kind, 'time': s}`` plus ``'agent'`` and/or ``'target'``
-    (indices).
-    """
+
+def msg_to_event(msg: DiagnosticArray) -> RunEvent:
+    """Inverse of :func:`event_to_msg`."""
     if not msg.status:
         raise ConversionError('DiagnosticArray has no status; an event message has one')
-    values = _values(msg.status[0])
-    event = {'event': _text(values, 'event', 'event'),
-             'time': _float(values, 'time', 'event')}
-    if 'agent' in values:
-        event['agent'] = entity_index(values['agent'], 'agent')
-    if 'target' in values:
-        event['target'] = entity_index(values['target'], 'target')
-    if 'agent' not in event and 'target' not in event:
-        raise ConversionError(f'event {event["event"]!r} names neither an agent nor a '
-                              'target')
-    return event
+    return _event_from(_values(msg.status[0]), 'event')
 
 
-def summary_to_msg(time_s: float, summary: dict, agent_costs) -> DiagnosticArray:
-    """The run's result: status 0 holds the totals, then one status per agent.
+def _event_from(values: dict, where: str) -> RunEvent:
+    kind = _text(values, 'event', where)
+    if kind not in kinds.values(EventKind):
+        raise ConversionError(f"{where}: value 'event' = {kind!r} is not one of "
+                              f'{", ".join(kinds.values(EventKind))}')
+    time_s = _float(values, 'time', where)
+    agent = entity_index(values['agent'], 'agent') if 'agent' in values else None
+    target = entity_index(values['target'], 'target') if 'target' in values else None
+    if agent is None and target is None:
+        raise ConversionError(f'{where} {kind!r} names neither an agent nor a target')
+    return RunEvent(EventKind(kind), time_s, agent, target)
 
-    Each summary value is written as text (floats with repr, lists comma-joined);
-    status ``agent_<i>`` holds ``cumulative_cost`` = ``agent_costs[i]``.
+
+_SUMMARY_TEXT = ('scenario', 'policy', 'mode')
+_SUMMARY_INTS = ('agents', 'targets', 'steps', 'switches', 'plans', 'dropped_messages')
+_SUMMARY_FLOATS = ('duration', 'total_cost', 'predicted_optimum', 'remaining_cost',
+                   'assignment_time', 'wall_time', 'real_time_factor', 'stepping_wall_time',
+                   'steps_per_second')
+
+
+def summary_to_msg(summary: RunSummary) -> DiagnosticArray:
+    """The run's :class:`RunSummary` (``sim/summary``).
+
+    Status 0 (name ``summary``) holds the scalars (floats with repr), the lost and
+    removed agents' names and the final assignment (``agent_i:target_j`` pairs);
+    status ``agent_<i>`` holds ``cumulative_cost`` = ``agent_costs[i]``; each capture
+    is a further status named ``capture`` with the event's values.
     """
-    if 'agent_costs' in summary:
-        raise ConversionError("summary key 'agent_costs' is reserved for the per-agent "
-                              'costs')
     msg = DiagnosticArray()
-    msg.header.stamp = to_stamp(time_s)
+    msg.header.stamp = to_stamp(summary.duration)
     head = DiagnosticStatus(level=DiagnosticStatus.OK, name=SUMMARY_STATUS, message='done')
-    head.values = _key_values(summary)
+    values = {key: getattr(summary, key) for key in
+              _SUMMARY_TEXT + _SUMMARY_INTS + _SUMMARY_FLOATS}
+    values['captures'] = len(summary.captures)
+    values['lost_agents'] = [agent_name(i) for i in summary.lost_agents]
+    values['removed_agents'] = [agent_name(i) for i in summary.removed_agents]
+    values['final_assignment'] = [f'{agent_name(a)}:{target_name(j)}'
+                                  for a, j in sorted(summary.final_assignment.items())]
+    head.values = _key_values(values)
     msg.status.append(head)
-    for i, cost in enumerate(agent_costs):
+    for i, cost in enumerate(summary.agent_costs):
         status = DiagnosticStatus(level=DiagnosticStatus.OK, name=agent_name(i), message='')
         status.values = _key_values({'cumulative_cost': float(cost)})
+        msg.status.append(status)
+    for capture in summary.captures:
+        status = DiagnosticStatus(level=DiagnosticStatus.OK, name=CAPTURE_STATUS,
+                                  message=str(capture.kind))
+        status.values = _key_values(_event_values(capture))
         msg.status.append(status)
     return msg
 
 
-def msg_to_summary(msg: DiagnosticArray) -> dict:
-    """Inverse of :func:`summary_to_msg`, as text.
-
-    Each summary key maps to the string it was written as (callers parse what they
-    use), and ``'agent_costs'`` to the list of floats (bit-exact; inf and nan kept, so
-    a diverged run still reports).
-    """
-    summary = _head(msg, SUMMARY_STATUS, 'summary')
-    costs = []
-    for i, status in enumerate(msg.status[1:]):
-        if status.name != agent_name(i):
-            raise ConversionError(f'summary: status[{i + 1}].name is {status.name!r}, '
-                                  f'expected {agent_name(i)!r}')
+def msg_to_summary(msg: DiagnosticArray) -> RunSummary:
+    """Inverse of :func:`summary_to_msg`: every number bit-exact (inf and nan kept, so a
+    diverged run still reports)."""
+    where = 'summary'
+    values = _head(msg, SUMMARY_STATUS, where)
+    fields = {key: _text(values, key, where) for key in _SUMMARY_TEXT}
+    fields.update({key: _int(values, key, where) for key in _SUMMARY_INTS})
+    fields.update({key: _float(values, key, where, allow_inf=True, allow_nan=True)
+                   for key in _SUMMARY_FLOATS})
+    fields['lost_agents'] = _indices(values, 'lost_agents', where, 'agent')
+    fields['removed_agents'] = _indices(values, 'removed_agents', where, 'agent')
+    assignment = {}
+    for pair in _text(values, 'final_assignment', where).split(','):
+        if pair:
+            agent, _, target = pair.partition(':')
+            assignment[entity_index(agent, 'agent')] = entity_index(target, 'target')
+    fields['final_assignment'] = assignment
+    costs, captures = [], []
+    for k, status in enumerate(msg.status[1:], start=1):
+        if status.name == CAPTURE_STATUS:
+            captures.append(_event_from(_values(status), f'summary: status[{k}]'))
+            continue
+        if status.name != agent_name(len(costs)) or captures:
+            raise ConversionError(f'summary: status[{k}].name is {status.name!r}, '
+                                  f'expected {agent_name(len(costs))!r}')
         costs.append(_float(_values(status), 'cumulative_cost', status.name,
                             allow_inf=True, allow_nan=True))
-    summary['agent_costs'] = costs
-    return summary
+    if len(captures) != _int(values, 'captures', where):
+        raise ConversionError(f"summary: value 'captures' is {values['captures']}, but "
+                              f'{len(captures)} capture statuses follow')
+    return RunSummary(**fields, agent_costs=costs, captures=captures)

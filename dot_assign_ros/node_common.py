@@ -17,26 +17,28 @@ import threadpoolctl
 from rcl_interfaces.msg import ParameterDescriptor
 
 from . import msg_conversions as conv
+from . import topics
+from .core.kinds import Executor, values
 from .core.scenario import BUILTIN_SCENARIOS, builtin_scenario, load_scenario
 
 __all__ = ['declare_scenario', 'StateChannel', 'StepBuffer', 'command_frame', 'diagnostics_msg',
-           'EXECUTORS', 'make_executor', 'spin_until', 'run_nodes', 'subscribe_decoded',
-           'state_channel', 'limit_blas_threads', 'DropCounter']
+           'make_executor', 'spin_until', 'run_nodes', 'subscribe_decoded',
+           'limit_blas_threads', 'DropCounter']
 
 
-def declare_scenario(node):
-    """Declare the scenario parameters on ``node`` and return the Scenario they name."""
-    scenario = node.declare_parameter(
-        'scenario', 'double_integrator',
-        ParameterDescriptor(description='scenario YAML path, or a built-in model name '
-                                        f'{sorted(BUILTIN_SCENARIOS)}')).value
-    agents = node.declare_parameter(
-        'agents', 5, ParameterDescriptor(description='agents of a built-in scenario')).value
-    targets = node.declare_parameter(
-        'targets', 0, ParameterDescriptor(description='targets of a built-in scenario '
-                                                      '(0: as many as agents)')).value
-    seed = node.declare_parameter(
-        'seed', 0, ParameterDescriptor(description='seed of a built-in scenario')).value
+def declare_scenario(node, default: str = 'double_integrator',
+                     description: str = 'scenario YAML path, or a built-in model name'):
+    """Declare the scenario parameters on ``node`` (read only: the graph is built from
+    them at start-up) and return the Scenario they name; None if ``scenario`` is ''."""
+    def declare(name, value, text):
+        return node.declare_parameter(name, value, ParameterDescriptor(
+            description=text, read_only=True)).value
+    scenario = declare('scenario', default, f'{description} {sorted(BUILTIN_SCENARIOS)}')
+    agents = declare('agents', 5, 'agents of a built-in scenario')
+    targets = declare('targets', 0, 'targets of a built-in scenario (0: as many as agents)')
+    seed = declare('seed', 0, 'seed of a built-in scenario')
+    if not scenario:
+        return None
     if scenario in BUILTIN_SCENARIOS:
         return builtin_scenario(scenario, agents, targets or None, seed)
     return _load_cached(scenario)
@@ -75,9 +77,9 @@ class StateChannel:
     """How an entity's exact state travels for its model.
 
     Models that Odometry holds exactly (the double integrator) use
-    ``<entity>/odom``; the others (the quadcopter, whose attitude angles a
-    quaternion cannot hold beyond ±π) use ``<entity>/state``, a
-    ``sensor_msgs/JointState`` naming each state component.
+    ``<entity>/odom`` (``topic`` is :data:`topics.ODOM`); the others (the quadcopter,
+    whose attitude angles a quaternion cannot hold beyond ±π) use ``<entity>/state``
+    (:data:`topics.STATE`), a ``sensor_msgs/JointState`` naming each state component.
     """
 
     def __init__(self, model):
@@ -85,10 +87,10 @@ class StateChannel:
         self.exact_odometry = conv.odometry_is_exact(model)
         if self.exact_odometry:
             from nav_msgs.msg import Odometry
-            self.topic, self.msg_type = 'odom', Odometry
+            self.topic, self.msg_type = topics.ODOM, Odometry
         else:
             from sensor_msgs.msg import JointState
-            self.topic, self.msg_type = 'state', JointState
+            self.topic, self.msg_type = topics.STATE, JointState
 
     def subscribe(self, node, topic: str, callback, qos_profile):
         """Subscribe ``callback(msg)`` to ``topic`` (:func:`subscribe_decoded`)."""
@@ -142,10 +144,6 @@ class StepBuffer:
         self.states.clear()
 
 
-def state_channel(model) -> StateChannel:
-    return StateChannel(model)
-
-
 def command_frame(model, agent: str, world_frame: str = 'map') -> str:
     """Frame of an agent's command: accelerations of the double integrator are in the
     world frame; the quadcopter's wrench acts on its body."""
@@ -169,19 +167,16 @@ def diagnostics_msg(stamp, entries):
     return msg
 
 
-EXECUTORS = ('events', 'single')
-
-
-def make_executor(name: str = 'events'):
+def make_executor(name: str = Executor.EVENTS):
     """``events``: rclpy.experimental.EventsExecutor (C++, several times less overhead per
     callback); ``single``: rclpy's SingleThreadedExecutor."""
-    if name == 'events':
+    if name == Executor.EVENTS:
         from rclpy.experimental import EventsExecutor
         return EventsExecutor()
-    if name == 'single':
+    if name == Executor.SINGLE:
         from rclpy.executors import SingleThreadedExecutor
         return SingleThreadedExecutor()
-    raise ValueError(f'executor must be one of {EXECUTORS}, got {name!r}')
+    raise ValueError(f'executor must be one of {values(Executor)}, got {name!r}')
 
 
 def spin_until(executor, done=lambda: False):
@@ -215,8 +210,9 @@ def _raise_unless_shutting_down(executor, error, spins: int = 2) -> None:
         raise error
 
 
-def run_nodes(prog: str, build, args=None, executor: str = 'events',
-              done=lambda nodes: False) -> int:
+def run_nodes(prog: str, build, args=None, executor: str = Executor.EVENTS,
+              done=lambda nodes: False, own_signals: bool = False, finish=None,
+              close=None) -> int:
     """A node executable's whole life; returns its exit code.
 
     ``rclpy.init(args)``, then ``build(nodes)`` appends the nodes to host (a
@@ -224,10 +220,25 @@ def run_nodes(prog: str, build, args=None, executor: str = 'events',
     ``prog: message`` and returns 2), spins them on one executor until ROS shuts
     down or ``done(nodes)``, and destroys every node built, even after Ctrl-C or an
     external shutdown (which end the run normally: 0).
+
+    With ``own_signals``, SIGINT and SIGTERM only stop the spinning (rclpy's handlers
+    would shut the context down at once); ``finish(nodes, executor)`` then runs while
+    the context is still up. ``close(node)`` runs for each node before it is destroyed.
     """
+    import signal
+    import threading
+
     import rclpy
     from rclpy.executors import ExternalShutdownException
-    rclpy.init(args=args)
+    from rclpy.signals import SignalHandlerOptions
+    stop = threading.Event()
+    previous = {}
+    if own_signals:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        previous = {sig: signal.signal(sig, lambda *_: stop.set())
+                    for sig in (signal.SIGINT, signal.SIGTERM)}
+    else:
+        rclpy.init(args=args)
     nodes: list = []
     rclpy_executor = None
     try:
@@ -240,7 +251,9 @@ def run_nodes(prog: str, build, args=None, executor: str = 'events',
                 return 2
             for node in nodes:
                 rclpy_executor.add_node(node)
-            spin_until(rclpy_executor, lambda: done(nodes))
+            spin_until(rclpy_executor, lambda: stop.is_set() or done(nodes))
+            if finish is not None and rclpy.ok():
+                finish(nodes, rclpy_executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -250,7 +263,11 @@ def run_nodes(prog: str, build, args=None, executor: str = 'events',
         if rclpy_executor is not None:
             rclpy_executor.shutdown(timeout_sec=5.0)
         for node in nodes:
+            if close is not None:
+                close(node)
             node.destroy_node()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         rclpy.try_shutdown()
     return 0
 

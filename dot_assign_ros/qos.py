@@ -20,11 +20,13 @@
 * ``COMMAND``: commands, RELIABLE, VOLATILE, depth 10: a stale command must
   never reach a newly started simulator.
 * ``CLOCK``: ``/clock``, RELIABLE, depth 10 (rclpy's time source accepts it).
+* ``DIAGNOSTICS``: ``/diagnostics``, RELIABLE, VOLATILE, depth 10 (rclpy's default).
 """
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-__all__ = ['STATE', 'STATE_IN', 'LATCHED', 'PLANS', 'EVENTS', 'COMMAND', 'CLOCK']
+__all__ = ['STATE', 'STATE_IN', 'LATCHED', 'PLANS', 'EVENTS', 'COMMAND', 'CLOCK',
+           'DIAGNOSTICS']
 
 STATE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                    reliability=ReliabilityPolicy.RELIABLE,
@@ -47,3 +49,6 @@ COMMAND = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                    reliability=ReliabilityPolicy.RELIABLE,
                    durability=DurabilityPolicy.VOLATILE)
+DIAGNOSTICS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)

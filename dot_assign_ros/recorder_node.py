@@ -43,23 +43,20 @@ from __future__ import annotations
 import argparse
 import importlib
 import re
-import signal
 import sys
-import threading
 import time
 
 from rcl_interfaces.msg import ParameterDescriptor
-import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 from std_msgs.msg import String
 
 from . import bag_io
-from . import qos
+from . import topics as topic_table
+from .msg_conversions import ros_type_name
+from .node_common import declare_scenario, run_nodes
 
 __all__ = ['RecorderNode', 'graph_topics', 'main']
 
@@ -71,49 +68,44 @@ SUBSCRIPTION_DEPTH = 1000
 executor is busy (a writer's reliability holds only within this)."""
 
 
-def _type_name(msg_class) -> str:
-    module = msg_class.__module__.split('.')
-    return f'{module[0]}/{module[1]}/{msg_class.__name__}'
-
-
 def _message_class(type_name: str):
     package, kind, name = type_name.split('/')
     return getattr(importlib.import_module(f'{package}.{kind}'), name)
 
 
-def graph_topics(scenario) -> dict:
-    """Topic → (message class, QoS) of every topic the graph of ``scenario`` uses.
-
-    The topic table of README (*The node graph*), built with the helpers the nodes use.
-    """
+def graph_topics(scenario, namespace: str = '') -> dict:
+    """Topic → (message class, QoS) of every topic the graph of ``scenario`` uses, in
+    graph ``namespace``: the rows of :data:`topics.TABLE`, filled in for each entity."""
     from diagnostic_msgs.msg import DiagnosticArray
-    from nav_msgs.msg import Odometry
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import String
 
     from . import msg_conversions as conv
     from .node_common import StateChannel
-    topics = {'/clock': (Clock, qos.CLOCK),
-              '/plan': (DiagnosticArray, qos.PLANS),
-              '/sim/status': (DiagnosticArray, qos.LATCHED),
-              '/sim/active_plan': (DiagnosticArray, qos.LATCHED),
-              '/sim/captures': (DiagnosticArray, qos.EVENTS),
-              '/sim/summary': (DiagnosticArray, qos.LATCHED),
-              '/sim/scenario': (String, qos.LATCHED)}
+    types = {topic_table.CLOCK: Clock, topic_table.PLAN: DiagnosticArray,
+             topic_table.SIM_STATUS: DiagnosticArray, topic_table.ACTIVE_PLAN: DiagnosticArray,
+             topic_table.EVENTS: DiagnosticArray, topic_table.SUMMARY: DiagnosticArray,
+             topic_table.SCENARIO: String}
+    found = {topic.resolve(namespace): (msg_type, topic.profile)
+             for topic, msg_type in types.items()}
+
+    def add(topic, msg_type, **names):
+        found[topic.resolve(namespace, **names)] = (msg_type, topic.profile)
+    from nav_msgs.msg import Odometry
     for kind, names, models in (('agent', scenario.agent_names, scenario.agent_models),
                                 ('target', scenario.target_names, scenario.target_models)):
         for name, model_name in zip(names, models):
             model = scenario.models[model_name]
             channel = StateChannel(model)
-            topics[f'/{name}/odom'] = (Odometry, qos.STATE)
+            add(topic_table.ODOM, Odometry, entity=name)
             if not channel.exact_odometry:
-                topics[f'/{name}/{channel.topic}'] = (channel.msg_type, qos.STATE)
+                add(topic_table.STATE, channel.msg_type, entity=name)
             if kind == 'agent':
-                topics[f'/{name}/cmd'] = (conv.command_message_type(model), qos.COMMAND)
-                topics[f'/{name}/assigned_target'] = (DiagnosticArray, qos.LATCHED)
+                add(topic_table.CMD, conv.command_message_type(model), agent=name)
+                add(topic_table.ASSIGNED_TARGET, DiagnosticArray, agent=name)
             else:
-                topics[f'/{name}/goal'] = (channel.msg_type, qos.LATCHED)
-    return topics
+                add(topic_table.GOAL, channel.msg_type, target=name)
+    return found
 
 
 def _offered_qos(infos):
@@ -130,18 +122,6 @@ def _offered_qos(infos):
         p.lifespan.nanoseconds, p.liveliness, p.liveliness_lease_duration.nanoseconds,
         p.avoid_ros_namespace_conventions) for p in profiles]
     return subscription, offered
-
-
-def _graph_scenario(node, scenario: str):
-    """The scenario named by ``scenario`` and, for a built-in, the usual ``agents``,
-    ``targets`` and ``seed`` parameters (declared as by every node of the graph)."""
-    from .core.scenario import BUILTIN_SCENARIOS, builtin_scenario, load_scenario
-    agents = node.declare_parameter('agents', 5).value
-    targets = node.declare_parameter('targets', 0).value
-    seed = node.declare_parameter('seed', 0).value
-    if scenario in BUILTIN_SCENARIOS:
-        return builtin_scenario(scenario, agents, targets or None, seed)
-    return load_scenario(scenario)
 
 
 class RecorderNode(Node):
@@ -163,42 +143,49 @@ class RecorderNode(Node):
         super().__init__('recorder', **kwargs)
         self.discovery_period = self.declare_parameter(
             'discovery_period', 0.5,
-            ParameterDescriptor(description='wall s between looks for new topics')).value
+            ParameterDescriptor(description='wall s between looks for new topics',
+                                read_only=True)).value
         self.checkpoint_period = self.declare_parameter(
             'checkpoint_period', 0.5,
             ParameterDescriptor(description='wall s between checkpoints: a killed recorder '
-                                            'loses at most this much')).value
+                                            'loses at most this much',
+                                read_only=True)).value
         self.drain_quiet = self.declare_parameter(
             'drain_quiet', 0.2,
             ParameterDescriptor(description='on SIGINT, wall s without a new message '
-                                            'before closing the bag')).value
+                                            'before closing the bag',
+                                read_only=True)).value
         self.drain_timeout = self.declare_parameter(
             'drain_timeout', 5.0,
-            ParameterDescriptor(description='on SIGINT, most wall s spent draining')).value
+            ParameterDescriptor(description='on SIGINT, most wall s spent draining',
+                                read_only=True)).value
         self.max_stamp_skew = self.declare_parameter(
             'max_stamp_skew', 3600.0,
             ParameterDescriptor(description="s: a stamp further than this from the recorder's "
                                             'clock is on another clock (wall-stamped '
                                             'diagnostics) and is not used as the bag '
-                                            'timestamp')).value
+                                            'timestamp',
+                                read_only=True)).value
         self.ready_timeout = self.declare_parameter(
             'ready_timeout', 60.0,
             ParameterDescriptor(description='wall s to wait for a publisher on every topic '
-                                            'of the scenario before reporting ready anyway')).value
+                                            'of the scenario before reporting ready anyway',
+                                read_only=True)).value
         self.ready_settle = self.declare_parameter(
             'ready_settle', 0.3,
             ParameterDescriptor(description='wall s between every expected topic matching '
                                             'here and reporting ready, for the publishers '
-                                            'to match this node too')).value
+                                            'to match this node too',
+                                read_only=True)).value
         self.ready_name = self.declare_parameter(
             'ready_name', 'recorder',
             ParameterDescriptor(description='name reported on /sim/ready once subscribed '
-                                            "(the sim's wait_for lists it)")).value
-        scenario = self.declare_parameter(
-            'scenario', '',
-            ParameterDescriptor(description='scenario YAML (or built-in name) of the graph: '
-                                            'subscribe to its topics before they are '
-                                            'published; empty: discovery only')).value
+                                            "(the sim's wait_for lists it)",
+                                read_only=True)).value
+        graph = declare_scenario(self, '', 'scenario YAML of the graph (subscribe to its '
+                                           'topics before they are published; empty: '
+                                           'discovery only), or a built-in model name')
+        scenario = self.get_parameter('scenario').value
         for name in ('discovery_period', 'checkpoint_period', 'drain_quiet', 'drain_timeout',
                      'max_stamp_skew', 'ready_timeout', 'ready_settle'):
             if not getattr(self, name) > 0:
@@ -218,15 +205,15 @@ class RecorderNode(Node):
         self.created_at = time.monotonic()
         self.reported_ready = not scenario     # only a graph's recorder reports ready
         self.matched_at = None
-        self.ready_pub = (self.create_publisher(String, '/sim/ready', qos.EVENTS)
-                          if scenario else None)
+        self.ready_pub = (self.create_publisher(String, topic_table.READY.name,
+                                                topic_table.READY.profile) if scenario else None)
 
-        if scenario:
-            sc = _graph_scenario(self, scenario)
-            for topic, (msg_class, profile) in graph_topics(sc).items():
+        if graph is not None:
+            namespace = topic_table.graph_namespace(self.get_namespace())
+            for topic, (msg_class, profile) in graph_topics(graph, namespace).items():
                 if self._wanted(topic):
                     depth = max(profile.depth, SUBSCRIPTION_DEPTH)
-                    self._subscribe(topic, _type_name(msg_class), QoSProfile(
+                    self._subscribe(topic, ros_type_name(msg_class), QoSProfile(
                         history=HistoryPolicy.KEEP_LAST, depth=depth,
                         reliability=profile.reliability, durability=profile.durability))
                     self.expected.append(topic)
@@ -385,41 +372,23 @@ def main(args=None):
                         help='also record /rosout and /parameter_events')
     options = parser.parse_args(remove_ros_args(argv)[1:])
 
-    # Own SIGINT/SIGTERM handling: rclpy's would shut the context down at once, and the
-    # messages already queued (the run's summary, typically) would never be written.
-    stop = threading.Event()
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    previous = {sig: signal.signal(sig, lambda *_: stop.set())
-                for sig in (signal.SIGINT, signal.SIGTERM)}
-    node = None
-    executor = None
-    try:
+    def build(nodes):
         try:
-            node = RecorderNode(options.bag, options.storage, options.topics, options.exclude,
-                                options.all)
-        except (ValueError, OSError, re.error, bag_io.BagError) as err:
-            print(f'recorder: {err}', file=sys.stderr)
-            return 2
-        # Not rclpy.experimental.EventsExecutor: it misses transient-local samples for
-        # late subscriptions on this rmw (README).
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        while rclpy.ok() and not stop.is_set():
-            executor.spin_once(timeout_sec=0.1)
-        if rclpy.ok():
-            node.drain(executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if executor is not None:
-            executor.shutdown(timeout_sec=5.0)     # before the node (see node_common)
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-        rclpy.try_shutdown()
-    return 0
+            nodes.append(RecorderNode(options.bag, options.storage, options.topics,
+                                      options.exclude, options.all))
+        except (re.error, bag_io.BagError) as err:
+            raise ValueError(str(err)) from None
+
+    def finish(nodes, executor):
+        # SIGINT / SIGTERM: take what the middleware already holds (the run's summary,
+        # typically) before the bag closes.
+        nodes[0].drain(executor)
+
+    # Not rclpy.experimental.EventsExecutor: it misses transient-local samples for late
+    # subscriptions on this rmw (README). Own SIGINT/SIGTERM handling: rclpy's would shut
+    # the context down at once, and the queued messages would never be written.
+    return run_nodes('recorder', build, argv, executor='single', own_signals=True,
+                     finish=finish, close=lambda node: node.close())
 
 
 if __name__ == '__main__':

@@ -1,36 +1,38 @@
 """Start the node graph for a scenario, wait for its end, stop it cleanly.
 
-:class:`GraphRun` is the Python API (modelled on nav2_simple_commander's
-``BasicNavigator``: a small object with blocking calls that returns a result
-object); ``dot-assign run`` is its command line.
+:class:`GraphRun` is the Python API, modelled on nav2_simple_commander's
+``BasicNavigator``: a small object whose verbs (:meth:`~GraphRun.start`,
+:meth:`~GraphRun.wait`, :meth:`~GraphRun.stop`, :meth:`~GraphRun.run`) block and
+return a result object; ``dot-assign run`` is its command line. Process supervision
+(start, signal escalation, exit codes) is :class:`supervisor.ProcessSupervisor`'s.
 
-Processes: one ``sim_node``, one ``assignment_node`` and the controllers
-split over ``controller_processes`` processes (``controllers --agents …``).
-Every process gets the run's ``ROS_DOMAIN_ID`` and
-``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``; the runner itself listens on the
-same domain for the plan, the events and the summary.
+Processes: one ``sim_node``, one ``assignment_node`` and the controllers split
+over ``controller_processes`` processes (``controllers --agents …``), all in the
+run's graph namespace. Every process gets the run's ``ROS_DOMAIN_ID`` and
+``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``; the runner itself listens in the same
+domain and namespace for the plan, the events and the summary.
 """
 
 from __future__ import annotations
 
-import enum
+from dataclasses import dataclass, field
+import math
 import os
-import shutil
+from pathlib import Path
 import signal
-import subprocess
 import sys
 import tempfile
-import threading
 import time
-from dataclasses import dataclass, field
-from pathlib import Path
 
 import yaml
 
+from . import topics
+from .core.kinds import Backend, Executor, Policy, RunStatus, Storage, values
 from .core.scenario import Scenario
+from .supervisor import ProcessSupervisor
 
-__all__ = ['RunStatus', 'GraphResult', 'GraphRun', 'predicted_optimum', 'ros_environment']
-
+__all__ = ['RunStatus', 'GraphResult', 'GraphRun', 'ros_environment',
+           'default_controller_processes']
 
 
 def default_controller_processes(num_agents: int) -> int:
@@ -41,85 +43,87 @@ def default_controller_processes(num_agents: int) -> int:
     return 1 if num_agents <= 100 else 2
 
 
-class RunStatus(enum.Enum):
-    SUCCEEDED = 'succeeded'       # the sim finished and every process exited 0
-    FAILED = 'failed'             # a process failed or the summary never came
-    CANCELED = 'canceled'         # stopped by the user (SIGINT) before the end
-
-
 @dataclass
 class GraphResult:
-    """What a graph run produced (the summary comes from ``/sim/summary``)."""
+    """What a graph run produced: the sim's :class:`RunSummary` (None if it never came),
+    the plans and events the runner heard, and every process's exit code."""
 
     status: RunStatus
     scenario: str
     policy: str
-    summary: dict = field(default_factory=dict)
-    predicted_optimum: float = float('nan')
+    summary: object = None            # core.run.RunSummary
+    predicted_optimum: float = math.nan
     plans: list = field(default_factory=list)
     events: list = field(default_factory=list)
     exit_codes: dict = field(default_factory=dict)
     wall_time: float = 0.0
     log_dir: str = ''
+    namespace: str = ''
     message: str = ''
+
+    def _get(self, name, default):
+        return getattr(self.summary, name) if self.summary is not None else default
 
     @property
     def total_cost(self) -> float:
-        return float(self.summary.get('total_cost', 'nan'))
+        return self._get('total_cost', math.nan)
 
     @property
     def remaining_cost(self) -> float:
-        return float(self.summary.get('remaining_cost', 'nan'))
+        return self._get('remaining_cost', math.nan)
 
     @property
     def switches(self) -> int:
-        return int(self.summary.get('switches', -1))
+        return self._get('switches', -1)
 
     @property
     def agent_costs(self) -> list:
-        return list(self.summary.get('agent_costs', []))
+        return list(self._get('agent_costs', []))
 
     @property
     def final_assignment(self) -> dict:
-        text = self.summary.get('final_assignment', '')
-        return {int(a): int(t) for a, t in (p.split(':') for p in text.split(',') if p)}
+        return dict(self._get('final_assignment', {}))
 
     @property
     def lost_agents(self) -> list:
-        return [n for n in self.summary.get('lost_agents', '').split(',') if n]
+        return list(self._get('lost_agents', []))
 
     @property
-    def captures(self) -> int:
-        return int(self.summary.get('captures', 0))
+    def captures(self) -> list:
+        return list(self._get('captures', []))
 
     def as_dict(self) -> dict:
-        return {'status': self.status.value, 'scenario': self.scenario, 'policy': self.policy,
-                'predicted_optimum': self.predicted_optimum, 'summary': self.summary,
-                'exit_codes': self.exit_codes, 'wall_time': self.wall_time,
-                'plans': len(self.plans), 'message': self.message}
+        """JSON-ready: the summary's fields (as ``dot-assign reference --json`` prints
+        them), then the run's status, exit codes and wall time."""
+        data = self.summary.as_dict() if self.summary is not None else {
+            'scenario': self.scenario, 'policy': self.policy}
+        data['predicted_optimum'] = self.predicted_optimum
+        data.update({'status': str(self.status), 'exit_codes': dict(self.exit_codes),
+                     'graph_wall_time': self.wall_time, 'log_dir': self.log_dir,
+                     'namespace': self.namespace, 'message': self.message})
+        return data
 
     def report(self) -> str:
         """A human summary table."""
         s = self.summary
-        rows = [('status', self.status.value), ('scenario', self.scenario),
+        rows = [('status', str(self.status)), ('scenario', self.scenario),
                 ('policy', self.policy)]
-        if s:
-            total = self.total_cost
+        if s is not None:
             rows += [
-                ('agents × targets', f'{s.get("agents")} × {s.get("targets")}'),
-                ('steps', f'{s.get("steps")} ({float(s.get("sim_time", 0)):.3f} s sim time)'),
-                ('total cost', f'{total:.9g}'),
+                ('agents × targets', f'{s.agents} × {s.targets}'),
+                ('steps', f'{s.steps} ({s.duration:.3f} s sim time)'),
+                ('total cost', f'{s.total_cost:.9g}'),
                 ('predicted optimum', f'{self.predicted_optimum:.9g}'),
-                ('cost-to-go left', f'{self.remaining_cost:.4g}'),
-                ('total / optimum', f'{total / self.predicted_optimum:.6f}'),
-                ('switches', s.get('switches')),
-                ('plans', s.get('plans')),
-                ('captures', s.get('captures')),
-                ('lost agents', s.get('lost_agents') or '-'),
-                ('assignment time', f'{1e3 * float(s.get("assignment_time", 0)):.2f} ms'),
-                ('sim wall time', f'{float(s.get("wall_time", 0)):.2f} s'),
-                ('real-time factor', f'{float(s.get("real_time_factor", 0)):.2f}×'),
-                ('lockstep speed', f'{float(s.get("steps_per_second", 0)):.1f} steps/s'),
+                ('cost-to-go left', f'{s.remaining_cost:.4g}'),
+                ('total / optimum', f'{s.total_cost / self.predicted_optimum:.6f}'),
+                ('switches', s.switches),
+                ('plans', s.plans),
+                ('captures', len(s.captures)),
+                ('lost agents', ', '.join(f'agent_{i}' for i in s.lost_agents) or '-'),
+                ('assignment time', f'{1e3 * s.assignment_time:.2f} ms'),
+                ('sim wall time', f'{s.wall_time:.2f} s'),
+                ('real-time factor', f'{s.real_time_factor:.2f}×'),
+                ('lockstep speed', f'{s.steps_per_second:.1f} steps/s'),
             ]
         rows += [('graph wall time', f'{self.wall_time:.2f} s'),
                  ('exit codes', ', '.join(f'{k}={v}' for k, v in self.exit_codes.items()))]
@@ -127,18 +131,6 @@ class GraphResult:
             rows.append(('note', self.message))
         width = max(len(k) for k, _ in rows)
         return '\n'.join(f'{k:<{width}}  {v}' for k, v in rows)
-
-
-def predicted_optimum(scenario: Scenario, backend: str = 'pot') -> float:
-    """Σ C[i, σ(i)] of the optimal digital-LQT plan at t = 0 (core, no ROS)."""
-    # Imported here: the solvers (POT, python-control) take seconds to import, and a
-    # GraphRun that refuses its arguments should say so at once.
-    from .core.planning import Pricing, make_plan
-    from .core.world import World
-    pricing = Pricing(scenario.models, 'digital', scenario.control_period)
-    world = World(scenario, pricing)
-    world.apply_due_events()
-    return make_plan(pricing, 'dyn', 0.0, backend=backend, **world.plan_inputs()).predicted_cost
 
 
 def ros_environment(domain_id: int) -> dict:
@@ -161,6 +153,8 @@ class GraphRun:
     policy : {'dyn', 'emd'}
     domain_id : int, optional
         ROS_DOMAIN_ID for every process (default: the environment's, else 0).
+    namespace : str
+        The graph's namespace ('' for the root): every topic of the run is under it.
     controller_processes : int, optional
         Processes the controllers are split over (default:
         :func:`default_controller_processes`).
@@ -182,14 +176,17 @@ class GraphRun:
         (a late-joining controller, say).
     """
 
-    def __init__(self, scenario: Scenario, policy: str = 'dyn', domain_id: int | None = None,
-                 controller_processes: int | None = None,
-                 real_time: bool = False, bag=None, bag_storage: str = 'mcap',
-                 backend: str = 'pot', executor: str = 'events',
+    def __init__(self, scenario: Scenario, policy: str = Policy.DYN,
+                 domain_id: int | None = None, controller_processes: int | None = None,
+                 real_time: bool = False, bag=None, bag_storage: str = Storage.MCAP,
+                 backend: str = Backend.POT, executor: str = Executor.EVENTS,
                  command_timeout: float = 5.0, log_dir=None, extra_processes=None,
-                 deferred=None):
-        if policy not in ('dyn', 'emd'):
-            raise ValueError(f'policy must be dyn or emd, got {policy!r}')
+                 deferred=None, namespace: str = ''):
+        for name, value, kind in (('policy', policy, Policy), ('backend', backend, Backend),
+                                  ('executor', executor, Executor),
+                                  ('bag_storage', bag_storage, Storage)):
+            if value not in values(kind):
+                raise ValueError(f'{name} must be one of {values(kind)}, got {value!r}')
         if domain_id is None:
             domain_id = int(os.environ.get('ROS_DOMAIN_ID', '0'))
         if not 0 <= domain_id <= 232:
@@ -201,33 +198,43 @@ class GraphRun:
         if not 0 < command_timeout < float('inf'):
             raise ValueError(f'command_timeout must be a finite number > 0 s, got '
                              f'{command_timeout}')
+        self.namespace = _check_namespace(namespace)
         self.scenario = scenario
-        self.policy = policy
+        self.policy = Policy(policy)
         self.domain_id = domain_id
         self.controller_processes = min(controller_processes, scenario.num_agents)
         self.real_time = real_time
         self.bag = None if bag is None else Path(bag)
-        self.bag_storage = bag_storage
-        self.backend = backend
-        self.executor = executor
+        self.bag_storage = Storage(bag_storage)
+        self.backend = Backend(backend)
+        self.executor = Executor(executor)
         self.command_timeout = command_timeout
         self.log_dir = Path(log_dir) if log_dir else Path(tempfile.mkdtemp(prefix='dot-assign-'))
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.extra_processes = list(extra_processes or [])
         self.deferred = set(deferred or [])
-        self.processes: dict = {}
-        self._commands: dict = {}
-        self._env: dict = {}
-        self.restarted: dict = {}
-        self.killed: set = set()
+        self.supervisor = ProcessSupervisor(ros_environment(domain_id), self.log_dir,
+                                            first_to_stop='recorder')
         self._failure = ''
-        self._stopped = None
-        self._stopping = False
-        self._spawn_active = False        # a helper thread is in Popen (start_process)
-        self.interrupts = 0               # KeyboardInterrupts the run has had
-        self._logs = []
         self._listener = None
         self._started = None
+
+    # The supervisor's state, under the names tests and scripts use.
+    @property
+    def processes(self) -> dict:
+        return self.supervisor.processes
+
+    @property
+    def restarted(self) -> dict:
+        return self.supervisor.restarted
+
+    @property
+    def killed(self) -> set:
+        return self.supervisor.killed
+
+    @property
+    def interrupts(self) -> int:
+        return self.supervisor.interrupts
 
     # ---------------------------------------------------------------- process set
     def _params_file(self) -> Path:
@@ -247,6 +254,10 @@ class GraphRun:
         params = str(self._params_file())
         py = [sys.executable, '-m']
         ros = ['--ros-args', '--params-file', params]
+        if self.namespace:
+            # Nodes on sim time take the graph's clock; '/clock' is what rclpy subscribes.
+            ros += ['-r', f'__ns:={self.namespace}',
+                    '-r', f'/clock:={topics.CLOCK.resolve(self.namespace)}']
         sim_time = ['-p', 'use_sim_time:=true']
         commands = {
             'sim': py + ['dot_assign_ros.sim_node'] + ros + [
@@ -257,11 +268,12 @@ class GraphRun:
                 '-p', f'policy:={self.policy}', '-p', f'backend:={self.backend}'],
         }
         n, k = self.scenario.num_agents, self.controller_processes
+        controller_ros = ['--ros-args', '--params-file', params]
         for p in range(k):
             agents = [str(i) for i in range(p, n, k)]
             commands[f'controllers_{p}'] = py + [
                 'dot_assign_ros.controller_node', '--agents', *agents,
-                '--executor', self.executor] + ros
+                '--executor', self.executor, '--namespace', self.namespace] + controller_ros
         if self.bag is not None:
             commands['recorder'] = py + ['dot_assign_ros.recorder_node', str(self.bag),
                                          '--storage', self.bag_storage] + ros + sim_time
@@ -269,83 +281,43 @@ class GraphRun:
             commands[name] = list(argv)
         return commands
 
+    # ----------------------------------------------------------------- the verbs
     def start(self):
-        """Start the listener and every process."""
+        """Start the listener and every process (the recorder first, the sim last)."""
         from ._listener import RunListener
         self._started = time.monotonic()
         # The listener in this process must discover like the graph's processes do.
         os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-        self._listener = RunListener(self.domain_id)
-        self._env = ros_environment(self.domain_id)
-        self._commands = self.commands()
-        unknown = self.deferred - set(self._commands)
+        self._listener = RunListener(self.domain_id, self.namespace)
+        self.supervisor.commands = self.commands()
+        unknown = self.deferred - set(self.supervisor.commands)
         if unknown:
             raise ValueError(f'deferred names unknown processes {sorted(unknown)}')
-        # The recorder first, so it sees the first messages; the sim last.
-        order = sorted(self._commands, key=lambda n: (n != 'recorder', n == 'sim'))
+        order = sorted(self.supervisor.commands, key=lambda n: (n != 'recorder', n == 'sim'))
         for name in order:
             if name not in self.deferred:
-                self.start_process(name)
+                self.supervisor.start(name)
         return self
 
     def start_process(self, name: str):
         """Start (or restart, once it has exited) one process of the run by name."""
-        previous = self.processes.get(name)
-        if previous is not None and previous.poll() is None:
-            raise RuntimeError(f'process {name!r} is still running')
-        log = open(self.log_dir / f'{name}.log', 'a')
-        self._logs.append(log)
-        if previous is not None:
-            self.restarted.setdefault(name, []).append(previous.returncode)
-        self.killed.discard(name)
-        failed = []
-
-        def spawn():
-            # Flag first, then look: stop() sets _stopping first, then looks at the flag,
-            # so either this spawn sees the stop or the stop waits for this spawn.
-            self._spawn_active = True
-            try:
-                if not self._stopping:
-                    self.processes[name] = subprocess.Popen(
-                        self._commands[name], env=self._env, stdout=log,
-                        stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                        start_new_session=True)
-            except OSError as err:
-                failed.append(err)
-            finally:
-                self._spawn_active = False
-        # Popen runs in a helper thread: a KeyboardInterrupt (raised in the main thread
-        # only) could otherwise land after the fork and before the child is recorded,
-        # and stop() would never know of it.
-        thread = threading.Thread(target=spawn, name=f'spawn {name}', daemon=True)
-        thread.start()
-        thread.join()
-        if failed:
-            raise failed[0]
-        return self.processes[name]
+        return self.supervisor.start(name)
 
     def kill_process(self, name: str, sig=signal.SIGKILL, timeout: float = 10.0) -> int:
-        """Send ``sig`` to one process and wait for it to end; returns its exit code."""
-        proc = self.processes[name]
-        self.killed.add(name)
-        _signal(proc, sig)
-        code = proc.wait(timeout)
-        if sig == signal.SIGKILL:
-            _clean_shared_memory()
-        return code
+        """Send ``sig`` to one process and wait for it to end; returns its exit code.
+        The run is meant to survive it: its exit code does not fail the run."""
+        return self.supervisor.kill(name, sig, timeout)
 
     def wait(self, timeout: float | None = None) -> bool:
         """Block until the summary arrives (True) or a process dies / time runs out."""
         if timeout is None:
-            timeout = 120.0 + 2.0 * self.scenario.num_steps * max(1, self.scenario.num_agents
-                                                                    / 10)
+            sc = self.scenario
+            timeout = 120.0 + 2.0 * sc.num_steps * max(1, sc.num_agents / 10)
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if self._listener.summary_event.wait(0.1):
                 return True
-            # A process stopped with kill_process is a fault the run is meant to survive.
-            dead = {n: p.returncode for n, p in self.processes.items()
-                    if n not in self.killed and p.poll() is not None and p.returncode != 0}
+            dead = self.supervisor.died()
             if dead:
                 self._failure = f'process exited early: {dead}'
                 return False
@@ -353,74 +325,18 @@ class GraphRun:
         return False
 
     def stop(self, grace: float = 10.0) -> dict:
-        """SIGINT every process, escalate to SIGTERM then SIGKILL; return exit codes.
-
-        The recorder goes first, and alone: it drains what the graph has published
-        before anything it records from stops. Calling it again (a ``finally`` after
-        :meth:`run`) only returns the codes.
-        """
-        if self._stopped is not None:
-            return dict(self._stopped)
-        self._stopping = True
-        while self._spawn_active:         # a start_process that an interrupt cut short
-            try:
-                time.sleep(0.01)
-            except KeyboardInterrupt:
-                self.interrupts += 1
-        recorder = self.processes.get('recorder')
-        if recorder is not None and recorder.poll() is None:
-            try:
-                _signal(recorder, signal.SIGINT)
-                recorder.wait(grace)
-            except subprocess.TimeoutExpired:
-                pass
-            except KeyboardInterrupt:
-                self.interrupts += 1
-        killed = False
-        procs = list(self.processes.values())
-        # Interrupts while stopping (the one that cancelled the run arriving as the run
-        # ends, or Ctrl-C pressed again) must not leave processes behind: the first lets
-        # the graceful stop go on; the next skips to SIGKILL.
-        phases = ((signal.SIGINT, grace), (signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0))
-        phase, sent, deadline = 0, -1, 0.0
-        while phase < len(phases) and any(p.poll() is None for p in procs):
-            sig, wait_s = phases[phase]
-            try:
-                if sent < phase:
-                    sent, deadline = phase, time.monotonic() + wait_s
-                    for proc in procs:
-                        if proc.poll() is None and not (sig == signal.SIGINT
-                                                        and proc is recorder):
-                            _signal(proc, sig)
-                            killed = killed or sig == signal.SIGKILL
-                for proc in procs:
-                    try:
-                        proc.wait(max(0.0, deadline - time.monotonic()))
-                    except subprocess.TimeoutExpired:
-                        pass
-                phase += 1
-            except KeyboardInterrupt:
-                self.interrupts += 1
-                if self.interrupts > 1:
-                    phase = len(phases) - 1
-        for proc in self.processes.values():
-            if proc.poll() is None:           # interrupted while sending SIGKILL
-                _signal(proc, signal.SIGKILL)
-                killed = True
-                proc.wait()
-        if killed:
-            _clean_shared_memory()
+        """Stop every process (the recorder first and alone); return the exit codes."""
+        codes = self.supervisor.stop(grace)
         if self._listener is not None:
             self._listener.close()
-        for log in self._logs:
-            log.close()
-        self._stopped = {name: proc.returncode for name, proc in self.processes.items()}
-        return dict(self._stopped)
+        return codes
 
     def run(self, timeout: float | None = None) -> GraphResult:
         """Start, wait for the end, stop; the result says how it went."""
+        from .core.run import predicted_optimum
         self._failure = ''
         status = RunStatus.FAILED
+        optimum = math.nan
         try:
             optimum = predicted_optimum(self.scenario, self.backend)
             self.start()
@@ -428,58 +344,45 @@ class GraphRun:
             status = RunStatus.SUCCEEDED if finished else RunStatus.FAILED
         except KeyboardInterrupt:
             status, self._failure = RunStatus.CANCELED, 'interrupted'
-            self.interrupts += 1
-            optimum = float('nan')
+            self.supervisor.interrupts += 1
         finally:
             codes = self.stop()
         if self.interrupts and status != RunStatus.SUCCEEDED:
             status, self._failure = RunStatus.CANCELED, 'interrupted'
         return self.result(status, codes, optimum)
 
-    def result(self, status: RunStatus, codes: dict,
-               optimum: float = float('nan')) -> GraphResult:
+    def result(self, status: RunStatus, codes: dict, optimum: float = math.nan) -> GraphResult:
         """The result of a run driven with :meth:`start`, :meth:`wait` and :meth:`stop`
         (``codes`` is what :meth:`stop` returned); :meth:`run` returns it too."""
         listener = self._listener
         message = self._failure
-        # Processes stopped with kill_process are faults the run was meant to survive.
-        if status == RunStatus.SUCCEEDED and any(c != 0 for n, c in codes.items()
-                                                 if n not in self.killed):
-            status, message = RunStatus.FAILED, f'non-zero exit codes {codes}'
+        failed = self.supervisor.failed(codes)
+        if status == RunStatus.SUCCEEDED and failed:
+            status, message = RunStatus.FAILED, f'non-zero exit codes {failed}'
+        summary = listener.summary if listener else None
+        if math.isnan(optimum) and summary is not None:
+            optimum = summary.predicted_optimum
         return GraphResult(
-            status=status, scenario=self.scenario.name, policy=self.policy,
-            summary=listener.summary if listener else {}, predicted_optimum=optimum,
+            status=status, scenario=self.scenario.name, policy=str(self.policy),
+            summary=summary, predicted_optimum=optimum,
             plans=list(listener.plans) if listener else [],
             events=list(listener.events) if listener else [], exit_codes=codes,
             wall_time=time.monotonic() - (self._started or time.monotonic()),
-            log_dir=str(self.log_dir), message=message)
+            log_dir=str(self.log_dir), namespace=self.namespace, message=message)
 
     def log_tail(self, name: str, lines: int = 30) -> str:
-        path = self.log_dir / f'{name}.log'
-        if not path.exists():
-            return ''
-        return '\n'.join(path.read_text(errors='replace').splitlines()[-lines:])
+        return self.supervisor.log_tail(name, lines)
 
 
-def _signal(proc, sig):
-    try:
-        os.killpg(proc.pid, sig)
-    except (ProcessLookupError, PermissionError):
-        pass
-
-
-def _clean_shared_memory():
-    """SIGKILLed Fast DDS processes leave /dev/shm segments behind; clear stale ones."""
-    fastdds = shutil.which('fastdds') or str(Path(sys.executable).with_name('fastdds'))
-    if Path(fastdds).exists():
-        subprocess.run([fastdds, 'shm', 'clean'], stdout=subprocess.DEVNULL,
-                       stderr=subprocess.DEVNULL, timeout=30, check=False)
-
-
-def run_graph(scenario: Scenario, **kwargs) -> GraphResult:
-    """Convenience: ``GraphRun(scenario, **kwargs).run()``."""
-    timeout = kwargs.pop('timeout', None)
-    return GraphRun(scenario, **kwargs).run(timeout)
-
-
-__all__ += ['run_graph']
+def _check_namespace(namespace: str) -> str:
+    """'/a/b' (or '' for the root) from 'a/b', '/a/b' or '/'; ValueError if not a valid
+    ROS namespace."""
+    import re
+    text = str(namespace or '').strip('/')
+    if not text:
+        return ''
+    for token in text.split('/'):
+        if not re.fullmatch(r'[A-Za-z][A-Za-z0-9_]*', token) or '__' in token:
+            raise ValueError(f'namespace {namespace!r}: {token!r} is not a ROS name token '
+                             '(a letter, then letters, digits and single underscores)')
+    return '/' + text

@@ -5,12 +5,15 @@ from __future__ import annotations
 import threading
 import time
 
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
+from dot_assign_ros.background_node import BackgroundNode
 
 
-class Observer:
+def close(a, b, rel=1e-6):
+    """|a − b| within ``rel`` of the larger magnitude."""
+    return abs(a - b) <= rel * max(abs(a), abs(b), 1e-300)
+
+
+class Observer(BackgroundNode):
     """Subscribes to topics on ``domain_id`` and keeps every message, by topic.
 
     Spins in a background thread with its own ``rclpy.Context``; use
@@ -18,24 +21,10 @@ class Observer:
     """
 
     def __init__(self, domain_id: int, name: str = 'observer'):
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = Node(name, context=self.context, start_parameter_services=False)
+        super().__init__(domain_id, name)
         self.messages: dict = {}
         self._condition = threading.Condition()
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-
-    def _spin(self):
-        while self.context.ok():
-            try:
-                self.executor.spin_once(timeout_sec=0.05)
-            except Exception:  # noqa: BLE001 - context shut down under us
-                if not self.context.ok():
-                    return
-                raise
+        self.start()
 
     def subscribe(self, msg_type, topic: str, qos):
         self.messages.setdefault(topic, [])
@@ -59,9 +48,3 @@ class Observer:
                     return False
                 self._condition.wait(min(remaining, 0.1))
             return True
-
-    def close(self):
-        rclpy.try_shutdown(context=self.context)
-        self._thread.join(timeout=5.0)
-        self.executor.shutdown()
-        self.node.destroy_node()

@@ -29,6 +29,8 @@ from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import Writer
 import yaml
 
+from .rosutil import close
+
 ROOT = Path(__file__).resolve().parents[1]
 # Domains 150..231, spread by process id, one per graph run of this module.
 _DOMAIN_BASE = 150 + (os.getpid() % 4) * 20
@@ -42,10 +44,6 @@ def _scenario(**overrides):
     fields = dict(SCENARIO, **overrides)
     return builtin_scenario(fields.pop('model'), fields.pop('agents'), seed=fields.pop('seed'),
                             **fields)
-
-
-def _close(a, b, rel=1e-6):
-    return abs(a - b) <= rel * max(abs(a), abs(b), 1e-300)
 
 
 def _read_all(path):
@@ -228,7 +226,7 @@ def test_recorder_alone_discovers_topics_and_keeps_the_cdr(tmp_path):
     from dot_assign_ros import qos
     from dot_assign_ros.runner import ros_environment
 
-    from .rosutil import Observer
+    from .rosutil import close, Observer
 
     domain = _DOMAIN_BASE + 3
     bag = tmp_path / 'alone'
@@ -331,7 +329,7 @@ def test_bag_holds_every_topic_with_counts_of_the_steps(recorded, policy):
         assert len(messages[f'/target_{j}/goal']) == 1
     assert len(messages['/sim/status']) == K
     assert len(messages['/sim/summary']) == len(messages['/sim/scenario']) == 1
-    plans = int(result.summary['plans'])
+    plans = result.summary.plans
     assert len(messages['/sim/active_plan']) == len(messages['/plan']) == plans
     # Bag timestamps are the messages' own sim-time stamps (header.stamp).
     for topic in ('/agent_0/odom', '/agent_1/cmd', '/sim/status', '/plan'):
@@ -371,13 +369,13 @@ def test_analysis_equals_the_live_summary(recorded, policy):
     found = analysis.analyze_bag(bag)
     assert found.complete and found.steps_analyzed == _scenario().num_steps
     assert found.policy == policy and not found.recovered_from
-    assert _close(found.total_cost, result.total_cost), (found.total_cost, result.total_cost)
+    assert close(found.total_cost, result.total_cost), (found.total_cost, result.total_cost)
     np.testing.assert_allclose(found.final_costs, result.agent_costs, rtol=1e-6)
     assert found.switches == result.switches
-    assert found.plans == int(result.summary['plans'])
-    assert found.captures == result.captures
-    assert _close(found.assignment_time, float(result.summary['assignment_time']), 1e-9)
-    assert _close(found.predicted_optimum, result.predicted_optimum, 1e-9)
+    assert found.plans == result.summary.plans
+    assert found.captures == len(result.captures)
+    assert close(found.assignment_time, result.summary.assignment_time, 1e-9)
+    assert close(found.predicted_optimum, result.predicted_optimum, 1e-9)
     assert found.final_assignment == result.final_assignment
     differences = found.live_differences()
     assert differences['total_cost'] <= 1e-6 and differences['agent_costs'] <= 1e-6
@@ -405,7 +403,7 @@ def test_analysis_solves_commands_missing_from_the_bag(recorded, tmp_path):
     _copy_bag(bag, gaps, lambda topic, t: (topic, t) not in dropped)
     found = analysis.analyze_bag(gaps)
     assert found.complete and any('3 command(s)' in note for note in found.notes)
-    assert _close(found.total_cost, result.total_cost), (found.total_cost, result.total_cost)
+    assert close(found.total_cost, result.total_cost), (found.total_cost, result.total_cost)
     np.testing.assert_allclose(found.final_costs, result.agent_costs, rtol=1e-6)
     # No state after the last step: a command missing there cannot be solved for.
     K = _scenario().num_steps
@@ -422,7 +420,7 @@ def test_analysis_without_the_scenario_topic_infers_built_in_models(recorded, tm
     found = analysis.analyze_bag(bare)
     assert found.scenario_source == 'inferred' and found.complete
     assert found.control_period == _scenario().control_period
-    assert _close(found.total_cost, result.total_cost)
+    assert close(found.total_cost, result.total_cost)
 
 
 def test_analyze_command_compares_dyn_and_emd(recorded, tmp_path, capsys):
@@ -452,7 +450,7 @@ def test_killed_and_interrupted_recorders_leave_bags_that_open(tmp_path):
     from dot_assign_ros import qos
     from dot_assign_ros.runner import GraphRun
 
-    from .rosutil import Observer
+    from .rosutil import close, Observer
 
     class TwoRecorders(GraphRun):
         def _ready_names(self):     # the sim waits for both recorders

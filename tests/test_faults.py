@@ -41,25 +41,22 @@ from dot_assign_ros.core.scenario import Scenario, builtin_scenario
 from dot_assign_ros.core.simulator import simulate
 from dot_assign_ros.runner import GraphRun, RunStatus
 
-from .rosutil import Observer
+from .rosutil import close, Observer
 
 DIAGNOSTICS_QOS = 10
 
 
 # ----------------------------------------------------------------------------- helpers
-def _close(a, b, rel=1e-6):
-    return abs(a - b) <= rel * max(abs(a), abs(b), 1e-300)
-
-
 def _assert_equals_reference(result, scenario, policy='dyn'):
-    """The graph's result is the reference simulator's (digital), to 1e-6."""
+    """The graph's result is the reference simulator's (digital), to 1e-12."""
     reference = simulate(scenario, policy, 'digital')
     assert result.summary, f'no summary: {result.message}'
-    assert int(result.summary['steps']) == scenario.num_steps
+    assert result.summary.steps == scenario.num_steps
     assert result.final_assignment == reference.final_assignment
-    assert _close(result.total_cost, reference.total_cost), (result.total_cost,
-                                                             reference.total_cost)
-    np.testing.assert_allclose(result.agent_costs, reference.cumulative_cost[-1], rtol=1e-6)
+    assert close(result.total_cost, reference.total_cost, 1e-12), (result.total_cost,
+                                                                    reference.total_cost)
+    np.testing.assert_allclose(result.agent_costs, reference.cumulative_cost[-1],
+                               rtol=1e-12)
     assert result.switches == reference.switches
     assert result.lost_agents == []
     return reference
@@ -269,7 +266,7 @@ def test_bad_message_is_dropped_counted_and_changes_nothing(domain_id, bad):
     log = (run.log_dir / f'{bad.log}.log').read_text()
     assert f'dropped message ({bad.reason}, #1)' in log, log[-3000:]
     if bad.node == SIM:
-        assert int(result.summary['dropped_messages']) >= 1
+        assert result.summary.dropped_messages >= 1
 
 
 # --------------------------------------------------------------------------- faults
@@ -284,8 +281,10 @@ def test_killed_controller_is_lost_and_the_rest_replanned_once(domain_id):
         run.start()
         try:
             assert observer.wait_for(lambda m: _clock(m) >= 0.5, 90.0), _logs(run)
-            assert run.kill_process('controllers_1', signal.SIGKILL) == -signal.SIGKILL
+            # The sim time before the kill: kill_process also cleans Fast DDS's shared
+            # memory, which may take longer than command_timeout.
             killed_at = _clock(observer.messages)
+            assert run.kill_process('controllers_1', signal.SIGKILL) == -signal.SIGKILL
             finished = run.wait(60.0)
             assert observer.wait_for(lambda m: len(m['/plan']) >= 2, 10.0)
         finally:
@@ -299,18 +298,18 @@ def test_killed_controller_is_lost_and_the_rest_replanned_once(domain_id):
     assert result.status == RunStatus.SUCCEEDED, result.message
     assert codes.pop('controllers_1') == -signal.SIGKILL
     assert set(codes.values()) == {0}, codes
-    assert int(result.summary['steps']) == scenario.num_steps
-    assert result.lost_agents == ['agent_1']
-    lost = [e for e in result.events if e['event'] == 'lost']
-    assert [e['agent'] for e in lost] == [1] and lost[0]['time'] >= killed_at
+    assert result.summary.steps == scenario.num_steps
+    assert result.lost_agents == [1]
+    lost = [e for e in result.events if e.kind == 'lost']
+    assert [e.agent for e in lost] == [1] and lost[0].time >= killed_at
     # Exactly two plans: the initial one and one re-plan without agent_1, made after it
     # was lost; agent_1's target went back into the pool.
     assert [p.plan_id for p in plans] == [0, 1], plans
     assert plans[0].agents == [0, 1, 2]
     assert plans[1].agents == [0, 2] and 1 not in plans[1].assignment
-    assert plans[1].time >= lost[0]['time']
+    assert plans[1].time >= lost[0].time
     assert plans[1].targets == [0, 1, 2]
-    assert int(result.summary['plans']) == 2
+    assert result.summary.plans == 2
     assert 1 not in result.final_assignment
     sim_log = (run.log_dir / 'sim.log').read_text()
     assert "from ['agent_1'] within 1.0 s: marking them lost" in sim_log
@@ -348,7 +347,7 @@ def test_restarted_assignment_node_recovers_the_plan(domain_id):
     # Nobody re-assigned: every /plan message is plan 0, with the same assignment.
     assert {p.plan_id for p in plans} == {0} and len(plans) >= 2
     assert all(p.assignment == plans[0].assignment for p in plans)
-    assert int(result.summary['plans']) == 1 and result.switches == 0
+    assert result.summary.plans == 1 and result.switches == 0
     second_instance = log.read_text()[len(first_instance):]
     assert 'recovered plan 0' in second_instance, second_instance
     assert 'plan 0 at t' not in second_instance      # it did not plan anew
@@ -398,8 +397,8 @@ def test_two_runs_in_two_domains_never_cross(domain_id):
             run.stop()
     for run, scenario, result in zip(runs, (first, second), results):
         assert result.status == RunStatus.SUCCEEDED, result.message + _logs(run)
-        assert result.summary['scenario'] == scenario.name
-        assert int(result.summary['agents']) == scenario.num_agents
+        assert result.summary.scenario == scenario.name
+        assert result.summary.agents == scenario.num_agents
         assert len(result.plans) == 1 and len(result.plans[0].agents) == scenario.num_agents
         _assert_equals_reference(result, scenario)
 
@@ -438,9 +437,9 @@ def test_events_replan_once_each_and_nothing_else_does(domain_id):
     assert plans[2].agents == [1, 2] and plans[2].targets == [0, 1, 2, 3]
     for plan, expected in zip(plans, reference.plans):
         assert plan.assignment == expected.assignment
-        assert _close(plan.predicted_cost, expected.predicted_cost, 1e-9)
-    assert int(result.summary['plans']) == 3
-    assert result.summary['removed_agents'] == 'agent_0'
+        assert close(plan.predicted_cost, expected.predicted_cost, 1e-9)
+    assert result.summary.plans == 3
+    assert result.summary.removed_agents == [0]
     _assert_equals_reference(result, scenario)
 
 

@@ -21,11 +21,7 @@ from dot_assign_ros.core.scenario import builtin_scenario
 from dot_assign_ros.core.simulator import simulate
 from dot_assign_ros.runner import GraphRun, RunStatus
 
-from .rosutil import Observer
-
-
-def _close(a, b, rel=1e-6):
-    return abs(a - b) <= rel * max(abs(a), abs(b), 1e-300)
+from .rosutil import close, Observer
 
 
 def _check_against_reference(result, scenario, policy):
@@ -33,12 +29,16 @@ def _check_against_reference(result, scenario, policy):
     assert result.status == RunStatus.SUCCEEDED, result.message
     assert set(result.exit_codes.values()) == {0}, result.exit_codes
     assert result.final_assignment == reference.final_assignment
-    assert _close(result.total_cost, reference.total_cost), (result.total_cost,
-                                                             reference.total_cost)
-    np.testing.assert_allclose(result.agent_costs, reference.cumulative_cost[-1], rtol=1e-6)
+    # The graph flies the reference's arithmetic: equal to 1e-12 (bit-equal so far).
+    assert close(result.total_cost, reference.total_cost, 1e-12), (result.total_cost,
+                                                                    reference.total_cost)
+    np.testing.assert_allclose(result.agent_costs, reference.cumulative_cost[-1], rtol=1e-12)
     assert result.switches == reference.switches
-    assert _close(result.predicted_optimum, reference.predicted_optimum, 1e-12)
-    assert int(result.summary['steps']) == scenario.num_steps
+    assert close(result.predicted_optimum, reference.predicted_optimum, 1e-12)
+    assert close(result.summary.predicted_optimum, reference.predicted_optimum, 1e-12)
+    assert result.summary.steps == scenario.num_steps
+    assert result.summary.plans == len(reference.plans)
+    assert len(result.captures) == len(reference.captures)
     return reference
 
 
@@ -46,11 +46,11 @@ def test_dyn_graph_equals_reference_and_plans_once(domain_id):
     scenario = builtin_scenario('double_integrator', 4, seed=3, duration=1.0)
     result = GraphRun(scenario, 'dyn', domain_id=domain_id).run(timeout=120)
     reference = _check_against_reference(result, scenario, 'dyn')
-    assert len(result.plans) == 1 and int(result.summary['plans']) == 1
+    assert len(result.plans) == 1 and result.summary.plans == 1
     assert result.plans[0].assignment == reference.plans[0].assignment
-    assert _close(result.plans[0].predicted_cost, reference.predicted_optimum, 1e-12)
+    assert close(result.plans[0].predicted_cost, reference.predicted_optimum, 1e-12)
     # Without captures the dyn run accrues the predicted optimum minus what is left to go.
-    assert _close(result.total_cost + result.remaining_cost, result.predicted_optimum, 1e-9)
+    assert close(result.total_cost + result.remaining_cost, result.predicted_optimum, 1e-9)
 
 
 def test_emd_graph_equals_reference_switches_too(domain_id):

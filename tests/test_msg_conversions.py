@@ -4,6 +4,7 @@ Plain pytest: no rclpy.init, no node.
 """
 
 import dataclasses
+import json
 import math
 import os
 from pathlib import Path
@@ -16,10 +17,12 @@ import warnings
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from dot_assign_ros.core import world as world_module
+from dot_assign_ros.core.kinds import EntityStatus, EventKind
 from dot_assign_ros.core.models import get_model, LinearModel, model_from_dict
 from dot_assign_ros.core.planning import make_plan, Pricing
 from dot_assign_ros.core.scenario import builtin_scenario
-from dot_assign_ros.core.world import World
+from dot_assign_ros.core.run import RunEvent, RunSummary
+from dot_assign_ros.core.world import World, WorldStatus
 from dot_assign_ros.msg_conversions import (
     command_message_type, command_to_msg, ConversionError, entity_index, event_to_msg,
     INACTIVE_STATUSES, is_message_of, joint_state_to_state, msg_to_command, msg_to_event, msg_to_plan,
@@ -793,7 +796,7 @@ def drop_value(status, key):
 def test_msg_to_plan_rejects_other_messages():
     with pytest.raises(ConversionError, match=re.escape(
             "DiagnosticArray.status[0].name is 'sim', must be 'plan' for a plan message")):
-        msg_to_plan(sim_status_to_msg(0.0, 0, math.inf, ['active'], ['active']))
+        msg_to_plan(sim_status(0.0, 0, math.inf, ['active'], ['active']))
     with pytest.raises(ConversionError, match='DiagnosticArray has no status'):
         msg_to_plan(DiagnosticArray())
 
@@ -869,38 +872,43 @@ def test_plan_to_msg_formats_numpy_scalars_exactly():
 
 # --- sim status ------------------------------------------------------------------------------
 
+def sim_status(time_s, step, next_event, agents, targets):
+    return sim_status_to_msg(WorldStatus(step, time_s, next_event, tuple(agents),
+                                         tuple(targets)))
+
+
 def test_sim_status_round_trip_with_inactive_entities():
     agents = ['active', 'captured', 'lost', 'active', 'removed']
     targets = ['captured', 'active', 'pending', 'active', 'active', 'pending']
-    msg = sim_status_to_msg(0.1 + 0.2, 15, 1.2000000000000002, agents, targets)
+    msg = sim_status(0.1 + 0.2, 15, 1.2000000000000002, agents, targets)
     assert stamp_to_seconds(msg.header.stamp) == stamp_to_seconds(to_stamp(0.3))
     assert [(s.name, s.message) for s in msg.status[1:]] == [
         ('agent_1', 'captured'), ('agent_2', 'lost'), ('agent_4', 'removed'),
         ('target_0', 'captured'), ('target_2', 'pending'), ('target_5', 'pending')]
     assert all(s.level == DiagnosticStatus.STALE for s in msg.status[1:])
-    assert msg_to_sim_status(msg) == {
-        'step': 15, 'time': 0.30000000000000004, 'next_event_time': 1.2000000000000002,
-        'agent_status': agents, 'target_status': targets}
+    back = msg_to_sim_status(msg)
+    assert back == WorldStatus(15, 0.30000000000000004, 1.2000000000000002, tuple(agents),
+                               tuple(targets))
+    assert all(isinstance(s, EntityStatus) for s in back.agent_status + back.target_status)
+    assert back.active_agents() == [0, 3] and back.active_targets() == [1, 3, 4]
 
 
 def test_sim_status_all_active_and_no_next_event():
-    msg = sim_status_to_msg(0.0, 0, math.inf, ['active'] * 3, ['active'] * 2)
+    msg = sim_status(0.0, 0, math.inf, ['active'] * 3, ['active'] * 2)
     assert len(msg.status) == 1
     status = msg_to_sim_status(msg)
-    assert status['next_event_time'] == math.inf
-    assert status['agent_status'] == ['active'] * 3
-    assert status['target_status'] == ['active'] * 2
+    assert status.next_event_time == math.inf
+    assert status.agent_status == ('active',) * 3
+    assert status.target_status == ('active',) * 2
 
 
 def test_sim_status_of_a_world():
     sc, pricing, world = small_world(3, 4)
     world.agent_status[1] = world_module.LOST
     world.target_status[2] = world_module.CAPTURED
-    msg = sim_status_to_msg(world.time, world.step_index, world.next_event_time(),
-                            world.agent_status, world.target_status)
-    status = msg_to_sim_status(msg)
-    assert status['agent_status'] == world.agent_status
-    assert status['target_status'] == world.target_status
+    status = msg_to_sim_status(sim_status_to_msg(world.status()))
+    assert status == world.status()
+    assert list(status.agent_status) == world.agent_status
 
 
 def test_inactive_statuses_are_the_worlds():
@@ -910,7 +918,7 @@ def test_inactive_statuses_are_the_worlds():
 
 
 def sim_msg():
-    return sim_status_to_msg(1.0, 50, 2.0, ['active', 'lost'], ['captured', 'active'])
+    return sim_status(1.0, 50, 2.0, ['active', 'lost'], ['captured', 'active'])
 
 
 @pytest.mark.parametrize('key', ['step', 'time', 'next_event_time', 'agents', 'targets'])
@@ -966,32 +974,33 @@ def test_msg_to_sim_status_rejects_other_messages():
     ('captured', 3, 7), ('lost', 0, None), ('removed', 12, None), ('appeared', None, 4)])
 def test_event_round_trip(kind, agent, target):
     t = 0.1 * 3
-    msg = event_to_msg(t, kind, agent=agent, target=target)
+    event = RunEvent(kind, t, agent, target)
+    msg = event_to_msg(event)
     (status,) = msg.status
     assert status.message == kind
     assert status.name == (f'agent_{agent}' if agent is not None else f'target_{target}')
     assert status.level == (DiagnosticStatus.WARN if kind == 'lost' else DiagnosticStatus.OK)
     assert stamp_to_seconds(msg.header.stamp) == stamp_to_seconds(to_stamp(t))
-    expected = {'event': kind, 'time': t}
-    if agent is not None:
-        expected['agent'] = agent
-    if target is not None:
-        expected['target'] = target
     back = msg_to_event(msg)
-    assert back == expected and bits(back['time']) == bits(t)
+    assert back == event and bits(back.time) == bits(t)
+    assert isinstance(back.kind, EventKind)
 
 
 def test_event_errors():
-    with pytest.raises(ConversionError, match="event 'lost' names neither an agent nor a"):
-        event_to_msg(1.0, 'lost')
+    with pytest.raises(ValueError, match="event 'lost' names neither an agent nor a"):
+        RunEvent('lost', 1.0)
     with pytest.raises(ConversionError, match='DiagnosticArray has no status'):
         msg_to_event(DiagnosticArray())
     for key in ('event', 'time'):
-        msg = event_to_msg(1.0, 'lost', agent=1)
+        msg = event_to_msg(RunEvent('lost', 1.0, agent=1))
         drop_value(msg.status[0], key)
         with pytest.raises(ConversionError, match=re.escape(f"event: missing value '{key}'")):
             msg_to_event(msg)
-    msg = event_to_msg(1.0, 'lost', agent=1)
+    msg = event_to_msg(RunEvent('lost', 1.0, agent=1))
+    set_value(msg.status[0], 'event', 'vanished')
+    with pytest.raises(ConversionError, match="event: value 'event' = 'vanished' is not one"):
+        msg_to_event(msg)
+    set_value(msg.status[0], 'event', 'lost')
     set_value(msg.status[0], 'time', 'now')
     with pytest.raises(ConversionError, match="event: value 'time' = 'now' is not a number"):
         msg_to_event(msg)
@@ -1002,7 +1011,7 @@ def test_event_errors():
     drop_value(msg.status[0], 'agent')
     with pytest.raises(ConversionError, match="event 'lost' names neither"):
         msg_to_event(msg)
-    msg = event_to_msg(1.0, 'captured', agent=1, target=2)
+    msg = event_to_msg(RunEvent('captured', 1.0, agent=1, target=2))
     set_value(msg.status[0], 'target', 'target_x')
     with pytest.raises(ConversionError, match="entity name 'target_x' is not of the form"):
         msg_to_event(msg)
@@ -1010,70 +1019,80 @@ def test_event_errors():
 
 # --- summary ---------------------------------------------------------------------------------
 
-def run_summary():
+def run_summary(costs=(0.1 + 0.2, 5e-324, math.inf)):
     """Shaped like sim_node's summary."""
-    return {'scenario': 'paper_double_integrator', 'agents': 3, 'targets': 3, 'steps': 250,
-            'sim_time': 5.000000000000001, 'total_cost': 1234567.891011121,
-            'remaining_cost': 0.0, 'switches': 2, 'plans': 3,
-            'assignment_time': 0.0123, 'captures': 2,
-            'capture_list': ['1.2000000000000002:0:1', '3.4:2:0'],
-            'lost_agents': ['agent_1'], 'removed_agents': [],
-            'final_assignment': ['0:1', '2:0'], 'wall_time': 2.5,
-            'real_time_factor': math.inf, 'dropped_messages': 0}
+    return RunSummary(
+        scenario='paper_double_integrator', policy='dyn', mode='digital', agents=3,
+        targets=3, steps=250, duration=5.000000000000001, total_cost=1234567.891011121,
+        predicted_optimum=1234567.9, remaining_cost=0.0, switches=2, plans=3,
+        captures=[RunEvent('captured', 1.2000000000000002, 0, 1),
+                  RunEvent('captured', 3.4, 2, 0)],
+        lost_agents=[1], removed_agents=[], final_assignment={0: 1, 2: 0},
+        agent_costs=list(costs), assignment_time=0.0123, wall_time=2.5,
+        real_time_factor=math.inf, stepping_wall_time=math.nan, steps_per_second=1e300,
+        dropped_messages=7)
 
 
-def test_summary_round_trip():
+def test_summary_round_trip_is_exact():
     summary = run_summary()
-    costs = np.array([0.1 + 0.2, 5e-324, math.inf])
-    msg = summary_to_msg(5.000000000000001, summary, costs)
-    assert [s.name for s in msg.status] == ['summary', 'agent_0', 'agent_1', 'agent_2']
+    msg = summary_to_msg(summary)
+    assert [s.name for s in msg.status] == ['summary', 'agent_0', 'agent_1', 'agent_2',
+                                            'capture', 'capture']
     back = msg_to_summary(msg)
-    assert [bits(c) for c in back.pop('agent_costs')] == [bits(c) for c in costs]
-    # Values come back as the text they were written as (runner.py parses what it uses).
-    assert back == {
-        'scenario': 'paper_double_integrator', 'agents': '3', 'targets': '3',
-        'steps': '250', 'sim_time': '5.000000000000001', 'total_cost': '1234567.891011121',
-        'remaining_cost': '0.0', 'switches': '2', 'plans': '3', 'assignment_time': '0.0123',
-        'captures': '2', 'capture_list': '1.2000000000000002:0:1,3.4:2:0',
-        'lost_agents': 'agent_1', 'removed_agents': '', 'final_assignment': '0:1,2:0',
-        'wall_time': '2.5', 'real_time_factor': 'inf', 'dropped_messages': '0'}
-    assert float(back['total_cost']) == summary['total_cost']
+    assert [bits(c) for c in back.agent_costs] == [bits(c) for c in summary.agent_costs]
+    assert math.isnan(back.stepping_wall_time)
+    for name in ('agent_costs', 'stepping_wall_time'):
+        setattr(back, name, None)
+        setattr(summary, name, None)
+    assert back == summary
+    assert type(back.steps) is int and type(back.total_cost) is float
 
 
 def test_summary_formats_numpy_scalars_as_plain_numbers():
-    msg = summary_to_msg(1.0, {'total_cost': np.float64(0.1), 'steps': np.int64(7),
-                               'costs': [np.float64(0.5), 1.25]}, [np.float64(2.0)])
-    back = msg_to_summary(msg)
-    assert back == {'total_cost': '0.1', 'steps': '7', 'costs': '0.5,1.25',
-                    'agent_costs': [2.0]}
+    summary = dataclasses.replace(run_summary([np.float64(2.0)]), agents=1,
+                                  total_cost=np.float64(0.1), steps=np.int64(7))
+    back = msg_to_summary(summary_to_msg(summary))
+    assert back.total_cost == 0.1 and back.steps == 7 and back.agent_costs == [2.0]
 
 
-def test_summary_keeps_non_finite_costs():
-    back = msg_to_summary(summary_to_msg(1.0, {}, [math.nan, -math.inf]))
-    assert math.isnan(back['agent_costs'][0]) and back['agent_costs'][1] == -math.inf
+def test_summary_as_dict_is_json_with_numbers():
+    data = json.loads(json.dumps(run_summary([1.0, 2.0, 3.0]).as_dict()))
+    assert data['captures'][1] == {'time': 3.4, 'agent': 2, 'target': 0}
+    assert data['final_assignment'] == {'0': 1, '2': 0}
+    assert data['steps'] == 250 and data['total_cost'] == 1234567.891011121
 
 
 def test_summary_errors():
-    with pytest.raises(ConversionError, match="summary key 'agent_costs' is reserved"):
-        summary_to_msg(1.0, {'agent_costs': [1.0]}, [1.0])
     with pytest.raises(ConversionError, match=re.escape(
             "DiagnosticArray.status[0].name is 'sim', must be 'summary'")):
         msg_to_summary(sim_msg())
     with pytest.raises(ConversionError, match='DiagnosticArray has no status'):
         msg_to_summary(DiagnosticArray())
-    msg = summary_to_msg(1.0, run_summary(), [1.0, 2.0, 3.0])
+    msg = summary_to_msg(run_summary([1.0, 2.0, 3.0]))
     msg.status[2].name = 'agent_5'
     with pytest.raises(ConversionError, match=re.escape(
             "summary: status[2].name is 'agent_5', expected 'agent_1'")):
         msg_to_summary(msg)
-    msg = summary_to_msg(1.0, run_summary(), [1.0, 2.0])
+    msg = summary_to_msg(run_summary([1.0, 2.0]))
     drop_value(msg.status[1], 'cumulative_cost')
     with pytest.raises(ConversionError, match="agent_0: missing value 'cumulative_cost'"):
         msg_to_summary(msg)
-    msg = summary_to_msg(1.0, run_summary(), [1.0, 2.0])
+    msg = summary_to_msg(run_summary([1.0, 2.0]))
     set_value(msg.status[2], 'cumulative_cost', 'lots')
     with pytest.raises(ConversionError, match=re.escape(
             "agent_1: value 'cumulative_cost' = 'lots' is not a number")):
+        msg_to_summary(msg)
+    msg = summary_to_msg(run_summary([1.0]))
+    set_value(msg.status[0], 'steps', '2.5')
+    with pytest.raises(ConversionError, match="summary: value 'steps' = '2.5' is not an"):
+        msg_to_summary(msg)
+    msg = summary_to_msg(run_summary([1.0]))
+    del msg.status[-1]
+    with pytest.raises(ConversionError, match="value 'captures' is 2, but 1 capture"):
+        msg_to_summary(msg)
+    msg = summary_to_msg(run_summary([1.0]))
+    set_value(msg.status[0], 'final_assignment', 'agent_0:robot_1')
+    with pytest.raises(ConversionError, match="entity name 'robot_1' is not of the form"):
         msg_to_summary(msg)
 
 

@@ -5,7 +5,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-CORE_MODULES = ('models', 'lqt', 'assignment', 'planning', 'world', 'simulator', 'scenario')
+CORE_MODULES = ('models', 'lqt', 'assignment', 'planning', 'world', 'simulator', 'scenario',
+                'kinds', 'run', 'lockstep')
 ROOT = Path(__file__).resolve().parents[1]
 
 

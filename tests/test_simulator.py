@@ -137,7 +137,7 @@ def test_captures_deactivate_the_pair_and_stop_its_cost(name, radius):
     # A captured pair has no cost-to-go left.
     assert set(result.final_assignment) == set(sigma) - set(captured)
     # The summary is JSON-ready, captures included.
-    summary = json.loads(json.dumps(result.summary()))
+    summary = json.loads(json.dumps(result.summary().as_dict()))
     assert len(summary['captures']) == len(result.captures)
     assert summary['captures'][0]['target'] == result.captures[0].target
 

@@ -14,8 +14,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .planning import MODES, POLICIES, Pricing, count_switches, make_plan
-from .world import ReplanSchedule, World
+from .kinds import EventKind, Mode, Policy, values
+from .planning import make_plan, Pricing
+from .run import optimal_plan, PlanLedger, ReplanSchedule, RunEvent, RunSummary
+from .world import World
 
 __all__ = ['RunResult', 'simulate']
 
@@ -64,27 +66,22 @@ class RunResult:
     wall_time: float
     final_assignment: dict = field(default_factory=dict)
 
-    def summary(self) -> dict:
-        """JSON-ready headline numbers."""
-        return {
-            'scenario': self.scenario_name,
-            'policy': self.policy,
-            'mode': self.mode,
-            'agents': int(self.cumulative_cost.shape[1]),
-            'targets': int(self.target_trajectories.shape[1]),
-            'duration': float(self.times[-1]),
-            'total_cost': self.total_cost,
-            'predicted_optimum': self.predicted_optimum,
-            'remaining_cost': self.remaining_cost,
-            'switches': self.switches,
-            'replans': len(self.plans),
-            'captures': [{'time': c.time, 'agent': c.agent, 'target': c.target}
-                         for c in self.captures],
-            'removed_agents': list(self.removed_agents),
-            'assignment_time': self.assignment_time,
-            'wall_time': self.wall_time,
-            'final_assignment': {str(k): int(v) for k, v in self.final_assignment.items()},
-        }
+    def summary(self) -> RunSummary:
+        """The run's :class:`RunSummary` (the schema the graph and the analysis report)."""
+        return RunSummary(
+            scenario=self.scenario_name, policy=self.policy, mode=self.mode,
+            agents=int(self.cumulative_cost.shape[1]),
+            targets=int(self.target_trajectories.shape[1]),
+            steps=len(self.times) - 1, duration=float(self.times[-1]),
+            total_cost=self.total_cost, predicted_optimum=self.predicted_optimum,
+            remaining_cost=self.remaining_cost, switches=self.switches,
+            plans=len(self.plans),
+            captures=[RunEvent(EventKind.CAPTURED, c.time, c.agent, c.target)
+                      for c in self.captures],
+            removed_agents=list(self.removed_agents),
+            final_assignment=dict(self.final_assignment),
+            agent_costs=self.cumulative_cost[-1].tolist(),
+            assignment_time=self.assignment_time, wall_time=self.wall_time)
 
 
 def simulate(scenario, policy: str = 'dyn', mode: str = 'digital', backend: str = 'pot',
@@ -101,15 +98,16 @@ def simulate(scenario, policy: str = 'dyn', mode: str = 'digital', backend: str 
     pricing : Pricing, optional
         Reuse designs across runs of the same models and mode.
     """
-    if policy not in POLICIES:
-        raise ValueError(f'policy must be one of {POLICIES}, got {policy!r}')
-    if mode not in MODES:
-        raise ValueError(f'mode must be one of {MODES}, got {mode!r}')
+    if policy not in values(Policy):
+        raise ValueError(f'policy must be one of {values(Policy)}, got {policy!r}')
+    if mode not in values(Mode):
+        raise ValueError(f'mode must be one of {values(Mode)}, got {mode!r}')
     wall_start = time.perf_counter()
     if pricing is None:
         pricing = Pricing(scenario.models, mode, scenario.control_period)
     world = World(scenario, pricing)
     schedule = ReplanSchedule(policy, scenario.step_of(scenario.replan_period))
+    ledger = PlanLedger()
     K = scenario.num_steps
     n, m, d = scenario.num_agents, scenario.num_targets, scenario.agent_states.shape[1]
     times = np.arange(K + 1) * scenario.control_period
@@ -117,46 +115,43 @@ def simulate(scenario, policy: str = 'dyn', mode: str = 'digital', backend: str 
     agent_traj = np.full((K + 1, n, d), np.nan)
     target_traj = np.full((K + 1, m, d), np.nan)
 
-    optimum = make_plan(pricing, 'dyn', 0.0, backend=backend, **world.plan_inputs())
-    plans, switches, assignment_time = [], 0, 0.0
-    current: dict = {}
-    removed = []
-    event = False
+    removed = [e.index for e in world.apply_due_events() if e.type == 'agent_removed']
+    optimum = optimal_plan(pricing, world.plan_inputs(), world.time, backend)
+    plans = []
     for k in range(K + 1):
-        applied = world.apply_due_events()
-        removed += [e.index for e in applied if e.type == 'agent_removed']
-        event = event or bool(applied)
+        if k > 0:
+            removed += [e.index for e in world.apply_due_events()
+                        if e.type == 'agent_removed']
         agents, targets = world.active_agents(), world.active_targets()
         agent_traj[k, agents] = world.x[agents]
         target_traj[k, targets] = world.y[targets]
         cumulative[k] = world.cumulative_cost
         if k == K:
             break
-        if schedule.due(k, event):
-            if k == 0 and policy == 'dyn':
+        if schedule.reason(k, world.time, ledger.current, world.agent_status,
+                           world.target_status):
+            if k == 0 and policy == Policy.DYN:
                 plan = optimum
             else:
                 plan = make_plan(pricing, policy, world.time, backend=backend,
                                  emd_exponent=scenario.emd_exponent, plan_id=len(plans),
                                  **world.plan_inputs())
-            plan.valid_until = schedule.valid_until(plan.time, scenario.control_period)
-            switches += count_switches(current, plan.assignment)
-            current = plan.assignment
-            world.set_assignment(current)
+            plan.valid_until = schedule.valid_until(plan.time, scenario.control_period,
+                                                    world.next_event_time())
+            ledger.adopt(plan, world.time, world.active_agents())
+            world.set_assignment(ledger.assignment(world.agent_status))
             plans.append(plan)
-            assignment_time += plan.compute_time
-            event = False
-        if mode == 'digital':
+        if mode == Mode.DIGITAL:
             world.step(world.policy_inputs())
         else:
             world.advance_continuous()
-        event = bool(world.orphaned_agents())
     return RunResult(
-        scenario_name=scenario.name, policy=policy, mode=mode, times=times,
+        scenario_name=scenario.name, policy=str(policy), mode=str(mode), times=times,
         cumulative_cost=cumulative, agent_trajectories=agent_traj,
         target_trajectories=target_traj, total_cost=float(world.cumulative_cost.sum()),
         predicted_optimum=optimum.predicted_cost, remaining_cost=world.remaining_cost(),
-        switches=switches, plans=plans, captures=list(world.captures), removed_agents=removed,
-        assignment_time=assignment_time, wall_time=time.perf_counter() - wall_start,
+        switches=ledger.switches, plans=plans, captures=list(world.captures),
+        removed_agents=removed, assignment_time=ledger.assignment_time,
+        wall_time=time.perf_counter() - wall_start,
         final_assignment={int(i): int(world.assigned[i]) for i in world.active_agents()
                           if world.assigned[i] >= 0})

@@ -7,11 +7,12 @@ Rules, in order, at each step k (time t_k = k h):
 
 1. scheduled events at t_k change the active sets (``agent_removed``,
    ``target_appears``);
-2. the planner may re-plan (see :class:`ReplanSchedule`);
+2. the planner may re-plan (see :class:`dot_assign_ros.core.run.ReplanSchedule`);
 3. every active agent applies its command u_k, held over [t_k, t_k + h);
    an agent with no target holds u = 0 and accrues no cost;
 4. the world advances exactly (ZOH) to t_{k+1}, adding each assigned agent's
-   exact interval cost [z̃_k; u_k]ᵀ W [z̃_k; u_k];
+   exact interval cost [z̃_k; u_k]ᵀ W [z̃_k; u_k] (:func:`interval_costs`, which the
+   bag analysis uses too);
 5. an agent within ``capture_radius`` of its assigned target's position
    captures it: both become inactive. Agents that shared that target lose it
    and force a re-plan.
@@ -24,13 +25,15 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from .kinds import EntityStatus
 from .lqt import zoh_discretize
 from .planning import Pricing
 
-__all__ = ['World', 'ReplanSchedule', 'Capture', 'ACTIVE', 'CAPTURED', 'LOST', 'REMOVED',
-           'PENDING']
+__all__ = ['World', 'WorldStatus', 'Capture', 'interval_costs']
 
-ACTIVE, CAPTURED, LOST, REMOVED, PENDING = 'active', 'captured', 'lost', 'removed', 'pending'
+ACTIVE, CAPTURED, LOST, REMOVED, PENDING = (EntityStatus.ACTIVE, EntityStatus.CAPTURED,
+                                            EntityStatus.LOST, EntityStatus.REMOVED,
+                                            EntityStatus.PENDING)
 
 
 @dataclass(frozen=True)
@@ -40,23 +43,44 @@ class Capture:
     target: int
 
 
-class ReplanSchedule:
-    """When a policy plans: ``dyn`` at step 0 and at events; ``emd`` also every period."""
+@dataclass(frozen=True)
+class WorldStatus:
+    """The world at one step: what ``/sim/status`` carries.
 
-    def __init__(self, policy: str, replan_steps: int):
-        self.policy = policy
-        self.replan_steps = int(replan_steps)
+    ``agent_status`` (n,) and ``target_status`` (m,) are :class:`EntityStatus` values;
+    ``next_event_time`` is inf when no scheduled event is left.
+    """
 
-    def due(self, step: int, event: bool) -> bool:
-        if step == 0 or event:
-            return True
-        return self.policy == 'emd' and step % self.replan_steps == 0
+    step: int
+    time: float
+    next_event_time: float
+    agent_status: tuple
+    target_status: tuple
 
-    def valid_until(self, time_s: float, period: float) -> float:
-        """Sim time until which a plan made at ``time_s`` holds, events aside."""
-        if self.policy == 'dyn':
-            return float('inf')
-        return time_s + self.replan_steps * period
+    def active_agents(self) -> list:
+        return [i for i, s in enumerate(self.agent_status) if s == ACTIVE]
+
+    def active_targets(self) -> list:
+        return [j for j, s in enumerate(self.target_status) if s == ACTIVE]
+
+
+def interval_costs(pricing: Pricing, pairs, agent_states, target_states, goals,
+                   commands) -> np.ndarray:
+    """Exact cost (k,) each paired row accrues over one period with its command held.
+
+    Row r is an agent of model ``pairs[r][0]`` at ``agent_states[r]`` (d,) tracking a
+    target of model ``pairs[r][1]`` at ``target_states[r]`` with goal ``goals[r]``,
+    holding ``commands[r]`` (du,): [z̃; u]ᵀ W [z̃; u] of the pair's digital design.
+    """
+    costs = np.zeros(len(pairs))
+    rows_of: dict = {}
+    for row, pair in enumerate(pairs):
+        rows_of.setdefault(tuple(pair), []).append(row)
+    for pair, rows in rows_of.items():
+        lqt = pricing.pair(*pair)
+        z = lqt.shifted(agent_states[rows], target_states[rows], goals[rows])
+        costs[rows] = lqt.interval_cost(z, commands[rows])
+    return costs
 
 
 class World:
@@ -111,6 +135,10 @@ class World:
 
     def active_targets(self) -> list:
         return [j for j, s in enumerate(self.target_status) if s == ACTIVE]
+
+    def status(self) -> WorldStatus:
+        return WorldStatus(self.step_index, self.time, self.next_event_time(),
+                           tuple(self.agent_status), tuple(self.target_status))
 
     def plan_inputs(self):
         """Arguments for :func:`make_plan` over the active sets (after ``time``)."""
@@ -177,9 +205,14 @@ class World:
         Returns the captures made at the new time.
         """
         u = np.asarray(u, dtype=float)
-        for lqt, rows, cols in self._assigned_groups():
-            z = lqt.shifted(self.x[rows], self.y[cols], self.goals[cols])
-            self.cumulative_cost[rows] += lqt.interval_cost(z, u[rows])
+        rows = [i for i in self.active_agents() if self.assigned[i] >= 0
+                and self.target_status[self.assigned[i]] == ACTIVE]
+        if rows:
+            cols = self.assigned[rows]
+            self.cumulative_cost[rows] += interval_costs(
+                self.pricing, [(self.agent_models[i], self.target_models[j])
+                               for i, j in zip(rows, cols)],
+                self.x[rows], self.y[cols], self.goals[cols], u[rows])
         for name, (Phi, Gamma) in self._agent_zoh.items():
             rows = [i for i in self.active_agents() if self.agent_models[i] == name]
             if rows:

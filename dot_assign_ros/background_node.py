@@ -1,0 +1,57 @@
+"""An rclpy node in its own context, spun in a background thread.
+
+What the runner's listener and the tests' observer share: a private
+``rclpy.Context`` on one ROS domain, a SingleThreadedExecutor spinning in a daemon
+thread, and a clean :meth:`close`.
+"""
+
+from __future__ import annotations
+
+import threading
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+
+__all__ = ['BackgroundNode']
+
+
+class BackgroundNode:
+    """``node`` on ``domain_id``, spun by a daemon thread once :meth:`start` is called.
+
+    ``after_spin`` (a callable, optional) runs in that thread after every spin.
+    Create subscriptions and publishers before :meth:`start`.
+    """
+
+    def __init__(self, domain_id: int, name: str, namespace: str = ''):
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = Node(name, namespace=namespace or None, context=self.context,
+                         start_parameter_services=False)
+        self.after_spin = None
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+
+    def start(self):
+        self._thread.start()
+        return self
+
+    def _spin(self):
+        while self.context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+                if self.after_spin is not None:
+                    self.after_spin()
+            except Exception:  # noqa: BLE001 - the context shut down under us
+                if not self.context.ok():
+                    return
+                raise
+
+    def close(self):
+        if self.context.ok():
+            rclpy.try_shutdown(context=self.context)
+        if self._thread.is_alive():
+            self._thread.join(timeout=5.0)
+        self.executor.shutdown()
+        self.node.destroy_node()

@@ -1,0 +1,79 @@
+"""The names a run is configured and reported with, each defined once.
+
+Every enum is a :class:`enum.StrEnum`: a member equals its value (``Policy.DYN ==
+'dyn'``), so parameters, YAML and messages keep plain strings.
+"""
+
+from __future__ import annotations
+
+import enum
+
+__all__ = ['Policy', 'Mode', 'Backend', 'Executor', 'Storage', 'EntityStatus', 'EventKind',
+           'RunStatus', 'values']
+
+
+class Policy(enum.StrEnum):
+    """Who plans how: exact LQT cost once (``dyn``) or distance every period (``emd``)."""
+
+    DYN = 'dyn'
+    EMD = 'emd'
+
+
+class Mode(enum.StrEnum):
+    """How the world is stepped: ZOH at the control period, or the continuous policy."""
+
+    DIGITAL = 'digital'
+    CONTINUOUS = 'continuous'
+
+
+class Backend(enum.StrEnum):
+    """Assignment solver: POT's ``ot.emd`` or scipy's ``linear_sum_assignment``."""
+
+    POT = 'pot'
+    SCIPY = 'scipy'
+
+
+class Executor(enum.StrEnum):
+    """rclpy executor of a node process."""
+
+    EVENTS = 'events'
+    SINGLE = 'single'
+
+
+class Storage(enum.StrEnum):
+    """rosbag2 storage plugin of a recording."""
+
+    MCAP = 'mcap'
+    SQLITE3 = 'sqlite3'
+
+
+class EntityStatus(enum.StrEnum):
+    """Where an agent or target stands in the world."""
+
+    ACTIVE = 'active'
+    CAPTURED = 'captured'
+    LOST = 'lost'
+    REMOVED = 'removed'
+    PENDING = 'pending'
+
+
+class EventKind(enum.StrEnum):
+    """What changed the active sets during a run."""
+
+    CAPTURED = 'captured'
+    LOST = 'lost'
+    REMOVED = 'removed'
+    APPEARED = 'appeared'
+
+
+class RunStatus(enum.StrEnum):
+    """How a run of the graph ended."""
+
+    SUCCEEDED = 'succeeded'       # the sim finished and every process exited 0
+    FAILED = 'failed'             # a process failed or the summary never came
+    CANCELED = 'canceled'         # stopped by the user (SIGINT) before the end
+
+
+def values(kind) -> tuple:
+    """The string values of an enum, in definition order: ``('dyn', 'emd')``."""
+    return tuple(member.value for member in kind)

@@ -1,0 +1,181 @@
+"""The simulator's side of a lockstep run, without ROS: what ``sim_node`` drives.
+
+:class:`LockstepRun` owns the :class:`World`, the :class:`PlanLedger` and the
+:class:`LossRule`. Its caller feeds it plans and commands as they arrive and the wall
+clock; it answers what to publish. A step k goes:
+
+1. :meth:`begin_step` applies the scheduled events of t_k and adopts the plan in force;
+2. :meth:`take_command` stores each active agent's command u_k (others are refused);
+3. once :meth:`ready` (every active agent has commanded, a plan is in force),
+   :meth:`advance` steps the world exactly and returns the captures;
+4. meanwhile :meth:`overdue` applies the loss rule.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from .kinds import EntityStatus, EventKind, Mode
+from .planning import Pricing
+from .run import LossRule, PlanLedger, predicted_optimum, RunEvent, RunSummary
+from .world import World
+
+__all__ = ['LockstepRun', 'Refused']
+
+
+class Refused(ValueError):
+    """An input the run does not take; ``reason`` is the drop counter's key."""
+
+    def __init__(self, reason: str, detail: str):
+        super().__init__(detail)
+        self.reason = reason
+
+
+class LockstepRun:
+    """One scenario stepped in lockstep with its controllers (see module docstring).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    loss_rule : LossRule
+    clock : callable
+        Wall clock (s), ``time.monotonic`` by default.
+    """
+
+    def __init__(self, scenario, loss_rule: LossRule, clock=time.monotonic):
+        self.scenario = scenario
+        self.pricing = Pricing(scenario.models, Mode.DIGITAL, scenario.control_period)
+        self.pricing.prepare(scenario.agent_models, scenario.target_models)
+        self.world = World(scenario, self.pricing)
+        self.ledger = PlanLedger()
+        self.loss_rule = loss_rule
+        self.clock = clock
+        self.optimum = predicted_optimum(scenario, pricing=self.pricing)
+        self.commands: dict = {}             # agent → (step, u)
+        self.lost: list = []
+        self.removed: list = []
+        self.finished = False
+        self.commandable_since = None        # wall s the step got its plan
+        self.wall_start = None               # wall s of the first published step
+        self.first_step_wall = None          # wall s step 0's commands were all in
+
+    # ---------------------------------------------------------------- inputs
+    def take_plan(self, plan, payload=None):
+        """Keep a received plan; (plan, payload) if that made it the one in force now,
+        else None.
+
+        Refused if it names an entity the scenario does not have.
+        """
+        sc = self.scenario
+        unknown = ([f'agent_{i}' for i in plan.agents if not 0 <= i < sc.num_agents]
+                   + [f'target_{j}' for j in plan.targets if not 0 <= j < sc.num_targets]
+                   + [f'agent_{i}:target_{j}' for i, j in plan.assignment.items()
+                      if not (0 <= i < sc.num_agents and 0 <= j < sc.num_targets)])
+        if unknown:
+            raise Refused('unknown_entity', f'plan {plan.plan_id} names {unknown}, not in '
+                                            'the scenario')
+        self.ledger.receive(plan, payload)
+        return self._adopt()
+
+    def take_command(self, agent: int, step: int, u) -> None:
+        """Keep agent's command u (du,) for ``step``; Refused unless it is due now."""
+        status = self.world.agent_status[agent]
+        if status != EntityStatus.ACTIVE:
+            raise Refused('inactive_agent', f'command from agent_{agent} ({status})')
+        if step != self.world.step_index:
+            raise Refused('stale_or_future_stamp', f'agent_{agent} command for step {step} '
+                                                   f'at step {self.world.step_index}')
+        self.commands[agent] = (step, np.asarray(u, dtype=float))
+
+    # ---------------------------------------------------------------- stepping
+    def begin_step(self) -> list:
+        """Apply the step's scheduled events (returned as RunEvents); adopt the plan in
+        force. The caller then publishes the world at ``world.time``."""
+        world = self.world
+        events = []
+        for event in world.apply_due_events():
+            if event.type == 'agent_removed':
+                self.removed.append(event.index)
+                events.append(RunEvent(EventKind.REMOVED, world.time, agent=event.index))
+            else:
+                events.append(RunEvent(EventKind.APPEARED, world.time, target=event.index))
+        self.commands = {i: c for i, c in self.commands.items() if c[0] == world.step_index}
+        self.commandable_since = None
+        if self.wall_start is None:
+            self.wall_start = self.clock()
+        return events
+
+    def adopt(self):
+        """The plan newly adopted for the current step, (plan, payload), or None."""
+        return self._adopt()
+
+    def _adopt(self):
+        found = self.ledger.adopt_in_force(self.world.time, self.world.active_agents())
+        if found is None:
+            return None
+        plan, payload, new = found
+        if self.commandable_since is None:
+            self.commandable_since = self.clock()
+        if not new:
+            return None
+        self.world.set_assignment(self.ledger.assignment(self.world.agent_status))
+        return plan, payload
+
+    def ready(self) -> bool:
+        """Every active agent has commanded this step, under a plan in force."""
+        if self.finished or self.commandable_since is None:
+            return False
+        return all(i in self.commands for i in self.world.active_agents())
+
+    def advance(self) -> list:
+        """Step the world with the commands held; returns the captures (RunEvents)."""
+        world = self.world
+        if self.first_step_wall is None:
+            self.first_step_wall = self.clock()
+        u = np.zeros((len(world.agent_status), world.input_dim))
+        for i, (_, command) in self.commands.items():
+            u[i] = command
+        captures = world.step(u)
+        self.finished = world.done
+        return [RunEvent(EventKind.CAPTURED, c.time, c.agent, c.target) for c in captures]
+
+    def overdue(self) -> list:
+        """Apply the loss rule now: the agents it marks lost, as RunEvents."""
+        if self.finished or self.commandable_since is None:
+            return []
+        world = self.world
+        missing = self.loss_rule.lost(world.step_index, self.clock() - self.commandable_since,
+                                      world.active_agents(), self.commands)
+        world.mark_lost(missing)
+        self.lost.extend(missing)
+        return [RunEvent(EventKind.LOST, world.time, agent=i) for i in missing]
+
+    # ---------------------------------------------------------------- the end
+    def summary(self, dropped_messages: int = 0) -> RunSummary:
+        world, sc, ledger = self.world, self.scenario, self.ledger
+        now = self.clock()
+        wall = now - self.wall_start if self.wall_start is not None else 0.0
+        stepping = now - self.first_step_wall if self.first_step_wall is not None else 0.0
+        return RunSummary(
+            scenario=sc.name, policy=ledger.current.policy if ledger.current else '',
+            mode=str(Mode.DIGITAL), agents=sc.num_agents, targets=sc.num_targets,
+            steps=world.step_index, duration=float(world.time),
+            total_cost=float(world.cumulative_cost.sum()), predicted_optimum=self.optimum,
+            remaining_cost=float(world.remaining_cost()), switches=ledger.switches,
+            plans=ledger.plans,
+            captures=[RunEvent(EventKind.CAPTURED, c.time, c.agent, c.target)
+                      for c in world.captures],
+            lost_agents=list(self.lost), removed_agents=list(self.removed),
+            final_assignment={int(i): int(world.assigned[i]) for i in world.active_agents()
+                              if world.assigned[i] >= 0},
+            agent_costs=world.cumulative_cost.tolist(),
+            assignment_time=float(ledger.assignment_time), wall_time=float(wall),
+            real_time_factor=float(world.time / wall) if wall > 0 else math.inf,
+            # Lockstep speed once the first plan is in: the benchmarks' steps per second.
+            stepping_wall_time=float(stepping),
+            steps_per_second=(float((world.step_index - 1) / stepping) if stepping > 0
+                              else math.inf),
+            dropped_messages=int(dropped_messages))

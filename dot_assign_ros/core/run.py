@@ -1,0 +1,258 @@
+"""The rules of a run, each written once: used by the reference simulator, ``sim_node``,
+``assignment_node``, the controllers, the bag analysis and the runner alike.
+
+* :func:`plan_holds` — a plan is in force at t from its ``time`` until ``valid_until``;
+* :class:`PlanLedger` — the plans a world has received, the one in force at t, adopting
+  it, switches over the agents still active, the assignment compute time;
+* :class:`ReplanSchedule` — when the planner must plan (the re-plan triggers);
+* :class:`LossRule` — an active agent whose command is overdue is lost;
+* :func:`optimal_plan` — the predicted optimum Σ C[i, σ*(i)] at the start;
+* :class:`RunEvent`, :class:`RunSummary` — what a run reports, one schema for all.
+
+Exact cost accounting is :func:`dot_assign_ros.core.world.interval_costs`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+import math
+
+from .kinds import EntityStatus, EventKind, Mode, Policy
+from .planning import count_switches, make_plan, Plan, Pricing
+
+__all__ = ['time_tolerance', 'plan_holds', 'PlanLedger', 'ReplanSchedule', 'LossRule',
+           'optimal_plan', 'predicted_optimum', 'RunEvent', 'RunSummary']
+
+
+def time_tolerance(t: float) -> float:
+    """Tolerance (s) of sim-time comparisons at time t: steps are k·h in floating point."""
+    return 1e-9 * max(1.0, abs(t))
+
+
+def plan_holds(plan: Plan, t: float) -> bool:
+    """Whether ``plan`` may be in force at sim time ``t``: time ≤ t < valid_until."""
+    eps = time_tolerance(t)
+    return plan.time <= t + eps and t < plan.valid_until - eps
+
+
+class PlanLedger:
+    """The plans a world has received and the one it flies.
+
+    The plan in force at t is the newest received plan (by ``time``, then ``plan_id``)
+    that holds at t (:func:`plan_holds`). Adopting a new one counts the agents, among
+    those still active, whose target changed (``switches``) and adds its compute time
+    (``assignment_time``).
+    """
+
+    def __init__(self):
+        self.received: dict = {}          # plan_id → (plan, payload)
+        self.current: Plan | None = None
+        self.adopted: list = []           # (sim time adopted, plan), in order
+        self.switches = 0
+        self.assignment_time = 0.0
+
+    def receive(self, plan: Plan, payload=None) -> None:
+        """Keep ``plan`` (and whatever ``payload`` the caller wants back on adoption)."""
+        self.received[plan.plan_id] = (plan, payload)
+
+    def in_force(self, t: float):
+        """(plan, payload) in force at ``t``, or None."""
+        best = None
+        for plan, payload in self.received.values():
+            if plan_holds(plan, t) and (best is None or (plan.time, plan.plan_id)
+                                        > (best[0].time, best[0].plan_id)):
+                best = (plan, payload)
+        return best
+
+    def adopt(self, plan: Plan, t: float, active_agents) -> bool:
+        """Make ``plan`` the one flown from ``t``; False if it already is."""
+        if self.current is not None and plan.plan_id == self.current.plan_id:
+            return False
+        if self.current is not None:
+            active = set(active_agents)
+            self.switches += count_switches(
+                {a: j for a, j in self.current.assignment.items() if a in active},
+                {a: j for a, j in plan.assignment.items() if a in active})
+        self.current = plan
+        self.adopted.append((t, plan))
+        self.assignment_time += plan.compute_time
+        # Only plans at least as new can still come into force.
+        self.received = {k: v for k, v in self.received.items() if v[0].time >= plan.time}
+        return True
+
+    def adopt_in_force(self, t: float, active_agents):
+        """Adopt the plan in force at ``t`` if it is new; (plan, payload, adopted) or None."""
+        found = self.in_force(t)
+        if found is None:
+            return None
+        plan, payload = found
+        return plan, payload, self.adopt(plan, t, active_agents)
+
+    @property
+    def plans(self) -> int:
+        return len(self.adopted)
+
+    def assignment(self, agent_status) -> dict:
+        """Agent → target of the plan in force, for the agents still active."""
+        if self.current is None:
+            return {}
+        return {a: j for a, j in self.current.assignment.items()
+                if agent_status[a] == EntityStatus.ACTIVE}
+
+
+class ReplanSchedule:
+    """When a planner plans: at the start, at an event the plan did not foresee, and
+    (``emd``) every ``replan_steps`` steps.
+
+    An unforeseen event is a planned agent lost or removed, an active target the plan
+    did not cover (one appeared), or an active agent whose target is no longer active
+    (captured by an agent that shared it). A capture of an agent's own target is not
+    one: the pair simply leaves.
+    """
+
+    def __init__(self, policy: str, replan_steps: int):
+        self.policy = Policy(policy)
+        self.replan_steps = int(replan_steps)
+
+    def valid_until(self, time_s: float, period: float,
+                    next_event_time: float = math.inf) -> float:
+        """Sim time until which a plan made at ``time_s`` holds: the next scheduled event,
+        and for ``emd`` the next re-plan period."""
+        until = math.inf if self.policy == Policy.DYN else time_s + self.replan_steps * period
+        return min(until, next_event_time)
+
+    @staticmethod
+    def unforeseen(plan: Plan, agent_status, target_status) -> bool:
+        if any(agent_status[i] in (EntityStatus.LOST, EntityStatus.REMOVED)
+               for i in plan.agents):
+            return True
+        covered = set(plan.targets)
+        if any(s == EntityStatus.ACTIVE and j not in covered
+               for j, s in enumerate(target_status)):
+            return True
+        return any(agent_status[i] == EntityStatus.ACTIVE
+                   and target_status[j] != EntityStatus.ACTIVE
+                   for i, j in plan.assignment.items())
+
+    def reason(self, step: int, time_s: float, plan: Plan | None, agent_status,
+               target_status) -> str:
+        """Why a plan is due at this step ('' if none is): 'start', 'event', 'expired',
+        'period'."""
+        if plan is None:
+            return 'start'
+        if self.unforeseen(plan, agent_status, target_status):
+            return 'event'
+        if time_s >= plan.valid_until - time_tolerance(time_s):
+            return 'expired'
+        if self.policy == Policy.EMD and step % self.replan_steps == 0:
+            return 'period'
+        return ''
+
+
+@dataclass(frozen=True)
+class LossRule:
+    """An active agent whose command for a step has not arrived ``command_timeout`` wall
+    seconds after the step became commandable (``startup_timeout`` for step 0) is lost:
+    it leaves the world, its target is freed, and the planner re-plans."""
+
+    command_timeout: float = 5.0
+    startup_timeout: float = 120.0
+
+    def __post_init__(self):
+        for name in ('command_timeout', 'startup_timeout'):
+            value = getattr(self, name)
+            if not (value > 0 and math.isfinite(value)):
+                raise ValueError(f'parameter {name} must be a finite number > 0, got {value}')
+
+    def limit(self, step: int) -> float:
+        return self.startup_timeout if step == 0 else self.command_timeout
+
+    def lost(self, step: int, waited: float, active_agents, commanded) -> list:
+        """The active agents to mark lost after ``waited`` wall s at ``step``."""
+        if waited < self.limit(step):
+            return []
+        return [i for i in active_agents if i not in commanded]
+
+
+def optimal_plan(pricing: Pricing, inputs: dict, time_s: float = 0.0,
+                 backend: str = 'pot') -> Plan:
+    """The optimal (``dyn``) plan over ``inputs`` (:meth:`World.plan_inputs`: the active
+    agents and targets, their models and states, the goals): its ``predicted_cost`` is
+    the predicted optimum Σ C[i, σ*(i)]."""
+    return make_plan(pricing, Policy.DYN, time_s, backend=backend, **inputs)
+
+
+def predicted_optimum(scenario, backend: str = 'pot', pricing: Pricing | None = None) -> float:
+    """Σ C[i, σ*(i)] of the optimal digital-LQT plan at t = 0 of ``scenario``."""
+    from .world import World
+    if pricing is None:
+        pricing = Pricing(scenario.models, Mode.DIGITAL, scenario.control_period)
+    world = World(scenario, pricing)
+    world.apply_due_events()
+    return optimal_plan(pricing, world.plan_inputs(), world.time, backend).predicted_cost
+
+
+@dataclass(frozen=True)
+class RunEvent:
+    """One change of the active sets: a capture, a loss, a removal or an appearance."""
+
+    kind: EventKind
+    time: float
+    agent: int | None = None
+    target: int | None = None
+
+    def __post_init__(self):
+        object.__setattr__(self, 'kind', EventKind(self.kind))
+        if self.agent is None and self.target is None:
+            raise ValueError(f'event {str(self.kind)!r} names neither an agent nor a target')
+
+
+@dataclass
+class RunSummary:
+    """The result of one run, whoever ran it (reference simulator, graph, bag analysis).
+
+    Times are s (sim time unless named wall); costs are the exact continuous costs.
+    ``agent_costs`` (n,) sums to ``total_cost``; ``final_assignment`` maps active
+    agents to their targets at the end. Wall-clock fields a run does not measure
+    are NaN (the reference simulator has no lockstep).
+    """
+
+    scenario: str
+    policy: str
+    mode: str
+    agents: int
+    targets: int
+    steps: int
+    duration: float
+    total_cost: float
+    predicted_optimum: float
+    remaining_cost: float
+    switches: int
+    plans: int
+    captures: list = field(default_factory=list)         # of RunEvent (captured)
+    lost_agents: list = field(default_factory=list)      # agent indices
+    removed_agents: list = field(default_factory=list)   # agent indices
+    final_assignment: dict = field(default_factory=dict)
+    agent_costs: list = field(default_factory=list)
+    assignment_time: float = 0.0
+    wall_time: float = math.nan
+    real_time_factor: float = math.nan
+    stepping_wall_time: float = math.nan
+    steps_per_second: float = math.nan
+    dropped_messages: int = 0
+
+    @property
+    def total_over_optimum(self) -> float:
+        return (self.total_cost / self.predicted_optimum if self.predicted_optimum
+                else math.nan)
+
+    def as_dict(self) -> dict:
+        """JSON-ready: numbers stay numbers, indices ints, keys of dicts strings."""
+        data = asdict(self)
+        data['captures'] = [{'time': c.time, 'agent': c.agent, 'target': c.target}
+                            for c in self.captures]
+        data['final_assignment'] = {str(a): int(j) for a, j in
+                                    sorted(self.final_assignment.items())}
+        data['agent_costs'] = [float(c) for c in self.agent_costs]
+        data['total_over_optimum'] = self.total_over_optimum
+        return data

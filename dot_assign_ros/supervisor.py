@@ -1,0 +1,191 @@
+"""Process supervision for a run: start, signal escalation, exit codes.
+
+:class:`ProcessSupervisor` knows nothing of ROS topics or results; it starts named
+processes in their own sessions (so a signal reaches each process's whole group),
+stops them in order — SIGINT, then SIGTERM, then SIGKILL after deadlines — even when
+interrupts arrive meanwhile, and reports every exit code.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+__all__ = ['ProcessSupervisor']
+
+
+class ProcessSupervisor:
+    """Named processes, each logging to ``log_dir/<name>.log``.
+
+    Parameters
+    ----------
+    env : dict
+        Environment of every process.
+    log_dir : Path
+    first_to_stop : str, optional
+        A process stopped alone, before the others (the recorder: it drains what the
+        graph published before anything it records from stops).
+    """
+
+    def __init__(self, env: dict, log_dir: Path, first_to_stop: str | None = None):
+        self.env = env
+        self.log_dir = Path(log_dir)
+        self.first_to_stop = first_to_stop
+        self.commands: dict = {}
+        self.processes: dict = {}
+        self.restarted: dict = {}
+        self.killed: set = set()
+        self.interrupts = 0               # KeyboardInterrupts seen while stopping
+        self._logs = []
+        self._stopped = None
+        self._stopping = False
+        self._spawn_active = False        # a helper thread is in Popen
+
+    def start(self, name: str, argv=None):
+        """Start (or restart, once it has exited) process ``name``; returns its Popen."""
+        if argv is not None:
+            self.commands[name] = list(argv)
+        previous = self.processes.get(name)
+        if previous is not None and previous.poll() is None:
+            raise RuntimeError(f'process {name!r} is still running')
+        log = open(self.log_dir / f'{name}.log', 'a')
+        self._logs.append(log)
+        if previous is not None:
+            self.restarted.setdefault(name, []).append(previous.returncode)
+        self.killed.discard(name)
+        failed = []
+
+        def spawn():
+            # Flag first, then look: stop() sets _stopping first, then looks at the flag,
+            # so either this spawn sees the stop or the stop waits for this spawn.
+            self._spawn_active = True
+            try:
+                if not self._stopping:
+                    self.processes[name] = subprocess.Popen(
+                        self.commands[name], env=self.env, stdout=log,
+                        stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                        start_new_session=True)
+            except OSError as err:
+                failed.append(err)
+            finally:
+                self._spawn_active = False
+        # Popen runs in a helper thread: a KeyboardInterrupt (raised in the main thread
+        # only) could otherwise land after the fork and before the child is recorded,
+        # and stop() would never know of it.
+        thread = threading.Thread(target=spawn, name=f'spawn {name}', daemon=True)
+        thread.start()
+        thread.join()
+        if failed:
+            raise failed[0]
+        return self.processes[name]
+
+    def kill(self, name: str, sig=signal.SIGKILL, timeout: float = 10.0) -> int:
+        """Send ``sig`` to one process and wait for it to end; returns its exit code.
+
+        A process ended so is a fault the run was meant to survive: its exit code does
+        not fail the run (:meth:`failed`).
+        """
+        proc = self.processes[name]
+        self.killed.add(name)
+        _signal(proc, sig)
+        code = proc.wait(timeout)
+        if sig == signal.SIGKILL:
+            clean_shared_memory()
+        return code
+
+    def died(self) -> dict:
+        """Name → exit code of the processes that ended on their own with a non-zero code."""
+        return {n: p.returncode for n, p in self.processes.items()
+                if n not in self.killed and p.poll() is not None and p.returncode != 0}
+
+    def failed(self, codes: dict) -> dict:
+        """The non-zero exit codes among ``codes`` of processes not killed on purpose."""
+        return {n: c for n, c in codes.items() if c != 0 and n not in self.killed}
+
+    def stop(self, grace: float = 10.0) -> dict:
+        """SIGINT every process, escalate to SIGTERM then SIGKILL; return exit codes.
+
+        ``first_to_stop`` goes first, and alone. Calling it again only returns the codes.
+        """
+        if self._stopped is not None:
+            return dict(self._stopped)
+        self._stopping = True
+        while self._spawn_active:         # a start() that an interrupt cut short
+            try:
+                time.sleep(0.01)
+            except KeyboardInterrupt:
+                self.interrupts += 1
+        first = self.processes.get(self.first_to_stop)
+        if first is not None and first.poll() is None:
+            try:
+                _signal(first, signal.SIGINT)
+                first.wait(grace)
+            except subprocess.TimeoutExpired:
+                pass
+            except KeyboardInterrupt:
+                self.interrupts += 1
+        killed = False
+        procs = list(self.processes.values())
+        # Interrupts while stopping (the one that cancelled the run arriving as the run
+        # ends, or Ctrl-C pressed again) must not leave processes behind: the first lets
+        # the graceful stop go on; the next skips to SIGKILL.
+        phases = ((signal.SIGINT, grace), (signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0))
+        phase, sent, deadline = 0, -1, 0.0
+        while phase < len(phases) and any(p.poll() is None for p in procs):
+            sig, wait_s = phases[phase]
+            try:
+                if sent < phase:
+                    sent, deadline = phase, time.monotonic() + wait_s
+                    for proc in procs:
+                        if proc.poll() is None and not (sig == signal.SIGINT
+                                                        and proc is first):
+                            _signal(proc, sig)
+                            killed = killed or sig == signal.SIGKILL
+                for proc in procs:
+                    try:
+                        proc.wait(max(0.0, deadline - time.monotonic()))
+                    except subprocess.TimeoutExpired:
+                        pass
+                phase += 1
+            except KeyboardInterrupt:
+                self.interrupts += 1
+                if self.interrupts > 1:
+                    phase = len(phases) - 1
+        for proc in self.processes.values():
+            if proc.poll() is None:           # interrupted while sending SIGKILL
+                _signal(proc, signal.SIGKILL)
+                killed = True
+                proc.wait()
+        if killed:
+            clean_shared_memory()
+        for log in self._logs:
+            log.close()
+        self._stopped = {name: proc.returncode for name, proc in self.processes.items()}
+        return dict(self._stopped)
+
+    def log_tail(self, name: str, lines: int = 30) -> str:
+        path = self.log_dir / f'{name}.log'
+        if not path.exists():
+            return ''
+        return '\n'.join(path.read_text(errors='replace').splitlines()[-lines:])
+
+
+def _signal(proc, sig):
+    try:
+        os.killpg(proc.pid, sig)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+def clean_shared_memory():
+    """SIGKILLed Fast DDS processes leave /dev/shm segments behind; clear stale ones."""
+    fastdds = shutil.which('fastdds') or str(Path(sys.executable).with_name('fastdds'))
+    if Path(fastdds).exists():
+        subprocess.run([fastdds, 'shm', 'clean'], stdout=subprocess.DEVNULL,
+                       stderr=subprocess.DEVNULL, timeout=30, check=False)
