@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """Packaging for dot_assign_ros (ament_python; also installable with plain pip).
 
 Executables are console scripts. pip and colcon both write them to ``<prefix>/bin``;

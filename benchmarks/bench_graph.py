@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """Lockstep speed of the real node graph: steps per second and real-time factor.
 
 Runs the default (dyn) graph for each case and reads the simulator's own
@@ -18,8 +21,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 from pathlib import Path
+import sys
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 

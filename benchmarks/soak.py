@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """Soak: many consecutive graph runs, and one big one, watching for leaks.
 
     python benchmarks/soak.py [--runs 20] [--agents 10] [--duration 2.0]
@@ -23,11 +26,11 @@ from __future__ import annotations
 import argparse
 import json
 import os
+from pathlib import Path
 import shutil
 import sys
 import tempfile
 import time
-from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -142,7 +145,7 @@ def main(argv=None) -> int:
     parser.add_argument('--big-agents', type=int, default=100)
     parser.add_argument('--big-rate', type=float, default=20.0)
     parser.add_argument('--processes', type=int,
-                        help='controller processes of the big run (default: the runner\'s '
+                        help="controller processes of the big run (default: the runner's "
                              'split for its size)')
     parser.add_argument('--executor', default='events')
     parser.add_argument('--domain-id', type=int, default=int(os.environ.get('ROS_DOMAIN_ID',

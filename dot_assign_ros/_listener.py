@@ -1,4 +1,11 @@
-"""The runner's own ROS node: hears the plan, the events and the summary of a run."""
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
+"""The runner's own ROS node: hears the plan, the events and the summary of a run.
+
+Like every node of the graph it drops and counts a message it cannot decode (a
+malformed ``plan`` from another publisher, say) and keeps listening.
+"""
 
 from __future__ import annotations
 
@@ -21,10 +28,11 @@ class RunListener(BackgroundNode):
 
     def __init__(self, domain_id: int, namespace: str = ''):
         super().__init__(domain_id, 'dot_assign_run', namespace=namespace)
-        self.summary = None
+        self.summary = None               # core.run.RunSummary once it came
         self.summary_event = threading.Event()
         self.plans: list = []
         self.events: list = []
+        self.dropped: dict = {}           # reason → messages dropped
         self._lock = threading.Lock()
         self.reported_ready = False
         self.node.create_subscription(DiagnosticArray, topics.SUMMARY.name, self._on_summary,
@@ -36,6 +44,9 @@ class RunListener(BackgroundNode):
         self.ready_pub = self.node.create_publisher(String, topics.READY.name,
                                                     topics.READY.profile)
         self.after_spin = self._report_ready
+        # The thread is the run's only ear: a callback that fails on one message must
+        # not leave the runner waiting for a summary nobody hears.
+        self.on_error = lambda err: self._drop('callback_error', f'{type(err).__name__}: {err}')
         self.start()
 
     def _report_ready(self):
@@ -47,17 +58,48 @@ class RunListener(BackgroundNode):
             self.ready_pub.publish(String(data=READY_NAME))
             self.reported_ready = True
 
-    def _on_summary(self, msg):
+    def _drop(self, reason: str, detail: str):
         with self._lock:
-            self.summary = conv.msg_to_summary(msg)
+            n = self.dropped[reason] = self.dropped.get(reason, 0) + 1
+        if n <= 5 or n % 100 == 0:
+            self.node.get_logger().warning(f'dropped message ({reason}, #{n}): {detail}')
+
+    def _on_summary(self, msg):
+        try:
+            summary = conv.msg_to_summary(msg)
+        except conv.ConversionError as err:
+            self._drop('bad_summary', str(err))
+            return
+        with self._lock:
+            self.summary = summary
         self.summary_event.set()
 
     def _on_plan(self, msg):
-        plan, _ = conv.msg_to_plan(msg)
+        try:
+            plan, _ = conv.msg_to_plan(msg)
+        except conv.ConversionError as err:
+            self._drop('bad_plan', str(err))
+            return
         with self._lock:
             if all(p.plan_id != plan.plan_id for p in self.plans):
                 self.plans.append(plan)
 
-    def _on_event(self, msg):
+    def adopted_plans(self) -> list:
+        """The plans the sim adopted, in order: those of the summary's ``plan_ids`` (a
+        plan the sim dropped, heard on ``plan`` all the same, is not one); before the
+        summary, every plan heard."""
         with self._lock:
-            self.events.append(conv.msg_to_event(msg))
+            plans, summary = list(self.plans), self.summary
+        if summary is None:
+            return plans
+        by_id = {p.plan_id: p for p in plans}
+        return [by_id[k] for k in summary.plan_ids if k in by_id]
+
+    def _on_event(self, msg):
+        try:
+            event = conv.msg_to_event(msg)
+        except conv.ConversionError as err:
+            self._drop('bad_event', str(err))
+            return
+        with self._lock:
+            self.events.append(event)

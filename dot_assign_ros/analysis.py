@@ -1,4 +1,7 @@
-"""Analysis of a recorded run from its bag alone (rosbags and the core; no rclpy).
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
+r"""Analysis of a recorded run from its bag alone (rosbags and the core; no rclpy).
 
 ``dot-assign analyze BAG [BAG ...] [--out DIR] [--json]``, or
 :func:`analyze_bag` / :func:`analyze_bags` from Python.
@@ -27,8 +30,8 @@ Each agent's cumulative cost with the core's exact digital interval cost,
 exactly as :meth:`World.step` accrues it: for every step k and every active
 agent i whose assigned target j is active,
 
-.. math::  c_i \\mathrel{+}= [\\tilde z_k; u_k]^\\top W [\\tilde z_k; u_k],\\quad
-           \\tilde z_k = [x_k - g_j;\\ y_k - g_j]
+.. math::  c_i \mathrel{+}= [\tilde z_k; u_k]^\top W [\tilde z_k; u_k],\quad
+           \tilde z_k = [x_k - g_j;\ y_k - g_j]
 
 (:meth:`DigitalLQT.interval_cost`); switches between consecutive adopted plans
 over the agents still active (the core's :class:`PlanLedger`), the captures, and the
@@ -58,17 +61,16 @@ import sys
 import tempfile
 
 import numpy as np
-import yaml
 
 from . import bag_io
 from . import msg_conversions as conv
-from .core.lqt import zoh_discretize
-from .core.models import BUILTIN_MODELS, get_model
 from . import topics
 from .core.kinds import EventKind, Mode
+from .core.lqt import zoh_discretize
+from .core.models import BUILTIN_MODELS, get_model
 from .core.planning import Pricing
 from .core.run import optimal_plan, PlanLedger
-from .core.scenario import agent_name, Scenario, target_name
+from .core.scenario import agent_name, safe_yaml, Scenario, ScenarioError, target_name
 from .core.world import interval_costs
 
 __all__ = ['AnalysisError', 'BagAnalysis', 'analyze_bag', 'analyze_bags', 'comparison_table',
@@ -275,7 +277,7 @@ def _read_scenario_yaml(path: Path):
 
 
 def _setup_from_scenario(text: str) -> _Setup:
-    scenario = Scenario.from_dict(yaml.safe_load(text))
+    scenario = Scenario.from_dict(safe_yaml(text, "the bag's sim/scenario"))
     return _Setup(scenario.name, scenario.models, list(scenario.agent_models),
                   list(scenario.target_models), scenario.control_period, scenario.num_steps,
                   scenario.target_goals, '/sim/scenario', [])
@@ -761,7 +763,7 @@ def main(argv=None) -> int:
     out = Path(args.out) if args.out else Path(str(Path(args.bags[0])) + '_analysis')
     try:
         results = analyze_bags(args.bags, out)
-    except (AnalysisError, bag_io.BagError) as err:
+    except (AnalysisError, bag_io.BagError, ScenarioError) as err:
         print(f'dot-assign analyze: error: {err}', file=sys.stderr)
         return 2
     if args.json:

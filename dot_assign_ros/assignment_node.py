@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """assignment_node: the centralized planner.
 
 Waits for every active entity's state at the current step, then computes the
@@ -16,20 +19,18 @@ from __future__ import annotations
 import sys
 import time
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import ParameterDescriptor
+import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from . import msg_conversions as conv
-from . import qos
-from . import topics
+from . import qos, topics
 from .core.kinds import Backend, Mode, Policy, values
-from .core.planning import make_plan, Pricing
+from .core.planning import check_plan, make_plan, PlanError, Pricing
 from .core.run import ReplanSchedule
-from .node_common import (declare_scenario, diagnostics_msg, DropCounter, run_nodes,
-                          StateChannel, StepBuffer)
+from .node_common import (declare_scenario, diagnostics_msg, DropCounter, read_only, run_nodes,
+                          RunEnd, StateChannel, StepBuffer)
 
 __all__ = ['AssignmentNode', 'main']
 
@@ -42,26 +43,22 @@ class AssignmentNode(Node):
         self.scenario = declare_scenario(self)
         self.policy = self.declare_parameter(
             'policy', 'dyn',
-            ParameterDescriptor(description=f'assignment policy {values(Policy)}: dyn = exact '
-                                            'LQT cost, planned once; emd = distance, '
-                                            're-planned every replan_period',
-                                read_only=True)).value
+            read_only(description=f'assignment policy {values(Policy)}: dyn = exact '
+                                  'LQT cost, planned once; emd = distance, '
+                                  're-planned every replan_period')).value
         self.backend = self.declare_parameter(
             'backend', 'pot',
-            ParameterDescriptor(description=f'assignment solver {values(Backend)}',
-                                read_only=True)).value
+            read_only(description=f'assignment solver {values(Backend)}')).value
         self.recovery_timeout = self.declare_parameter(
             'recovery_timeout', 2.0,
-            ParameterDescriptor(description='wall seconds a late-started instance waits for '
-                                            'the plan in force before planning anew',
-                                read_only=True)).value
+            read_only(description='wall seconds a late-started instance waits for '
+                                  'the plan in force before planning anew')).value
         if self.policy not in values(Policy):
             raise ValueError(f'parameter policy must be one of {values(Policy)}, got '
                              f'{self.policy!r}')
         self.world_frame = self.declare_parameter(
             'world_frame', 'map',
-            ParameterDescriptor(description='REP-105 world-fixed frame of all states',
-                                read_only=True)).value
+            read_only(description='REP-105 world-fixed frame of all states')).value
         if self.backend not in values(Backend):
             raise ValueError(f'parameter backend must be one of {values(Backend)}, got '
                              f'{self.backend!r}')
@@ -85,6 +82,7 @@ class AssignmentNode(Node):
         self.target_pubs = [self.create_publisher(
             DiagnosticArray, topics.ASSIGNED_TARGET.relative(agent=n),
             topics.ASSIGNED_TARGET.profile) for n in sc.agent_names]
+        self.run_end = RunEnd(self)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS.name,
                                                      topics.DIAGNOSTICS.profile)
         self.state_subscriptions = []
@@ -182,6 +180,12 @@ class AssignmentNode(Node):
         except conv.ConversionError as err:
             self.drops.drop('bad_plan', str(err))
             return
+        sc = self.scenario
+        try:
+            check_plan(plan, sc.num_agents, sc.num_targets, sc.control_period)
+        except PlanError as err:
+            self.drops.drop(err.reason, str(err))
+            return
         self._adopt(plan, recovered=True)
 
     # --------------------------------------------------------------- planning
@@ -260,7 +264,8 @@ class AssignmentNode(Node):
 
 
 def main(args=None):
-    return run_nodes('assignment_node', lambda nodes: nodes.append(AssignmentNode()), args)
+    return run_nodes('assignment_node', lambda nodes: nodes.append(AssignmentNode()), args,
+                     done=lambda nodes: bool(nodes[0].run_end))
 
 
 if __name__ == '__main__':

@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """An rclpy node in its own context, spun in a background thread.
 
 What the runner's listener and the tests' observer share: a private
@@ -19,8 +22,9 @@ __all__ = ['BackgroundNode']
 class BackgroundNode:
     """``node`` on ``domain_id``, spun by a daemon thread once :meth:`start` is called.
 
-    ``after_spin`` (a callable, optional) runs in that thread after every spin.
-    Create subscriptions and publishers before :meth:`start`.
+    ``after_spin`` (a callable, optional) runs in that thread after every spin;
+    ``on_error(err)`` (optional) takes an exception a callback raised, which otherwise
+    ends the thread. Create subscriptions and publishers before :meth:`start`.
     """
 
     def __init__(self, domain_id: int, name: str, namespace: str = ''):
@@ -29,6 +33,7 @@ class BackgroundNode:
         self.node = Node(name, namespace=namespace or None, context=self.context,
                          start_parameter_services=False)
         self.after_spin = None
+        self.on_error = None
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, daemon=True)
@@ -43,10 +48,12 @@ class BackgroundNode:
                 self.executor.spin_once(timeout_sec=0.05)
                 if self.after_spin is not None:
                     self.after_spin()
-            except Exception:  # noqa: BLE001 - the context shut down under us
+            except Exception as err:  # noqa: BLE001 - shutting down under us, or a bug
                 if not self.context.ok():
                     return
-                raise
+                if self.on_error is None:
+                    raise
+                self.on_error(err)
 
     def close(self):
         if self.context.ok():
@@ -55,3 +62,4 @@ class BackgroundNode:
             self._thread.join(timeout=5.0)
         self.executor.shutdown()
         self.node.destroy_node()
+        self.context.destroy()          # the DDS participant, now rather than at exit

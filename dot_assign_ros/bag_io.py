@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """Crash-safe rosbag2 writing and recovery through rosbags (no rclpy).
 
 :class:`BagWriter` is what the recorder node writes through: a
@@ -57,12 +60,16 @@ from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 from rosbags.typesys import get_types_from_msg, get_typestore, Stores
 import yaml
 
+from .core.kinds import Storage
+
 __all__ = ['STORAGES', 'BAG_VERSION', 'CHUNK_BYTES', 'BagError', 'BagWriter', 'typestore',
            'message_definition', 'stamp_field', 'message_stamp_ns', 'qos_from_rmw',
            'storage_file', 'bag_is_complete', 'recover_bag']
 
-STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
+STORAGES = {Storage.MCAP: StoragePlugin.MCAP, Storage.SQLITE3: StoragePlugin.SQLITE3}
 BAG_VERSION = 9
+# What rosbag2 itself writes as the bag's ros_distro on Jazzy (rosbags writes 'rosbags').
+ROS_DISTRO = 'jazzy'
 """rosbag2 metadata version written (Jazzy's)."""
 
 CHUNK_BYTES = 1 << 20
@@ -176,6 +183,7 @@ def _checkpoint_mcap(storage: McapWriter, version: int, metadata: str) -> None:
 
 
 def _checkpoint_sqlite3(storage: Sqlite3Writer, version: int, metadata: str) -> None:
+    storage.cursor.execute('UPDATE schema SET ros_distro = ?', (ROS_DISTRO,))
     storage.cursor.execute('DELETE FROM metadata')
     storage.cursor.execute('INSERT INTO metadata(metadata_version, metadata) VALUES(?, ?)',
                            (version, metadata))
@@ -309,7 +317,7 @@ class BagWriter:
             'compression_format': '', 'compression_mode': '',
             'files': [{'path': name, 'starting_time': {'nanoseconds_since_epoch': start},
                        'duration': {'nanoseconds': duration}, 'message_count': count}],
-            'custom_data': None, 'ros_distro': 'rosbags'})
+            'custom_data': None, 'ros_distro': ROS_DISTRO})
         return head + 'topics_with_message_count:' + ('\n' + topics if topics else ' []\n') \
             + tail
 

@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """``dot-assign``: run the graph, the reference simulator, the studies, the analysis.
 
 ``dot-assign run`` starts the real node graph for a scenario and prints its
@@ -16,7 +19,7 @@ import sys
 
 from .core.kinds import Backend, Executor, Mode, Policy, RunStatus, Storage, values
 from .core.models import ModelError
-from .core.scenario import BUILTIN_SCENARIOS, ScenarioError, builtin_scenario, load_scenario
+from .core.scenario import builtin_scenario, BUILTIN_SCENARIOS, load_scenario, ScenarioError
 
 __all__ = ['main', 'scenario_from_args']
 
@@ -24,7 +27,7 @@ __all__ = ['main', 'scenario_from_args']
 def _add_scenario_arguments(parser):
     group = parser.add_argument_group('scenario')
     group.add_argument('--scenario', metavar='FILE',
-                       help='scenario YAML file (default: the paper\'s experiment for --model)')
+                       help="scenario YAML file (default: the paper's experiment for --model)")
     group.add_argument('--model', default='double_integrator',
                        help=f'built-in model {sorted(BUILTIN_SCENARIOS)} (default: '
                             '%(default)s)')
@@ -33,7 +36,7 @@ def _add_scenario_arguments(parser):
     group.add_argument('--seed', type=int, default=0, help='scenario seed (default: 0)')
     group.add_argument('--duration', type=float, help='run length, s of sim time')
     group.add_argument('--rate', type=float, help='controller rate, Hz (default: the '
-                                                  'model\'s recommended rate)')
+                                                  "model's recommended rate)")
     group.add_argument('--capture-radius', type=float, help='capture radius ε, m '
                                                             '(0 disables)')
 
@@ -130,7 +133,7 @@ def main(argv=None) -> int:
     run.add_argument('--policy', choices=values(Policy), default=Policy.DYN)
     run.add_argument('--backend', choices=values(Backend), default=Backend.POT)
     run.add_argument('--domain-id', type=int, help='ROS_DOMAIN_ID (default: the '
-                                                   'environment\'s, else 0)')
+                                                   "environment's, else 0)")
     run.add_argument('--namespace', default='',
                      help='run the whole graph under this ROS namespace (default: the root)')
     run.add_argument('--processes', type=int,
@@ -144,7 +147,7 @@ def main(argv=None) -> int:
     run.add_argument('--command-timeout', type=float, default=5.0,
                      help='wall s before a missing command marks its agent lost')
     run.add_argument('--timeout', type=float, help='wall s to wait for the run to end')
-    run.add_argument('--log-dir', help='directory for each process\'s log')
+    run.add_argument('--log-dir', help="directory for each process's log")
     run.add_argument('--json', action='store_true',
                      help='print the result as JSON on stdout (progress goes to stderr)')
 
@@ -155,7 +158,7 @@ def main(argv=None) -> int:
     ref.add_argument('--backend', choices=values(Backend), default=Backend.POT)
     ref.add_argument('--json', action='store_true')
 
-    sub.add_parser('study', help='the paper\'s Monte Carlo (see dot-assign study --help)',
+    sub.add_parser('study', help="the paper's Monte Carlo (see dot-assign study --help)",
                    add_help=False)
     sub.add_parser('analyze', help='analyse bags (see dot-assign analyze --help)',
                    add_help=False)

@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """Paper-style figures from plain arrays (matplotlib Agg, no pyplot, no rclpy).
 
 Every ``plot_*`` function draws on an ``Axes`` it is given and takes plain

@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """Pure conversions between model states, inputs and sim time and ROS 2 messages.
 
 Nothing here builds a node or needs ``rclpy.init``; it imports only message classes
@@ -535,6 +538,12 @@ def _int(values: dict, key: str, where: str) -> int:
     return value
 
 
+def _whole_numbers(values: dict, key: str, where: str) -> list:
+    """The comma-separated whole numbers ≥ 0 of ``values[key]``."""
+    text = _text(values, key, where)
+    return [_int({key: part}, key, where) for part in text.split(',') if part]
+
+
 def _indices(values: dict, key: str, where: str, prefix: str) -> list:
     return [entity_index(name, prefix) for name in _text(values, key, where).split(',')
             if name]
@@ -754,6 +763,7 @@ def summary_to_msg(summary: RunSummary) -> DiagnosticArray:
     values['removed_agents'] = [agent_name(i) for i in summary.removed_agents]
     values['final_assignment'] = [f'{agent_name(a)}:{target_name(j)}'
                                   for a, j in sorted(summary.final_assignment.items())]
+    values['plan_ids'] = [int(k) for k in summary.plan_ids]
     head.values = _key_values(values)
     msg.status.append(head)
     for i, cost in enumerate(summary.agent_costs):
@@ -785,6 +795,7 @@ def msg_to_summary(msg: DiagnosticArray) -> RunSummary:
             agent, _, target = pair.partition(':')
             assignment[entity_index(agent, 'agent')] = entity_index(target, 'target')
     fields['final_assignment'] = assignment
+    fields['plan_ids'] = _whole_numbers(values, 'plan_ids', where)
     costs, captures = [], []
     for k, status in enumerate(msg.status[1:], start=1):
         if status.name == CAPTURE_STATUS:

@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """The graph's QoS profiles, chosen once and used by every node.
 
 * ``STATE``: odometry and exact states. RELIABLE + TRANSIENT_LOCAL, depth 1:

@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """recorder_node: record every topic of the graph into a rosbag2 directory.
 
 ``recorder BAG [--storage mcap|sqlite3] [--topics REGEX] [--exclude REGEX] [--all]``
@@ -46,7 +49,6 @@ import re
 import sys
 import time
 
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -55,8 +57,9 @@ from std_msgs.msg import String
 
 from . import bag_io
 from . import topics as topic_table
+from .core.kinds import Storage, values
 from .msg_conversions import ros_type_name
-from .node_common import declare_scenario, run_nodes
+from .node_common import declare_scenario, read_only, run_nodes
 
 __all__ = ['RecorderNode', 'graph_topics', 'main']
 
@@ -143,45 +146,37 @@ class RecorderNode(Node):
         super().__init__('recorder', **kwargs)
         self.discovery_period = self.declare_parameter(
             'discovery_period', 0.5,
-            ParameterDescriptor(description='wall s between looks for new topics',
-                                read_only=True)).value
+            read_only(description='wall s between looks for new topics')).value
         self.checkpoint_period = self.declare_parameter(
             'checkpoint_period', 0.5,
-            ParameterDescriptor(description='wall s between checkpoints: a killed recorder '
-                                            'loses at most this much',
-                                read_only=True)).value
+            read_only(description='wall s between checkpoints: a killed recorder '
+                                  'loses at most this much')).value
         self.drain_quiet = self.declare_parameter(
             'drain_quiet', 0.2,
-            ParameterDescriptor(description='on SIGINT, wall s without a new message '
-                                            'before closing the bag',
-                                read_only=True)).value
+            read_only(description='on SIGINT, wall s without a new message '
+                                  'before closing the bag')).value
         self.drain_timeout = self.declare_parameter(
             'drain_timeout', 5.0,
-            ParameterDescriptor(description='on SIGINT, most wall s spent draining',
-                                read_only=True)).value
+            read_only(description='on SIGINT, most wall s spent draining')).value
         self.max_stamp_skew = self.declare_parameter(
             'max_stamp_skew', 3600.0,
-            ParameterDescriptor(description="s: a stamp further than this from the recorder's "
-                                            'clock is on another clock (wall-stamped '
-                                            'diagnostics) and is not used as the bag '
-                                            'timestamp',
-                                read_only=True)).value
+            read_only(description="s: a stamp further than this from the recorder's "
+                                  'clock is on another clock (wall-stamped '
+                                  'diagnostics) and is not used as the bag '
+                                  'timestamp')).value
         self.ready_timeout = self.declare_parameter(
             'ready_timeout', 60.0,
-            ParameterDescriptor(description='wall s to wait for a publisher on every topic '
-                                            'of the scenario before reporting ready anyway',
-                                read_only=True)).value
+            read_only(description='wall s to wait for a publisher on every topic '
+                                  'of the scenario before reporting ready anyway')).value
         self.ready_settle = self.declare_parameter(
             'ready_settle', 0.3,
-            ParameterDescriptor(description='wall s between every expected topic matching '
-                                            'here and reporting ready, for the publishers '
-                                            'to match this node too',
-                                read_only=True)).value
+            read_only(description='wall s between every expected topic matching '
+                                  'here and reporting ready, for the publishers '
+                                  'to match this node too')).value
         self.ready_name = self.declare_parameter(
             'ready_name', 'recorder',
-            ParameterDescriptor(description='name reported on /sim/ready once subscribed '
-                                            "(the sim's wait_for lists it)",
-                                read_only=True)).value
+            read_only(description='name reported on /sim/ready once subscribed '
+                                  "(the sim's wait_for lists it)")).value
         graph = declare_scenario(self, '', 'scenario YAML of the graph (subscribe to its '
                                            'topics before they are published; empty: '
                                            'discovery only), or a built-in model name')
@@ -364,7 +359,7 @@ def main(args=None):
     argv = sys.argv if args is None else list(args)
     parser = argparse.ArgumentParser(prog='recorder', description=__doc__.split('\n\n')[0])
     parser.add_argument('bag', metavar='BAG', help='bag directory to create')
-    parser.add_argument('--storage', choices=sorted(bag_io.STORAGES), default='mcap',
+    parser.add_argument('--storage', choices=values(Storage), default=Storage.MCAP,
                         help='storage plugin (default: mcap, as Jazzy)')
     parser.add_argument('--topics', metavar='REGEX', help='record only matching topics')
     parser.add_argument('--exclude', metavar='REGEX', help='leave matching topics out')

@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """Start the node graph for a scenario, wait for its end, stop it cleanly.
 
 :class:`GraphRun` is the Python API, modelled on nav2_simple_commander's
@@ -11,6 +14,11 @@ over ``controller_processes`` processes (``controllers --agents …``), all in t
 run's graph namespace. Every process gets the run's ``ROS_DOMAIN_ID`` and
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``; the runner itself listens in the same
 domain and namespace for the plan, the events and the summary.
+
+Faults: a controller process that dies, however it dies (``kill -9`` from another
+shell, a crash, :meth:`GraphRun.kill_process`), is a loss the run survives: the sim
+marks its agents lost after ``command_timeout`` and the run completes
+(``GraphResult.died``). Any other process that dies before the summary fails the run.
 """
 
 from __future__ import annotations
@@ -26,6 +34,7 @@ import time
 
 import yaml
 
+from . import _fastdds_shm
 from . import topics
 from .core.kinds import Backend, Executor, Policy, RunStatus, Storage, values
 from .core.scenario import Scenario
@@ -56,6 +65,8 @@ class GraphResult:
     plans: list = field(default_factory=list)
     events: list = field(default_factory=list)
     exit_codes: dict = field(default_factory=dict)
+    died: dict = field(default_factory=dict)
+    listener_dropped: dict = field(default_factory=dict)
     wall_time: float = 0.0
     log_dir: str = ''
     namespace: str = ''
@@ -99,6 +110,7 @@ class GraphResult:
             'scenario': self.scenario, 'policy': self.policy}
         data['predicted_optimum'] = self.predicted_optimum
         data.update({'status': str(self.status), 'exit_codes': dict(self.exit_codes),
+                     'died': dict(self.died), 'listener_dropped': dict(self.listener_dropped),
                      'graph_wall_time': self.wall_time, 'log_dir': self.log_dir,
                      'namespace': self.namespace, 'message': self.message})
         return data
@@ -127,6 +139,9 @@ class GraphResult:
             ]
         rows += [('graph wall time', f'{self.wall_time:.2f} s'),
                  ('exit codes', ', '.join(f'{k}={v}' for k, v in self.exit_codes.items()))]
+        if self.died:
+            rows.append(('died mid-run', ', '.join(f'{k} (exit {v})'
+                                                   for k, v in self.died.items())))
         if self.message:
             rows.append(('note', self.message))
         width = max(len(k) for k, _ in rows)
@@ -213,8 +228,12 @@ class GraphRun:
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.extra_processes = list(extra_processes or [])
         self.deferred = set(deferred or [])
-        self.supervisor = ProcessSupervisor(ros_environment(domain_id), self.log_dir,
-                                            first_to_stop='recorder')
+        # A dead controller process is a loss the run survives (the sim marks its agents
+        # lost after command_timeout); any other process that dies fails the run.
+        self.supervisor = ProcessSupervisor(
+            ros_environment(domain_id), self.log_dir, first_to_stop='recorder',
+            survivable=lambda name: name.startswith('controllers_'))
+        self._listener_locks: set = set()
         self._failure = ''
         self._listener = None
         self._started = None
@@ -235,6 +254,14 @@ class GraphRun:
     @property
     def interrupts(self) -> int:
         return self.supervisor.interrupts
+
+    @property
+    def died(self) -> dict:
+        return self.supervisor.died
+
+    @property
+    def shm_removed(self) -> list:
+        return self.supervisor.shm_removed
 
     # ---------------------------------------------------------------- process set
     def _params_file(self) -> Path:
@@ -265,7 +292,8 @@ class GraphRun:
                 '-p', f'real_time:={str(self.real_time).lower()}',
                 '-p', f'command_timeout:={float(self.command_timeout)}'],
             'assignment': py + ['dot_assign_ros.assignment_node'] + ros + sim_time + [
-                '-p', f'policy:={self.policy}', '-p', f'backend:={self.backend}'],
+                '-p', f'policy:={self.policy}', '-p', f'backend:={self.backend}',
+                '-p', 'exit_when_done:=false'],
         }
         n, k = self.scenario.num_agents, self.controller_processes
         controller_ros = ['--ros-args', '--params-file', params]
@@ -273,7 +301,8 @@ class GraphRun:
             agents = [str(i) for i in range(p, n, k)]
             commands[f'controllers_{p}'] = py + [
                 'dot_assign_ros.controller_node', '--agents', *agents,
-                '--executor', self.executor, '--namespace', self.namespace] + controller_ros
+                '--executor', self.executor, '--namespace', self.namespace] + controller_ros + [
+                '-p', 'exit_when_done:=false']
         if self.bag is not None:
             commands['recorder'] = py + ['dot_assign_ros.recorder_node', str(self.bag),
                                          '--storage', self.bag_storage] + ros + sim_time
@@ -288,7 +317,9 @@ class GraphRun:
         self._started = time.monotonic()
         # The listener in this process must discover like the graph's processes do.
         os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+        held = _fastdds_shm.owned_lock_files(os.getpid())
         self._listener = RunListener(self.domain_id, self.namespace)
+        self._listener_locks = _fastdds_shm.owned_lock_files(os.getpid()) - held
         self.supervisor.commands = self.commands()
         unknown = self.deferred - set(self.supervisor.commands)
         if unknown:
@@ -317,9 +348,9 @@ class GraphRun:
         while time.monotonic() < deadline:
             if self._listener.summary_event.wait(0.1):
                 return True
-            dead = self.supervisor.died()
-            if dead:
-                self._failure = f'process exited early: {dead}'
+            failure = self.supervisor.watch()
+            if failure:
+                self._failure = failure
                 return False
         self._failure = f'no summary within {timeout:.0f} s'
         return False
@@ -329,6 +360,8 @@ class GraphRun:
         codes = self.supervisor.stop(grace)
         if self._listener is not None:
             self._listener.close()
+            self.supervisor.shm_removed += _fastdds_shm.remove_stale(self._listener_locks)
+            self._listener_locks = set()
         return codes
 
     def run(self, timeout: float | None = None) -> GraphResult:
@@ -359,14 +392,19 @@ class GraphRun:
         failed = self.supervisor.failed(codes)
         if status == RunStatus.SUCCEEDED and failed:
             status, message = RunStatus.FAILED, f'non-zero exit codes {failed}'
+        if status == RunStatus.SUCCEEDED and self.died:
+            message = '; '.join(f'{n} died mid-run (exit {c}): its agents were lost'
+                                for n, c in self.died.items())
         summary = listener.summary if listener else None
         if math.isnan(optimum) and summary is not None:
             optimum = summary.predicted_optimum
         return GraphResult(
             status=status, scenario=self.scenario.name, policy=str(self.policy),
             summary=summary, predicted_optimum=optimum,
-            plans=list(listener.plans) if listener else [],
+            plans=listener.adopted_plans() if listener else [],
             events=list(listener.events) if listener else [], exit_codes=codes,
+            died=dict(self.died),
+            listener_dropped=dict(listener.dropped) if listener else {},
             wall_time=time.monotonic() - (self._started or time.monotonic()),
             log_dir=str(self.log_dir), namespace=self.namespace, message=message)
 

@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """sim_node: the ROS adapter of the core's lockstep run (:mod:`core.lockstep`).
 
 Publishes the clock, every active entity's state, the targets' goals, the world's
@@ -14,7 +17,7 @@ import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -23,17 +26,24 @@ import yaml
 
 from . import msg_conversions as conv
 from . import topics
+from .core.kinds import EntityStatus
 from .core.lockstep import LockstepRun, Refused
-from .core.run import LossRule
+from .core.planning import PlanError
+from .core.run import LossRule, positive_seconds_problem
 from .node_common import (command_frame, declare_scenario, diagnostics_msg, DropCounter,
-                          run_nodes, StateChannel, subscribe_decoded)
+                          PublisherGate, read_only, run_nodes, StateChannel,
+                          subscribe_attributed)
 
 __all__ = ['SimNode', 'main']
 
+RUN_TIME_PARAMETERS = ('real_time_factor', 'command_timeout')
+"""The parameters that may change during a run (:meth:`SimNode._on_set_parameters`)."""
+
 
 def _parameter(node, name, default, description):
-    return node.declare_parameter(name, default, ParameterDescriptor(
-        description=description, read_only=True)).value
+    descriptor = (ParameterDescriptor(description=description)
+                  if name in RUN_TIME_PARAMETERS else read_only(description))
+    return node.declare_parameter(name, default, descriptor).value
 
 
 class SimNode(Node):
@@ -44,10 +54,11 @@ class SimNode(Node):
         self.scenario = sc = declare_scenario(self)
         self.real_time = _parameter(self, 'real_time', False, 'pace steps to the wall clock')
         self.real_time_factor = _parameter(self, 'real_time_factor', 1.0,
-                                           'sim seconds per wall second in real-time mode')
+                                           'sim seconds per wall second in real-time mode '
+                                           '(> 0; may change during a run)')
         command_timeout = _parameter(self, 'command_timeout', 5.0,
                                      "wall seconds to wait for a step's commands before "
-                                     'marking agents lost')
+                                     'marking agents lost (> 0; may change during a run)')
         self.startup_timeout = _parameter(self, 'startup_timeout', 120.0,
                                           "wall seconds to wait for the first step's "
                                           'commands (graph start-up)')
@@ -58,9 +69,9 @@ class SimNode(Node):
         self.wait_for = [name for name in _parameter(
             self, 'wait_for', [''], 'names that must report on sim/ready before the first '
             'step (a recorder, the runner); bounded by startup_timeout') if name]
-        if not self.real_time_factor > 0:
-            raise ValueError(f'parameter real_time_factor must be > 0, got '
-                             f'{self.real_time_factor}')
+        problem = positive_seconds_problem('real_time_factor', self.real_time_factor)
+        if problem:
+            raise ValueError(problem)
         self.run = LockstepRun(sc, LossRule(command_timeout, self.startup_timeout))
         self.world = self.run.world
         self.drops = DropCounter(self.get_logger())
@@ -77,13 +88,25 @@ class SimNode(Node):
             (topics.SUMMARY, DiagnosticArray), (topics.DIAGNOSTICS, DiagnosticArray),
             (topics.SCENARIO, String))}
         self.pub = publish
+        # Commands and plans are taken with their publisher's GID: only the agent's own
+        # controller may command it, only the assignment node may plan (PublisherGate).
+        namespace = topics.graph_namespace(self.get_namespace())
+        self.command_gates = []
         for i, name in enumerate(sc.agent_names):
             model = sc.models[sc.agent_models[i]]
-            subscribe_decoded(self, conv.command_message_type(model),
-                              topics.CMD.relative(agent=name),
-                              lambda msg, i=i: self._on_command(i, msg), topics.CMD.profile)
-        self.create_subscription(DiagnosticArray, topics.PLAN.name, self._on_plan,
-                                 topics.PLAN.profile)
+            subscribe_attributed(self, conv.command_message_type(model),
+                                 topics.CMD.relative(agent=name),
+                                 lambda msg, gid, i=i: self._on_command(i, msg, gid),
+                                 topics.CMD.profile)
+            self.command_gates.append(PublisherGate(
+                self, topics.CMD.resolve(namespace, agent=name),
+                f'{namespace}/{name}/controller'))
+        subscribe_attributed(self, DiagnosticArray, topics.PLAN.name, self._on_plan,
+                             topics.PLAN.profile, decoder='rclpy')
+        self.plan_gate = PublisherGate(self, topics.PLAN.resolve(namespace),
+                                       f'{namespace}/assignment')
+        self.held_commands = {}     # agent → (gid, step, u) from a publisher not yet named
+        self.held_plans = []        # [(gid, plan, msg)], likewise
         self.create_subscription(String, topics.READY.name, self._on_ready,
                                  topics.READY.profile)
         self.ready = set()
@@ -95,10 +118,13 @@ class SimNode(Node):
         for j, pub in enumerate(self.goal_pubs):
             pub.publish(self.target_channels[j].to_msg(
                 sc.target_goals[j], 0.0, self.world_frame, f'{sc.target_names[j]}/goal'))
+        self.add_on_set_parameters_callback(self._on_set_parameters)
         self.create_timer(0.05, self._check_deadline)
         self.create_timer(1.0, self._publish_diagnostics)
+        self.pace_timer = None
         if self.real_time:
-            self.create_timer(sc.control_period / self.real_time_factor, self._try_advance)
+            self.pace_timer = self.create_timer(sc.control_period / self.real_time_factor,
+                                                self._try_advance)
         self.get_logger().info(
             f'scenario {sc.name!r}: {sc.num_agents} agents, {sc.num_targets} targets, '
             f'{sc.num_steps} steps of {sc.control_period} s'
@@ -155,6 +181,42 @@ class SimNode(Node):
             msg.header.stamp = conv.to_stamp(self.world.time)   # when the world adopted it
             self.pub[topics.ACTIVE_PLAN].publish(msg)
 
+    # ------------------------------------------------------------- parameters
+    def _on_set_parameters(self, parameters):
+        """Validate and apply ``real_time_factor`` and ``command_timeout`` set at run
+        time (``ros2 param set``); the others are read-only. All or none apply."""
+        changes = {}
+        for parameter in parameters:
+            if parameter.name not in RUN_TIME_PARAMETERS:
+                continue
+            problem = positive_seconds_problem(parameter.name, parameter.value)
+            if problem is None and parameter.name == 'real_time_factor' and not self.real_time:
+                problem = ('real_time_factor has no effect: this sim steps in lockstep '
+                           '(real_time is false)')
+            if problem:
+                self.get_logger().warning(f'refused parameter change: {problem}')
+                return SetParametersResult(successful=False, reason=problem)
+            changes[parameter.name] = float(parameter.value)
+        if 'real_time_factor' in changes:
+            self._set_real_time_factor(changes['real_time_factor'])
+        if 'command_timeout' in changes:
+            self.run.loss_rule.set('command_timeout', changes['command_timeout'])
+        if changes:
+            self.get_logger().info(f'parameters changed: {changes}')
+        return SetParametersResult(successful=True)
+
+    def _set_real_time_factor(self, factor: float):
+        """Pace from now on at ``factor``: the wall anchor moves so that the current
+        sim time is due now, and the pacing timer ticks at the new step period."""
+        now = time.monotonic()
+        run = self.run
+        if run.wall_start is not None:
+            due = run.wall_start + self.world.time / self.real_time_factor
+            run.wall_start = min(now, due) - self.world.time / factor
+        self.real_time_factor = factor
+        self.pace_timer.timer_period_ns = int(round(1e9 * self.scenario.control_period
+                                                    / factor))
+
     # ----------------------------------------------------------------- inputs
     def _on_ready(self, msg):
         self.ready.add(msg.data)
@@ -173,7 +235,7 @@ class SimNode(Node):
         self.started = True
         self._begin_step()
 
-    def _on_command(self, agent, msg):
+    def _on_command(self, agent, msg, gid):
         sc = self.scenario
         model = sc.models[sc.agent_models[agent]]
         try:
@@ -192,23 +254,76 @@ class SimNode(Node):
         if self.finished:
             return
         try:
-            self.run.take_command(agent, step, u)
+            self.run.check_command(agent, step)
         except Refused as refused:
             self.drops.drop(refused.reason, str(refused))
             return
+        verdict = self.command_gates[agent].verdict(gid)
+        if verdict is None:
+            self.held_commands[agent] = (gid, step, u)
+            return
+        if not verdict:
+            self._drop_foreign(self.command_gates[agent], gid, f'command for agent_{agent}')
+            return
+        self._accept_command(agent, step, u)
+
+    def _accept_command(self, agent, step, u):
+        self.run.take_command(agent, step, u)
         if not self.real_time:
             self._try_advance()
 
-    def _on_plan(self, msg):
+    def _drop_foreign(self, gate, gid, what):
+        self.drops.drop('foreign_publisher', f'{what} on {gate.topic} from '
+                                             f'{gate.foreign[gid]}, not {gate.expected}')
+
+    def _release_held(self):
+        """Decide the held messages whose publishers the graph now names."""
+        for agent, (gid, step, u) in list(self.held_commands.items()):
+            gate = self.command_gates[agent]
+            verdict = gate.verdict(gid)
+            if verdict is None:
+                continue
+            del self.held_commands[agent]
+            if not verdict:
+                self._drop_foreign(gate, gid, f'command for agent_{agent}')
+            elif (step == self.world.step_index and not self.finished
+                  and self.world.agent_status[agent] == EntityStatus.ACTIVE):
+                self._accept_command(agent, step, u)
+        for held in list(self.held_plans):
+            gid, plan, msg = held
+            verdict = self.plan_gate.verdict(gid)
+            if verdict is None:
+                continue
+            self.held_plans.remove(held)
+            if not verdict:
+                self._drop_foreign(self.plan_gate, gid, f'plan {plan.plan_id}')
+            else:
+                self._take_plan(plan, msg)
+
+    def _on_plan(self, msg, gid):
         try:
+            if isinstance(msg, conv.ConversionError):      # undecodable bytes
+                raise msg
             plan, _ = conv.msg_to_plan(msg)
-            self._publish_adopted(self.run.take_plan(plan, msg))
         except conv.ConversionError as err:
             self.drops.drop('bad_plan', str(err))
             return
-        except Refused as refused:
-            self.drops.drop(refused.reason, str(refused))
+        try:
+            self.run.check_plan(plan)
+        except PlanError as err:
+            self.drops.drop(err.reason, str(err))
             return
+        verdict = self.plan_gate.verdict(gid)
+        if verdict is None:
+            self.held_plans = self.held_plans[-3:] + [(gid, plan, msg)]
+            return
+        if not verdict:
+            self._drop_foreign(self.plan_gate, gid, f'plan {plan.plan_id}')
+            return
+        self._take_plan(plan, msg)
+
+    def _take_plan(self, plan, msg):
+        self._publish_adopted(self.run.take_plan(plan, msg))
         if not self.real_time:
             self._try_advance()
 
@@ -230,6 +345,8 @@ class SimNode(Node):
 
     def _check_deadline(self):
         self._maybe_start()
+        if self.held_commands or self.held_plans:
+            self._release_held()
         lost = self.run.overdue()
         if lost:
             self.get_logger().error(
@@ -264,11 +381,18 @@ class SimNode(Node):
             self.pub[topics.SUMMARY].wait_for_all_acked(Duration(seconds=5.0))
 
     def _publish_diagnostics(self):
-        counts = {'step': self.world.step_index, 'lost_agents': len(self.run.lost)}
+        counts = {'step': self.world.step_index, 'lost_agents': len(self.run.lost),
+                  'clamped_commands': self.world.clamped_commands}
         counts.update(self.drops.as_values())
+        name = self.get_fully_qualified_name()
+        entries = [(name, f'step {self.world.step_index}', counts)]
+        # A second publisher on a command topic or plan gets a status of its own.
+        for gate in self.command_gates + [self.plan_gate]:
+            entry = gate.diagnostics_entry(name)
+            if entry is not None:
+                entries.append(entry)
         self.pub[topics.DIAGNOSTICS].publish(diagnostics_msg(
-            self.get_clock().now().to_msg(),
-            [(self.get_fully_qualified_name(), f'step {self.world.step_index}', counts)]))
+            self.get_clock().now().to_msg(), entries))
 
 
 def main(args=None):

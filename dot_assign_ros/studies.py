@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 r"""The paper's Monte Carlo study on the reference simulator (``dot-assign study``).
 
 For each size n, ``realizations`` seeded n-vs-n double-integrator scenarios
@@ -45,6 +48,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
+from .core.kinds import Policy, values
 from .core.planning import MODES, Pricing
 from .core.scenario import builtin_scenario
 from .core.simulator import simulate
@@ -385,7 +389,7 @@ def run_study(sizes=(5, 10, 20), realizations: int = 100, big: int = 100,
     start = time.perf_counter()
 
     specs = []
-    policies = ('dyn', 'emd')
+    policies = values(Policy)
     if big:
         specs += [RunSpec(DI, big, seed, p, mode, 'big', keep=True) for p in policies]
     specs += [RunSpec(QUAD, QUAD_SIZE, seed + r, p, mode, 'quad', keep=(r == 0))

@@ -1,21 +1,30 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """Process supervision for a run: start, signal escalation, exit codes.
 
 :class:`ProcessSupervisor` knows nothing of ROS topics or results; it starts named
 processes in their own sessions (so a signal reaches each process's whole group),
 stops them in order — SIGINT, then SIGTERM, then SIGKILL after deadlines — even when
 interrupts arrive meanwhile, and reports every exit code.
+
+Faults: a process that may die without failing the run (``survivable``: the
+controllers, whose agents the sim then marks lost) is recorded in ``died``; any other
+process that dies early fails it (:meth:`watch`). What a process killed by a signal
+leaves in ``/dev/shm`` (Fast DDS segments and ports) is removed, and only that
+(:mod:`._fastdds_shm`).
 """
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
-import shutil
 import signal
 import subprocess
-import sys
 import threading
 import time
+
+from . import _fastdds_shm
 
 __all__ = ['ProcessSupervisor']
 
@@ -31,16 +40,26 @@ class ProcessSupervisor:
     first_to_stop : str, optional
         A process stopped alone, before the others (the recorder: it drains what the
         graph published before anything it records from stops).
+    survivable : callable, optional
+        ``survivable(name)``: whether process ``name`` may die without failing the run.
     """
 
-    def __init__(self, env: dict, log_dir: Path, first_to_stop: str | None = None):
+    def __init__(self, env: dict, log_dir: Path, first_to_stop: str | None = None,
+                 survivable=lambda name: False):
         self.env = env
         self.log_dir = Path(log_dir)
         self.first_to_stop = first_to_stop
+        self.survivable = survivable
         self.commands: dict = {}
         self.processes: dict = {}
         self.restarted: dict = {}
         self.killed: set = set()
+        self.died: dict = {}              # survivable processes that died mid-run: code
+        self.shm_removed: list = []       # /dev/shm files removed after dead processes
+        self._shm_locks: dict = {}        # process name → Fast DDS lock files it held
+        self._shm_lock = threading.Lock()
+        self._shm_done = threading.Event()
+        self._shm_watch = None
         self.interrupts = 0               # KeyboardInterrupts seen while stopping
         self._logs = []
         self._stopped = None
@@ -49,6 +68,12 @@ class ProcessSupervisor:
 
     def start(self, name: str, argv=None):
         """Start (or restart, once it has exited) process ``name``; returns its Popen."""
+        if self._shm_watch is None:
+            # A thread: the processes make their participants seconds after they start,
+            # and one may be killed before anyone calls watch().
+            self._shm_watch = threading.Thread(target=self._note_shared_memory_loop,
+                                               name='shm watch', daemon=True)
+            self._shm_watch.start()
         if argv is not None:
             self.commands[name] = list(argv)
         previous = self.processes.get(name)
@@ -93,20 +118,60 @@ class ProcessSupervisor:
         """
         proc = self.processes[name]
         self.killed.add(name)
+        self._note_shared_memory(name)
         _signal(proc, sig)
         code = proc.wait(timeout)
-        if sig == signal.SIGKILL:
-            clean_shared_memory()
+        self._release_shared_memory(name)
         return code
 
-    def died(self) -> dict:
-        """Name → exit code of the processes that ended on their own with a non-zero code."""
-        return {n: p.returncode for n, p in self.processes.items()
-                if n not in self.killed and p.poll() is not None and p.returncode != 0}
+    def watch(self) -> str:
+        """One look at the processes: why the run has failed, or ''. A survivable
+        process that died is recorded in ``died``; any other that died with a non-zero
+        code fails the run."""
+        for name, proc in self.processes.items():
+            if proc.poll() is None or name in self.killed or name in self.died:
+                continue
+            if self.survivable(name):
+                self.died[name] = proc.returncode
+                self._release_shared_memory(name)
+            elif proc.returncode != 0:
+                self._release_shared_memory(name)
+                what = 'the simulator' if name == 'sim' else name
+                return (f'{what} died before the end of the run (exit {proc.returncode}): '
+                        'the run failed')
+        return ''
 
     def failed(self, codes: dict) -> dict:
-        """The non-zero exit codes among ``codes`` of processes not killed on purpose."""
-        return {n: c for n, c in codes.items() if c != 0 and n not in self.killed}
+        """The non-zero exit codes among ``codes`` of processes neither killed on purpose
+        nor survivable and dead (:attr:`died`)."""
+        return {n: c for n, c in codes.items()
+                if c != 0 and n not in self.killed and n not in self.died}
+
+    # ------------------------------------------------------------- dead processes
+    def _note_shared_memory(self, name: str):
+        """Record the Fast DDS lock files process ``name`` holds (while it lives)."""
+        proc = self.processes.get(name)
+        if proc is not None and proc.poll() is None:
+            held = _fastdds_shm.owned_lock_files(proc.pid)
+            if proc.poll() is None:      # not a pid reused after it died
+                with self._shm_lock:
+                    self._shm_locks.setdefault(name, set()).update(held)
+
+    def _note_shared_memory_loop(self, period: float = 0.5):
+        while not self._shm_done.wait(period):
+            for name in list(self.processes):
+                self._note_shared_memory(name)
+
+    def _release_shared_memory(self, name: str, killed_only: bool = True):
+        """Remove the /dev/shm files that process ``name``, killed (or, at the end of the
+        run, any), left behind: only its own, and only those no live participant has
+        taken over."""
+        proc = self.processes.get(name)
+        if proc is None or proc.poll() is None or (killed_only and proc.returncode >= 0):
+            return
+        with self._shm_lock:
+            locks = self._shm_locks.pop(name, set())
+        self.shm_removed += _fastdds_shm.remove_stale(locks)
 
     def stop(self, grace: float = 10.0) -> dict:
         """SIGINT every process, escalate to SIGTERM then SIGKILL; return exit codes.
@@ -130,7 +195,8 @@ class ProcessSupervisor:
                 pass
             except KeyboardInterrupt:
                 self.interrupts += 1
-        killed = False
+        for name in self.processes:
+            self._note_shared_memory(name)
         procs = list(self.processes.values())
         # Interrupts while stopping (the one that cancelled the run arriving as the run
         # ends, or Ctrl-C pressed again) must not leave processes behind: the first lets
@@ -146,7 +212,6 @@ class ProcessSupervisor:
                         if proc.poll() is None and not (sig == signal.SIGINT
                                                         and proc is first):
                             _signal(proc, sig)
-                            killed = killed or sig == signal.SIGKILL
                 for proc in procs:
                     try:
                         proc.wait(max(0.0, deadline - time.monotonic()))
@@ -160,10 +225,11 @@ class ProcessSupervisor:
         for proc in self.processes.values():
             if proc.poll() is None:           # interrupted while sending SIGKILL
                 _signal(proc, signal.SIGKILL)
-                killed = True
                 proc.wait()
-        if killed:
-            clean_shared_memory()
+        self._shm_done.set()
+        # Every process of the run: a killed one leaves its peers' ports behind too.
+        for name in self.processes:
+            self._release_shared_memory(name, killed_only=False)
         for log in self._logs:
             log.close()
         self._stopped = {name: proc.returncode for name, proc in self.processes.items()}
@@ -181,11 +247,3 @@ def _signal(proc, sig):
         os.killpg(proc.pid, sig)
     except (ProcessLookupError, PermissionError):
         pass
-
-
-def clean_shared_memory():
-    """SIGKILLed Fast DDS processes leave /dev/shm segments behind; clear stale ones."""
-    fastdds = shutil.which('fastdds') or str(Path(sys.executable).with_name('fastdds'))
-    if Path(fastdds).exists():
-        subprocess.run([fastdds, 'shm', 'clean'], stdout=subprocess.DEVNULL,
-                       stderr=subprocess.DEVNULL, timeout=30, check=False)

@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """The graph's topics, in one table: relative name, type, QoS, publisher → subscribers.
 
 Names are relative: a node resolves them in the graph's namespace (its own, or for a
@@ -39,7 +42,7 @@ class Topic:
         return getattr(qos, self.qos)
 
     def relative(self, **names) -> str:
-        """The name with its entity filled in: ``CMD.relative(agent='agent_0')``."""
+        """The name with its entity filled in (``agent='agent_0'`` for ``CMD``)."""
         return self.name.format(**names)
 
     def resolve(self, namespace: str = '', **names) -> str:

@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """Test helpers: a real rclpy observer node in its own context, waiting with deadlines."""
 
 from __future__ import annotations

@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """Recording the graph into rosbag2 bags and analysing them from the bag alone.
 
 The graph tests start real processes over Fast DDS (sim, assignment,
@@ -17,6 +20,7 @@ import os
 from pathlib import Path
 import shutil
 import signal
+import sqlite3
 import subprocess
 import sys
 import tracemalloc
@@ -26,7 +30,7 @@ from dot_assign_ros.core.scenario import builtin_scenario
 import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
-from rosbags.rosbag2 import Writer
+from rosbags.rosbag2 import Reader, Writer
 import yaml
 
 from .rosutil import close
@@ -116,7 +120,15 @@ def test_metadata_is_what_rosbags_writes(tmp_path, storage):
             'rosbag2_bagfile_information']
         info['relative_file_paths'] = info['files'][0]['path'] = None
         return info
-    assert load('ours') == load('theirs')
+    ours_info, theirs_info = load('ours'), load('theirs')
+    # The one difference: ros_distro says what rosbag2 on Jazzy writes, not 'rosbags'.
+    assert (ours_info.pop('ros_distro'), theirs_info.pop('ros_distro')) == ('jazzy', 'rosbags')
+    assert ours_info == theirs_info
+    with Reader(tmp_path / 'ours') as reader:
+        assert reader.ros_distro == 'jazzy'
+    if storage == 'sqlite3':
+        with sqlite3.connect(bag_io.storage_file(tmp_path / 'ours')[0]) as conn:
+            assert conn.execute('SELECT ros_distro FROM schema').fetchall() == [('jazzy',)]
 
 
 _KILLED_WRITER = """
@@ -218,15 +230,14 @@ def test_recorder_alone_discovers_topics_and_keeps_the_cdr(tmp_path):
     gets a latched sample published before it started, and stores rclpy's CDR bytes."""
     import time
 
+    from dot_assign_ros import msg_conversions as conv
+    from dot_assign_ros import qos
+    from dot_assign_ros.runner import ros_environment
     from geometry_msgs.msg import AccelStamped
     from rclpy.serialization import serialize_message
     from std_msgs.msg import String
 
-    from dot_assign_ros import msg_conversions as conv
-    from dot_assign_ros import qos
-    from dot_assign_ros.runner import ros_environment
-
-    from .rosutil import close, Observer
+    from .rosutil import Observer
 
     domain = _DOMAIN_BASE + 3
     bag = tmp_path / 'alone'
@@ -445,12 +456,11 @@ def test_analyze_command_compares_dyn_and_emd(recorded, tmp_path, capsys):
 def test_killed_and_interrupted_recorders_leave_bags_that_open(tmp_path):
     """A real-time run with two recorders: SIGKILL one at t ≈ 1.2 s, SIGINT the other
     at t ≈ 2 s. Both bags open as they are and hold the run up to then."""
-    from rosgraph_msgs.msg import Clock
-
     from dot_assign_ros import qos
     from dot_assign_ros.runner import GraphRun
+    from rosgraph_msgs.msg import Clock
 
-    from .rosutil import close, Observer
+    from .rosutil import Observer
 
     class TwoRecorders(GraphRun):
         def _ready_names(self):     # the sim waits for both recorders

@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """Bad input before a run: the command exits 2 at once, naming the field and the value.
 
 Every case runs the real command line in a subprocess and checks that nothing
@@ -11,11 +14,10 @@ import subprocess
 import sys
 import time
 
+from dot_assign_ros.core.scenario import builtin_scenario, MAX_ENTITIES
 import numpy as np
 import pytest
 import yaml
-
-from dot_assign_ros.core.scenario import MAX_ENTITIES, builtin_scenario
 
 #: A pre-run error must come back long before any graph could start.
 FAST = 10.0
@@ -111,7 +113,7 @@ def test_too_many_entities_in_a_file(tmp_path):
     data = builtin_scenario('double_integrator', MAX_ENTITIES // 2, seed=0,
                             duration=0.2).to_dict()
     for key in ('agent_models', 'agent_states'):
-        data[key].append(data[key][0])
+        data[key].append(copy.copy(data[key][0]))    # a copy: a shared one is an alias
     bad = tmp_path / 'big.yaml'
     bad.write_text(yaml.safe_dump(data))
     proc, took = _run(['dot_assign_ros.cli', 'run', '--scenario', str(bad)])

@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """The node graph over Fast DDS reproduces the core's reference simulator.
 
 Every test starts real processes (sim_node, assignment_node, controllers) in
@@ -7,19 +10,18 @@ reference simulator in digital mode on the same scenario.
 
 import math
 
-import numpy as np
-import pytest
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import AccelStamped, WrenchStamped
-from nav_msgs.msg import Odometry
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
-
 from dot_assign_ros import msg_conversions as conv
 from dot_assign_ros import qos
 from dot_assign_ros.core.scenario import builtin_scenario
 from dot_assign_ros.core.simulator import simulate
 from dot_assign_ros.runner import GraphRun, RunStatus
+from geometry_msgs.msg import AccelStamped, WrenchStamped
+from nav_msgs.msg import Odometry
+import numpy as np
+import pytest
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
 
 from .rosutil import close, Observer
 
@@ -30,8 +32,8 @@ def _check_against_reference(result, scenario, policy):
     assert set(result.exit_codes.values()) == {0}, result.exit_codes
     assert result.final_assignment == reference.final_assignment
     # The graph flies the reference's arithmetic: equal to 1e-12 (bit-equal so far).
-    assert close(result.total_cost, reference.total_cost, 1e-12), (result.total_cost,
-                                                                    reference.total_cost)
+    assert close(result.total_cost, reference.total_cost, 1e-12), \
+        (result.total_cost, reference.total_cost)
     np.testing.assert_allclose(result.agent_costs, reference.cumulative_cost[-1], rtol=1e-12)
     assert result.switches == reference.switches
     assert close(result.predicted_optimum, reference.predicted_optimum, 1e-12)

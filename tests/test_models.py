@@ -1,12 +1,13 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """Built-in models against the paper, and the refusals of malformed models."""
 
+from dot_assign_ros.core.models import (BUILTIN_MODELS, double_integrator, get_model,
+                                        is_detectable, is_stabilizable, linearized_quadcopter,
+                                        LinearModel, model_from_dict, model_to_dict, ModelError)
 import numpy as np
 import pytest
-
-from dot_assign_ros.core.models import (BUILTIN_MODELS, LinearModel, ModelError,
-                                        double_integrator, get_model, is_detectable,
-                                        is_stabilizable, linearized_quadcopter,
-                                        model_from_dict, model_to_dict)
 
 QUAD_STATES = ('x', 'y', 'z', 'psi', 'theta', 'phi', 'u', 'v', 'w', 'p', 'q', 'r')
 QUAD_INPUTS = ('f_t', 'tau_x', 'tau_y', 'tau_z')

@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """Tests of dot_assign_ros.msg_conversions: round trips, documented losses, every error.
 
 Plain pytest: no rclpy.init, no node.
@@ -20,15 +23,18 @@ from dot_assign_ros.core import world as world_module
 from dot_assign_ros.core.kinds import EntityStatus, EventKind
 from dot_assign_ros.core.models import get_model, LinearModel, model_from_dict
 from dot_assign_ros.core.planning import make_plan, Pricing
-from dot_assign_ros.core.scenario import builtin_scenario
 from dot_assign_ros.core.run import RunEvent, RunSummary
+from dot_assign_ros.core.scenario import builtin_scenario
 from dot_assign_ros.core.world import World, WorldStatus
-from dot_assign_ros.msg_conversions import (
-    command_message_type, command_to_msg, ConversionError, entity_index, event_to_msg,
-    INACTIVE_STATUSES, is_message_of, joint_state_to_state, msg_to_command, msg_to_event, msg_to_plan,
-    msg_to_sim_status, msg_to_summary, odometry_is_exact, odometry_to_state, plan_to_msg,
-    point_to_array, sim_status_to_msg, stamp_to_seconds, stamp_to_step, state_to_joint_state,
-    ros_type_name, state_to_odometry, summary_to_msg, to_stamp)
+from dot_assign_ros.msg_conversions import (command_message_type, command_to_msg, ConversionError,
+                                            entity_index, event_to_msg, INACTIVE_STATUSES,
+                                            is_message_of, joint_state_to_state, msg_to_command,
+                                            msg_to_event, msg_to_plan, msg_to_sim_status,
+                                            msg_to_summary, odometry_is_exact, odometry_to_state,
+                                            plan_to_msg, point_to_array, ros_type_name,
+                                            sim_status_to_msg, stamp_to_seconds, stamp_to_step,
+                                            state_to_joint_state, state_to_odometry,
+                                            summary_to_msg, to_stamp)
 from geometry_msgs.msg import AccelStamped, WrenchStamped
 from nav_msgs.msg import Odometry
 import numpy as np

@@ -1,9 +1,12 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """The core is pure Python: importing every core module must not pull in rclpy."""
 
 import os
+from pathlib import Path
 import subprocess
 import sys
-from pathlib import Path
 
 CORE_MODULES = ('models', 'lqt', 'assignment', 'planning', 'world', 'simulator', 'scenario',
                 'kinds', 'run', 'lockstep')

@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """Packaging: colcon builds the package and every executable is where ``ros2 run`` looks.
 
 ``ros2 run <pkg> <exe>`` (ros2cli's ``ros2run.api``) takes

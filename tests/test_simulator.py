@@ -1,13 +1,15 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """The reference simulator against the closed-form optimum, and its bookkeeping."""
 
 import json
 
-import numpy as np
-import pytest
-
-from dot_assign_ros.core.planning import Pricing, count_switches
+from dot_assign_ros.core.planning import count_switches, Pricing
 from dot_assign_ros.core.scenario import paper_double_integrator, paper_quadcopter
 from dot_assign_ros.core.simulator import simulate
+import numpy as np
+import pytest
 
 GENERATORS = {'double_integrator': paper_double_integrator, 'quadcopter': paper_quadcopter}
 

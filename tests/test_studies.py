@@ -1,14 +1,16 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """Smoke test of the Monte Carlo study: a tiny run writes consistent results and figures."""
 
 import csv
 import json
 import time
 
-import numpy as np
-import pytest
-
 from dot_assign_ros import figures
 from dot_assign_ros.studies import CSV_FIELDS, FIGURES, main, run_study
+import numpy as np
+import pytest
 
 PNG_SIGNATURE = b'\x89PNG\r\n\x1a\n'
 BUDGET_S = 30.0

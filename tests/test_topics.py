@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """The topic table: README shows it, and a namespace moves a whole graph.
 
 Two graphs run at once in one ROS domain under two namespaces; each must equal its own

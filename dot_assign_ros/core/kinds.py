@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """The names a run is configured and reported with, each defined once.
 
 Every enum is a :class:`enum.StrEnum`: a member equals its value (``Policy.DYN ==

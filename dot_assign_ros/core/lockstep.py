@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """The simulator's side of a lockstep run, without ROS: what ``sim_node`` drives.
 
 :class:`LockstepRun` owns the :class:`World`, the :class:`PlanLedger` and the
@@ -19,7 +22,7 @@ import time
 import numpy as np
 
 from .kinds import EntityStatus, EventKind, Mode
-from .planning import Pricing
+from .planning import check_plan, Pricing
 from .run import LossRule, PlanLedger, predicted_optimum, RunEvent, RunSummary
 from .world import World
 
@@ -63,31 +66,31 @@ class LockstepRun:
         self.first_step_wall = None          # wall s step 0's commands were all in
 
     # ---------------------------------------------------------------- inputs
-    def take_plan(self, plan, payload=None):
-        """Keep a received plan; (plan, payload) if that made it the one in force now,
-        else None.
-
-        Refused if it names an entity the scenario does not have.
-        """
+    def check_plan(self, plan) -> None:
+        """PlanError unless ``plan`` is an assignment this world can adopt now
+        (:func:`core.planning.check_plan`)."""
         sc = self.scenario
-        unknown = ([f'agent_{i}' for i in plan.agents if not 0 <= i < sc.num_agents]
-                   + [f'target_{j}' for j in plan.targets if not 0 <= j < sc.num_targets]
-                   + [f'agent_{i}:target_{j}' for i, j in plan.assignment.items()
-                      if not (0 <= i < sc.num_agents and 0 <= j < sc.num_targets)])
-        if unknown:
-            raise Refused('unknown_entity', f'plan {plan.plan_id} names {unknown}, not in '
-                                            'the scenario')
+        check_plan(plan, sc.num_agents, sc.num_targets, sc.control_period,
+                   active_agents=self.world.active_agents(), now=self.world.time)
+
+    def take_plan(self, plan, payload=None):
+        """Keep a checked plan; (plan, payload) if that made it the one in force now,
+        else None."""
         self.ledger.receive(plan, payload)
         return self._adopt()
 
-    def take_command(self, agent: int, step: int, u) -> None:
-        """Keep agent's command u (du,) for ``step``; Refused unless it is due now."""
+    def check_command(self, agent: int, step: int) -> None:
+        """Refused unless agent is active and ``step`` is the current one."""
         status = self.world.agent_status[agent]
         if status != EntityStatus.ACTIVE:
             raise Refused('inactive_agent', f'command from agent_{agent} ({status})')
         if step != self.world.step_index:
             raise Refused('stale_or_future_stamp', f'agent_{agent} command for step {step} '
                                                    f'at step {self.world.step_index}')
+
+    def take_command(self, agent: int, step: int, u) -> None:
+        """Keep agent's command u (du,) for ``step`` (:meth:`check_command` first)."""
+        self.check_command(agent, step)
         self.commands[agent] = (step, np.asarray(u, dtype=float))
 
     # ---------------------------------------------------------------- stepping
@@ -178,4 +181,5 @@ class LockstepRun:
             stepping_wall_time=float(stepping),
             steps_per_second=(float((world.step_index - 1) / stepping) if stepping > 0
                               else math.inf),
-            dropped_messages=int(dropped_messages))
+            dropped_messages=int(dropped_messages),
+            plan_ids=[plan.plan_id for _, plan in ledger.adopted])

@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 r"""Linear-quadratic tracking (LQT) of a moving target and its exact cost.
 
 Target j runs an LQR regulator to its terminal state :math:`g_j`:
@@ -28,8 +31,8 @@ Two designs share this interface:
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 
 import numpy as np
 from scipy.linalg import expm
@@ -43,6 +46,7 @@ def _control():
     a command line that refuses its input should not wait for."""
     import control
     return control
+
 
 __all__ = [
     'TargetRegulator',

@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """The rules of a run, each written once: used by the reference simulator, ``sim_node``,
 ``assignment_node``, the controllers, the bag analysis and the runner alike.
 
@@ -21,6 +24,7 @@ from .kinds import EntityStatus, EventKind, Mode, Policy
 from .planning import count_switches, make_plan, Plan, Pricing
 
 __all__ = ['time_tolerance', 'plan_holds', 'PlanLedger', 'ReplanSchedule', 'LossRule',
+           'positive_seconds_problem',
            'optimal_plan', 'predicted_optimum', 'RunEvent', 'RunSummary']
 
 
@@ -149,20 +153,37 @@ class ReplanSchedule:
         return ''
 
 
-@dataclass(frozen=True)
+def positive_seconds_problem(name: str, value) -> str | None:
+    """Why ``value`` is no good for parameter ``name`` (finite, > 0), or None."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return f'parameter {name} must be a number, got {value!r}'
+    if not (math.isfinite(value) and value > 0):
+        return f'parameter {name} must be finite and > 0, got {value}'
+    return None
+
+
+@dataclass
 class LossRule:
     """An active agent whose command for a step has not arrived ``command_timeout`` wall
     seconds after the step became commandable (``startup_timeout`` for step 0) is lost:
-    it leaves the world, its target is freed, and the planner re-plans."""
+    it leaves the world, its target is freed, and the planner re-plans.
+
+    ``command_timeout`` may change during a run (:meth:`set`).
+    """
 
     command_timeout: float = 5.0
     startup_timeout: float = 120.0
 
     def __post_init__(self):
         for name in ('command_timeout', 'startup_timeout'):
-            value = getattr(self, name)
-            if not (value > 0 and math.isfinite(value)):
-                raise ValueError(f'parameter {name} must be a finite number > 0, got {value}')
+            self.set(name, getattr(self, name))
+
+    def set(self, name: str, value) -> None:
+        """Set a timeout (s); ValueError naming it unless finite and > 0."""
+        problem = positive_seconds_problem(name, value)
+        if problem:
+            raise ValueError(problem)
+        setattr(self, name, float(value))
 
     def limit(self, step: int) -> float:
         return self.startup_timeout if step == 0 else self.command_timeout
@@ -240,6 +261,7 @@ class RunSummary:
     stepping_wall_time: float = math.nan
     steps_per_second: float = math.nan
     dropped_messages: int = 0
+    plan_ids: list = field(default_factory=list)         # the adopted plans, in order
 
     @property
     def total_over_optimum(self) -> float:

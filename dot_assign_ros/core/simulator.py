@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """ROS-free reference simulator: a scenario run to its end under one policy.
 
 ``dyn`` plans once with the exact LQT cost and re-plans only at events;
@@ -9,8 +12,8 @@ mode the continuous LQT policy is integrated with RK45 (the paper's setting).
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
+import time
 
 import numpy as np
 
