@@ -61,8 +61,11 @@ class RunListener(BackgroundNode):
     def _drop(self, reason: str, detail: str):
         with self._lock:
             n = self.dropped[reason] = self.dropped.get(reason, 0) + 1
-        if n <= 5 or n % 100 == 0:
-            self.node.get_logger().warning(f'dropped message ({reason}, #{n}): {detail}')
+        text = f'dropped message ({reason}, #{n}): {detail}'
+        if n == 1:
+            self.node.get_logger().warning(text)
+        else:
+            self.node.get_logger().warning(text, throttle_duration_sec=1.0)
 
     def _on_summary(self, msg):
         try:

@@ -340,11 +340,14 @@ class DropCounter:
         self.counts: dict = {}
 
     def drop(self, reason: str, detail: str):
-        self.counts[reason] = self.counts.get(reason, 0) + 1
-        # Log the first few of each kind in full, then every hundredth.
-        n = self.counts[reason]
-        if n <= 5 or n % 100 == 0:
-            self.logger.warning(f'dropped message ({reason}, #{n}): {detail}')
+        n = self.counts[reason] = self.counts.get(reason, 0) + 1
+        # The first of each kind in full; after that rclpy's throttle (one a second): the
+        # counts are on /diagnostics.
+        text = f'dropped message ({reason}, #{n}): {detail}'
+        if n == 1:
+            self.logger.warning(text)
+        else:
+            self.logger.warning(text, throttle_duration_sec=1.0)
 
     @property
     def total(self) -> int:
