@@ -368,6 +368,9 @@ class SimNode(Node):
         clock = Clock()
         clock.clock = conv.to_stamp(self.world.time)
         self.pub[topics.CLOCK].publish(clock)
+        # The summary tells the runner to stop the graph: the final clock must be
+        # delivered before it, or a subscriber may never see the run's last time.
+        self.pub[topics.CLOCK].wait_for_all_acked(Duration(seconds=2.0))
         try:
             self.pub[topics.SUMMARY].publish(conv.summary_to_msg(summary))
         except Exception:   # rclpy's RCLError
