@@ -1,4 +1,7 @@
 #!/usr/bin/env python3
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """What taking a command with its publisher's GID costs, per message.
 
     python benchmarks/bench_attributed.py [--messages 3000] [--executor events]

@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """Shutdown soak: many consecutive ``dot-assign run`` invocations, each must exit 0.
 
     python benchmarks/shutdown_soak.py --runs 50 --policy emd [--agents 10] [--json FILE]
@@ -20,13 +23,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
+from pathlib import Path
 import shutil
 import signal
 import subprocess
 import sys
 import tempfile
 import time
-from pathlib import Path
 
 
 def processes_mentioning(text: str) -> list:
@@ -85,8 +88,8 @@ def one_run(k: int, args, root: Path) -> dict:
     leftovers = processes_mentioning(str(log_dir))
     for pid, _ in leftovers:
         os.kill(pid, signal.SIGKILL)
-    try:            # the JSON result follows the CLI's one 'running …' line
-        result = json.loads(out[out.index('{'):])
+    try:            # stdout is the JSON result alone
+        result = json.loads(out)
     except ValueError:
         result = {}
     codes = result.get('exit_codes', {})
@@ -111,8 +114,8 @@ def main(argv=None) -> int:
     parser.add_argument('--runs', type=int, default=50)
     parser.add_argument('--policy', choices=('dyn', 'emd'), default='emd')
     parser.add_argument('--agents', type=int, default=10)
-    parser.add_argument('--duration', type=float, help='s of sim time (default: the '
-                                                       'scenario\'s)')
+    parser.add_argument('--duration', type=float,
+                        help="s of sim time (default: the scenario's)")
     parser.add_argument('--domain-id', type=int, default=150,
                         help='first ROS_DOMAIN_ID; run k uses domain-id + k %% 50')
     parser.add_argument('--dump-stuck', type=float, metavar='S',
