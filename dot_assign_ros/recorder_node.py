@@ -380,9 +380,9 @@ def main(args=None):
         nodes[0].drain(executor)
 
     # Not rclpy.experimental.EventsExecutor: it misses transient-local samples for late
-    # subscriptions on this rmw (README). Own SIGINT/SIGTERM handling: rclpy's would shut
-    # the context down at once, and the queued messages would never be written.
-    return run_nodes('recorder', build, argv, executor='single', own_signals=True,
+    # subscriptions on this rmw (README). run_nodes takes SIGINT/SIGTERM as a stop request
+    # and keeps the context up, so finish can still write what is queued.
+    return run_nodes('recorder', build, argv, executor='single',
                      finish=finish, close=lambda node: node.close())
 
 
