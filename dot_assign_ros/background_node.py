@@ -34,6 +34,7 @@ class BackgroundNode:
                          start_parameter_services=False)
         self.after_spin = None
         self.on_error = None
+        self._closed = False
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, daemon=True)
@@ -56,6 +57,11 @@ class BackgroundNode:
                 self.on_error(err)
 
     def close(self):
+        """Shut the context down, stop the thread, destroy the node and the participant;
+        again, nothing."""
+        if self._closed:
+            return
+        self._closed = True
         if self.context.ok():
             rclpy.try_shutdown(context=self.context)
         if self._thread.is_alive():

@@ -233,6 +233,7 @@ class GraphRun:
         self.supervisor = ProcessSupervisor(
             ros_environment(domain_id), self.log_dir, first_to_stop='recorder',
             survivable=lambda name: name.startswith('controllers_'))
+        self._env = self.supervisor.env       # what every process of the run gets
         self._listener_locks: set = set()
         self._failure = ''
         self._listener = None
