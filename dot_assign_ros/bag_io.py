@@ -231,7 +231,7 @@ class BagWriter:
         if storage not in STORAGES:
             raise BagError(f'storage must be one of {sorted(STORAGES)}, got {storage!r}')
         self.path = Path(path)
-        self.storage_name = storage
+        self.storage_name = str(storage)      # a plain str: it goes into metadata.yaml
         try:
             self._writer = Writer(self.path, version=BAG_VERSION,
                                   storage_plugin=STORAGES[storage])
