@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+#
 # dot_assign_ros developer and CI entry points.
 #
 #   make venv    .venv with the ROS 2 Jazzy wheels, requirements.txt and this package

@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """Lockstep speed of the real node graph: steps per second and real-time factor.
 
 Runs the default (dyn) graph for each case and reads the simulator's own
@@ -18,8 +21,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 from pathlib import Path
+import sys
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -40,15 +43,15 @@ def run_case(agents, rate, duration, processes, executor, domain_id):
     if result.status != RunStatus.SUCCEEDED:
         return {'agents': agents, 'rate': rate, 'processes': processes, 'executor': executor,
                 'status': result.status.value, 'message': result.message}
-    wall = float(result.summary['wall_time'])
-    steps = int(result.summary['steps'])
-    steps_per_second = float(result.summary['steps_per_second'])
+    wall = result.summary.wall_time
+    steps = result.summary.steps
+    steps_per_second = result.summary.steps_per_second
     return {'agents': agents, 'rate': rate, 'processes': processes, 'executor': executor,
             'status': 'ok', 'steps': steps, 'sim_wall_time': wall,
             'steps_per_second': steps_per_second,
             'real_time_factor': steps_per_second / rate,
             'run_real_time_factor': duration / wall,
-            'assignment_time': float(result.summary['assignment_time']),
+            'assignment_time': result.summary.assignment_time,
             'graph_wall_time': result.wall_time,
             'total_over_optimum': result.total_cost / result.predicted_optimum}
 

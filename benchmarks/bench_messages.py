@@ -1,4 +1,7 @@
 #!/usr/bin/env python3
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """Per-message costs in Python: building, filling, converting and decoding messages.
 
     python benchmarks/bench_messages.py [--repeats 5000]
@@ -50,8 +53,8 @@ def per_call_us(function, repeats: int) -> float:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--repeats', type=int, default=5000)
-    parser.add_argument('--domain-id', type=int, default=int(os.environ.get('BENCH_DOMAIN',
-                                                                             '87')))
+    parser.add_argument('--domain-id', type=int,
+                        default=int(os.environ.get('BENCH_DOMAIN', '87')))
     parser.add_argument('--out', default=str(HERE / 'results' / 'messages.json'))
     args = parser.parse_args(argv)
 

@@ -1,4 +1,7 @@
 #!/usr/bin/env python3
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """Planning benchmark: cost-matrix build and assignment for large swarms.
 
     python benchmarks/bench_plan.py [--sizes 100 1000 5000 10000] [--quick]
@@ -230,8 +233,8 @@ def case_reduce(model: str, n: int, backend: str):
     solve = {'pot': lambda M: assignment._solve_pot(M, None, None),
              'scipy': lambda M: assignment._solve_scipy(M, None)}[backend]
     record = dict(model=model, n=n, backend=backend)
-    for name, matrix in (('raw', lambda: C.copy()), ('reduced',
-                                                       lambda: assignment._reduced(C))):
+    matrices = (('raw', lambda: C.copy()), ('reduced', lambda: assignment._reduced(C)))
+    for name, matrix in matrices:
         M = matrix()
         start = time.perf_counter()
         rows = solve(M)

@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """Soak: many consecutive graph runs, and one big one, watching for leaks.
 
     python benchmarks/soak.py [--runs 20] [--agents 10] [--duration 2.0]
@@ -23,11 +26,11 @@ from __future__ import annotations
 import argparse
 import json
 import os
+from pathlib import Path
 import shutil
 import sys
 import tempfile
 import time
-from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -120,8 +123,9 @@ def big(agents: int, rate: float, domain_id: int, root: Path, executor: str,
     out = {'agents': agents, 'targets': agents, 'rate_hz': rate, 'steps': scenario.num_steps,
            'controller_processes': run.controller_processes,
            'status': result.status.value, 'wall_s': wall,
-           'sim_wall_s': float(result.summary.get('wall_time', 'nan')),
-           'real_time_factor': float(result.summary.get('real_time_factor', 'nan')),
+           'sim_wall_s': result.summary.wall_time if result.summary else float('nan'),
+           'real_time_factor': (result.summary.real_time_factor if result.summary
+                                else float('nan')),
            'exit_codes': codes, 'peak_rss_mib': hwm,
            'runner_rss_mib': _status_kib('self', 'VmHWM') / 1024,
            'total_cost': result.total_cost, 'reference_cost': reference.total_cost,
@@ -141,7 +145,7 @@ def main(argv=None) -> int:
     parser.add_argument('--big-agents', type=int, default=100)
     parser.add_argument('--big-rate', type=float, default=20.0)
     parser.add_argument('--processes', type=int,
-                        help='controller processes of the big run (default: the runner\'s '
+                        help="controller processes of the big run (default: the runner's "
                              'split for its size)')
     parser.add_argument('--executor', default='events')
     parser.add_argument('--domain-id', type=int, default=int(os.environ.get('ROS_DOMAIN_ID',

@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """The Fast DDS shared-memory files a process owns, and removing them once it is dead.
 
 Fast DDS's shared-memory transport (Fast DDS 2.14, ROS 2 Jazzy) keeps, in ``/dev/shm``:

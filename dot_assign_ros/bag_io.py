@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """Crash-safe rosbag2 writing and recovery through rosbags (no rclpy).
 
 :class:`BagWriter` is what the recorder node writes through: a
@@ -57,11 +60,13 @@ from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 from rosbags.typesys import get_types_from_msg, get_typestore, Stores
 import yaml
 
+from .core.kinds import Storage
+
 __all__ = ['STORAGES', 'BAG_VERSION', 'CHUNK_BYTES', 'BagError', 'BagWriter', 'typestore',
            'message_definition', 'stamp_field', 'message_stamp_ns', 'qos_from_rmw',
            'storage_file', 'bag_is_complete', 'recover_bag']
 
-STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
+STORAGES = {Storage.MCAP: StoragePlugin.MCAP, Storage.SQLITE3: StoragePlugin.SQLITE3}
 BAG_VERSION = 9
 # What rosbag2 itself writes as the bag's ros_distro on Jazzy (rosbags writes 'rosbags').
 ROS_DISTRO = 'jazzy'
@@ -226,7 +231,7 @@ class BagWriter:
         if storage not in STORAGES:
             raise BagError(f'storage must be one of {sorted(STORAGES)}, got {storage!r}')
         self.path = Path(path)
-        self.storage_name = storage
+        self.storage_name = str(storage)      # a plain str: it goes into metadata.yaml
         try:
             self._writer = Writer(self.path, version=BAG_VERSION,
                                   storage_plugin=STORAGES[storage])

@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """What every node of the graph shares: the scenario parameters and state topics.
 
 Each node declares the same scenario parameters, so one ``--params-file`` (or
@@ -14,17 +17,18 @@ import functools
 import signal
 import sys
 
-import threadpoolctl
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.waitable import NumberOfEntities, Waitable
+import threadpoolctl
 
 from . import msg_conversions as conv
-from .core.scenario import BUILTIN_SCENARIOS, builtin_scenario, load_scenario
+from . import topics
+from .core.kinds import Executor, values
+from .core.scenario import builtin_scenario, BUILTIN_SCENARIOS, load_scenario
 
 __all__ = ['read_only', 'declare_scenario', 'StateChannel', 'StepBuffer', 'command_frame',
-           'diagnostics_msg', 'EXECUTORS', 'make_executor', 'spin_until', 'run_nodes',
+           'diagnostics_msg', 'make_executor', 'spin_until', 'run_nodes',
            'subscribe_decoded', 'subscribe_attributed', 'destroy_attributed', 'PublisherGate',
-           'state_channel',
            'limit_blas_threads', 'DropCounter', 'StopRequest', 'RunEnd']
 
 
@@ -34,12 +38,13 @@ def read_only(description: str) -> ParameterDescriptor:
     return ParameterDescriptor(description=description, read_only=True)
 
 
-def declare_scenario(node):
-    """Declare the scenario parameters on ``node`` and return the Scenario they name."""
+def declare_scenario(node, default: str = 'double_integrator',
+                     description: str = 'scenario YAML path, or a built-in model name'):
+    """Declare the scenario parameters on ``node`` (read only: the graph is built from
+    them at start-up) and return the Scenario they name; None if ``scenario`` is ''."""
     scenario = node.declare_parameter(
-        'scenario', 'double_integrator',
-        read_only(description='scenario YAML path, or a built-in model name '
-                              f'{sorted(BUILTIN_SCENARIOS)}')).value
+        'scenario', default,
+        read_only(description=f'{description} {sorted(BUILTIN_SCENARIOS)}')).value
     agents = node.declare_parameter(
         'agents', 5, read_only(description='agents of a built-in scenario')).value
     targets = node.declare_parameter(
@@ -47,6 +52,8 @@ def declare_scenario(node):
                                             '(0: as many as agents)')).value
     seed = node.declare_parameter(
         'seed', 0, read_only(description='seed of a built-in scenario')).value
+    if not scenario:
+        return None
     if scenario in BUILTIN_SCENARIOS:
         return builtin_scenario(scenario, agents, targets or None, seed)
     return _load_cached(scenario)
@@ -95,10 +102,10 @@ class StateChannel:
         self.exact_odometry = conv.odometry_is_exact(model)
         if self.exact_odometry:
             from nav_msgs.msg import Odometry
-            self.topic, self.msg_type = 'odom', Odometry
+            self.topic, self.msg_type = topics.ODOM, Odometry
         else:
             from sensor_msgs.msg import JointState
-            self.topic, self.msg_type = 'state', JointState
+            self.topic, self.msg_type = topics.STATE, JointState
 
     def subscribe(self, node, topic: str, callback, qos_profile):
         """Subscribe ``callback(msg)`` to ``topic`` (:func:`subscribe_decoded`)."""
@@ -152,10 +159,6 @@ class StepBuffer:
         self.states.clear()
 
 
-def state_channel(model) -> StateChannel:
-    return StateChannel(model)
-
-
 def command_frame(model, agent: str, world_frame: str = 'map') -> str:
     """Frame of an agent's command: accelerations of the double integrator are in the
     world frame; the quadcopter's wrench acts on its body."""
@@ -179,40 +182,38 @@ def diagnostics_msg(stamp, entries):
     return msg
 
 
-EXECUTORS = ('events', 'single')
-
-
-def make_executor(name: str = 'events'):
+def make_executor(name: str = Executor.EVENTS):
     """``events``: rclpy.experimental.EventsExecutor (C++, several times less overhead per
     callback); ``single``: rclpy's SingleThreadedExecutor."""
-    if name == 'events':
+    if name == Executor.EVENTS:
         from rclpy.experimental import EventsExecutor
         return EventsExecutor()
-    if name == 'single':
+    if name == Executor.SINGLE:
         from rclpy.executors import SingleThreadedExecutor
         return SingleThreadedExecutor()
-    raise ValueError(f'executor must be one of {EXECUTORS}, got {name!r}')
+    raise ValueError(f'executor must be one of {values(Executor)}, got {name!r}')
 
 
 class RunEnd:
-    """Notices the end of the run on the sim's latched ``/sim/summary``, for a node
+    """Notices the end of the run on the sim's latched ``sim/summary``, for a node
     started on its own (``ros2 run``) to exit with the sim: parameter ``exit_when_done``.
 
+    ``namespace``: the graph's, if not the node's own (a controller's is its parent).
     Only a summary that decodes counts; true once it has come.
     """
 
-    def __init__(self, node):
+    def __init__(self, node, namespace: str | None = None):
         self.ended = False
         self.enabled = node.declare_parameter(
             'exit_when_done', True,
-            ParameterDescriptor(description='exit once the sim\'s /sim/summary says the '
-                                            'run has ended', read_only=True)).value
+            read_only(description="exit once the sim's sim/summary says the run has "
+                                  'ended')).value
         if self.enabled:
             from diagnostic_msgs.msg import DiagnosticArray
-
-            from . import qos
-            node.create_subscription(DiagnosticArray, '/sim/summary', self._on_summary,
-                                     qos.LATCHED)
+            name = (topics.SUMMARY.name if namespace is None
+                    else topics.SUMMARY.resolve(namespace))
+            node.create_subscription(DiagnosticArray, name, self._on_summary,
+                                     topics.SUMMARY.profile)
 
     def _on_summary(self, msg):
         try:
@@ -271,8 +272,8 @@ def spin_until(executor, done=lambda: False, stop=None):
         executor.spin_once(timeout_sec=0.1)
 
 
-def run_nodes(prog: str, build, args=None, executor: str = 'events',
-              done=lambda nodes: False) -> int:
+def run_nodes(prog: str, build, args=None, executor: str = Executor.EVENTS,
+              done=lambda nodes: False, finish=None, close=None) -> int:
     """A node executable's whole life; returns its exit code.
 
     ``rclpy.init(args)``, then ``build(nodes)`` appends the nodes to host (a
@@ -280,7 +281,9 @@ def run_nodes(prog: str, build, args=None, executor: str = 'events',
     ``prog: message`` and returns 2), spins them on one executor until ROS shuts
     down, ``done(nodes)`` or SIGINT/SIGTERM (:class:`StopRequest`), and destroys every
     node built, in this thread, before shutting rclpy down: a stop ends the run
-    normally (0).
+    normally (0). ``finish(nodes, executor)`` runs after the spinning while the context
+    is still up (the recorder drains there); ``close(node)`` runs for each node before
+    it is destroyed.
     """
     import rclpy
     from rclpy.executors import ExternalShutdownException
@@ -300,6 +303,8 @@ def run_nodes(prog: str, build, args=None, executor: str = 'events',
             for node in nodes:
                 rclpy_executor.add_node(node)
             spin_until(rclpy_executor, lambda: done(nodes), stop)
+            if finish is not None and rclpy.ok():
+                finish(nodes, rclpy_executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -309,6 +314,8 @@ def run_nodes(prog: str, build, args=None, executor: str = 'events',
         if rclpy_executor is not None:
             rclpy_executor.shutdown(timeout_sec=5.0)
         for node in nodes:
+            if close is not None:
+                close(node)
             destroy_attributed(node)
             node.destroy_node()
         rclpy.try_shutdown()
@@ -334,11 +341,14 @@ class DropCounter:
         self.counts: dict = {}
 
     def drop(self, reason: str, detail: str):
-        self.counts[reason] = self.counts.get(reason, 0) + 1
-        # Log the first few of each kind in full, then every hundredth.
-        n = self.counts[reason]
-        if n <= 5 or n % 100 == 0:
-            self.logger.warning(f'dropped message ({reason}, #{n}): {detail}')
+        n = self.counts[reason] = self.counts.get(reason, 0) + 1
+        # The first of each kind in full; after that rclpy's throttle (one a second): the
+        # counts are on /diagnostics.
+        text = f'dropped message ({reason}, #{n}): {detail}'
+        if n == 1:
+            self.logger.warning(text)
+        else:
+            self.logger.warning(text, throttle_duration_sec=1.0)
 
     @property
     def total(self) -> int:

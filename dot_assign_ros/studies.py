@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 r"""The paper's Monte Carlo study on the reference simulator (``dot-assign study``).
 
 For each size n, ``realizations`` seeded n-vs-n double-integrator scenarios

@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """Shared fixtures: an isolated ROS domain per test, localhost-only discovery."""
 
 import itertools

@@ -1,16 +1,18 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """Assignment against brute force, both backends, and its refusals."""
 
+from functools import lru_cache
 import itertools
 import warnings
-from functools import lru_cache
 
-import numpy as np
-import pytest
-
-from dot_assign_ros.core.assignment import (BACKENDS, AssignmentError, distance_cost_matrix,
+from dot_assign_ros.core.assignment import (AssignmentError, BACKENDS, distance_cost_matrix,
                                             solve_assignment)
 from dot_assign_ros.core.models import get_model, model_from_dict
 from dot_assign_ros.core.planning import Pricing
+import numpy as np
+import pytest
 
 SIZES = [(n, m) for n in range(1, 8) for m in range(1, 8)]
 

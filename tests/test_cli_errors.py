@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """Bad input before a run: the command exits 2 at once, naming the field and the value.
 
 Every case runs the real command line in a subprocess and checks that nothing
@@ -11,11 +14,10 @@ import subprocess
 import sys
 import time
 
+from dot_assign_ros.core.scenario import builtin_scenario, MAX_ENTITIES
 import numpy as np
 import pytest
 import yaml
-
-from dot_assign_ros.core.scenario import MAX_ENTITIES, builtin_scenario
 
 #: A pre-run error must come back long before any graph could start.
 FAST = 10.0

@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """Faults, bad input and event-driven re-planning, with real processes over Fast DDS.
 
 * Bad messages from a real publisher during a run are logged, dropped and counted
@@ -18,50 +21,46 @@ Every wait has a deadline; the runs are 2–3 agents and ≤ 2 s of sim time.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import json
 import math
 import os
+from pathlib import Path
 import signal
 import subprocess
 import sys
 import time
-from dataclasses import dataclass
-from pathlib import Path
 
-import numpy as np
-import pytest
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import AccelStamped
-from nav_msgs.msg import Odometry
-from rosgraph_msgs.msg import Clock
-
 from dot_assign_ros import _fastdds_shm
 from dot_assign_ros import msg_conversions as conv
 from dot_assign_ros import qos
 from dot_assign_ros.core.planning import Plan
-from dot_assign_ros.core.scenario import Scenario, builtin_scenario
+from dot_assign_ros.core.scenario import builtin_scenario, Scenario
 from dot_assign_ros.core.simulator import simulate
 from dot_assign_ros.runner import GraphRun, ros_environment, RunStatus
+from geometry_msgs.msg import AccelStamped
+from nav_msgs.msg import Odometry
+import numpy as np
+import pytest
+from rosgraph_msgs.msg import Clock
 
-from .rosutil import Observer
+from .rosutil import close, Observer
 
 DIAGNOSTICS_QOS = 10
 
 
 # ----------------------------------------------------------------------------- helpers
-def _close(a, b, rel=1e-6):
-    return abs(a - b) <= rel * max(abs(a), abs(b), 1e-300)
-
-
 def _assert_equals_reference(result, scenario, policy='dyn'):
-    """The graph's result is the reference simulator's (digital), to 1e-6."""
+    """The graph's result is the reference simulator's (digital), to 1e-12."""
     reference = simulate(scenario, policy, 'digital')
     assert result.summary, f'no summary: {result.message}'
-    assert int(result.summary['steps']) == scenario.num_steps
+    assert result.summary.steps == scenario.num_steps
     assert result.final_assignment == reference.final_assignment
-    assert _close(result.total_cost, reference.total_cost), (result.total_cost,
-                                                             reference.total_cost)
-    np.testing.assert_allclose(result.agent_costs, reference.cumulative_cost[-1], rtol=1e-6)
+    assert close(result.total_cost, reference.total_cost, 1e-12), \
+        (result.total_cost, reference.total_cost)
+    np.testing.assert_allclose(result.agent_costs, reference.cumulative_cost[-1],
+                               rtol=1e-12)
     assert result.switches == reference.switches
     assert result.lost_agents == []
     return reference
@@ -271,7 +270,7 @@ def test_bad_message_is_dropped_counted_and_changes_nothing(domain_id, bad):
     log = (run.log_dir / f'{bad.log}.log').read_text()
     assert f'dropped message ({bad.reason}, #1)' in log, log[-3000:]
     if bad.node == SIM:
-        assert int(result.summary['dropped_messages']) >= 1
+        assert result.summary.dropped_messages >= 1
 
 
 # --------------------------------------------------------------------------- faults
@@ -286,8 +285,10 @@ def test_killed_controller_is_lost_and_the_rest_replanned_once(domain_id):
         run.start()
         try:
             assert observer.wait_for(lambda m: _clock(m) >= 0.5, 90.0), _logs(run)
-            assert run.kill_process('controllers_1', signal.SIGKILL) == -signal.SIGKILL
+            # The sim time before the kill: kill_process also cleans Fast DDS's shared
+            # memory, which may take longer than command_timeout.
             killed_at = _clock(observer.messages)
+            assert run.kill_process('controllers_1', signal.SIGKILL) == -signal.SIGKILL
             finished = run.wait(60.0)
             assert observer.wait_for(lambda m: len(m['/plan']) >= 2, 10.0)
         finally:
@@ -301,18 +302,18 @@ def test_killed_controller_is_lost_and_the_rest_replanned_once(domain_id):
     assert result.status == RunStatus.SUCCEEDED, result.message
     assert codes.pop('controllers_1') == -signal.SIGKILL
     assert set(codes.values()) == {0}, codes
-    assert int(result.summary['steps']) == scenario.num_steps
-    assert result.lost_agents == ['agent_1']
-    lost = [e for e in result.events if e['event'] == 'lost']
-    assert [e['agent'] for e in lost] == [1] and lost[0]['time'] >= killed_at
+    assert result.summary.steps == scenario.num_steps
+    assert result.lost_agents == [1]
+    lost = [e for e in result.events if e.kind == 'lost']
+    assert [e.agent for e in lost] == [1] and lost[0].time >= killed_at
     # Exactly two plans: the initial one and one re-plan without agent_1, made after it
     # was lost; agent_1's target went back into the pool.
     assert [p.plan_id for p in plans] == [0, 1], plans
     assert plans[0].agents == [0, 1, 2]
     assert plans[1].agents == [0, 2] and 1 not in plans[1].assignment
-    assert plans[1].time >= lost[0]['time']
+    assert plans[1].time >= lost[0].time
     assert plans[1].targets == [0, 1, 2]
-    assert int(result.summary['plans']) == 2
+    assert result.summary.plans == 2
     assert 1 not in result.final_assignment
     sim_log = (run.log_dir / 'sim.log').read_text()
     assert "from ['agent_1'] within 1.0 s: marking them lost" in sim_log
@@ -350,7 +351,7 @@ def test_restarted_assignment_node_recovers_the_plan(domain_id):
     # Nobody re-assigned: every /plan message is plan 0, with the same assignment.
     assert {p.plan_id for p in plans} == {0} and len(plans) >= 2
     assert all(p.assignment == plans[0].assignment for p in plans)
-    assert int(result.summary['plans']) == 1 and result.switches == 0
+    assert result.summary.plans == 1 and result.switches == 0
     second_instance = log.read_text()[len(first_instance):]
     assert 'recovered plan 0' in second_instance, second_instance
     assert 'plan 0 at t' not in second_instance      # it did not plan anew
@@ -400,8 +401,8 @@ def test_two_runs_in_two_domains_never_cross(domain_id):
             run.stop()
     for run, scenario, result in zip(runs, (first, second), results):
         assert result.status == RunStatus.SUCCEEDED, result.message + _logs(run)
-        assert result.summary['scenario'] == scenario.name
-        assert int(result.summary['agents']) == scenario.num_agents
+        assert result.summary.scenario == scenario.name
+        assert result.summary.agents == scenario.num_agents
         assert len(result.plans) == 1 and len(result.plans[0].agents) == scenario.num_agents
         _assert_equals_reference(result, scenario)
 
@@ -440,9 +441,9 @@ def test_events_replan_once_each_and_nothing_else_does(domain_id):
     assert plans[2].agents == [1, 2] and plans[2].targets == [0, 1, 2, 3]
     for plan, expected in zip(plans, reference.plans):
         assert plan.assignment == expected.assignment
-        assert _close(plan.predicted_cost, expected.predicted_cost, 1e-9)
-    assert int(result.summary['plans']) == 3
-    assert result.summary['removed_agents'] == 'agent_0'
+        assert close(plan.predicted_cost, expected.predicted_cost, 1e-9)
+    assert result.summary.plans == 3
+    assert result.summary.removed_agents == [0]
     _assert_equals_reference(result, scenario)
 
 
@@ -553,9 +554,8 @@ def test_consecutive_runs_leak_no_processes_and_little_memory(domain_id):
 
 
 def test_sigint_mid_run_leaves_a_readable_bag(tmp_path, domain_id, cli_processes):
-    from rosbags.highlevel import AnyReader
-
     from dot_assign_ros import bag_io
+    from rosbags.highlevel import AnyReader
     bag = tmp_path / 'bag'
     proc, log_dir = _start_cli(tmp_path, domain_id, '--bag', str(bag))
     cli_processes.append((proc, log_dir))
@@ -589,8 +589,8 @@ def _cli_argv(log_dir, domain_id, *extra):
 
 
 def _cli_result(out: str) -> dict:
-    """The JSON result after ``dot-assign run --json``'s one 'running …' line."""
-    return json.loads(out[out.index('{'):])
+    """The JSON result of ``dot-assign run --json``: stdout is the JSON alone."""
+    return json.loads(out)
 
 
 def _pid_of(log_dir, module: str, *args: str) -> int:
@@ -660,9 +660,8 @@ def test_controllers_killed_from_outside_are_lost_and_leave_no_shared_memory(
     assert set(result['exit_codes'].values()) == {0}, result['exit_codes']
     assert result['died'] == {victim: -signal.SIGKILL}
     assert f'{victim} died mid-run (exit -9): its agents were lost' in result['message']
-    summary = result['summary']
-    assert int(summary['steps']) == 100
-    assert sorted(summary['lost_agents'].split(',')) == [f'agent_{a}' for a in agents]
+    assert result['steps'] == 100
+    assert sorted(result['lost_agents']) == sorted(int(a) for a in agents)
     # What the killed process left in /dev/shm is gone, and only that: another run's
     # segment stays.
     assert [path for path in own if path.exists()] == [], own
@@ -753,11 +752,11 @@ def test_malformed_plan_from_another_process_leaves_the_runner_listening(domain_
     # The listener dropped and counted the malformed one and heard the summary; the
     # plan the sim dropped is not among the run's plans.
     assert result.listener_dropped == {'bad_plan': 1}, result.listener_dropped
-    assert len(result.plans) == int(result.summary['plans']) == 1
+    assert len(result.plans) == result.summary.plans == 1
     assert [p.plan_id for p in result.plans] == [0]
     assert 'dropped message (unknown_entity, #1)' in (run.log_dir / 'sim.log').read_text()
     _assert_equals_reference(result, scenario)
-    sim_end = float(result.summary['sim_time'])
+    sim_end = result.summary.duration
     stamps = [conv.stamp_to_seconds(d.header.stamp) for d in observer.messages['/diagnostics']
               if any(s.name == CONTROLLER for s in d.status)]
     assert stamps and all(0.0 <= t <= sim_end for t in stamps), (stamps, sim_end)

@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """Hostile input from outside the project: files that are not scenarios, parameter
 changes through the standard parameter services, commands and plans from strangers.
 
@@ -18,6 +21,11 @@ import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
+from dot_assign_ros import msg_conversions as conv
+from dot_assign_ros import qos
+from dot_assign_ros.core.scenario import (builtin_scenario, MAX_FILE_BYTES, MAX_YAML_DEPTH,
+                                          Scenario, ScenarioError)
+from dot_assign_ros.runner import GraphRun, RunStatus
 from geometry_msgs.msg import AccelStamped
 from nav_msgs.msg import Odometry
 import numpy as np
@@ -25,17 +33,10 @@ import pytest
 from rosgraph_msgs.msg import Clock
 import yaml
 
-from dot_assign_ros import msg_conversions as conv
-from dot_assign_ros import qos
-from dot_assign_ros.runner import GraphRun, RunStatus
-
-from dot_assign_ros.core.scenario import (builtin_scenario, MAX_FILE_BYTES, MAX_YAML_DEPTH,
-                                          Scenario, ScenarioError)
-
 from .rosutil import Observer
-from .test_faults import (_assert_equals_reference, _clock, _counter, _finish, _logs,
-                          _wait_until, BadInput)
 # The bad-input run of test_faults, under a name pytest does not collect twice.
+from .test_faults import (_assert_equals_reference, _clock, _counter, _finish, _logs, _wait_until,
+                          BadInput)
 from .test_faults import test_bad_message_is_dropped_counted_and_changes_nothing as _bad_input_run
 
 #: The command's whole life: the interpreter and package imports take 2 s on an idle
@@ -190,7 +191,7 @@ def _set(observer, client, name, value):
 
 def _events(messages, kind: str) -> int:
     return sum(1 for m in messages.get('/sim/captures', [])
-               if conv.msg_to_event(m)['event'] == kind)
+               if conv.msg_to_event(m).kind == kind)
 
 
 def _wall_to_advance(observer, start: float, stop: float, timeout: float) -> float:
@@ -256,7 +257,7 @@ def test_run_time_parameters_take_effect_and_bad_values_are_refused(domain_id):
         observer.close()
     assert result.status == RunStatus.SUCCEEDED, result.message + _logs(run)
     assert set(result.exit_codes.values()) == {0}, result.exit_codes
-    assert sorted(result.lost_agents) == ['agent_0', 'agent_1']
+    assert sorted(result.lost_agents) == [0, 1]
     log = (run.log_dir / 'sim.log').read_text()
     assert 'refused parameter change: parameter command_timeout must be finite and > 0, ' \
            'got -1.0' in log, log[-3000:]
@@ -533,6 +534,6 @@ def test_declared_input_limits_clamp_commands_in_the_world():
 @pytest.mark.parametrize('limits', [[1.0, 1.0], [1.0, 0.0, 1.0], [1.0, math.nan, 1.0],
                                     ['a', 1, 1]])
 def test_bad_input_limits_are_refused(limits):
-    from dot_assign_ros.core.models import ModelError, model_from_dict
+    from dot_assign_ros.core.models import model_from_dict, ModelError
     with pytest.raises(ModelError, match='input_limits must be 3 numbers > 0'):
         model_from_dict('di', {'base': 'double_integrator', 'input_limits': limits})

@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """Oracle tests of the LQT pricing: closed forms against direct integration.
 
 Every closed-form cost ``z̃ᵀPz̃`` is checked against an independent computation
@@ -7,16 +10,15 @@ cost ``(x − y)ᵀQ(x − y) + uᵀRu`` as an extra state. Initial states are d
 from the paper's ranges (section "Simulation Results"); goals are rest states.
 """
 
+from dot_assign_ros.core.lqt import (check_goals, ContinuousLQT, DigitalLQT,
+                                     recommended_control_period, TargetRegulator, zoh_discretize)
+from dot_assign_ros.core.models import get_model, model_from_dict, ModelError
+from dot_assign_ros.core.planning import Pricing
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
-from scipy.linalg import eigh, eigvalsh, expm, solve_continuous_are, solve_continuous_lyapunov
-from scipy.linalg import solve_discrete_lyapunov
-
-from dot_assign_ros.core.lqt import (ContinuousLQT, DigitalLQT, TargetRegulator, check_goals,
-                                     recommended_control_period, zoh_discretize)
-from dot_assign_ros.core.models import ModelError, get_model, model_from_dict
-from dot_assign_ros.core.planning import Pricing
+from scipy.linalg import (eigh, eigvalsh, expm, solve_continuous_are, solve_continuous_lyapunov,
+                          solve_discrete_lyapunov)
 
 HEAVY = {'base': 'double_integrator', 'R': [[10, 0, 0], [0, 10, 0], [0, 0, 10]]}
 

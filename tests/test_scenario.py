@@ -1,13 +1,15 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """Scenarios: exact YAML round trip, named refusals, and the paper's generators."""
 
+from dot_assign_ros.core.models import get_model, model_from_dict
+from dot_assign_ros.core.scenario import (builtin_scenario, Event, load_scenario, MAX_ENTITIES,
+                                          paper_double_integrator, paper_quadcopter, Scenario,
+                                          ScenarioError)
 import numpy as np
 import pytest
 import yaml
-
-from dot_assign_ros.core.models import get_model, model_from_dict
-from dot_assign_ros.core.scenario import (MAX_ENTITIES, Event, Scenario, ScenarioError,
-                                          builtin_scenario, load_scenario,
-                                          paper_double_integrator, paper_quadcopter)
 
 ARRAYS = ('agent_states', 'target_states', 'target_goals')
 SCALARS = ('name', 'duration', 'control_period', 'capture_radius', 'replan_period',

@@ -1,13 +1,15 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """The reference simulator against the closed-form optimum, and its bookkeeping."""
 
 import json
 
-import numpy as np
-import pytest
-
-from dot_assign_ros.core.planning import Pricing, count_switches
+from dot_assign_ros.core.planning import count_switches, Pricing
 from dot_assign_ros.core.scenario import paper_double_integrator, paper_quadcopter
 from dot_assign_ros.core.simulator import simulate
+import numpy as np
+import pytest
 
 GENERATORS = {'double_integrator': paper_double_integrator, 'quadcopter': paper_quadcopter}
 
@@ -137,7 +139,7 @@ def test_captures_deactivate_the_pair_and_stop_its_cost(name, radius):
     # A captured pair has no cost-to-go left.
     assert set(result.final_assignment) == set(sigma) - set(captured)
     # The summary is JSON-ready, captures included.
-    summary = json.loads(json.dumps(result.summary()))
+    summary = json.loads(json.dumps(result.summary().as_dict()))
     assert len(summary['captures']) == len(result.captures)
     assert summary['captures'][0]['target'] == result.captures[0].target
 

@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 r"""Discrete optimal transport assignment of agents to targets.
 
 Given the cost matrix :math:`C \in \mathbb{R}^{n\times m}`, solve the
@@ -23,17 +26,19 @@ Unequal sizes are made square:
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
+import time
 
 import numpy as np
 import ot
 from scipy.optimize import linear_sum_assignment
 
+from .kinds import Backend, values
+
 __all__ = ['AssignmentError', 'Assignment', 'solve_assignment', 'distance_cost_matrix',
            'BACKENDS']
 
-BACKENDS = ('pot', 'scipy')
+BACKENDS = values(Backend)
 
 
 class AssignmentError(RuntimeError):

@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """Linear time-invariant vehicle models and their tracking weights.
 
 A model is ``ẋ = A x + B u`` with a quadratic tracking weight ``Q`` on the
@@ -7,8 +10,8 @@ by ``position_indices`` (metres, REP-103); every built-in has them first.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
+import math
 
 import numpy as np
 

@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """Pricing and planning: LQT designs per model pair, cost matrices, plans.
 
 :class:`Pricing` owns one LQT design per (agent model, target model) pair:
@@ -9,21 +12,22 @@ rule a received plan must pass before anyone adopts it.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 import math
 import time
-from dataclasses import dataclass, field
 
 import numpy as np
 
 from .assignment import distance_cost_matrix, solve_assignment
+from .kinds import Mode, Policy, values
 from .lqt import ContinuousLQT, DigitalLQT, TargetRegulator
 from .models import ModelError
 
 __all__ = ['POLICIES', 'MODES', 'Pricing', 'Plan', 'make_plan', 'count_switches', 'PlanError',
            'check_plan']
 
-POLICIES = ('dyn', 'emd')
-MODES = ('digital', 'continuous')
+POLICIES = values(Policy)
+MODES = values(Mode)
 
 
 class Pricing:
@@ -289,7 +293,7 @@ def check_plan(plan: Plan, num_agents: int, num_targets: int, control_period: fl
         fail('uncovered_agent', f'does not cover active agents {uncovered}')
     expected = agents if only_agent is None else agents & {only_agent}
     if only_agent is not None and set(plan.assignment) - {only_agent}:
-        fail('inconsistent_plan', f'is agent_{only_agent}\'s part but assigns '
+        fail('inconsistent_plan', f"is agent_{only_agent}'s part but assigns "
                                   f'{sorted(set(plan.assignment) - {only_agent})}')
     unassigned = sorted(expected - set(plan.assignment)) if targets else []
     if unassigned:

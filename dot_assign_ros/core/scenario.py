@@ -1,3 +1,6 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
 """Scenarios: who is in the world, how they start, and how the run is set up.
 
 A :class:`Scenario` is a plain object that round-trips through YAML
@@ -8,16 +11,16 @@ simulator and the node graph read the same files. Entities are named
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 import functools
 import math
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import yaml
 
 from .lqt import check_goals, recommended_control_period
-from .models import LinearModel, ModelError, get_model, model_from_dict, model_to_dict
+from .models import get_model, LinearModel, model_from_dict, model_to_dict, ModelError
 
 __all__ = ['ScenarioError', 'Scenario', 'Event', 'EVENT_TYPES', 'MAX_ENTITIES',
            'MAX_FILE_BYTES', 'MAX_YAML_DEPTH', 'safe_yaml', 'paper_double_integrator',
