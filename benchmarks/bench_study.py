@@ -1,4 +1,6 @@
 #!/usr/bin/env python3
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
 """Study engines: the default study's runs on a process pool, a LocalCluster, a scheduler.
 
     python benchmarks/bench_study.py [--mode digital] [--workers 2] [--quick]
@@ -42,9 +44,8 @@ REPO = HERE.parent
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
-from threadpoolctl import threadpool_limits  # noqa: E402
-
 from dot_assign_ros import studies  # noqa: E402
+from threadpoolctl import threadpool_limits  # noqa: E402
 
 
 def _one_blas_thread():

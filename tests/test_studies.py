@@ -14,12 +14,11 @@ import subprocess
 import sys
 import time
 
-import numpy as np
-import pytest
-
 from dot_assign_ros import figures
 from dot_assign_ros.studies import (CSV_FIELDS, FIGURES, main, run_study, StudyCluster,
                                     StudyError, TIMING_FIELDS)
+import numpy as np
+import pytest
 
 PNG_SIGNATURE = b'\x89PNG\r\n\x1a\n'
 BUDGET_S = 180.0     # a hang guard (shared 2-core machine); speed targets live in benchmarks/
