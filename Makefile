@@ -55,6 +55,8 @@ $(VENV)/.installed: $(VENV)/.requirements $(PACKAGE_FILES)
 	rm -rf build/lib build/bdist.* $(PACKAGE).egg-info
 	rmdir build 2>/dev/null || true
 	$(BIN)/python -m pip check
+	# compile the sparse solver's numba kernels once into the installed package's cache
+	cd / && $(CURDIR)/$(BIN)/python -c 'from dot_assign_ros.core.assignment import warm_up; warm_up()'
 	touch $@
 
 run: venv

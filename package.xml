@@ -32,7 +32,8 @@
   <!--
     No rosdep key exists (rosdistro rosdep/*.yaml, checked 2026-08) for:
       POT (pip: pot), threadpoolctl (pip: threadpoolctl), mcap (pip: mcap; pulled in by
-      mcap-ros2-support). They are declared in setup.py install_requires and
+      mcap-ros2-support). numba (pip: numba, the sparse assignment kernels): a python3-numba
+      key was not verified against rosdistro, so it is not declared. They are declared in setup.py install_requires and
       requirements.txt instead; declaring an unknown key here would make `rosdep install` fail.
   -->
 

@@ -66,6 +66,7 @@ setup(
         'threadpoolctl',
         'mcap',
         'mcap-ros2-support',
+        'numba',
     ],
     extras_require={'test': ['pytest']},
     zip_safe=False,

@@ -19,6 +19,18 @@ Unequal sizes are made square:
 * n > m: every agent gets a target and every target ⌊n/m⌋ or ⌈n/m⌉ agents.
   Each target is copied ⌈n/m⌉ times; m·⌈n/m⌉ − n dummy agents may take only
   the spare (last) copies, so every target keeps at least ⌊n/m⌋ real agents.
+
+Large problems (backend ``'sparse'``) are solved from the low-rank factors of
+the cost, :class:`LowRankCost` (C = a 1ᵀ + 1 bᵀ + X Wᵀ per model block), without
+forming C (after Schmitzer, arXiv:1510.05466): a candidate graph of nearest
+neighbours after a covariance-matching linear map, a sparse shortest-augmenting-
+path solve that keeps duals u, v, then a check of every reduced cost
+c_ij − u_i − v_j computed in tiles from the factors; violating pairs join the
+graph and the solve is repeated (warm-started when n = m) until none violates.
+The result carries its :class:`Certificate`: by LP duality the optimum lies in
+[dual objective − n·max(0, −worst reduced cost), objective]. If no
+certificate is reached within ``max_rounds``, a dense solver takes over
+(when the dense matrix fits), else :class:`AssignmentError`.
 """
 
 from __future__ import annotations
@@ -29,11 +41,21 @@ from dataclasses import dataclass
 import numpy as np
 import ot
 from scipy.optimize import linear_sum_assignment
+from scipy.spatial import cKDTree
 
-__all__ = ['AssignmentError', 'Assignment', 'solve_assignment', 'distance_cost_matrix',
-           'BACKENDS']
+__all__ = ['AssignmentError', 'Assignment', 'Certificate', 'CostBlock', 'LowRankCost',
+           'solve_assignment', 'distance_cost_matrix', 'distance_cost_factors', 'BACKENDS',
+           'PLAN_BACKENDS', 'uses_sparse', 'warm_up']
 
+#: The dense solvers (exact on any n × m matrix; the sparse solver's fallback and oracle).
 BACKENDS = ('pot', 'scipy')
+#: Every backend :func:`solve_assignment` takes: 'sparse' needs a LowRankCost with n ≤ m;
+#: 'auto' is 'sparse' for such a cost with n·m ≥ AUTO_SPARSE_PAIRS, else 'pot'.
+PLAN_BACKENDS = BACKENDS + ('sparse', 'auto')
+AUTO_SPARSE_PAIRS = 250_000
+#: The dense fallback (and 'pot'/'scipy' on a LowRankCost) forms C only up to this many
+#: entries (10⁸ float64 = 0.8 GB).
+DENSE_LIMIT_PAIRS = 10 ** 8
 
 
 class AssignmentError(RuntimeError):
@@ -53,8 +75,12 @@ class Assignment:
     objective : float
         Σᵢ C[i, σ(i)].
     backend : str
+        The solver that produced it ('pot', 'scipy', 'sparse', or 'sparse→pot' /
+        'sparse→scipy' for the dense fallback).
     compute_time : float
         Wall time (s) of the solver call, cost matrix excluded.
+    certificate : Certificate or None
+        The optimality certificate (sparse solver only).
     """
 
     agent_to_target: np.ndarray
@@ -62,6 +88,151 @@ class Assignment:
     objective: float
     backend: str
     compute_time: float
+    certificate: 'Certificate | None' = None
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """LP-duality certificate of a sparse solve.
+
+    Attributes
+    ----------
+    dual_objective : float
+        Σ u + Σ v of the returned duals (v ≤ 0 when n < m).
+    worst_reduced_cost : float
+        min over all n·m pairs of c_ij − u_i − v_j (≥ 0 up to rounding).
+    gap_bound : float
+        objective − optimum ≤ gap_bound = objective − dual_objective
+        + n·max(0, −worst_reduced_cost).
+    rounds : int
+        Sparse solves (one per pricing round).
+    candidate_edges : int
+        Edges of the final candidate graph.
+    priced_pairs : int
+        Reduced costs computed over all rounds (the other pairs were bounded
+        ≥ 0 cluster pair by cluster pair).
+    tolerance : float
+        Reduced costs above −tolerance count as non-violating.
+    certified : bool
+        gap_bound ≤ 1e-9 · max(1, Σ |c_iσ(i)|).
+    timings : dict of str → float
+        Wall time (s) per phase: candidates, solve, pricing.
+    row_duals, column_duals : arrays (n,), (m,)
+        u and v (v ≤ 0 when n < m), for an independent check.
+    history : list of dict
+        Per round: violating_rows, priced_rows, priced_pairs, candidate_edges,
+        worst_reduced_cost.
+    """
+
+    dual_objective: float
+    worst_reduced_cost: float
+    gap_bound: float
+    rounds: int
+    candidate_edges: int
+    priced_pairs: int
+    tolerance: float
+    certified: bool
+    timings: dict
+    row_duals: np.ndarray
+    column_duals: np.ndarray
+    history: tuple = ()
+
+
+@dataclass(frozen=True)
+class CostBlock:
+    """C[rows, cols] = a 1ᵀ + 1 bᵀ + X Wᵀ for one (agent model, target model) block.
+
+    ``rows`` (k,) and ``cols`` (l,) index the full matrix; a (k,), b (l,),
+    X (k, d), W (l, d).
+    """
+
+    rows: np.ndarray
+    cols: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+    X: np.ndarray
+    W: np.ndarray
+
+
+class LowRankCost:
+    """An n × m cost matrix held as low-rank blocks that tile it (never formed).
+
+    Parameters
+    ----------
+    shape : (int, int)
+    blocks : sequence of CostBlock
+        Every (row, column) pair lies in exactly one block.
+    """
+
+    def __init__(self, shape, blocks):
+        self.shape = (int(shape[0]), int(shape[1]))
+        self.blocks = tuple(blocks)
+        n, m = self.shape
+        if 0 in self.shape:
+            raise AssignmentError(f'cost must be non-empty, got shape {self.shape}')
+        covered = 0
+        for k, block in enumerate(self.blocks):
+            for name in ('a', 'b', 'X', 'W'):
+                values = getattr(block, name)
+                if not np.all(np.isfinite(values)):
+                    where = np.argwhere(~np.isfinite(values))[0].tolist()
+                    raise AssignmentError(f'cost block {k}: {name}{where} is not finite: '
+                                          'costs must be finite')
+            covered += len(block.rows) * len(block.cols)
+        if covered != n * m:
+            raise AssignmentError(f'cost blocks cover {covered} pairs, not n·m = {n * m}')
+        self._row_local = np.empty(n, dtype=np.int64)
+        for k, block in enumerate(self.blocks):
+            self._row_local[block.rows] = np.arange(len(block.rows))
+        self._col_local = np.empty(m, dtype=np.int64)
+        for block in self.blocks:
+            self._col_local[block.cols] = np.arange(len(block.cols))
+
+    @classmethod
+    def single(cls, a, b, X, W) -> 'LowRankCost':
+        """One block: C = a 1ᵀ + 1 bᵀ + X Wᵀ (n, m)."""
+        a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+        X, W = np.asarray(X, dtype=float), np.asarray(W, dtype=float)
+        return cls((len(a), len(b)), [CostBlock(np.arange(len(a)), np.arange(len(b)),
+                                                a, b, X, W)])
+
+    def dense(self) -> np.ndarray:
+        """The full matrix C (n, m); only for problems that fit in memory."""
+        C = np.empty(self.shape)
+        for block in self.blocks:
+            C[np.ix_(block.rows, block.cols)] = (block.X @ block.W.T + block.a[:, None]
+                                                 + block.b[None, :])
+        return C
+
+    def entries(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        """C[rows[e], cols[e]] for each edge e (k,)."""
+        out = np.empty(len(rows))
+        for block in self._blocks_of(rows, cols):
+            mask, block = block
+            r = self._row_local[rows[mask]]
+            c = self._col_local[cols[mask]]
+            out[mask] = (block.a[r] + block.b[c]
+                         + np.einsum('ek,ek->e', block.X[r], block.W[c]))
+        return out
+
+    def _blocks_of(self, rows, cols):
+        if len(self.blocks) == 1:
+            yield np.ones(len(rows), dtype=bool), self.blocks[0]
+            return
+        for block in self.blocks:
+            in_rows = np.zeros(self.shape[0], dtype=bool)
+            in_rows[block.rows] = True
+            in_cols = np.zeros(self.shape[1], dtype=bool)
+            in_cols[block.cols] = True
+            mask = in_rows[rows] & in_cols[cols]
+            if mask.any():
+                yield mask, block
+
+    def scale(self) -> float:
+        """A bound on |c_ij| from the factors (sets the rounding tolerance)."""
+        return max(float(np.abs(b.a).max() + np.abs(b.b).max()
+                         + np.linalg.norm(b.X, axis=1).max()
+                         * np.linalg.norm(b.W, axis=1).max()) for b in self.blocks)
 
 
 def _check_cost_matrix(C) -> np.ndarray:
@@ -139,22 +310,8 @@ def _solve_scipy(square: np.ndarray, forbidden) -> np.ndarray:
     return result
 
 
-def solve_assignment(C, backend: str = 'pot', num_iter_max: int | None = None) -> Assignment:
-    """Optimal assignment for an n × m cost matrix (agents × targets).
-
-    Parameters
-    ----------
-    C : array (n, m)
-        Finite costs.
-    backend : {'pot', 'scipy'}
-    num_iter_max : int, optional
-        POT's simplex iteration cap; by default large enough for N ≤ 10⁴.
-        Reaching it raises :class:`AssignmentError` instead of returning a
-        feasible but suboptimal plan.
-    """
-    C = _check_cost_matrix(C)
-    if backend not in BACKENDS:
-        raise AssignmentError(f'backend must be one of {BACKENDS}, got {backend!r}')
+def _dense_solve(C: np.ndarray, backend: str, num_iter_max: int | None):
+    """Rows (n,) → column of the dense optimum, and the solver wall time (s)."""
     n, m = C.shape
     square, forbidden, columns = _squared(C)
     start = time.perf_counter()
@@ -163,13 +320,387 @@ def solve_assignment(C, backend: str = 'pot', num_iter_max: int | None = None) -
         rows = _solve_pot(square, forbidden, num_iter_max)
     else:
         rows = _solve_scipy(square, forbidden)
-    elapsed = time.perf_counter() - start
-    agent_to_target = columns[rows[:n]]
-    assigned = np.unique(agent_to_target)
-    unassigned = np.setdiff1d(np.arange(m), assigned)
-    objective = float(C[np.arange(n), agent_to_target].sum())
+    return columns[rows[:n]], time.perf_counter() - start
+
+
+def solve_assignment(C, backend: str = 'pot', num_iter_max: int | None = None,
+                     max_rounds: int = 30, fallback: str = 'pot') -> Assignment:
+    """Optimal assignment for an n × m cost (agents × targets).
+
+    Parameters
+    ----------
+    C : array (n, m) or LowRankCost
+        Finite costs, dense or as low-rank factors.
+    backend : {'pot', 'scipy', 'sparse', 'auto'}
+        'sparse' needs a LowRankCost with n ≤ m; 'auto' picks it for such a cost
+        with n·m ≥ AUTO_SPARSE_PAIRS and is 'pot' otherwise. The dense solvers
+        form a LowRankCost's matrix (up to DENSE_LIMIT_PAIRS entries).
+    num_iter_max : int, optional
+        POT's simplex iteration cap; by default large enough for N ≤ 10⁴.
+        Reaching it raises :class:`AssignmentError` instead of returning a
+        feasible but suboptimal plan.
+    max_rounds : int
+        Sparse solver: pricing rounds before the dense fallback.
+    fallback : {'pot', 'scipy'}
+        Sparse solver: the dense solver used when no certificate is reached.
+    """
+    if backend not in PLAN_BACKENDS:
+        raise AssignmentError(f'backend must be one of {PLAN_BACKENDS}, got {backend!r}')
+    factored = isinstance(C, LowRankCost)
+    if not factored:
+        C = _check_cost_matrix(C)
+    n, m = C.shape
+    if backend == 'auto':
+        backend = 'sparse' if factored and uses_sparse(backend, n, m) else 'pot'
+    if backend == 'sparse':
+        if not factored:
+            raise AssignmentError('backend sparse needs the cost as a LowRankCost '
+                                  '(factors), got a dense array')
+        if n > m:
+            raise AssignmentError(f'backend sparse needs n ≤ m, got {n} agents > {m} '
+                                  'targets; use a dense backend')
+        return _solve_sparse(C, max_rounds, fallback, num_iter_max)
+    if factored:
+        C = _dense_of(C)
+    agent_to_target, elapsed = _dense_solve(C, backend, num_iter_max)
+    return _result(agent_to_target, m, float(C[np.arange(n), agent_to_target].sum()),
+                   backend, elapsed)
+
+
+def uses_sparse(backend: str, n: int, m: int) -> bool:
+    """Whether ``backend`` solves an n × m factored cost with the sparse solver."""
+    return backend == 'sparse' or (backend == 'auto' and n <= m
+                                   and n * m >= AUTO_SPARSE_PAIRS)
+
+
+def _result(agent_to_target, m, objective, backend, elapsed, certificate=None):
+    unassigned = np.setdiff1d(np.arange(m), agent_to_target)
     return Assignment(agent_to_target=agent_to_target, unassigned_targets=unassigned,
-                      objective=objective, backend=backend, compute_time=elapsed)
+                      objective=objective, backend=backend, compute_time=elapsed,
+                      certificate=certificate)
+
+
+def _dense_of(cost: LowRankCost) -> np.ndarray:
+    n, m = cost.shape
+    if n * m > DENSE_LIMIT_PAIRS:
+        raise AssignmentError(f'a dense solve of {n} × {m} would form {n * m:.3g} costs '
+                              f'(limit {DENSE_LIMIT_PAIRS:.0e}); use backend sparse')
+    return cost.dense()
+
+
+# ================================================================ sparse solver
+def _symmetric_power(S: np.ndarray, power: float) -> np.ndarray:
+    w, V = np.linalg.eigh(0.5 * (S + S.T))
+    w = np.maximum(w, 1e-12 * max(w.max(), 1e-300))
+    return (V * w ** power) @ V.T
+
+
+def _matching_coordinates(X: np.ndarray, W: np.ndarray):
+    """Points p (n, d), q (m, d) with x_i·w_j = ½‖p_i − q_j‖² + f_i + g_j.
+
+    p = T^½ x̃, q = −T^−½ w̃ for the centred x̃, w̃, with T the Gaussian OT map
+    between the covariances of x̃ and −w̃ (T Σx T = Σw): both clouds get the same
+    spread, so nearest neighbours in ‖p − q‖ are cheap pairs. Returns p, q, f (n,),
+    g (m,).
+    """
+    x_mean, w_mean = X.mean(axis=0), W.mean(axis=0)
+    Xc, Wc = X - x_mean, W - w_mean
+    d = X.shape[1]
+
+    def covariance(Z):
+        S = Z.T @ Z / len(Z)
+        return S + 1e-12 * (np.trace(S) + 1e-300) * np.eye(d)
+
+    Sx, Sw = covariance(Xc), covariance(Wc)
+    root, inv_root = _symmetric_power(Sx, 0.5), _symmetric_power(Sx, -0.5)
+    T = inv_root @ _symmetric_power(root @ Sw @ root, 0.5) @ inv_root
+    p = Xc @ _symmetric_power(T, 0.5)
+    q = -Wc @ _symmetric_power(T, -0.5)
+    f = Xc @ w_mean - 0.5 * np.einsum('nk,nk->n', p, p)
+    g = float(x_mean @ w_mean) + Wc @ x_mean - 0.5 * np.einsum('mk,mk->m', q, q)
+    return p, q, f, g
+
+
+def _clusters(points: np.ndarray, leaf: int):
+    """k-d order of the points: a permutation (k,) and cluster starts (c + 1,), each
+    cluster a contiguous run of ≤ ``leaf`` points split on the widest coordinate."""
+    order = np.arange(len(points))
+    stack, starts = [(0, len(points))], []
+    while stack:
+        lo, hi = stack.pop()
+        if hi - lo <= leaf:
+            starts.append(lo)
+            continue
+        sub = points[order[lo:hi]]
+        axis = int(np.argmax(sub.max(axis=0) - sub.min(axis=0)))
+        mid = (hi - lo) // 2
+        order[lo:hi] = order[lo:hi][np.argpartition(sub[:, axis], mid)]
+        stack += [(lo + mid, hi), (lo, lo + mid)]
+    return order, np.array(sorted(starts) + [len(points)], dtype=np.int64)
+
+
+def _centres(points, starts):
+    centres = np.add.reduceat(points, starts[:-1], axis=0) / np.diff(starts)[:, None]
+    owner = np.repeat(np.arange(len(starts) - 1), np.diff(starts))
+    radii = np.zeros(len(starts) - 1)
+    np.maximum.at(radii, owner, np.linalg.norm(points - centres[owner], axis=1))
+    return centres, radii * (1 + 1e-12)
+
+
+class _BlockPricer:
+    """The reduced costs of one cost block, by k-d clusters of its column points.
+
+    r_ij = ½‖p_i − q_j‖² + A_i + B_j (see :func:`_matching_coordinates`); per round,
+    each column cluster gets the least-squares linear fit of B over its points,
+    lowered to a bound, which :func:`_lap_kernels.price_rows` uses to skip clusters.
+    """
+
+    ROW_LEAF, COL_LEAF = 32, 128
+
+    def __init__(self, block: CostBlock):
+        self.block = block
+        self.p, self.q, f, g = _matching_coordinates(block.X, block.W)
+        self.row_order, _ = _clusters(self.p, self.ROW_LEAF)   # locality of W tiles
+        self.col_order, self.col_starts = _clusters(self.q, self.COL_LEAF)
+        self.rows = block.rows[self.row_order]
+        self.cols = block.cols[self.col_order]
+        self.X = np.ascontiguousarray(block.X[self.row_order])
+        self.Wt = np.ascontiguousarray(block.W[self.col_order].T)
+        self.P = np.ascontiguousarray(self.p[self.row_order])
+        self.a, self.b = block.a[self.row_order], block.b[self.col_order]
+        self.A = self.a + f[self.row_order]
+        self.B = self.b + g[self.col_order]
+        q = self.q[self.col_order]
+        self.centres, self.radii = _centres(q, self.col_starts)
+        sizes = np.diff(self.col_starts)
+        self.owner = np.repeat(np.arange(len(sizes)), sizes)
+        self.slot = np.arange(len(q)) - self.col_starts[self.owner]
+        offsets = np.zeros((len(sizes), self.COL_LEAF, q.shape[1]))   # padded clusters
+        offsets[self.owner, self.slot] = q - self.centres[self.owner]
+        self.offsets_q = q - self.centres[self.owner]
+        self.fit = np.linalg.pinv(offsets)                           # (T, e, leaf)
+
+    def _bounds(self, B):
+        """Slopes g (T, e) and offsets o (T,) with B_j ≥ o_T + g_T·(q_j − c_T)."""
+        padded = np.zeros((len(self.centres), self.COL_LEAF))
+        padded[self.owner, self.slot] = B
+        slopes = np.einsum('tel,tl->te', self.fit, padded)
+        residual = B - np.einsum('je,je->j', self.offsets_q, slopes[self.owner])
+        offsets = np.full(len(self.centres), np.inf)
+        np.minimum.at(offsets, self.owner, residual)
+        return slopes, offsets
+
+    def price(self, u, v, tolerance, per_row, active):
+        """Row minima (n_block,) in block row order, violating edges, pairs computed."""
+        from . import _lap_kernels as kernels
+        ur, vc = u[self.rows], v[self.cols]
+        slopes, offsets = self._bounds(self.B - vc)
+        row_min, violators, computed = kernels.price_rows(
+            self.X, self.a - ur, self.Wt, self.b - vc, self.P, self.A - ur, self.col_starts,
+            self.centres, self.radii, slopes, offsets, 10 * tolerance, -tolerance, per_row,
+            active[self.rows])
+        here = np.repeat(np.arange(len(self.rows)), per_row)
+        keep = violators.ravel() >= 0
+        return row_min, self.rows[here[keep]], self.cols[violators.ravel()[keep]], int(computed)
+
+
+def _initial_candidates(cost: LowRankCost, pricers, neighbours: int):
+    """Candidate edges (rows, cols): k nearest neighbours both ways in every block
+    (matching coordinates), plus one injective row → column map so the graph
+    always has a full matching."""
+    n, m = cost.shape
+    rows, cols = [np.arange(n)], [(np.arange(n) * m) // n]
+    for pricer in pricers:
+        block = pricer.block
+        for source, target, forward in ((pricer.p, pricer.q, True),
+                                        (pricer.q, pricer.p, False)):
+            k = min(neighbours, len(target))
+            _, nearest = cKDTree(target).query(source, k=k, workers=-1)
+            nearest = nearest.reshape(len(source), k)
+            here = np.repeat(np.arange(len(source)), k)
+            there = nearest.ravel()
+            r, c = (here, there) if forward else (there, here)
+            rows.append(block.rows[r])
+            cols.append(block.cols[c])
+    return np.concatenate(rows), np.concatenate(cols)
+
+
+def _graph(cost: LowRankCost, rows, cols):
+    """CSR (indptr, indices, costs) of the unique candidate edges, rows sorted."""
+    n, m = cost.shape
+    key = np.unique(rows.astype(np.int64) * m + cols)
+    r, c = key // m, key % m
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(r, minlength=n), out=indptr[1:])
+    return indptr, c.astype(np.int64), cost.entries(r, c), r
+
+
+def _price(pricers, u, v, tolerance, per_row, active, row_low):
+    """Price the ``active`` rows: update the lower bounds ``row_low`` (n,) of
+    min_j c_ij − u_i − v_j in place; returns the violating edges and pairs computed."""
+    add_rows, add_cols, computed = [], [], 0
+    row_low[active] = np.inf
+    for pricer in pricers:
+        low, r, c, count = pricer.price(u, v, tolerance, per_row, active)
+        np.minimum.at(row_low, pricer.rows, np.where(active[pricer.rows], low, np.inf))
+        add_rows.append(r)
+        add_cols.append(c)
+        computed += count
+    return np.concatenate(add_rows), np.concatenate(add_cols), computed
+
+
+def _greedy_start(indptr, indices, costs, edge_rows, n, m):
+    """Feasible duals and a partial matching on tight edges.
+
+    Column duals: for n = m the column reduction v_j = min_i c_ij; for n < m,
+    v = 0 (v ≤ 0, and = 0 on free columns, is what the certificate needs). Then
+    u_i = min_j c_ij − v_j, each row takes its tightest
+    column if that is still free, and augmenting row reduction matches more.
+    """
+    from . import _lap_kernels as kernels
+    v = np.zeros(m)
+    if n == m:
+        v = np.full(m, np.inf)
+        np.minimum.at(v, indices, costs)
+    reduced = costs - v[indices]
+    u = np.full(n, np.inf)
+    np.minimum.at(u, edge_rows, reduced)
+    col4row = np.full(n, -1, np.int64)
+    row4col = np.full(m, -1, np.int64)
+    tight = np.flatnonzero(reduced - u[edge_rows] <= 0.0)
+    tight_rows, tight_cols = edge_rows[tight], indices[tight]
+    _, first = np.unique(tight_rows, return_index=True)          # one column per row
+    tight_rows, tight_cols = tight_rows[first], tight_cols[first]
+    _, first = np.unique(tight_cols, return_index=True)          # one row per column
+    col4row[tight_rows[first]] = tight_cols[first]
+    row4col[tight_cols[first]] = tight_rows[first]
+    kernels.augmenting_row_reduction(indptr, indices, costs, u, v, col4row, row4col, 4 * n)
+    return u, v, col4row, row4col
+
+
+@dataclass
+class _SparseSolve:
+    col4row: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+    worst: float
+    rounds: int
+    candidate_edges: int
+    priced_pairs: int
+    tolerance: float
+    timings: dict
+    converged: bool
+    history: list
+
+
+def _sparse_core(cost: LowRankCost, max_rounds: int, neighbours: int,
+                 per_row: int) -> _SparseSolve:
+    from . import _lap_kernels as kernels
+    n, m = cost.shape
+    square = n == m
+    timings = {'candidates': 0.0, 'solve': 0.0, 'pricing': 0.0}
+    start = time.perf_counter()
+    pricers = [_BlockPricer(block) for block in cost.blocks]
+    rows, cols = _initial_candidates(cost, pricers, neighbours)
+    timings['candidates'] = time.perf_counter() - start
+    tolerance = 1e-12 * cost.scale()
+    u = v = col4row = row4col = priced_u = None
+    row_low = np.full(n, np.inf)
+    freed = np.empty(0, np.int64)
+    priced_pairs = 0
+    history = []
+    converged = False
+    for rounds in range(1, max_rounds + 1):
+        tick = time.perf_counter()
+        indptr, indices, costs, edge_rows = _graph(cost, rows, cols)
+        if u is None or not square:          # n < m: a cold start keeps v = 0 on free columns
+            u, v, col4row, row4col = _greedy_start(indptr, indices, costs, edge_rows, n, m)
+        else:
+            kernels.augmenting_row_reduction(indptr, indices, costs, u, v, col4row, row4col,
+                                             4 * n)
+        failed = kernels.shortest_augmenting_paths(indptr, indices, costs, u, v, col4row,
+                                                   row4col)
+        if failed >= 0:
+            raise AssignmentError(f'sparse assignment: no augmenting path for agent {failed} '
+                                  'in the candidate graph')
+        tock = time.perf_counter()
+        timings['solve'] += tock - tick
+        # Between rounds v only decreases, so a row whose u is unchanged since it was
+        # last priced cannot have gained a violation: price only the rows whose u moved.
+        if priced_u is None:
+            active = np.ones(n, bool)
+        else:
+            active = u != priced_u
+            active[freed] = True
+        add_rows, add_cols, computed = _price(pricers, u, v, tolerance, per_row, active,
+                                              row_low)
+        priced_u = u.copy() if square else None
+        worst = float(row_low.min())
+        priced_pairs += computed
+        timings['pricing'] += time.perf_counter() - tock
+        history.append({'violating_rows': int(len(np.unique(add_rows))),
+                        'priced_rows': int(active.sum()), 'priced_pairs': computed,
+                        'candidate_edges': int(len(indices)), 'worst_reduced_cost': worst})
+        if worst >= -tolerance:
+            converged = True
+            break
+        if square:                           # warm start: re-solve only the violating rows
+            freed = np.unique(add_rows)
+            row4col[col4row[freed]] = -1
+            col4row[freed] = -1
+        rows, cols = np.concatenate([rows, add_rows]), np.concatenate([cols, add_cols])
+    return _SparseSolve(col4row=col4row, u=u, v=v, worst=worst, rounds=rounds,
+                        candidate_edges=int(len(indices)), priced_pairs=priced_pairs,
+                        tolerance=tolerance, timings=timings, converged=converged,
+                        history=history)
+
+
+def _solve_sparse(cost: LowRankCost, max_rounds: int, fallback: str,
+                  num_iter_max: int | None, neighbours: int = 8,
+                  per_row: int = 8) -> Assignment:
+    if fallback not in BACKENDS:
+        raise AssignmentError(f'fallback must be one of {BACKENDS}, got {fallback!r}')
+    n, m = cost.shape
+    start = time.perf_counter()
+    solve = _sparse_core(cost, max_rounds, neighbours, per_row)
+    if not solve.converged:
+        agent_to_target, dense_time = _dense_solve(_dense_of(cost), fallback, num_iter_max)
+        return _result(agent_to_target, m,
+                       float(cost.entries(np.arange(n), agent_to_target).sum()),
+                       f'sparse→{fallback}', time.perf_counter() - start)
+    u, v, worst = solve.u, solve.v, solve.worst
+    agent_to_target = solve.col4row.copy()
+    matched = cost.entries(np.arange(n), agent_to_target)
+    objective = float(matched.sum())
+    shift = max(0.0, float(v.max())) if n < m else 0.0          # make v ≤ 0 (n < m)
+    u, v = u + shift, v - shift
+    dual = float(u.sum() + v.sum())
+    gap = objective - dual + n * max(0.0, -worst)
+    certificate = Certificate(
+        dual_objective=dual, worst_reduced_cost=worst, gap_bound=gap, rounds=solve.rounds,
+        candidate_edges=solve.candidate_edges, priced_pairs=solve.priced_pairs,
+        tolerance=solve.tolerance,
+        certified=bool(gap <= 1e-9 * max(1.0, float(np.abs(matched).sum()))),
+        timings=solve.timings, row_duals=u, column_duals=v, history=tuple(solve.history))
+    return _result(agent_to_target, m, objective, 'sparse', time.perf_counter() - start,
+                   certificate)
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the sparse solver's kernels."""
+    from . import _lap_kernels
+    _lap_kernels.warm_up()
+
+
+def distance_cost_factors(agent_positions: np.ndarray,
+                          target_positions: np.ndarray) -> LowRankCost:
+    """‖p_i − q_j‖² as factors: a = ‖p‖², b = ‖q‖², X = p, W = −2 q (EMD, α = 2)."""
+    p = np.asarray(agent_positions, dtype=float)
+    q = np.asarray(target_positions, dtype=float)
+    centre = q.mean(axis=0)                  # cuts cancellation between the three terms
+    p, q = p - centre, q - centre
+    return LowRankCost.single(np.einsum('nk,nk->n', p, p), np.einsum('mk,mk->m', q, q),
+                              p, -2.0 * q)
 
 
 def distance_cost_matrix(agent_positions: np.ndarray, target_positions: np.ndarray,

@@ -154,21 +154,28 @@ class _LQTBase:
         z = self.shifted(agent_states, target_states, goals)
         return np.einsum('ki,ij,kj->k', z, self.P, z)
 
-    def cost_matrix(self, agent_states: np.ndarray, target_states: np.ndarray,
-                    goals: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        r"""The n × m matrix of exact tracking costs, ``C[i, j]`` = cost of i tracking j.
+    def cost_factors(self, agent_states: np.ndarray, target_states: np.ndarray,
+                     goals: np.ndarray):
+        r"""The low-rank factors of the cost matrix: C = a 1ᵀ + 1 bᵀ + X Wᵀ.
 
         Expanding :math:`\tilde z_{ij}^\top P \tilde z_{ij}` separates it into a
-        term in i, a term in j and one product :math:`x_i^\top w_j`, so the
-        matrix costs one (n, d) × (d, m) GEMM. States are first centred on the
-        mean goal, which cuts the cancellation between the three terms.
+        term in i, a term in j and one product :math:`x_i^\top w_j`. States are
+        first centred on the mean goal, which cuts the cancellation between the
+        three terms.
 
         Parameters
         ----------
         agent_states : array (n, d)
         target_states, goals : array (m, d)
-        out : array (n, m), optional
-            Written in place (saves one n·m allocation for large swarms).
+
+        Returns
+        -------
+        a : array (n,)
+        b : array (m,)
+        X : array (n, d)
+            Agent states shifted by the mean goal.
+        W : array (m, d)
+            Target factors.
         """
         d = self.state_dim
         centre = goals.mean(axis=0)
@@ -182,6 +189,22 @@ class _LQTBase:
         b = (np.einsum('mi,ij,mj->m', Gc, P11, Gc)
              - 2.0 * np.einsum('mi,ij,mj->m', Gc, P12, Yt)
              + np.einsum('mi,ij,mj->m', Yt, P22, Yt))
+        return a, b, X, W
+
+    def cost_matrix(self, agent_states: np.ndarray, target_states: np.ndarray,
+                    goals: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """The n × m matrix of exact tracking costs, ``C[i, j]`` = cost of i tracking j.
+
+        One (n, d) × (d, m) GEMM of the factors of :meth:`cost_factors`.
+
+        Parameters
+        ----------
+        agent_states : array (n, d)
+        target_states, goals : array (m, d)
+        out : array (n, m), optional
+            Written in place (saves one n·m allocation for large swarms).
+        """
+        a, b, X, W = self.cost_factors(agent_states, target_states, goals)
         C = np.matmul(X, W.T, out=out)
         C += a[:, None]
         C += b[None, :]

@@ -13,7 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .assignment import distance_cost_matrix, solve_assignment
+from .assignment import (CostBlock, LowRankCost, distance_cost_factors, distance_cost_matrix,
+                         solve_assignment, uses_sparse, warm_up)
 from .lqt import ContinuousLQT, DigitalLQT, TargetRegulator
 from .models import ModelError
 
@@ -52,16 +53,21 @@ class Pricing:
                                 if self.mode == 'digital' else ContinuousLQT(a, t))
         return self._pairs[key]
 
-    def prepare(self, agent_models, target_models) -> None:
+    def prepare(self, agent_models, target_models, sparse: bool | None = None) -> None:
         """Design every pair (and target regulator) these models need now, once.
 
         A node calls this at start-up, so its first plan or command does not carry
-        the one-off Riccati solves.
+        the one-off Riccati solves, nor the loading of the sparse solver's compiled
+        kernels (``sparse``; by default when this many agents and targets make
+        backend 'auto' sparse).
         """
         for target_model in set(target_models):
             self.regulator(target_model)
             for agent_model in set(agent_models):
                 self.pair(agent_model, target_model)
+        if sparse or (sparse is None and uses_sparse('auto', len(agent_models),
+                                                     len(target_models))):
+            warm_up()
 
     def regulator(self, target_model: str) -> TargetRegulator:
         if target_model not in self._regulators:
@@ -94,6 +100,23 @@ class Pricing:
                 C[np.ix_(rows, cols)] = self.pair(str(a_name), str(t_name)).cost_matrix(
                     agent_states[rows], target_states[cols], goals[cols])
         return C
+
+    def cost_factors(self, agent_models, agent_states, target_models, target_states,
+                     goals) -> LowRankCost:
+        """C (n, m) as low-rank factors, one block per model-class pair (never formed)."""
+        agent_states, target_states, goals = self._check(agent_models, agent_states,
+                                                         target_models, target_states, goals)
+        agent_models = np.asarray(agent_models)
+        target_models = np.asarray(target_models)
+        blocks = []
+        for a_name in np.unique(agent_models):
+            rows = np.flatnonzero(agent_models == a_name)
+            for t_name in np.unique(target_models):
+                cols = np.flatnonzero(target_models == t_name)
+                a, b, X, W = self.pair(str(a_name), str(t_name)).cost_factors(
+                    agent_states[rows], target_states[cols], goals[cols])
+                blocks.append(CostBlock(rows, cols, a, b, X, W))
+        return LowRankCost((len(agent_models), len(target_models)), blocks)
 
     def _check(self, agent_models, agent_states, target_models, target_states, goals):
         """Validate shapes and values, naming the bad argument (ModelError)."""
@@ -145,8 +168,15 @@ class Plan:
     pair_costs : dict int → float
         Each agent's predicted cost-to-go.
     cost_matrix_time, solve_time : float
-        Wall time (s) to build the cost matrix and to solve the assignment.
+        Wall time (s) to build the cost matrix (or its factors) and to solve the
+        assignment.
     plan_id : int
+    solver : str
+        The assignment solver that produced it (``Assignment.backend``).
+    certificate : dict
+        The sparse solver's optimality certificate (``dual_objective``,
+        ``worst_reduced_cost``, ``gap_bound`` floats and ``pricing_rounds``);
+        empty for a dense solve.
     """
 
     policy: str
@@ -162,6 +192,8 @@ class Plan:
     plan_id: int = 0
     valid_until: float = float('inf')
     extra: dict = field(default_factory=dict)
+    solver: str = ''
+    certificate: dict = field(default_factory=dict)
 
     @property
     def compute_time(self) -> float:
@@ -170,11 +202,14 @@ class Plan:
 
 def make_plan(pricing: Pricing, policy: str, time_s: float, agents, agent_models,
               agent_states, targets, target_models, target_states, goals,
-              backend: str = 'pot', emd_exponent: float = 1.0, plan_id: int = 0) -> Plan:
+              backend: str = 'auto', emd_exponent: float = 1.0, plan_id: int = 0) -> Plan:
     """Plan over the given active agents (indices, models, states (n, d)) and targets.
 
     ``dyn`` prices pairs by the exact LQT cost; ``emd`` by ‖p − q‖^α of the
     model positions. Either way ``predicted_cost`` is the LQT cost of the plan.
+    When the sparse solver runs (``backend`` 'sparse', or 'auto' on a large
+    problem), the cost is passed as factors and never formed; ``emd`` with
+    α = 1 is not low-rank and stays dense.
     """
     if policy not in POLICIES:
         raise ValueError(f'policy must be one of {POLICIES}, got {policy!r}')
@@ -187,15 +222,19 @@ def make_plan(pricing: Pricing, policy: str, time_s: float, agents, agent_models
                     unassigned_targets=targets, predicted_cost=0.0, pair_costs={},
                     cost_matrix_time=0.0, solve_time=0.0, plan_id=plan_id)
     start = time.perf_counter()
+    factored = (policy == 'dyn' or emd_exponent == 2) and uses_sparse(
+        backend, len(agents), len(targets))
     if policy == 'dyn':
-        C = pricing.cost_matrix(agent_models, agent_states, target_models, target_states, goals)
+        price = pricing.cost_factors if factored else pricing.cost_matrix
+        C = price(agent_models, agent_states, target_models, target_states, goals)
     else:
-        agent_positions = np.array([pricing.models[name].positions(x)
-                                    for name, x in zip(agent_models, agent_states)])
-        target_positions = np.array([pricing.models[name].positions(y)
-                                     for name, y in zip(target_models, target_states)])
-        C = distance_cost_matrix(agent_positions, target_positions, emd_exponent)
+        agent_positions = _positions(pricing, agent_models, agent_states)
+        target_positions = _positions(pricing, target_models, target_states)
+        C = (distance_cost_factors(agent_positions, target_positions) if factored else
+             distance_cost_matrix(agent_positions, target_positions, emd_exponent))
     cost_matrix_time = time.perf_counter() - start
+    if backend in ('auto', 'sparse') and not factored:   # emd with α = 1 is not low-rank
+        backend = 'pot'
     result = solve_assignment(C, backend=backend)
     columns = result.agent_to_target
     costs = pricing.pair_costs(list(agent_models), agent_states,
@@ -207,7 +246,26 @@ def make_plan(pricing: Pricing, policy: str, time_s: float, agents, agent_models
                 predicted_cost=float(costs.sum()),
                 pair_costs={agents[i]: float(c) for i, c in enumerate(costs)},
                 cost_matrix_time=cost_matrix_time, solve_time=result.compute_time,
-                plan_id=plan_id)
+                plan_id=plan_id, solver=result.backend,
+                certificate=_certificate(result.certificate))
+
+
+def _certificate(certificate) -> dict:
+    if certificate is None:
+        return {}
+    return {'dual_objective': certificate.dual_objective,
+            'worst_reduced_cost': certificate.worst_reduced_cost,
+            'gap_bound': certificate.gap_bound, 'pricing_rounds': certificate.rounds}
+
+
+def _positions(pricing: Pricing, models, states) -> np.ndarray:
+    """World positions (k, 3) of entities of the named models at states (k, d)."""
+    models = np.asarray(models)
+    out = np.empty((len(models), 3))
+    for name in np.unique(models):
+        rows = np.flatnonzero(models == name)
+        out[rows] = pricing.models[str(name)].positions(states[rows])
+    return out
 
 
 def count_switches(previous: dict, current: dict) -> int:

@@ -1,0 +1,191 @@
+"""The certified sparse assignment solver against scipy, with its certificate rechecked."""
+
+import numpy as np
+import pytest
+
+from dot_assign_ros.core import assignment
+from dot_assign_ros.core.assignment import (AssignmentError, LowRankCost, distance_cost_factors,
+                                            distance_cost_matrix, solve_assignment)
+from dot_assign_ros.core.models import get_model, model_from_dict
+from dot_assign_ros.core.planning import make_plan, Pricing
+from dot_assign_ros.core.scenario import builtin_scenario
+
+
+def random_cost(n, m, d=6, seed=0, spread=1e3):
+    rng = np.random.default_rng(seed)
+    return LowRankCost.single(rng.normal(size=n) * spread, rng.normal(size=m) * spread,
+                              rng.normal(size=(n, d)), rng.normal(size=(m, d)) * spread)
+
+
+def scipy_objective(C):
+    return solve_assignment(C, backend='scipy').objective
+
+
+def check_certificate(result, C):
+    """Recompute every reduced cost from the dense matrix: the certificate's claims hold."""
+    n, m = C.shape
+    cert = result.certificate
+    assert result.backend == 'sparse' and cert is not None and cert.certified
+    u, v = cert.row_duals, cert.column_duals
+    reduced = C - u[:, None] - v[None, :]
+    scale = np.abs(C).max()
+    assert reduced.min() >= -1e-9 * scale
+    assert cert.worst_reduced_cost <= reduced.min() + 1e-9 * scale
+    if n < m:
+        assert v.max() <= 0.0                       # the dual of 'each target at most once'
+    assert cert.dual_objective == pytest.approx(u.sum() + v.sum(), rel=1e-12, abs=1e-9)
+    # weak duality: every permutation costs at least the (feasibility-shifted) dual bound
+    lower = u.sum() + v.sum() + n * min(0.0, reduced.min())
+    assert result.objective >= lower - 1e-9 * max(1.0, abs(result.objective))
+    assert result.objective - cert.dual_objective <= cert.gap_bound + 1e-9 * scale
+    sigma = result.agent_to_target
+    assert len(np.unique(sigma)) == n and sigma.min() >= 0 and sigma.max() < m
+    assert result.objective == pytest.approx(C[np.arange(n), sigma].sum(), rel=1e-12)
+    np.testing.assert_array_equal(result.unassigned_targets,
+                                  np.setdiff1d(np.arange(m), sigma))
+
+
+@pytest.mark.parametrize('n, m', [(1, 1), (2, 2), (7, 7), (60, 60), (300, 300), (1, 5),
+                                  (40, 90), (250, 400)])
+def test_sparse_matches_scipy_on_random_factors(n, m):
+    cost = random_cost(n, m, seed=n + m)
+    C = cost.dense()
+    result = solve_assignment(cost, backend='sparse')
+    assert result.objective == pytest.approx(scipy_objective(C), rel=1e-12, abs=1e-9)
+    check_certificate(result, C)
+
+
+@pytest.mark.parametrize('model, n, m', [('double_integrator', 600, 600),
+                                         ('quadcopter', 300, 300),
+                                         ('double_integrator', 200, 320)])
+def test_sparse_matches_scipy_on_lqt_costs(model, n, m):
+    sc = builtin_scenario(model, n, targets=m, seed=2)
+    pricing = Pricing(sc.models, 'digital', sc.control_period)
+    cost = pricing.cost_factors(sc.agent_models, sc.agent_states, sc.target_models,
+                                sc.target_states, sc.target_goals)
+    C = pricing.cost_matrix(sc.agent_models, sc.agent_states, sc.target_models,
+                            sc.target_states, sc.target_goals)
+    np.testing.assert_allclose(cost.dense(), C, rtol=1e-12, atol=1e-9 * np.abs(C).max())
+    result = solve_assignment(cost, backend='sparse')
+    assert result.objective == pytest.approx(scipy_objective(C), rel=1e-12)
+    check_certificate(result, C)
+
+
+def test_mixed_swarm_blocks_match_the_dense_matrix_and_scipy():
+    models = {'double_integrator': get_model('double_integrator'),
+              'di_heavy': model_from_dict('di_heavy', {'base': 'double_integrator',
+                                                       'R': (10 * np.eye(3)).tolist()})}
+    sc = builtin_scenario('double_integrator', 120, seed=3)
+    pricing = Pricing(models, 'continuous')
+    agent_models = (['double_integrator', 'di_heavy'] * 60)
+    target_models = ['di_heavy'] * 50 + ['double_integrator'] * 70
+    args = (agent_models, sc.agent_states, target_models, sc.target_states, sc.target_goals)
+    cost = pricing.cost_factors(*args)
+    C = pricing.cost_matrix(*args)
+    assert len(cost.blocks) == 4
+    np.testing.assert_allclose(cost.dense(), C, rtol=1e-12, atol=1e-9 * np.abs(C).max())
+    edges = np.random.default_rng(0).integers(0, 120, size=(2, 500))
+    np.testing.assert_allclose(cost.entries(*edges), C[edges[0], edges[1]], rtol=1e-12,
+                               atol=1e-9 * np.abs(C).max())
+    result = solve_assignment(cost, backend='sparse')
+    assert result.objective == pytest.approx(scipy_objective(C), rel=1e-12)
+    check_certificate(result, C)
+
+
+@pytest.mark.parametrize('case', ['integer ties', 'duplicated agents', 'all identical'])
+def test_ties_and_duplicates(case):
+    rng = np.random.default_rng(5)
+    n = 150
+    if case == 'integer ties':
+        X = rng.integers(0, 3, size=(n, 2)).astype(float)
+        W = rng.integers(-2, 3, size=(n, 2)).astype(float)
+        a, b = rng.integers(0, 2, n).astype(float), rng.integers(0, 2, n).astype(float)
+    elif case == 'duplicated agents':
+        X = np.repeat(rng.normal(size=(n // 5, 3)), 5, axis=0)
+        W = rng.normal(size=(n, 3))
+        a, b = np.zeros(n), rng.normal(size=n)
+    else:
+        X = np.ones((n, 3))
+        W = np.repeat(rng.normal(size=(1, 3)), n, axis=0)
+        a, b = np.zeros(n), np.zeros(n)
+    cost = LowRankCost.single(a, b, X, W)
+    C = cost.dense()
+    result = solve_assignment(cost, backend='sparse')
+    assert result.objective == pytest.approx(scipy_objective(C), rel=1e-12, abs=1e-9)
+    check_certificate(result, C)
+
+
+@pytest.mark.parametrize('fallback', ['pot', 'scipy'])
+def test_round_limit_falls_back_to_a_dense_solver(fallback):
+    cost = random_cost(300, 300, seed=600)
+    C = cost.dense()
+    first = solve_assignment(cost, backend='sparse')
+    assert first.certificate.rounds > 1          # so one round cannot certify it
+    result = solve_assignment(cost, backend='sparse', max_rounds=1, fallback=fallback)
+    assert result.backend == f'sparse→{fallback}' and result.certificate is None
+    assert result.objective == pytest.approx(scipy_objective(C), rel=1e-12)
+
+
+def test_round_limit_without_room_for_the_dense_fallback_raises(monkeypatch):
+    monkeypatch.setattr(assignment, 'DENSE_LIMIT_PAIRS', 1000)
+    with pytest.raises(AssignmentError, match=r'a dense solve of 300 × 300 would form'):
+        solve_assignment(random_cost(300, 300, seed=600), backend='sparse', max_rounds=1)
+
+
+def test_more_agents_than_targets_is_dense_and_balanced():
+    cost = random_cost(9, 4, seed=1)
+    with pytest.raises(AssignmentError, match='backend sparse needs n ≤ m, got 9 agents > 4'):
+        solve_assignment(cost, backend='sparse')
+    result = solve_assignment(cost, backend='auto')
+    assert result.backend == 'pot'
+    assert result.objective == pytest.approx(scipy_objective(cost.dense()), rel=1e-12)
+    assert sorted(np.bincount(result.agent_to_target, minlength=4)) == [2, 2, 2, 3]
+
+
+def test_bad_inputs_are_named():
+    with pytest.raises(AssignmentError, match='sparse needs the cost as a LowRankCost'):
+        solve_assignment(np.ones((3, 3)), backend='sparse')
+    with pytest.raises(AssignmentError, match=r'cost block 0: b\[1\] is not finite'):
+        LowRankCost.single(np.zeros(2), np.array([0.0, np.nan]), np.zeros((2, 1)),
+                           np.zeros((2, 1)))
+    block = random_cost(3, 3).blocks[0]
+    with pytest.raises(AssignmentError, match='cost blocks cover 9 pairs, not n·m = 12'):
+        LowRankCost((3, 4), [block])
+    with pytest.raises(AssignmentError, match="fallback must be one of"):
+        solve_assignment(random_cost(3, 3), backend='sparse', fallback='gurobi')
+
+
+def test_distance_factors_are_the_squared_distance_matrix():
+    rng = np.random.default_rng(4)
+    p, q = rng.normal(size=(30, 3)) * 50 + 200, rng.normal(size=(40, 3)) * 50 + 200
+    np.testing.assert_allclose(distance_cost_factors(p, q).dense(),
+                               distance_cost_matrix(p, q, 2), rtol=1e-9, atol=1e-7)
+
+
+@pytest.mark.parametrize('policy, exponent', [('dyn', 1.0), ('emd', 2.0), ('emd', 1.0)])
+def test_make_plan_sparse_equals_dense(policy, exponent):
+    sc = builtin_scenario('double_integrator', 200, targets=260, seed=7)
+    pricing = Pricing(sc.models, 'digital', sc.control_period)
+    inputs = dict(agents=range(200), agent_models=sc.agent_models, agent_states=sc.agent_states,
+                  targets=range(260), target_models=sc.target_models,
+                  target_states=sc.target_states, goals=sc.target_goals,
+                  emd_exponent=exponent)
+    dense = make_plan(pricing, policy, 0.0, backend='scipy', **inputs)
+    sparse = make_plan(pricing, policy, 0.0, backend='sparse', **inputs)
+    assert dense.solver == 'scipy' and dense.certificate == {}
+    assert sparse.predicted_cost == pytest.approx(dense.predicted_cost, rel=1e-9)
+    if policy == 'emd' and exponent == 1.0:          # not low-rank: the dense path
+        assert sparse.solver == 'pot' and sparse.certificate == {}
+    else:
+        assert sparse.solver == 'sparse'
+        assert set(sparse.certificate) == {'dual_objective', 'worst_reduced_cost',
+                                           'gap_bound', 'pricing_rounds'}
+        assert 0.0 <= sparse.certificate['gap_bound'] <= 1e-9 * sparse.predicted_cost + 1e-3
+
+
+def test_auto_uses_sparse_only_for_large_factored_problems():
+    assert assignment.uses_sparse('auto', 500, 500)
+    assert not assignment.uses_sparse('auto', 100, 100)
+    assert not assignment.uses_sparse('auto', 600, 500)          # n > m stays dense
+    assert assignment.uses_sparse('sparse', 2, 2)
+    assert not assignment.uses_sparse('pot', 10 ** 5, 10 ** 5)
