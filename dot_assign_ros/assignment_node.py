@@ -24,7 +24,7 @@ from rclpy.node import Node
 
 from . import msg_conversions as conv
 from . import qos
-from .core.assignment import BACKENDS
+from .core.assignment import PLAN_BACKENDS
 from .core.planning import POLICIES, Pricing, make_plan
 from .core.world import ReplanSchedule
 from .node_common import (declare_scenario, diagnostics_msg, DropCounter, run_nodes,
@@ -45,8 +45,10 @@ class AssignmentNode(Node):
                                             'cost, planned once; emd = distance, re-planned '
                                             'every replan_period')).value
         self.backend = self.declare_parameter(
-            'backend', 'pot',
-            ParameterDescriptor(description=f'assignment solver {BACKENDS}')).value
+            'backend', 'auto',
+            ParameterDescriptor(description=f'assignment solver {PLAN_BACKENDS}: auto = the '
+                                            'certified sparse solver for large swarms, '
+                                            'else pot')).value
         self.recovery_timeout = self.declare_parameter(
             'recovery_timeout', 2.0,
             ParameterDescriptor(description='wall seconds a late-started instance waits for '
@@ -57,12 +59,13 @@ class AssignmentNode(Node):
         self.world_frame = self.declare_parameter(
             'world_frame', 'map',
             ParameterDescriptor(description='REP-105 world-fixed frame of all states')).value
-        if self.backend not in BACKENDS:
-            raise ValueError(f'parameter backend must be one of {BACKENDS}, got '
+        if self.backend not in PLAN_BACKENDS:
+            raise ValueError(f'parameter backend must be one of {PLAN_BACKENDS}, got '
                              f'{self.backend!r}')
         sc = self.scenario
         self.pricing = Pricing(sc.models, 'digital', sc.control_period)
-        self.pricing.prepare(sc.agent_models, sc.target_models)
+        self.pricing.prepare(sc.agent_models, sc.target_models,
+                             sparse=True if self.backend == 'sparse' else None)
         self.schedule = ReplanSchedule(self.policy, sc.step_of(sc.replan_period))
         self.drops = DropCounter(self.get_logger())
         self.agent_states = {}
@@ -231,7 +234,8 @@ class AssignmentNode(Node):
         self.get_logger().info(
             f'plan {plan.plan_id} at t = {t:.3f} s over {len(agents)} agents, '
             f'{len(targets)} targets: predicted cost {plan.predicted_cost:.6g}, '
-            f'{1e3 * plan.compute_time:.2f} ms'
+            f'{1e3 * plan.compute_time:.2f} ms, {plan.solver}'
+            + (f' (gap ≤ {plan.certificate["gap_bound"]:.3g})' if plan.certificate else '')
             + (' (event)' if event else ''))
         self._adopt(plan, recovered=False)
         if self.policy == 'dyn':

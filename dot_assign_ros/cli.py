@@ -2,8 +2,9 @@
 
 ``dot-assign run`` starts the real node graph for a scenario and prints its
 result; ``dot-assign reference`` runs the same scenario through the ROS-free
-core simulator; ``dot-assign study`` runs the paper's Monte Carlo;
-``dot-assign analyze BAG…`` analyses recorded bags.
+core simulator; ``dot-assign plan`` computes one plan without the graph (any
+swarm size) and prints its cost, certificate and timings; ``dot-assign study``
+runs the paper's Monte Carlo; ``dot-assign analyze BAG…`` analyses recorded bags.
 """
 
 from __future__ import annotations
@@ -14,8 +15,10 @@ import math
 import signal
 import sys
 
+from .core.assignment import AssignmentError, PLAN_BACKENDS
 from .core.models import ModelError
-from .core.scenario import BUILTIN_SCENARIOS, ScenarioError, builtin_scenario, load_scenario
+from .core.scenario import (BUILTIN_SCENARIOS, MAX_ENTITIES, ScenarioError, builtin_scenario,
+                            load_scenario, paper_swarm)
 
 __all__ = ['main', 'scenario_from_args']
 
@@ -108,6 +111,89 @@ def _cmd_reference(args) -> int:
     return 0
 
 
+def _plan_inputs(args):
+    """(make_plan keyword arguments, models, control period, name) for ``plan``."""
+    if args.scenario or args.agents + (args.targets or args.agents) <= MAX_ENTITIES:
+        from .core.planning import Pricing
+        from .core.world import World
+        scenario = scenario_from_args(args)
+        world = World(scenario, Pricing(scenario.models, args.mode, scenario.control_period))
+        return (world.plan_inputs(), scenario.models, scenario.control_period, scenario.name,
+                scenario.emd_exponent)
+    if args.model not in BUILTIN_SCENARIOS:
+        raise ScenarioError(f'--model {args.model!r} has no built-in scenario; choose one of '
+                            f'{sorted(BUILTIN_SCENARIOS)}')
+    swarm = paper_swarm(args.model, args.agents, args.targets, args.seed)
+    period = 1.0 / args.rate if args.rate else swarm['control_period']
+    inputs = dict(agents=list(range(args.agents)), agent_models=swarm['agent_models'],
+                  agent_states=swarm['agent_states'],
+                  targets=list(range(len(swarm['target_models']))),
+                  target_models=swarm['target_models'], target_states=swarm['target_states'],
+                  goals=swarm['goals'])
+    name = f'paper_{args.model}_{args.agents}v{len(swarm["target_models"])}'
+    return inputs, swarm['models'], period, name, 1.0
+
+
+def _cmd_plan(args) -> int:
+    import time
+    from .core.planning import make_plan, Pricing
+    if args.out and not args.out.endswith(('.yaml', '.yml', '.json')):
+        raise ValueError(f'--out must end in .yaml, .yml or .json, got {args.out!r}')
+    inputs, models, period, name, exponent = _plan_inputs(args)
+    start = time.perf_counter()
+    pricing = Pricing(models, args.mode, period)
+    pricing.prepare(inputs['agent_models'], inputs['target_models'],
+                    sparse=True if args.backend == 'sparse' else None)
+    design = time.perf_counter() - start
+    start = time.perf_counter()
+    plan = make_plan(pricing, args.policy, 0.0, backend=args.backend, emd_exponent=exponent,
+                     **inputs)
+    total = time.perf_counter() - start
+    summary = {'scenario': name, 'policy': args.policy, 'mode': args.mode,
+               'agents': len(plan.agents), 'targets': len(plan.targets),
+               'solver': plan.solver, 'predicted_cost': plan.predicted_cost,
+               'certificate': plan.certificate,
+               'timings': {'design_s': design, 'cost_s': plan.cost_matrix_time,
+                           'solve_s': plan.solve_time, 'plan_s': total}}
+    if args.out:
+        _write_plan(args.out, summary, plan)
+    if args.json:
+        print(json.dumps(summary, indent=2))
+        return 0
+    print(f'{name}: {summary["agents"]} agents, {summary["targets"]} targets, '
+          f'{args.policy} plan by {plan.solver}')
+    print(f'predicted cost   {plan.predicted_cost:.12g}')
+    if plan.certificate:
+        cert = plan.certificate
+        print(f'dual objective   {cert["dual_objective"]:.12g}')
+        print(f'gap bound        {cert["gap_bound"]:.3g} '
+              f'({cert["gap_bound"] / max(abs(plan.predicted_cost), 1e-300):.2g} relative)')
+        print(f'worst reduced    {cert["worst_reduced_cost"]:.3g} '
+              f'({cert["pricing_rounds"]} pricing rounds)')
+    else:
+        print('certificate      none (dense solver: exact by its own termination)')
+    timings = summary['timings']
+    print(f'time (s)         design {timings["design_s"]:.3f}, cost {timings["cost_s"]:.3f}, '
+          f'solve {timings["solve_s"]:.3f}, plan {timings["plan_s"]:.3f}')
+    if args.out:
+        print(f'wrote {args.out}')
+    return 0
+
+
+def _write_plan(path: str, summary: dict, plan) -> None:
+    """The summary and the assignment (agent → target, unassigned targets) as YAML/JSON."""
+    data = dict(summary, assignment={
+        'agents': [int(i) for i in plan.agents],
+        'targets': [int(plan.assignment[i]) for i in plan.agents],
+        'unassigned_targets': [int(j) for j in plan.unassigned_targets]})
+    with open(path, 'w') as stream:
+        if path.endswith('.json'):
+            json.dump(data, stream)
+        else:
+            import yaml
+            yaml.safe_dump(data, stream, default_flow_style=None, sort_keys=False)
+
+
 def _cmd_study(args, rest) -> int:
     from . import studies
     return studies.main(rest)
@@ -125,7 +211,7 @@ def main(argv=None) -> int:
     run = sub.add_parser('run', help='run the node graph and print its result')
     _add_scenario_arguments(run)
     run.add_argument('--policy', choices=('dyn', 'emd'), default='dyn')
-    run.add_argument('--backend', choices=('pot', 'scipy'), default='pot')
+    run.add_argument('--backend', choices=PLAN_BACKENDS, default='auto')
     run.add_argument('--domain-id', type=int, help='ROS_DOMAIN_ID (default: the '
                                                    'environment\'s, else 0)')
     run.add_argument('--processes', type=int,
@@ -146,8 +232,17 @@ def main(argv=None) -> int:
     _add_scenario_arguments(ref)
     ref.add_argument('--policy', choices=('dyn', 'emd'), default='dyn')
     ref.add_argument('--mode', choices=('digital', 'continuous'), default='digital')
-    ref.add_argument('--backend', choices=('pot', 'scipy'), default='pot')
+    ref.add_argument('--backend', choices=PLAN_BACKENDS, default='auto')
     ref.add_argument('--json', action='store_true')
+
+    plan = sub.add_parser('plan', help='one plan without the graph: cost, certificate, '
+                                       'timings (any swarm size with --model/--agents)')
+    _add_scenario_arguments(plan)
+    plan.add_argument('--policy', choices=('dyn', 'emd'), default='dyn')
+    plan.add_argument('--mode', choices=('digital', 'continuous'), default='digital')
+    plan.add_argument('--backend', choices=PLAN_BACKENDS, default='auto')
+    plan.add_argument('--out', metavar='FILE', help='write the plan (.yaml/.yml or .json)')
+    plan.add_argument('--json', action='store_true', help='print the summary as JSON')
 
     sub.add_parser('study', help='the paper\'s Monte Carlo (see dot-assign study --help)',
                    add_help=False)
@@ -162,8 +257,10 @@ def main(argv=None) -> int:
     try:
         if args.command == 'run':
             return _cmd_run(args)
+        if args.command == 'plan':
+            return _cmd_plan(args)
         return _cmd_reference(args)
-    except (ScenarioError, ModelError, ValueError) as err:
+    except (ScenarioError, ModelError, AssignmentError, ValueError) as err:
         print(f'dot-assign {args.command}: error: {err}', file=sys.stderr)
         return 2
     except KeyboardInterrupt:

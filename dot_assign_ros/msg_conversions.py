@@ -563,7 +563,9 @@ def plan_to_msg(plan, target_models: list, only_agent: int | None = None) -> Dia
     Status 0 (name ``plan``) holds the plan's totals; each further status is
     one agent (name ``agent_<i>``, message = its target's name, '' if none, and for an
     assigned agent the values ``target_model`` = ``target_models[j]`` and
-    ``predicted_cost``). ``Plan.extra`` is not sent.
+    ``predicted_cost``). ``Plan.extra`` is not sent. The header carries the
+    ``solver`` and, for a sparse solve, its certificate (``dual_objective``,
+    ``worst_reduced_cost``, ``gap_bound``, ``pricing_rounds``).
     """
     msg = DiagnosticArray()
     msg.header.stamp = to_stamp(plan.time)
@@ -573,7 +575,9 @@ def plan_to_msg(plan, target_models: list, only_agent: int | None = None) -> Dia
         'policy': plan.policy, 'plan_id': plan.plan_id, 'time': float(plan.time),
         'valid_until': float(plan.valid_until), 'predicted_cost': float(plan.predicted_cost),
         'cost_matrix_time': float(plan.cost_matrix_time),
-        'solve_time': float(plan.solve_time),
+        'solve_time': float(plan.solve_time), 'solver': plan.solver,
+        **{key: (int(value) if key == 'pricing_rounds' else float(value))
+           for key, value in plan.certificate.items()},
         'agents': [agent_name(i) for i in plan.agents],
         'targets': [target_name(j) for j in plan.targets],
         'unassigned_targets': [target_name(j) for j in plan.unassigned_targets]})
@@ -622,8 +626,21 @@ def msg_to_plan(msg: DiagnosticArray):
                 cost_matrix_time=_float(values, 'cost_matrix_time', where),
                 solve_time=_float(values, 'solve_time', where),
                 plan_id=_int(values, 'plan_id', where),
-                valid_until=_float(values, 'valid_until', where, allow_inf=True))
+                valid_until=_float(values, 'valid_until', where, allow_inf=True),
+                solver=_text(values, 'solver', where), certificate=_certificate(values, where))
     return plan, target_models
+
+
+#: A sparse plan's certificate in the plan header (all or none of them).
+CERTIFICATE_KEYS = ('dual_objective', 'worst_reduced_cost', 'gap_bound', 'pricing_rounds')
+
+
+def _certificate(values: dict, where: str) -> dict:
+    if not any(key in values for key in CERTIFICATE_KEYS):
+        return {}
+    out = {key: _float(values, key, where) for key in CERTIFICATE_KEYS[:3]}
+    out['pricing_rounds'] = _int(values, 'pricing_rounds', where)
+    return out
 
 
 def sim_status_to_msg(time_s: float, step: int, next_event_time: float,

@@ -129,7 +129,7 @@ class GraphResult:
         return '\n'.join(f'{k:<{width}}  {v}' for k, v in rows)
 
 
-def predicted_optimum(scenario: Scenario, backend: str = 'pot') -> float:
+def predicted_optimum(scenario: Scenario, backend: str = 'auto') -> float:
     """Σ C[i, σ(i)] of the optimal digital-LQT plan at t = 0 (core, no ROS)."""
     # Imported here: the solvers (POT, python-control) take seconds to import, and a
     # GraphRun that refuses its arguments should say so at once.
@@ -169,7 +169,7 @@ class GraphRun:
     bag : str or Path, optional
         Record every topic into this rosbag2 directory (a recorder process).
     bag_storage : {'mcap', 'sqlite3'}
-    backend : {'pot', 'scipy'}
+    backend : {'pot', 'scipy', 'sparse', 'auto'}
     executor : {'events', 'single'}
         Executor of the controller processes.
     command_timeout : float
@@ -185,7 +185,7 @@ class GraphRun:
     def __init__(self, scenario: Scenario, policy: str = 'dyn', domain_id: int | None = None,
                  controller_processes: int | None = None,
                  real_time: bool = False, bag=None, bag_storage: str = 'mcap',
-                 backend: str = 'pot', executor: str = 'events',
+                 backend: str = 'auto', executor: str = 'events',
                  command_timeout: float = 5.0, log_dir=None, extra_processes=None,
                  deferred=None):
         if policy not in ('dyn', 'emd'):

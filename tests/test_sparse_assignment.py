@@ -189,3 +189,52 @@ def test_auto_uses_sparse_only_for_large_factored_problems():
     assert not assignment.uses_sparse('auto', 600, 500)          # n > m stays dense
     assert assignment.uses_sparse('sparse', 2, 2)
     assert not assignment.uses_sparse('pot', 10 ** 5, 10 ** 5)
+
+
+def test_sparse_plan_message_round_trip_carries_the_certificate():
+    from dot_assign_ros.msg_conversions import ConversionError, msg_to_plan, plan_to_msg
+    sc = builtin_scenario('double_integrator', 60, seed=8)
+    pricing = Pricing(sc.models, 'digital', sc.control_period)
+    plan = make_plan(pricing, 'dyn', 0.0, agents=range(60), agent_models=sc.agent_models,
+                     agent_states=sc.agent_states, targets=range(60),
+                     target_models=sc.target_models, target_states=sc.target_states,
+                     goals=sc.target_goals, backend='sparse')
+    assert plan.solver == 'sparse' and plan.certificate
+    msg = plan_to_msg(plan, sc.target_models)
+    back, _ = msg_to_plan(msg)
+    assert back == plan and back.certificate == plan.certificate
+    assert type(back.certificate['pricing_rounds']) is int
+    msg.status[0].values = [kv for kv in msg.status[0].values if kv.key != 'gap_bound']
+    with pytest.raises(ConversionError, match="plan: missing value 'gap_bound'"):
+        msg_to_plan(msg)
+
+
+def test_cli_plan_beyond_the_graph_limit_writes_a_certified_plan(tmp_path, capsys):
+    import json
+    from dot_assign_ros.cli import main
+    from dot_assign_ros.core.scenario import MAX_ENTITIES, paper_swarm
+    n = MAX_ENTITIES // 2 + 100
+    out = tmp_path / 'plan.json'
+    assert main(['plan', '--model', 'double_integrator', '--agents', str(n), '--seed', '3',
+                 '--backend', 'sparse', '--out', str(out), '--json']) == 0
+    summary = json.loads(capsys.readouterr().out)
+    written = json.loads(out.read_text())
+    assert summary['solver'] == 'sparse' and summary['agents'] == n
+    assert summary['certificate']['gap_bound'] <= 1e-9 * summary['predicted_cost']
+    targets = written['assignment']['targets']
+    assert sorted(targets) == list(range(n))
+    swarm = paper_swarm('double_integrator', n, seed=3)
+    pricing = Pricing(swarm['models'], 'digital', swarm['control_period'])
+    cost = pricing.cost_factors(swarm['agent_models'], swarm['agent_states'],
+                                swarm['target_models'], swarm['target_states'], swarm['goals'])
+    assert float(cost.entries(np.arange(n), np.array(targets)).sum()) == pytest.approx(
+        summary['predicted_cost'], rel=1e-9)
+    assert summary['predicted_cost'] == pytest.approx(scipy_objective(cost.dense()), rel=1e-12)
+
+
+def test_cli_plan_refuses_bad_arguments(capsys):
+    from dot_assign_ros.cli import main
+    assert main(['plan', '--agents', '4', '--out', 'plan.txt']) == 2
+    assert "--out must end in .yaml, .yml or .json, got 'plan.txt'" in capsys.readouterr().err
+    assert main(['plan', '--agents', '3', '--targets', '2', '--backend', 'sparse']) == 2
+    assert 'backend sparse needs n ≤ m, got 3 agents > 2 targets' in capsys.readouterr().err

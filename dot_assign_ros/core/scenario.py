@@ -20,7 +20,7 @@ from .lqt import check_goals, recommended_control_period
 from .models import LinearModel, ModelError, get_model, model_from_dict, model_to_dict
 
 __all__ = ['ScenarioError', 'Scenario', 'Event', 'EVENT_TYPES', 'MAX_ENTITIES',
-           'paper_double_integrator', 'paper_quadcopter', 'builtin_scenario',
+           'paper_double_integrator', 'paper_quadcopter', 'builtin_scenario', 'paper_swarm',
            'BUILTIN_SCENARIOS', 'load_scenario', 'agent_name', 'target_name']
 
 #: Largest swarm a scenario may hold (agents + targets); the graph runs one
@@ -416,6 +416,37 @@ def builtin_scenario(model: str = 'double_integrator', agents: int = 5,
         raise ScenarioError(f'agents = {agents} with targets = {targets or agents} exceed '
                             f'the limit of {MAX_ENTITIES} entities')
     return factory(agents, targets, seed, **overrides)
+
+
+def paper_swarm(model: str, agents: int, targets: int | None = None, seed: int = 0):
+    """The paper's states for a swarm of any size, for planning without the graph.
+
+    Stacks built-in scenarios of ≤ 1000 agents (seeds seed, seed + 1, …), so
+    sizes beyond :data:`MAX_ENTITIES` (which bounds what the node graph runs)
+    follow the same distributions. Returns a dict with ``models``,
+    ``agent_models``, ``agent_states`` (n, d), ``target_models``,
+    ``target_states`` (m, d), ``goals`` (m, d) and ``control_period``.
+    """
+    targets = agents if targets is None else targets
+    for name, value in (('agents', agents), ('targets', targets)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ScenarioError(f'{name} must be a whole number ≥ 1, got {value!r}')
+    chunks = -(-max(agents, targets) // 1000)
+
+    def split(total):
+        return [total * (k + 1) // chunks - total * k // chunks for k in range(chunks)]
+
+    sizes = list(zip(split(agents), split(targets)))
+    parts = [builtin_scenario(model, max(n, 1), max(m, 1), seed + k)
+             for k, (n, m) in enumerate(sizes)]
+    first = parts[0]
+    return dict(models=first.models, agent_models=[first.agent_models[0]] * agents,
+                agent_states=np.vstack([p.agent_states[:n] for p, (n, _) in zip(parts, sizes)]),
+                target_models=[first.target_models[0]] * targets,
+                target_states=np.vstack([p.target_states[:m]
+                                         for p, (_, m) in zip(parts, sizes)]),
+                goals=np.vstack([p.target_goals[:m] for p, (_, m) in zip(parts, sizes)]),
+                control_period=first.control_period)
 
 
 def load_scenario(source) -> Scenario:

@@ -87,7 +87,7 @@ class RunResult:
         }
 
 
-def simulate(scenario, policy: str = 'dyn', mode: str = 'digital', backend: str = 'pot',
+def simulate(scenario, policy: str = 'dyn', mode: str = 'digital', backend: str = 'auto',
              pricing: Pricing | None = None) -> RunResult:
     """Run ``scenario`` to its end under ``policy`` in ``mode``.
 
@@ -96,8 +96,8 @@ def simulate(scenario, policy: str = 'dyn', mode: str = 'digital', backend: str 
     scenario : Scenario
     policy : {'dyn', 'emd'}
     mode : {'digital', 'continuous'}
-    backend : {'pot', 'scipy'}
-        Assignment solver.
+    backend : {'pot', 'scipy', 'sparse', 'auto'}
+        Assignment solver (auto: the certified sparse solver for large swarms).
     pricing : Pricing, optional
         Reuse designs across runs of the same models and mode.
     """
