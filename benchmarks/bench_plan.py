@@ -25,6 +25,15 @@ Prints markdown tables and writes ``benchmarks/results/plan.json``. Sections:
 6. **reduce** (only with ``--sections reduce``): the solve on the cost matrix
    as priced against the row/column-reduced one :func:`solve_assignment`
    passes, same optimum, n = 1000 and 5000.
+7. **sparse** (issue 11): the certified sparse solver on the cost's low-rank
+   factors (``Pricing.cost_factors`` + ``solve_assignment(backend='sparse')``;
+   C is never formed), n = m up to 10⁵, with its certificate (gap bound,
+   pricing rounds, violating rows per round, share of the n·m reduced costs
+   computed), wall and CPU time and peak RSS. Targets: double integrator 10⁴
+   < 3 s and < 0.5 GB, quadcopter 10⁴ < 6 s and < 0.5 GB, double integrator
+   10⁵ certified < 120 s within 4 GB. ``--sparse-sizes`` sets the sizes; the
+   scaling figure (plan time vs n, sparse against the dense rows of section 1)
+   goes to ``benchmarks/results/plan_scaling.png``.
 
 States follow the paper's distributions: an n-agent swarm is stacked from
 ⌈n/1000⌉ seeded built-in scenarios (seeds 0, 1, ...).
@@ -99,6 +108,43 @@ def case_plan(model: str, n: int, backend: str, mode: str, repeats: int):
     best = min(runs, key=lambda r: r['plan_s'])
     _emit(dict(best, design_s=design, repeats=repeats, baseline_rss_mb=baseline,
                peak_rss_mb=_rss_mb(), loadavg=os.getloadavg()))
+
+
+def case_sparse(model: str, n: int, mode: str, check: bool):
+    """Factors + certified sparse solve of the n×n plan; ``check``: the dense optimum too."""
+    import numpy as np
+    from dot_assign_ros.core.assignment import solve_assignment
+    from dot_assign_ros.core.planning import Pricing
+    (x, y, g), models, period = _states(model, n)
+    start = time.perf_counter()
+    pricing = Pricing(models, mode, period)
+    pricing.prepare([model], [model], sparse=True)        # Riccati + compiled kernels
+    design = time.perf_counter() - start
+    baseline = _rss_mb()
+    start, cpu = time.perf_counter(), time.process_time()
+    cost = pricing.cost_factors([model] * n, x, [model] * n, y, g)
+    factors = time.perf_counter() - start
+    result = solve_assignment(cost, backend='sparse')
+    total = time.perf_counter() - start
+    cert = result.certificate
+    record = dict(plan_s=total, plan_cpu_s=time.process_time() - cpu, factors_s=factors,
+                  solve_s=result.compute_time, design_s=design, solver=result.backend,
+                  objective=result.objective, baseline_rss_mb=baseline, peak_rss_mb=_rss_mb(),
+                  loadavg=os.getloadavg())
+    if cert is not None:
+        record.update(certified=cert.certified, gap_bound=cert.gap_bound,
+                      relative_gap_bound=cert.gap_bound / abs(result.objective),
+                      worst_reduced_cost=cert.worst_reduced_cost, rounds=cert.rounds,
+                      candidate_edges=cert.candidate_edges,
+                      priced_share=cert.priced_pairs / (n * n), phases_s=cert.timings,
+                      violating_rows=[h['violating_rows'] for h in cert.history])
+    if check:
+        dense = solve_assignment(cost.dense(), backend='scipy')
+        record.update(scipy_objective=dense.objective,
+                      objective_rel_diff=abs(result.objective - dense.objective)
+                      / abs(dense.objective), same_assignment=bool(np.array_equal(
+                          dense.agent_to_target, result.agent_to_target)))
+    _emit(record)
 
 
 def case_write(n: int, repeats: int):
@@ -249,7 +295,7 @@ def run_case(spec: dict):
     threads = spec.pop('blas_threads', None)
     case = {'plan': case_plan, 'write': case_write, 'naive': case_naive,
             'threads': case_threads, 'numitermax': case_numitermax,
-            'reduce': case_reduce}[kind]
+            'reduce': case_reduce, 'sparse': case_sparse}[kind]
     if kind == 'threads':                       # sets its own limits
         case(**spec)
         return
@@ -354,6 +400,83 @@ def table_plans(rows) -> str:
                      f'{_fmt(r.get("peak_rss_mb"), 4)} | '
                      f'{_fmt(delta, 4)} | {_fmt(r.get("design_s"))} | {target} |')
     return '\n'.join(lines)
+
+
+SPARSE_TARGETS = {('double_integrator', 10000): (3.0, 512),
+                  ('quadcopter', 10000): (6.0, 512),
+                  ('double_integrator', 100000): (120.0, 4096)}
+
+
+def bench_sparse(sizes, models, mode, timeout, log):
+    rows = []
+    for model in models:
+        for n in sizes:
+            if model == 'quadcopter' and n > 10000:
+                continue
+            result = subprocess_case(dict(kind='sparse', model=model, n=n, mode=mode,
+                                          check=n <= 2000), timeout * max(1, n // 10000))
+            row = dict(model=model, n=n, backend='sparse', status=result['status'])
+            if result['records']:
+                row.update(result['records'][-1])
+            if result['status'] != 'ok':
+                row['detail'] = result.get('stderr') or 'timeout'
+            target = SPARSE_TARGETS.get((model, n))
+            if target is not None and 'plan_s' in row:
+                row['target_s'], row['target_rss_mb'] = target
+                row['meets_time_target'] = row['plan_s'] < target[0]
+                row['meets_memory_target'] = row['peak_rss_mb'] < target[1]
+            rows.append(row)
+            log(f'sparse {model} n={n}: {row["status"]} {_fmt(row.get("plan_s"))} s '
+                f'(CPU {_fmt(row.get("plan_cpu_s"))} s), gap {_fmt(row.get("gap_bound"))}')
+    return rows
+
+
+def table_sparse(rows) -> str:
+    lines = ['| model | n = m | status | factors (s) | solve (s) | plan (s) | plan CPU (s) | '
+             'peak RSS (MB) | rounds | violating rows per round | reduced costs computed | '
+             'gap bound (relative) | = scipy | target |',
+             '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|']
+    for r in rows:
+        target = ''
+        if 'target_s' in r:
+            target = (f'< {r["target_s"]:g} s: {"yes" if r["meets_time_target"] else "NO"}; '
+                      f'< {r["target_rss_mb"]} MB: '
+                      f'{"yes" if r["meets_memory_target"] else "NO"}')
+        same = ('–' if 'scipy_objective' not in r else
+                f'objective rel. diff {r["objective_rel_diff"]:.1g}')
+        violating = ' → '.join(str(v) for v in r.get('violating_rows', []))
+        share = f'{100 * r["priced_share"]:.1f} %' if 'priced_share' in r else '–'
+        lines.append(f'| {r["model"]} | {r["n"]} | {r["status"]} | {_fmt(r.get("factors_s"))} '
+                     f'| {_fmt(r.get("solve_s"))} | {_fmt(r.get("plan_s"))} | '
+                     f'{_fmt(r.get("plan_cpu_s"))} | {_fmt(r.get("peak_rss_mb"), 4)} | '
+                     f'{r.get("rounds", "–")} | {violating} | {share} | '
+                     f'{_fmt(r.get("relative_gap_bound"), 2)} | {same} | {target} |')
+    return '\n'.join(lines)
+
+
+def figure_scaling(report, path: Path) -> None:
+    """Plan time vs n: the sparse solver against the dense rows of the plan section."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    series = {}
+    for row in report.get('plan', []) + report.get('sparse', []):
+        if 'plan_s' in row and row.get('status') == 'ok':
+            series.setdefault((row['model'], row['backend']), []).append((row['n'],
+                                                                         row['plan_s']))
+    for (model, backend), points in sorted(series.items()):
+        points.sort()
+        ax.loglog(*zip(*points), marker='o' if backend == 'sparse' else 's',
+                  linestyle='-' if backend == 'sparse' else '--',
+                  label=f'{model}, {"sparse (certified)" if backend == "sparse" else backend}')
+    ax.set_xlabel('agents n = targets m')
+    ax.set_ylabel('plan time (s): cost + solve')
+    ax.grid(True, which='both', alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 def bench_write(sizes, plan_rows, timeout, log):
@@ -541,10 +664,12 @@ def main(argv=None) -> int:
     parser.add_argument('--quick', action='store_true',
                         help='small sizes only (a smoke run, about a minute)')
     parser.add_argument('--timeout', type=float, default=300.0, help='per plan case (s)')
+    parser.add_argument('--sparse-sizes', type=int, nargs='+', default=None,
+                        help='n = m for the sparse section (default 100 1000 10000 100000)')
     parser.add_argument('--sections', nargs='+',
                         choices=('plan', 'write', 'naive', 'threads', 'numitermax',
-                                 'reduce'),
-                        default=['plan', 'write', 'naive', 'threads', 'numitermax'],
+                                 'reduce', 'sparse'),
+                        default=['plan', 'write', 'naive', 'threads', 'numitermax', 'sparse'],
                         help='reduce (the solve with and without row/column reduction, '
                              'n = 1000 and 5000) runs only when named')
     parser.add_argument('--blas-threads', type=int, default=1,
@@ -602,6 +727,14 @@ def main(argv=None) -> int:
         report['numitermax'] = bench_numitermax(numitermax_sizes, 2 * timeout, log)
         tables.append(('POT numItermax', table_numitermax(report['numitermax'])))
         save()
+    if 'sparse' in args.sections:
+        sparse_sizes = args.sparse_sizes or ([100, 1000] if args.quick
+                                             else [100, 1000, 10000, 100000])
+        report['sparse'] = bench_sparse(sparse_sizes, args.models, args.mode, timeout, log)
+        tables.append(('Certified sparse plan (factors + solve)',
+                       table_sparse(report['sparse'])))
+        save()
+        figure_scaling(report, out.parent / 'plan_scaling.png')
     if 'reduce' in args.sections:
         report['reduce'] = bench_reduce([1000] if args.quick else [1000, 5000], args.models,
                                         args.backends, timeout, log)
