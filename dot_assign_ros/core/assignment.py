@@ -39,9 +39,6 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-import ot
-from scipy.optimize import linear_sum_assignment
-from scipy.spatial import cKDTree
 
 __all__ = ['AssignmentError', 'Assignment', 'Certificate', 'CostBlock', 'LowRankCost',
            'solve_assignment', 'distance_cost_matrix', 'distance_cost_factors', 'BACKENDS',
@@ -278,6 +275,7 @@ def _reduced(square: np.ndarray) -> np.ndarray:
 
 
 def _solve_pot(square: np.ndarray, forbidden, num_iter_max: int | None) -> np.ndarray:
+    import ot            # here, not at import: a command line that refuses its input is quick
     N = square.shape[0]
     M = square
     if forbidden is not None:
@@ -301,6 +299,7 @@ def _solve_pot(square: np.ndarray, forbidden, num_iter_max: int | None) -> np.nd
 
 
 def _solve_scipy(square: np.ndarray, forbidden) -> np.ndarray:
+    from scipy.optimize import linear_sum_assignment
     M = square
     if forbidden is not None:
         M[forbidden] = np.inf                                      # square is ours to change
@@ -508,6 +507,7 @@ def _initial_candidates(cost: LowRankCost, pricers, neighbours: int):
     """Candidate edges (rows, cols): k nearest neighbours both ways in every block
     (matching coordinates), plus one injective row → column map so the graph
     always has a full matching."""
+    from scipy.spatial import cKDTree
     n, m = cost.shape
     rows, cols = [np.arange(n)], [(np.arange(n) * m) // n]
     for pricer in pricers:
