@@ -19,15 +19,15 @@ import sys
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 
 from . import msg_conversions as conv
 from . import qos
-from .core.planning import Pricing
+from .core.planning import check_plan, PlanError, Pricing
 from .node_common import (command_frame, declare_scenario, diagnostics_msg, DropCounter,
-                          EXECUTORS, run_nodes, StateChannel, StepBuffer)
+                          EXECUTORS, PublisherGate, read_only, run_nodes, RunEnd,
+                          StateChannel, StepBuffer, subscribe_attributed)
 
 __all__ = ['ControllerNode', 'main', 'main_many']
 
@@ -61,7 +61,7 @@ class ControllerNode(Node):
         self.pricing.prepare([sc.agent_models[self.agent]], sc.target_models)
         self.world_frame = self.declare_parameter(
             'world_frame', 'map',
-            ParameterDescriptor(description='REP-105 world-fixed frame of all states')).value
+            read_only(description='REP-105 world-fixed frame of all states')).value
         self.period = sc.control_period
         self.name = sc.agent_names[self.agent]
         self.drops = DropCounter(self.get_logger())
@@ -79,8 +79,12 @@ class ControllerNode(Node):
         self.cmd_pub = self.create_publisher(conv.command_message_type(self.model), 'cmd',
                                              qos.COMMAND)
         self.channel.subscribe(self, self.channel.topic, self._on_own, qos.STATE_IN)
-        self.create_subscription(DiagnosticArray, 'assigned_target', self._on_plan,
-                                 qos.LATCHED)
+        # Only the assignment node may assign this agent (see sim_node's PublisherGate).
+        subscribe_attributed(self, DiagnosticArray, 'assigned_target', self._on_plan,
+                             qos.LATCHED, decoder='rclpy')
+        self.plan_gate = PublisherGate(self, self.resolve_topic_name('assigned_target'),
+                                       '/assignment')
+        self.held_plan = None         # (msg, gid) from a publisher the graph has not named
 
     # ----------------------------------------------------------------- inputs
     def _on_own(self, msg):
@@ -102,20 +106,32 @@ class ControllerNode(Node):
         self.own.put(step, state)
         self._try_command()
 
-    def _on_plan(self, msg):
+    def _on_plan(self, msg, gid):
         try:
+            if isinstance(msg, conv.ConversionError):      # undecodable bytes
+                raise msg
             plan, target_models = conv.msg_to_plan(msg)
         except conv.ConversionError as err:
             self.drops.drop('bad_plan', str(err))
             return
         sc = self.scenario
-        target = plan.assignment.get(self.agent)
-        if target is not None and not 0 <= target < sc.num_targets:
+        try:
             # Checked before adopting it: a plan naming a target that does not exist
             # would leave this agent without a command and the sim would mark it lost.
-            self.drops.drop('unknown_entity', f'plan {plan.plan_id} assigns {self.name} to '
-                                              f'target_{target}; the scenario has '
-                                              f'{sc.num_targets} targets')
+            check_plan(plan, sc.num_agents, sc.num_targets, sc.control_period,
+                       only_agent=self.agent)
+        except PlanError as err:
+            self.drops.drop(err.reason, str(err))
+            return
+        verdict = self.plan_gate.verdict(gid)
+        if verdict is None:
+            self.held_plan = (msg, gid)
+            return
+        self.held_plan = None
+        if not verdict:
+            self.drops.drop('foreign_publisher', f'plan {plan.plan_id} on {self.plan_gate.topic} '
+                                                 f'from {self.plan_gate.foreign[gid]}, not '
+                                                 f'{self.plan_gate.expected}')
             return
         if self.plan is not None and (plan.time, plan.plan_id) < (self.plan.time,
                                                                    self.plan.plan_id):
@@ -184,17 +200,29 @@ class ControllerNode(Node):
             lqt = self.pricing.pair(self.scenario.agent_models[self.agent],
                                     self.scenario.target_models[target])
             u = lqt.control(x[None], y[None], self.goals[target][None])[0]
-        # Refilled each step: rclpy serializes in publish().
-        self.cmd_msg = conv.command_to_msg(u, self.model, t, self._command_frame(),
-                                           out=self.cmd_msg)
-        self.cmd_pub.publish(self.cmd_msg)
+        try:
+            # Refilled each step: rclpy serializes in publish().
+            self.cmd_msg = conv.command_to_msg(u, self.model, t, self._command_frame(),
+                                               out=self.cmd_msg)
+        except conv.ConversionError as err:
+            # Finite but huge states (bad input upstream) can overflow the policy to ±inf:
+            # no command for this step; the sim's loss rule decides what happens next.
+            self.cmd_msg = None
+            self.drops.drop('unsendable_command', f'step {step}: {err}')
+        else:
+            self.cmd_pub.publish(self.cmd_msg)
+            self.commands_sent += 1
         self.last_step = step
-        self.commands_sent += 1
         for old in [k for k in self.own.states if k <= step]:
             del self.own.states[old]
 
     def _command_frame(self) -> str:
         return command_frame(self.model, self.name, self.world_frame)
+
+    def release_held_plan(self):
+        """Decide a held plan once the graph names its publisher (timer, 0.05 s)."""
+        if self.held_plan is not None:
+            self._on_plan(*self.held_plan)
 
     def diagnostics_entry(self):
         counts = {'commands_sent': self.commands_sent, 'last_step': self.last_step}
@@ -203,18 +231,24 @@ class ControllerNode(Node):
 
 
 def _publish_diagnostics(publisher, nodes):
-    stamp = nodes[0].get_clock().now().to_msg()
+    # Stamped in sim time like the graph's other messages: the time of the newest step
+    # commanded (the controllers keep no /clock subscription, one per node, for it).
+    step = max(0, max(n.last_step for n in nodes))
+    stamp = conv.to_stamp(step * nodes[0].period)
     publisher.publish(diagnostics_msg(stamp, [n.diagnostics_entry() for n in nodes]))
 
 
 def main(args=None):
     """One controller; set its agent with the namespace: ``-r __ns:=/agent_3``."""
+    run_end = []
+
     def build(nodes):
         node = ControllerNode()
         nodes.append(node)
         _publish_diagnostics_every_second(nodes)
+        run_end.append(RunEnd(node))
         node.get_logger().info(f'controller of {node.name} ({node.model.name})')
-    return run_nodes('controller_node', build, args)
+    return run_nodes('controller_node', build, args, done=lambda nodes: any(run_end))
 
 
 def main_many(args=None):
@@ -238,14 +272,23 @@ def main_many(args=None):
             pricing = node.pricing
             nodes.append(node)
         _publish_diagnostics_every_second(nodes)
+        run_end.append(RunEnd(nodes[0]))
         nodes[0].get_logger().info(f'hosting {len(nodes)} controllers: agents '
                                    f'{options.agents} ({options.executor} executor)')
-    return run_nodes('controllers', build, argv, executor=options.executor)
+    run_end = []
+    return run_nodes('controllers', build, argv, executor=options.executor,
+                     done=lambda nodes: any(run_end))
 
 
 def _publish_diagnostics_every_second(nodes):
     diagnostics = nodes[0].create_publisher(DiagnosticArray, '/diagnostics', 10)
     nodes[0].create_timer(1.0, lambda: _publish_diagnostics(diagnostics, nodes))
+    nodes[0].create_timer(0.05, lambda: _release_held_plans(nodes))
+
+
+def _release_held_plans(nodes):
+    for node in nodes:
+        node.release_held_plan()
 
 if __name__ == '__main__':
     sys.exit(main_many() if '--agents' in sys.argv else main())

@@ -14,6 +14,7 @@ world, its target is freed, and the assignment node re-plans.
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 
@@ -28,10 +29,11 @@ from std_msgs.msg import String
 
 from . import msg_conversions as conv
 from . import qos
-from .core.planning import Pricing, count_switches
+from .core.planning import check_plan, count_switches, PlanError, Pricing
 from .core.world import World
 from .node_common import (command_frame, declare_scenario, diagnostics_msg, DropCounter,
-                          run_nodes, StateChannel, subscribe_decoded)
+                          PublisherGate, read_only, run_nodes, StateChannel,
+                          subscribe_attributed)
 
 __all__ = ['SimNode', 'main']
 
@@ -44,37 +46,40 @@ class SimNode(Node):
         self.scenario = declare_scenario(self)
         self.real_time = self.declare_parameter(
             'real_time', False,
-            ParameterDescriptor(description='pace steps to the wall clock')).value
+            read_only(description='pace steps to the wall clock')).value
+        # The two parameters that may change during a run (see _on_set_parameters).
         self.real_time_factor = self.declare_parameter(
             'real_time_factor', 1.0,
             ParameterDescriptor(description='sim seconds per wall second in real-time '
-                                            'mode')).value
+                                            'mode (> 0; may change during a run)')).value
         self.command_timeout = self.declare_parameter(
             'command_timeout', 5.0,
             ParameterDescriptor(description='wall seconds to wait for a step\'s commands '
-                                            'before marking agents lost')).value
+                                            'before marking agents lost (> 0; may change '
+                                            'during a run)')).value
         self.startup_timeout = self.declare_parameter(
             'startup_timeout', 120.0,
-            ParameterDescriptor(description='wall seconds to wait for the first step\'s '
-                                            'commands (graph start-up)')).value
+            read_only(description='wall seconds to wait for the first step\'s '
+                                  'commands (graph start-up)')).value
         self.world_frame = self.declare_parameter(
             'world_frame', 'map',
-            ParameterDescriptor(description='REP-105 world-fixed frame of all states')).value
+            read_only(description='REP-105 world-fixed frame of all states')).value
         self.exit_when_done = self.declare_parameter(
             'exit_when_done', True,
-            ParameterDescriptor(description='stop spinning once the summary is '
-                                            'delivered')).value
+            read_only(description='stop spinning once the summary is '
+                                  'delivered')).value
         self.wait_for = list(self.declare_parameter(
             'wait_for', [''],
-            ParameterDescriptor(description='names that must report on /sim/ready before '
-                                            'the first step (a recorder, the runner); '
-                                            'bounded by startup_timeout')).value)
+            read_only(description='names that must report on /sim/ready before '
+                                  'the first step (a recorder, the runner); '
+                                  'bounded by startup_timeout')).value)
         self.wait_for = [name for name in self.wait_for if name]
         for name, value in (('real_time_factor', self.real_time_factor),
                             ('command_timeout', self.command_timeout),
                             ('startup_timeout', self.startup_timeout)):
-            if not value > 0:
-                raise ValueError(f'parameter {name} must be > 0, got {value}')
+            problem = _positive_seconds_problem(name, value)
+            if problem:
+                raise ValueError(problem)
 
         sc = self.scenario
         self.pricing = Pricing(sc.models, 'digital', sc.control_period)
@@ -99,11 +104,21 @@ class SimNode(Node):
                             for name, ch in zip(sc.target_names, self.target_channels)]
         self.goal_pubs = [self.create_publisher(ch.msg_type, f'/{name}/goal', qos.LATCHED)
                           for name, ch in zip(sc.target_names, self.target_channels)]
+        # Commands and plans are taken with their publisher's GID: only the agent's own
+        # controller may command it, only the assignment node may plan (PublisherGate).
+        self.command_gates = []
         for i, name in enumerate(sc.agent_names):
             model = sc.models[sc.agent_models[i]]
-            subscribe_decoded(self, conv.command_message_type(model), f'/{name}/cmd',
-                              lambda msg, i=i: self._on_command(i, msg), qos.COMMAND)
-        self.create_subscription(DiagnosticArray, '/plan', self._on_plan, qos.PLANS)
+            subscribe_attributed(self, conv.command_message_type(model), f'/{name}/cmd',
+                                 lambda msg, gid, i=i: self._on_command(i, msg, gid),
+                                 qos.COMMAND)
+            self.command_gates.append(PublisherGate(self, f'/{name}/cmd',
+                                                    f'/{name}/controller'))
+        subscribe_attributed(self, DiagnosticArray, '/plan', self._on_plan, qos.PLANS,
+                             decoder='rclpy')
+        self.plan_gate = PublisherGate(self, '/plan', '/assignment')
+        self.held_commands = {}     # agent → (gid, step, u) from a publisher not yet named
+        self.held_plans = []        # [(gid, plan, msg)], likewise
         self.ready = set()
         self.create_subscription(String, '/sim/ready', self._on_ready, qos.EVENTS)
 
@@ -113,6 +128,7 @@ class SimNode(Node):
         self.current_plan_msg = None
         self.switches = 0
         self.adopted_plans = 0
+        self.adopted_plan_ids = []
         self.assignment_time = 0.0
         self.lost = []
         self.removed = []
@@ -125,13 +141,15 @@ class SimNode(Node):
 
         self.started = False
         self.created_at = time.monotonic()
+        self.add_on_set_parameters_callback(self._on_set_parameters)
         self.scenario_pub.publish(String(data=yaml.safe_dump(sc.to_dict(), sort_keys=False)))
         self._publish_goals()
         self.create_timer(0.05, self._check_deadline)
         self.create_timer(1.0, self._publish_diagnostics)
+        self.pace_timer = None
         if self.real_time:
             period = sc.control_period / self.real_time_factor
-            self.create_timer(period, self._try_advance)
+            self.pace_timer = self.create_timer(period, self._try_advance)
         self.get_logger().info(
             f'scenario {sc.name!r}: {sc.num_agents} agents, {sc.num_targets} targets, '
             f'{sc.num_steps} steps of {sc.control_period} s'
@@ -196,6 +214,42 @@ class SimNode(Node):
             self.wall_start = time.monotonic()
         self._adopt_plan()
 
+    # ------------------------------------------------------------- parameters
+    def _on_set_parameters(self, parameters):
+        """Validate and apply ``real_time_factor`` and ``command_timeout`` set at run
+        time (``ros2 param set``); the others are read-only. All or none apply."""
+        from rcl_interfaces.msg import SetParametersResult
+        changes = {}
+        for parameter in parameters:
+            if parameter.name not in ('real_time_factor', 'command_timeout'):
+                continue
+            problem = _positive_seconds_problem(parameter.name, parameter.value)
+            if problem is None and parameter.name == 'real_time_factor' and not self.real_time:
+                problem = ('real_time_factor has no effect: this sim steps in lockstep '
+                           '(real_time is false)')
+            if problem:
+                self.get_logger().warning(f'refused parameter change: {problem}')
+                return SetParametersResult(successful=False, reason=problem)
+            changes[parameter.name] = float(parameter.value)
+        if 'real_time_factor' in changes:
+            self._set_real_time_factor(changes['real_time_factor'])
+        if 'command_timeout' in changes:
+            self.command_timeout = changes['command_timeout']
+        if changes:
+            self.get_logger().info(f'parameters changed: {changes}')
+        return SetParametersResult(successful=True)
+
+    def _set_real_time_factor(self, factor: float):
+        """Pace from now on at ``factor``: the wall anchor moves so that the current
+        sim time is due now, and the pacing timer ticks at the new step period."""
+        now = time.monotonic()
+        if self.wall_start is not None:
+            due = self.wall_start + self.world.time / self.real_time_factor
+            self.wall_start = min(now, due) - self.world.time / factor
+        self.real_time_factor = factor
+        self.pace_timer.timer_period_ns = int(round(1e9 * self.scenario.control_period
+                                                    / factor))
+
     # ----------------------------------------------------------------- inputs
     def _on_ready(self, msg):
         self.ready.add(msg.data)
@@ -214,7 +268,7 @@ class SimNode(Node):
         self.started = True
         self._begin_step()
 
-    def _on_command(self, agent, msg):
+    def _on_command(self, agent, msg, gid):
         model = self.scenario.models[self.scenario.agent_models[agent]]
         try:
             if isinstance(msg, conv.ConversionError):      # undecodable bytes
@@ -240,25 +294,73 @@ class SimNode(Node):
                             f'agent_{agent} command for step {step} at step '
                             f'{self.world.step_index}')
             return
+        verdict = self.command_gates[agent].verdict(gid)
+        if verdict is None:
+            self.held_commands[agent] = (gid, step, u)
+            return
+        if not verdict:
+            self._drop_foreign(self.command_gates[agent], gid, f'command for agent_{agent}')
+            return
+        self._accept_command(agent, step, u)
+
+    def _accept_command(self, agent, step, u):
         self.commands[agent] = (step, u)
         if not self.real_time:
             self._try_advance()
 
-    def _on_plan(self, msg):
+    def _drop_foreign(self, gate, gid, what):
+        self.drops.drop('foreign_publisher', f'{what} on {gate.topic} from '
+                                             f'{gate.foreign[gid]}, not {gate.expected}')
+
+    def _release_held(self):
+        """Decide the held messages whose publishers the graph now names."""
+        for agent, (gid, step, u) in list(self.held_commands.items()):
+            gate = self.command_gates[agent]
+            verdict = gate.verdict(gid)
+            if verdict is None:
+                continue
+            del self.held_commands[agent]
+            if not verdict:
+                self._drop_foreign(gate, gid, f'command for agent_{agent}')
+            elif (step == self.world.step_index and not self.finished
+                  and self.world.agent_status[agent] == 'active'):
+                self._accept_command(agent, step, u)
+        for held in list(self.held_plans):
+            gid, plan, msg = held
+            verdict = self.plan_gate.verdict(gid)
+            if verdict is None:
+                continue
+            self.held_plans.remove(held)
+            if not verdict:
+                self._drop_foreign(self.plan_gate, gid, f'plan {plan.plan_id}')
+            else:
+                self._take_plan(plan, msg)
+
+    def _on_plan(self, msg, gid):
         try:
+            if isinstance(msg, conv.ConversionError):      # undecodable bytes
+                raise msg
             plan, _ = conv.msg_to_plan(msg)
         except conv.ConversionError as err:
             self.drops.drop('bad_plan', str(err))
             return
         sc = self.scenario
-        unknown = ([f'agent_{i}' for i in plan.agents if not 0 <= i < sc.num_agents]
-                   + [f'target_{j}' for j in plan.targets if not 0 <= j < sc.num_targets]
-                   + [f'agent_{i}:target_{j}' for i, j in plan.assignment.items()
-                      if not (0 <= i < sc.num_agents and 0 <= j < sc.num_targets)])
-        if unknown:
-            self.drops.drop('unknown_entity', f'plan {plan.plan_id} names {unknown}, not in '
-                                              f'the scenario')
+        try:
+            check_plan(plan, sc.num_agents, sc.num_targets, sc.control_period,
+                       active_agents=self.world.active_agents(), now=self.world.time)
+        except PlanError as err:
+            self.drops.drop(err.reason, str(err))
             return
+        verdict = self.plan_gate.verdict(gid)
+        if verdict is None:
+            self.held_plans = self.held_plans[-3:] + [(gid, plan, msg)]
+            return
+        if not verdict:
+            self._drop_foreign(self.plan_gate, gid, f'plan {plan.plan_id}')
+            return
+        self._take_plan(plan, msg)
+
+    def _take_plan(self, plan, msg):
         self.plans[plan.plan_id] = (plan, msg)
         if self._adopt_plan() and not self.real_time:
             self._try_advance()
@@ -287,6 +389,7 @@ class SimNode(Node):
                 self.switches += count_switches(previous, plan.assignment)
             self.current_plan = plan
             self.adopted_plans += 1
+            self.adopted_plan_ids.append(plan.plan_id)
             self.assignment_time += plan.compute_time
             self.world.set_assignment({a: t for a, t in plan.assignment.items()
                                        if self.world.agent_status[a] == 'active'})
@@ -332,6 +435,8 @@ class SimNode(Node):
 
     def _check_deadline(self):
         self._maybe_start()
+        if self.held_commands or self.held_plans:
+            self._release_held()
         if self.finished or self.commandable_since is None:
             return
         limit = self.startup_timeout if self.world.step_index == 0 else self.command_timeout
@@ -363,6 +468,7 @@ class SimNode(Node):
             'total_cost': float(world.cumulative_cost.sum()),
             'remaining_cost': float(world.remaining_cost()),
             'switches': self.switches, 'plans': self.adopted_plans,
+            'plan_ids': list(self.adopted_plan_ids),
             'assignment_time': float(self.assignment_time),
             'captures': len(world.captures),
             'capture_list': [f'{c.time!r}:{c.agent}:{c.target}' for c in world.captures],
@@ -388,6 +494,9 @@ class SimNode(Node):
         clock = Clock()
         clock.clock = conv.to_stamp(world.time)
         self.clock_pub.publish(clock)
+        # The summary tells the runner to stop the graph: the final /clock must be
+        # delivered before it, or a subscriber may never see the run's last time.
+        self.clock_pub.wait_for_all_acked(Duration(seconds=2.0))
         try:
             self.summary_pub.publish(conv.summary_to_msg(world.time, summary,
                                                          world.cumulative_cost))
@@ -402,11 +511,26 @@ class SimNode(Node):
             self.summary_pub.wait_for_all_acked(Duration(seconds=5.0))
 
     def _publish_diagnostics(self):
-        counts = {'step': self.world.step_index, 'lost_agents': len(self.lost)}
+        counts = {'step': self.world.step_index, 'lost_agents': len(self.lost),
+                  'clamped_commands': self.world.clamped_commands}
         counts.update(self.drops.as_values())
-        self.diagnostics_pub.publish(diagnostics_msg(
-            self.get_clock().now().to_msg(),
-            [(self.get_fully_qualified_name(), f'step {self.world.step_index}', counts)]))
+        name = self.get_fully_qualified_name()
+        entries = [(name, f'step {self.world.step_index}', counts)]
+        # A second publisher on a command topic or /plan gets a status of its own.
+        for gate in self.command_gates + [self.plan_gate]:
+            entry = gate.diagnostics_entry(name)
+            if entry is not None:
+                entries.append(entry)
+        self.diagnostics_pub.publish(diagnostics_msg(self.get_clock().now().to_msg(), entries))
+
+
+def _positive_seconds_problem(name: str, value) -> str | None:
+    """Why ``value`` is no good for parameter ``name`` (finite, > 0), or None."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return f'parameter {name} must be a number, got {value!r}'
+    if not (math.isfinite(value) and value > 0):
+        return f'parameter {name} must be finite and > 0, got {value}'
+    return None
 
 
 def main(args=None):
