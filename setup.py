@@ -70,6 +70,7 @@ setup(
         'mcap',
         'mcap-ros2-support',
         'distributed',
+        'numba',
     ],
     extras_require={'test': ['pytest']},
     zip_safe=False,

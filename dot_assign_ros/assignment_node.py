@@ -26,7 +26,8 @@ from rclpy.node import Node
 
 from . import msg_conversions as conv
 from . import qos, topics
-from .core.kinds import Backend, Mode, Policy, values
+from .core.assignment import PLAN_BACKENDS
+from .core.kinds import Mode, PlanBackend, Policy, values
 from .core.planning import check_plan, make_plan, PlanError, Pricing
 from .core.run import ReplanSchedule
 from .node_common import (declare_scenario, diagnostics_msg, DropCounter, read_only, run_nodes,
@@ -47,8 +48,9 @@ class AssignmentNode(Node):
                                   'LQT cost, planned once; emd = distance, '
                                   're-planned every replan_period')).value
         self.backend = self.declare_parameter(
-            'backend', 'pot',
-            read_only(description=f'assignment solver {values(Backend)}')).value
+            'backend', PlanBackend.AUTO.value,
+            read_only(description=f'assignment solver {PLAN_BACKENDS}: auto = the certified '
+                                  'sparse solver for large swarms, else pot')).value
         self.recovery_timeout = self.declare_parameter(
             'recovery_timeout', 2.0,
             read_only(description='wall seconds a late-started instance waits for '
@@ -59,12 +61,13 @@ class AssignmentNode(Node):
         self.world_frame = self.declare_parameter(
             'world_frame', 'map',
             read_only(description='REP-105 world-fixed frame of all states')).value
-        if self.backend not in values(Backend):
-            raise ValueError(f'parameter backend must be one of {values(Backend)}, got '
+        if self.backend not in PLAN_BACKENDS:
+            raise ValueError(f'parameter backend must be one of {PLAN_BACKENDS}, got '
                              f'{self.backend!r}')
         sc = self.scenario
         self.pricing = Pricing(sc.models, Mode.DIGITAL, sc.control_period)
-        self.pricing.prepare(sc.agent_models, sc.target_models)
+        self.pricing.prepare(sc.agent_models, sc.target_models,
+                             sparse=True if self.backend == PlanBackend.SPARSE else None)
         self.schedule = ReplanSchedule(self.policy, sc.step_of(sc.replan_period))
         self.drops = DropCounter(self.get_logger())
         self.agent_states = {}
@@ -223,7 +226,9 @@ class AssignmentNode(Node):
         self.get_logger().info(
             f'plan {plan.plan_id} at t = {t:.3f} s over {len(agents)} agents, '
             f'{len(targets)} targets: predicted cost {plan.predicted_cost:.6g}, '
-            f'{1e3 * plan.compute_time:.2f} ms ({reason})')
+            f'{1e3 * plan.compute_time:.2f} ms, {plan.solver}'
+            + (f' (gap ≤ {plan.certificate["gap_bound"]:.3g})' if plan.certificate else '')
+            + f' ({reason})')
         self._adopt(plan, recovered=False)
         if self.policy == Policy.DYN:
             self._unsubscribe_states()

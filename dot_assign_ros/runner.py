@@ -36,7 +36,7 @@ import yaml
 
 from . import _fastdds_shm
 from . import topics
-from .core.kinds import Backend, Executor, Policy, RunStatus, Storage, values
+from .core.kinds import Executor, PlanBackend, Policy, RunStatus, Storage, values
 from .core.scenario import Scenario
 from .supervisor import ProcessSupervisor
 
@@ -178,7 +178,7 @@ class GraphRun:
     bag : str or Path, optional
         Record every topic into this rosbag2 directory (a recorder process).
     bag_storage : {'mcap', 'sqlite3'}
-    backend : {'pot', 'scipy'}
+    backend : {'pot', 'scipy', 'sparse', 'auto'}
     executor : {'events', 'single'}
         Executor of the controller processes.
     command_timeout : float
@@ -194,10 +194,10 @@ class GraphRun:
     def __init__(self, scenario: Scenario, policy: str = Policy.DYN,
                  domain_id: int | None = None, controller_processes: int | None = None,
                  real_time: bool = False, bag=None, bag_storage: str = Storage.MCAP,
-                 backend: str = Backend.POT, executor: str = Executor.EVENTS,
+                 backend: str = PlanBackend.AUTO, executor: str = Executor.EVENTS,
                  command_timeout: float = 5.0, log_dir=None, extra_processes=None,
                  deferred=None, namespace: str = ''):
-        for name, value, kind in (('policy', policy, Policy), ('backend', backend, Backend),
+        for name, value, kind in (('policy', policy, Policy), ('backend', backend, PlanBackend),
                                   ('executor', executor, Executor),
                                   ('bag_storage', bag_storage, Storage)):
             if value not in values(kind):
@@ -221,7 +221,7 @@ class GraphRun:
         self.real_time = real_time
         self.bag = None if bag is None else Path(bag)
         self.bag_storage = Storage(bag_storage)
-        self.backend = Backend(backend)
+        self.backend = PlanBackend(backend)
         self.executor = Executor(executor)
         self.command_timeout = command_timeout
         self.log_dir = Path(log_dir) if log_dir else Path(tempfile.mkdtemp(prefix='dot-assign-'))

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import enum
 
-__all__ = ['Policy', 'Mode', 'Backend', 'Executor', 'Storage', 'EntityStatus', 'EventKind',
-           'RunStatus', 'values']
+__all__ = ['Policy', 'Mode', 'Backend', 'PlanBackend', 'Executor', 'Storage', 'EntityStatus',
+           'EventKind', 'RunStatus', 'values']
 
 
 class Policy(enum.StrEnum):
@@ -34,6 +34,16 @@ class Backend(enum.StrEnum):
 
     POT = 'pot'
     SCIPY = 'scipy'
+
+
+class PlanBackend(enum.StrEnum):
+    """What plans take: a dense :class:`Backend`, the certified sparse solver on the cost's
+    low-rank factors, or ``auto`` (sparse when it applies and the problem is large)."""
+
+    POT = 'pot'
+    SCIPY = 'scipy'
+    SPARSE = 'sparse'
+    AUTO = 'auto'
 
 
 class Executor(enum.StrEnum):
