@@ -109,7 +109,7 @@ def test_negative_costs_and_unbalanced_shapes_with_real_lqt_prices():
 
 
 @pytest.mark.parametrize('backend', BACKENDS)
-@pytest.mark.parametrize('bad', [np.nan, np.inf, -np.inf])
+@pytest.mark.parametrize('bad', [np.nan, -np.inf])
 def test_non_finite_entry_is_named(backend, bad):
     C = np.ones((3, 4))
     C[1, 2] = bad

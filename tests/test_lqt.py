@@ -284,11 +284,6 @@ def test_digital_period_must_be_positive_and_finite():
             DigitalLQT(di, di, bad)
 
 
-def test_pair_needs_equal_state_dimensions():
-    with pytest.raises(ModelError, match='cannot track'):
-        ContinuousLQT(get_model('double_integrator'), get_model('quadcopter'))
-
-
 # --------------------------------------------------------------------------- cost matrix
 
 @pytest.mark.parametrize('n,m', [(1, 1), (3, 7), (9, 4), (25, 25)])

@@ -68,12 +68,34 @@ def _check_cost_matrix(C) -> np.ndarray:
     C = np.asarray(C, dtype=float)
     if C.ndim != 2 or 0 in C.shape:
         raise AssignmentError(f'cost matrix must be a non-empty 2-D array, got shape {C.shape}')
-    bad = ~np.isfinite(C)
+    bad = np.isnan(C) | (C == -np.inf)
     if bad.any():
         i, j = np.argwhere(bad)[0]
         raise AssignmentError(f'cost matrix entry C[{i}, {j}] is {C[i, j]}: costs must be '
-                              'finite')
+                              'finite, or +inf for a pair that may not be assigned')
     return C
+
+
+def _penalized(C: np.ndarray) -> np.ndarray:
+    """C with every +inf (a pair that may not be assigned) replaced by a finite penalty.
+
+    The penalty is max + (span + 1)(N + 1) over the finite entries (N = the larger
+    side), so any assignment through a +inf pair costs more than every assignment
+    avoiding all of them; :func:`solve_assignment` then refuses an optimum that still
+    uses one (no feasible assignment exists).
+    """
+    forbidden = np.isposinf(C)
+    if not forbidden.any():
+        return C
+    agent = np.flatnonzero(forbidden.all(axis=1))
+    if agent.size:
+        raise AssignmentError(f'agent row {agent[0]} has no finite cost: every target is '
+                              'infeasible for it (+inf)')
+    finite = C[~forbidden]
+    span = float(finite.max() - finite.min())
+    out = C.copy()
+    out[forbidden] = finite.max() + (span + 1.0) * (max(C.shape) + 1)
+    return out
 
 
 def _squared(C: np.ndarray):
@@ -145,7 +167,8 @@ def solve_assignment(C, backend: str = 'pot', num_iter_max: int | None = None) -
     Parameters
     ----------
     C : array (n, m)
-        Finite costs.
+        Finite costs; +inf marks a pair that may not be assigned (the optimum avoids
+        every such pair, or :class:`AssignmentError` says none can).
     backend : {'pot', 'scipy'}
     num_iter_max : int, optional
         POT's simplex iteration cap; by default large enough for N ≤ 10⁴.
@@ -156,7 +179,7 @@ def solve_assignment(C, backend: str = 'pot', num_iter_max: int | None = None) -
     if backend not in BACKENDS:
         raise AssignmentError(f'backend must be one of {BACKENDS}, got {backend!r}')
     n, m = C.shape
-    square, forbidden, columns = _squared(C)
+    square, forbidden, columns = _squared(_penalized(C))
     start = time.perf_counter()
     square = _reduced(square)
     if backend == 'pot':
@@ -165,6 +188,11 @@ def solve_assignment(C, backend: str = 'pot', num_iter_max: int | None = None) -
         rows = _solve_scipy(square, forbidden)
     elapsed = time.perf_counter() - start
     agent_to_target = columns[rows[:n]]
+    chosen = C[np.arange(n), agent_to_target]
+    if np.isposinf(chosen).any():
+        i = int(np.flatnonzero(np.isposinf(chosen))[0])
+        raise AssignmentError(f'no assignment avoids every +inf pair (the optimum still '
+                              f'gives agent row {i} target column {agent_to_target[i]})')
     assigned = np.unique(agent_to_target)
     unassigned = np.setdiff1d(np.arange(m), assigned)
     objective = float(C[np.arange(n), agent_to_target].sum())

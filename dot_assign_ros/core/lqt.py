@@ -5,14 +5,31 @@ Target j runs an LQR regulator to its terminal state :math:`g_j`:
 uses the infinite-horizon LQT policy on the augmented, goal-shifted state
 
 .. math::
-    \tilde z = [x - g_j;\ y - g_j],\quad \dot{\tilde z} = F \tilde z + G u,\quad
-    F = \mathrm{blkdiag}(A, A_T),\ G = [B; 0],
+    \tilde z = [x - \bar x_j;\ y - g_j],\quad \dot{\tilde z} = F \tilde z + G u,\quad
+    F = \mathrm{blkdiag}(A_a, A_T),\ G = [B_a; 0],
 
-minimising :math:`\int_0^\infty e^\top Q e + u^\top R u\,dt` with
-:math:`e = x - y = H \tilde z`. Every built-in goal is a rest state
-(:math:`A g = 0`), so the affine terms vanish: the cost-to-go, which is the
-paper's :math:`c_{dyn}` (stage cost minus its steady-state value, here zero),
-is :math:`\tilde z_0^\top P \tilde z_0` and the policy is :math:`u = -K \tilde z`.
+minimising :math:`\int_0^\infty e^\top Q_e e + \tilde x^\top Q_{self} \tilde x
++ u^\top R u\,dt` with the output error :math:`e = C_a x - C_t y`, i.e.
+:math:`Q_z = [C_a, -C_t]^\top Q_e [C_a, -C_t] + \mathrm{blkdiag}(Q_{self}, 0)`.
+
+* Same state vector (agent and target models name the same states): C_a = C_t = I,
+  Q_e = the agent's Q, Q_self = 0 and :math:`\bar x = g` — state tracking,
+  computed exactly as before output tracking existed.
+* Otherwise the models' tracked outputs (``C``, ``output_names``; for the built-ins
+  world position and velocity) are matched by name, and :math:`\bar x = M g` is the
+  agent's rest state (:math:`A_a \bar x = 0`) whose output is the goal's,
+  :math:`C_a \bar x = C_t g` (hover at the goal for the quadcopter).
+
+Every goal is a rest state (:math:`A_T g = 0`), so with the shift
+:math:`e = C_a \tilde x - C_t \tilde y` exactly and the affine terms vanish: the
+cost-to-go, which is the paper's :math:`c_{dyn}` (stage cost minus its steady-state
+value, here zero), is :math:`\tilde z_0^\top P \tilde z_0` and the policy is
+:math:`u = -K \tilde z`. Directions in which :math:`\bar x` is free (rest states
+the cost cannot see, e.g. the quadcopter's yaw) are projected out before the Riccati
+solve, so P does not see them and the cost does not depend on the choice. A pair
+whose agent cannot track the target (outputs that differ, no matching rest state,
+a mode of the augmented system that is not stabilizable or that the cost cannot
+see and is not stable) raises :class:`TrackingError` naming the pair and the reason.
 
 One Riccati equation is solved per (agent model, target model) pair; the
 n × m cost matrix is then a few matrix products.
@@ -32,9 +49,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import expm
+from scipy.linalg import expm, null_space
 
-from .models import LinearModel, ModelError
+from .models import LinearModel, ModelError, _format_eigenvalue, _uncontrollable_mode
 
 
 def _control():
@@ -45,6 +62,7 @@ def _control():
     return control
 
 __all__ = [
+    'TrackingError',
     'TargetRegulator',
     'ContinuousLQT',
     'DigitalLQT',
@@ -82,6 +100,10 @@ def check_goals(model: LinearModel, goals: np.ndarray, field: str = 'target_goal
     return goals
 
 
+class TrackingError(ModelError):
+    """An agent model cannot track a target model (the message names the pair and why)."""
+
+
 @dataclass(frozen=True)
 class TargetRegulator:
     """The LQR regulator a target runs to its terminal state.
@@ -111,8 +133,16 @@ class TargetRegulator:
 class _LQTBase:
     """Shared quadratic-form algebra of the continuous and digital designs.
 
-    Subclasses set ``P`` (2d, 2d) and ``K`` (du, 2d) on the shifted
-    augmented state ``[x - g; y - g]``.
+    Subclasses set ``P`` (d_a + d_t, d_a + d_t) and ``K`` (du, d_a + d_t) on the
+    shifted augmented state ``[x − x̄; y − g]``.
+
+    Attributes
+    ----------
+    M : array (d_a, d_t) or None
+        Rest-state map x̄ = M g; None for state tracking (x̄ = g).
+    T_z : array (d_a + d_t, r) or None
+        Orthonormal basis the Riccati equation is solved in (the free rest-state
+        directions of the agent projected out); None when nothing is projected out.
     """
 
     agent_model: LinearModel
@@ -122,31 +152,134 @@ class _LQTBase:
     K: np.ndarray
 
     def _setup(self, agent_model: LinearModel, target_model: LinearModel):
-        if agent_model.state_dim != target_model.state_dim:
-            raise ModelError(
-                f'agent model {agent_model.name!r} (d={agent_model.state_dim}) cannot track '
-                f'target model {target_model.name!r} (d={target_model.state_dim}): '
-                'the tracking error x − y needs equal state dimensions')
         self.agent_model = agent_model
         self.target_model = target_model
+        self.pair_name = f'agent model {agent_model.name!r} → target model {target_model.name!r}'
         self.target = TargetRegulator.design(target_model)
-        d = agent_model.state_dim
-        self.F = np.block([[agent_model.A, np.zeros((d, d))],
-                           [np.zeros((d, d)), self.target.A_cl]])
-        self.G = np.vstack([agent_model.B, np.zeros((d, agent_model.input_dim))])
-        H = np.hstack([np.eye(d), -np.eye(d)])
-        self.Q_z = H.T @ agent_model.Q @ H
+        da, dt = agent_model.state_dim, target_model.state_dim
+        self.F = np.block([[agent_model.A, np.zeros((da, dt))],
+                           [np.zeros((dt, da)), self.target.A_cl]])
+        self.G = np.vstack([agent_model.B, np.zeros((dt, agent_model.input_dim))])
+        self.state_tracking = agent_model.state_names == target_model.state_names
+        if self.state_tracking:
+            H = np.hstack([np.eye(da), -np.eye(dt)])
+            self.Q_z = H.T @ agent_model.Q @ H
+            self.M = None
+            self._check_shared_rest_states()
+        else:
+            if agent_model.output_names != target_model.output_names:
+                raise TrackingError(
+                    f'{self.pair_name}: the outputs differ ({",".join(agent_model.output_names)}'
+                    f' vs {",".join(target_model.output_names)}); output tracking needs both '
+                    'models to name the same outputs (C, output_names)')
+            H = np.hstack([agent_model.C, -target_model.C])
+            self.Q_z = H.T @ agent_model.Q_e @ H
+            self.Q_z[:da, :da] += agent_model.Q_self
+            self.M = self._rest_state_map()
+        self.T_z = self._reduction()
+        self._check_trackable()
+
+    def _check_shared_rest_states(self):
+        """State tracking shifts the agent by g: every target rest state must be one of
+        the agent's too (A_a g = 0), or the affine term would be lost."""
+        a, t = self.agent_model, self.target_model
+        goals = null_space(t.A)
+        residual = a.A @ goals
+        if goals.size and np.abs(residual).max() > 1e-9 * max(1.0, np.abs(a.A).max()):
+            column = int(np.argmax(np.abs(residual).max(axis=0)))
+            direction = ', '.join(f'{name}={value:.3g}' for name, value in
+                                  zip(t.state_names, goals[:, column]) if abs(value) > 1e-9)
+            raise TrackingError(f'{self.pair_name}: the target rest state direction '
+                                f'({direction}) is no rest state of the agent (A_a g ≠ 0)')
+
+    def _rest_state_map(self) -> np.ndarray:
+        """M (d_a, d_t) with A_a M g = 0 and C_a M g = C_t g for every rest state g."""
+        a, t = self.agent_model, self.target_model
+        goals = null_space(t.A)                              # (d_t, k) rest states of t
+        lhs = np.vstack([a.A, a.C])
+        rhs = np.vstack([np.zeros((a.state_dim, goals.shape[1])), t.C @ goals])
+        X = np.linalg.lstsq(lhs, rhs, rcond=None)[0]
+        residual = lhs @ X - rhs
+        scale = max(1.0, np.abs(lhs).max()) * max(1.0, np.abs(X).max())
+        bad = np.abs(residual) > 1e-9 * scale
+        if bad.any():
+            row, column = np.argwhere(bad)[0]
+            direction = ', '.join(f'{name}={value:.3g}' for name, value in
+                                  zip(t.state_names, goals[:, column]) if abs(value) > 1e-9)
+            what = (f'rest (row {a.state_names[row]} of A_a x̄ ≠ 0)' if row < a.state_dim
+                    else f'output {a.output_names[row - a.state_dim]}')
+            raise TrackingError(
+                f'{self.pair_name}: no rest state x̄ of the agent (A_a x̄ = 0) has the output '
+                f'of the target goal direction ({direction}); the {what} cannot match')
+        return X @ goals.T
+
+    def _reduction(self):
+        """Orthonormal T_z projecting out the agent's free rest directions, or None.
+
+        A direction δ with A_a δ = 0 that the cost does not see moves x̄ without changing
+        the stage cost or the rest of the dynamics; the CARE has no stabilizing solution
+        along it, and the optimal cost does not depend on it.
+        """
+        da = self.agent_model.state_dim
+        free = null_space(np.vstack([self.agent_model.A, self.Q_z[:da, :da]]))
+        if free.shape[1] == 0:
+            return None
+        T = null_space(free.T)
+        dt = self.target_model.state_dim
+        T_z = np.zeros((da + dt, T.shape[1] + dt))
+        T_z[:da, :T.shape[1]] = T
+        T_z[da:, T.shape[1]:] = np.eye(dt)
+        return T_z
+
+    def _reduced(self, matrix: np.ndarray, sides: str = 'both') -> np.ndarray:
+        if self.T_z is None:
+            return matrix
+        return self.T_z.T @ matrix @ self.T_z if sides == 'both' else self.T_z.T @ matrix
+
+    def _lifted(self, P_r: np.ndarray, K_r: np.ndarray):
+        if self.T_z is None:
+            return P_r, K_r
+        return self.T_z @ P_r @ self.T_z.T, K_r @ self.T_z.T
+
+    def _mode_name(self, vector: np.ndarray) -> str:
+        full = vector if self.T_z is None else self.T_z @ vector
+        names = ([f'agent {n}' for n in self.agent_model.state_names]
+                 + [f'target {n}' for n in self.target_model.state_names])
+        weights = np.abs(full)
+        order = [i for i in np.argsort(-weights) if weights[i] > 0.1 * weights.max()]
+        return ', '.join(names[i] for i in order[:4])
+
+    def _check_trackable(self):
+        """Refuse a pair whose Riccati solution would not be the optimal cost."""
+        F, G, Q = self._reduced(self.F), self._reduced(self.G, 'left'), self._reduced(self.Q_z)
+        shifted = (lambda lam: F - lam * np.eye(len(F)))
+        lam = _uncontrollable_mode(F, G)
+        if lam is not None:      # a left eigenvector wᴴ [F − λI, G] = 0
+            vector = np.linalg.svd(np.hstack([shifted(lam), G]).conj().T)[2][-1]
+            raise TrackingError(
+                f'{self.pair_name} is not stabilizable: the mode λ = {_format_eigenvalue(lam)}'
+                f' ({self._mode_name(vector)}) has Re(λ) ≥ 0 and u cannot reach it')
+        lam = _uncontrollable_mode(F.T, Q.T)
+        if lam is not None:      # a right eigenvector [F − λI; Q] v = 0
+            vector = np.linalg.svd(np.vstack([shifted(lam), Q]))[2][-1]
+            raise TrackingError(
+                f'{self.pair_name} is not detectable: the mode λ = {_format_eigenvalue(lam)}'
+                f' ({self._mode_name(vector)}) has Re(λ) ≥ 0 and the cost cannot see it')
 
     @property
     def state_dim(self) -> int:
         return self.agent_model.state_dim
 
+    def rest_states(self, goals) -> np.ndarray:
+        """The agent's rest states x̄ (k, d_a) matching goals (k, d_t): x̄ = M g."""
+        return goals if self.M is None else goals @ self.M.T
+
     def shifted(self, agent_states, target_states, goals) -> np.ndarray:
-        """Shifted augmented states (k, 2d) for paired rows of (k, d) inputs."""
-        return np.hstack([agent_states - goals, target_states - goals])
+        """Shifted augmented states (k, d_a + d_t) for paired rows (k, d_a), (k, d_t)."""
+        return np.hstack([agent_states - self.rest_states(goals), target_states - goals])
 
     def control(self, agent_states, target_states, goals) -> np.ndarray:
-        """Policy inputs (k, du) for paired agent, target and goal rows (k, d)."""
+        """Policy inputs (k, du) for paired agent (k, d_a), target and goal rows (k, d_t)."""
         return -self.shifted(agent_states, target_states, goals) @ self.K.T
 
     def pair_costs(self, agent_states, target_states, goals) -> np.ndarray:
@@ -165,22 +298,23 @@ class _LQTBase:
 
         Parameters
         ----------
-        agent_states : array (n, d)
-        target_states, goals : array (m, d)
+        agent_states : array (n, d_a)
+        target_states, goals : array (m, d_t)
         out : array (n, m), optional
             Written in place (saves one n·m allocation for large swarms).
         """
         d = self.state_dim
         centre = goals.mean(axis=0)
-        X = agent_states - centre
+        X = agent_states - self.rest_states(centre)
         Y = target_states - centre
         Gc = goals - centre
+        Ga = self.rest_states(Gc)                              # x̄_j − x̄(centre), (m, d_a)
         P11, P12, P22 = self.P[:d, :d], self.P[:d, d:], self.P[d:, d:]
         Yt = Y - Gc
-        W = 2.0 * (Yt @ P12.T - Gc @ P11)                      # (m, d)
+        W = 2.0 * (Yt @ P12.T - Ga @ P11)                      # (m, d_a)
         a = np.einsum('ni,ij,nj->n', X, P11, X)
-        b = (np.einsum('mi,ij,mj->m', Gc, P11, Gc)
-             - 2.0 * np.einsum('mi,ij,mj->m', Gc, P12, Yt)
+        b = (np.einsum('mi,ij,mj->m', Ga, P11, Ga)
+             - 2.0 * np.einsum('mi,ij,mj->m', Ga, P12, Yt)
              + np.einsum('mi,ij,mj->m', Yt, P22, Yt))
         C = np.matmul(X, W.T, out=out)
         C += a[:, None]
@@ -188,24 +322,25 @@ class _LQTBase:
         return C
 
     def closed_loop_poles(self) -> np.ndarray:
-        """Continuous poles of the agent's tracking closed loop F − G K (2d,)."""
-        return np.linalg.eigvals(self.F - self.G @ self.K)
+        """Continuous poles of the tracking closed loop F − G K, free rest directions
+        (one pole 0 each, which the cost does not see) left out."""
+        return np.linalg.eigvals(self._reduced(self.F - self.G @ self.K))
 
 
 class ContinuousLQT(_LQTBase):
-    """Continuous infinite-horizon LQT: CARE on (F, G, HᵀQH, R)."""
+    """Continuous infinite-horizon LQT: CARE on (F, G, Q_z, R)."""
 
     mode = 'continuous'
 
     def __init__(self, agent_model: LinearModel, target_model: LinearModel):
         self._setup(agent_model, target_model)
-        P, _, K = _control().care(self.F, self.G, self.Q_z, agent_model.R)
-        self.P = np.asarray(P)
-        self.P = 0.5 * (self.P + self.P.T)
-        self.K = np.asarray(K)
+        P, _, K = _control().care(self._reduced(self.F), self._reduced(self.G, 'left'),
+                                  self._reduced(self.Q_z), agent_model.R)
+        P = np.asarray(P)
+        self.P, self.K = self._lifted(0.5 * (P + P.T), np.asarray(K))
 
     def stage_cost(self, z: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """Instantaneous cost e'Qe + u'Ru (k,) for z̃ (k, 2d) and u (k, du)."""
+        """Instantaneous cost e'Qe + u'Ru (k,) for z̃ (k, d_a + d_t) and u (k, du)."""
         return (np.einsum('ki,ij,kj->k', z, self.Q_z, z)
                 + np.einsum('ki,ij,kj->k', u, self.agent_model.R, u))
 
@@ -222,9 +357,9 @@ class DigitalLQT(_LQTBase):
     ----------
     period : float
         Controller period h (s).
-    Phi, Gamma : arrays (2d, 2d), (2d, du)
+    Phi, Gamma : arrays (n, n), (n, du), n = d_a + d_t
         Exact ZOH discretization of (F, G).
-    W : array (2d + du, 2d + du)
+    W : array (n + du, n + du)
         ∫₀ʰ stage cost weight: interval cost = [z̃; u]ᵀ W [z̃; u].
     """
 
@@ -239,18 +374,21 @@ class DigitalLQT(_LQTBase):
                                                 self.period)
         n = self.F.shape[0]
         Q1, N1, R1 = self.W[:n, :n], self.W[:n, n:], self.W[n:, n:]
-        P, _, K = _control().dare(self.Phi, self.Gamma, Q1, R1, S=N1)
-        self.P = np.asarray(P)
-        self.P = 0.5 * (self.P + self.P.T)
-        self.K = np.asarray(K)
-        radius = np.abs(np.linalg.eigvals(self.Phi - self.Gamma @ self.K)).max()
+        # The free rest directions are invariant under Φ and cost nothing over an
+        # interval, so the DARE is solved in the reduced basis like the CARE.
+        Phi, Gamma = self._reduced(self.Phi), self._reduced(self.Gamma, 'left')
+        P, _, K = _control().dare(Phi, Gamma, self._reduced(Q1), R1,
+                                  S=self._reduced(N1, 'left'))
+        P, K = np.asarray(P), np.asarray(K)
+        radius = np.abs(np.linalg.eigvals(Phi - Gamma @ K)).max()
+        self.P, self.K = self._lifted(0.5 * (P + P.T), K)
         if not radius < 1.0:
-            raise ModelError(f'the digital LQT of {agent_model.name!r} at control_period '
+            raise ModelError(f'the digital LQT of {self.pair_name} at control_period '
                              f'{period} s is unstable (spectral radius {radius:.4f})')
         self.spectral_radius = float(radius)
 
     def interval_cost(self, z: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """Exact ∫ over one period of e'Qe + u'Ru (k,), from z̃ (k, 2d) held u (k, du)."""
+        """Exact ∫ over one period of e'Qe + u'Ru (k,), from z̃ (k, d_a + d_t) held u (k, du)."""
         w = np.hstack([z, u])
         return np.einsum('ki,ij,kj->k', w, self.W, w)
 

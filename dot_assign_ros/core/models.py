@@ -3,6 +3,11 @@
 A model is ``ẋ = A x + B u`` with a quadratic tracking weight ``Q`` on the
 state error and ``R`` on the input. Positions are the state components named
 by ``position_indices`` (metres, REP-103); every built-in has them first.
+
+A model also names its tracked outputs ``C x`` (``output_names``, weight ``Q_e``),
+which an agent tracks when its target is of a model with another state vector
+(:mod:`dot_assign_ros.core.lqt`, output tracking); ``Q_self`` weighs the agent's own
+state about its rest state there. By default C = I, Q_e = Q, Q_self = 0.
 """
 
 from __future__ import annotations
@@ -17,6 +22,7 @@ __all__ = [
     'double_integrator',
     'linearized_quadcopter',
     'BUILTIN_MODELS',
+    'WORLD_POSITION_VELOCITY',
     'get_model',
     'model_from_dict',
     'model_to_dict',
@@ -38,6 +44,13 @@ def _finite_matrix(name: str, value, shape=None) -> np.ndarray:
     if not np.all(np.isfinite(array)):
         raise ModelError(f'{name} contains NaN or inf: {array.tolist()}')
     return array
+
+
+def _check_psd(name: str, weight: np.ndarray) -> None:
+    if not np.allclose(weight, weight.T):
+        raise ModelError(f'{name} must be symmetric')
+    if np.linalg.eigvalsh(weight).min() < -1e-9 * max(1.0, np.abs(weight).max()):
+        raise ModelError(f'{name} must be positive semi-definite')
 
 
 def _uncontrollable_mode(A: np.ndarray, B: np.ndarray, tol: float = 1e-9):
@@ -83,6 +96,18 @@ class LinearModel:
     position_indices : tuple of 3 ints
         State components that are the x, y, z position in metres.
     state_names, input_names : tuple of str
+    C : array (p, d), optional
+        Tracked outputs ``C x`` (default I: the state itself).
+    Q_e : array (p, p), optional
+        Symmetric PSD weight on the output error ``C_a x − C_t y`` when this model's
+        agent tracks a target of another state vector (default ``Q``).
+    Q_self : array (d, d), optional
+        Symmetric PSD weight on the agent's own state about its rest state x̄ in that
+        case (default 0). It must not weigh a direction in which x̄ is free (e.g. yaw
+        at hover), or the cost would depend on the choice of x̄.
+    output_names : tuple of str, optional
+        Names of the p outputs (default ``state_names``); two models' outputs are
+        matched by these names.
     """
 
     name: str
@@ -93,6 +118,10 @@ class LinearModel:
     position_indices: tuple = (0, 1, 2)
     state_names: tuple = field(default=())
     input_names: tuple = field(default=())
+    C: np.ndarray | None = None
+    Q_e: np.ndarray | None = None
+    Q_self: np.ndarray | None = None
+    output_names: tuple = field(default=())
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name:
@@ -107,14 +136,22 @@ class LinearModel:
         du = B.shape[1]
         Q = _finite_matrix(f'{self.name}.Q', self.Q, (d, d))
         R = _finite_matrix(f'{self.name}.R', self.R, (du, du))
-        if not np.allclose(Q, Q.T):
-            raise ModelError(f'{self.name}.Q must be symmetric')
+        _check_psd(f'{self.name}.Q', Q)
         if not np.allclose(R, R.T):
             raise ModelError(f'{self.name}.R must be symmetric')
-        if np.linalg.eigvalsh(Q).min() < -1e-9 * max(1.0, np.abs(Q).max()):
-            raise ModelError(f'{self.name}.Q must be positive semi-definite')
         if np.linalg.eigvalsh(R).min() <= 0:
             raise ModelError(f'{self.name}.R must be positive definite')
+        C = np.eye(d) if self.C is None else _finite_matrix(f'{self.name}.C', self.C)
+        if C.shape[1:] != (d,) or C.shape[0] < 1:
+            raise ModelError(f'{self.name}.C must have shape (p, {d}) with p ≥ 1, got '
+                             f'{C.shape}')
+        p = C.shape[0]
+        Q_e = Q if self.Q_e is None else _finite_matrix(f'{self.name}.Q_e', self.Q_e,
+                                                        (p, p))
+        Q_self = (np.zeros((d, d)) if self.Q_self is None
+                  else _finite_matrix(f'{self.name}.Q_self', self.Q_self, (d, d)))
+        for label, weight in (('Q_e', Q_e), ('Q_self', Q_self)):
+            _check_psd(f'{self.name}.{label}', weight)
         positions = tuple(int(i) for i in self.position_indices)
         if len(positions) != 3 or not all(0 <= i < d for i in positions):
             raise ModelError(
@@ -126,6 +163,12 @@ class LinearModel:
             raise ModelError(f'{self.name}.state_names must have {d} names')
         if len(input_names) != du:
             raise ModelError(f'{self.name}.input_names must have {du} names')
+        output_names = (tuple(self.output_names) if self.output_names
+                        else state_names if self.C is None
+                        else tuple(f'y{i}' for i in range(p)))
+        if len(output_names) != p:
+            raise ModelError(f'{self.name}.output_names must have {p} names (rows of C), '
+                             f'got {len(output_names)}')
         lam = _uncontrollable_mode(A, B)
         if lam is not None:
             raise ModelError(f'model {self.name!r} is not stabilizable: (A, B) has an '
@@ -135,12 +178,16 @@ class LinearModel:
         if lam is not None:
             raise ModelError(f'model {self.name!r} is not detectable: (Q, A) leaves the mode '
                              f'λ = {_format_eigenvalue(lam)} with Re(λ) ≥ 0 unweighted')
-        for attr, value in (('A', A), ('B', B), ('Q', Q), ('R', R)):
+        for attr, value in (('A', A), ('B', B), ('Q', Q), ('R', R), ('C', C), ('Q_e', Q_e),
+                            ('Q_self', Q_self)):
+            if attr == 'Q_e' and value is Q:
+                value = Q.copy()
             value.setflags(write=False)
             object.__setattr__(self, attr, value)
         object.__setattr__(self, 'position_indices', positions)
         object.__setattr__(self, 'state_names', state_names)
         object.__setattr__(self, 'input_names', input_names)
+        object.__setattr__(self, 'output_names', output_names)
 
     @property
     def state_dim(self) -> int:
@@ -173,8 +220,15 @@ class LinearModel:
         return float(np.linalg.norm(self.A @ state) / max(scale, 1e-300))
 
 
+#: Output names of every built-in: world position (m) and velocity (m/s), REP-103.
+WORLD_POSITION_VELOCITY = ('x', 'y', 'z', 'vx', 'vy', 'vz')
+
+
 def double_integrator() -> LinearModel:
-    """3-D double integrator of the paper: x y z vx vy vz, inputs ax ay az (m/s²)."""
+    """3-D double integrator of the paper: x y z vx vy vz, inputs ax ay az (m/s²).
+
+    Its tracked outputs are its whole state (C = I, Q_e = Q).
+    """
     A = np.zeros((6, 6))
     A[:3, 3:] = np.eye(3)
     B = np.zeros((6, 3))
@@ -182,8 +236,7 @@ def double_integrator() -> LinearModel:
     return LinearModel(
         name='double_integrator', A=A, B=B,
         Q=np.diag([1e3, 1e3, 1e3, 0.0, 0.0, 0.0]), R=np.eye(3),
-        state_names=('x', 'y', 'z', 'vx', 'vy', 'vz'),
-        input_names=('ax', 'ay', 'az'))
+        state_names=WORLD_POSITION_VELOCITY, input_names=('ax', 'ay', 'az'))
 
 
 def linearized_quadcopter(mass: float = 0.1, Ixx: float = 0.00062, Iyy: float = 0.00113,
@@ -192,6 +245,17 @@ def linearized_quadcopter(mass: float = 0.1, Ixx: float = 0.00062, Iyy: float = 
 
     States ``x y z ψ θ φ u v w p q r`` (m, rad, m/s, rad/s); inputs
     ``f_t τx τy τz`` (N, N·m), thrust measured from the hover trim.
+
+    Tracked outputs (``C``, 6 × 12): world position and velocity ``x y z vx vy vz``,
+    the same outputs as the double integrator's state. At the linearization (hover,
+    level, ψ = 0) the body velocity ``u v w`` is the world velocity to first order, and
+    the linear model says so exactly (ẋ = u, ẏ = v, ż = w), so C picks the rows
+    x y z u v w. ``Q_e`` weighs the position error as the paper's Q does (10³ per axis,
+    velocities 0). The yaw angle ψ is free at hover (any ψ is a rest state) and no output
+    sees it, so output tracking needs ``Q_self`` on the yaw rate r (weight 1, which puts
+    the yaw-rate pole at 1/Izz ≈ 635 rad/s): without it the yaw double integrator
+    (ψ̇ = r, ṙ = τz / Izz) is a mode the cost cannot see. ψ itself stays unweighted, so
+    the hover rest state x̄ is free in ψ and the cost does not depend on it.
     """
     if Izz is None:
         Izz = 0.9 * (Ixx + Iyy)
@@ -209,8 +273,13 @@ def linearized_quadcopter(mass: float = 0.1, Ixx: float = 0.00062, Iyy: float = 
         name='quadcopter', A=A, B=B,
         Q=np.diag([1e3] * 6 + [0.0] * 6), R=np.eye(4),
         state_names=('x', 'y', 'z', 'psi', 'theta', 'phi', 'u', 'v', 'w', 'p', 'q', 'r'),
-        input_names=('f_t', 'tau_x', 'tau_y', 'tau_z'))
+        input_names=('f_t', 'tau_x', 'tau_y', 'tau_z'),
+        C=np.eye(12)[[0, 1, 2, 6, 7, 8]], Q_e=np.diag([1e3] * 3 + [0.0] * 3),
+        Q_self=np.diag([0.0] * 11 + [1.0]), output_names=WORLD_POSITION_VELOCITY)
 
+
+#: The output-tracking fields of :class:`LinearModel` (all optional in a scenario).
+OUTPUT_FIELDS = ('C', 'Q_e', 'Q_self', 'output_names')
 
 BUILTIN_MODELS = {
     'double_integrator': double_integrator,
@@ -230,8 +299,10 @@ def get_model(name: str) -> LinearModel:
 def model_from_dict(name: str, spec) -> LinearModel:
     """Build a model from a scenario entry: a built-in name or a dict of matrices.
 
-    A dict may name ``base`` (a built-in) and override ``Q`` and ``R``, or give
-    ``A, B, Q, R`` and optionally ``position_indices``, ``state_names``, ``input_names``.
+    A dict may name ``base`` (a built-in) and override any of its fields, or give
+    ``A, B, Q, R`` and optionally ``position_indices``, ``state_names``, ``input_names``
+    and the output-tracking fields ``C``, ``Q_e``, ``Q_self``, ``output_names``
+    (defaults: C = I, Q_e = Q, Q_self = 0, outputs named as the states).
     """
     if isinstance(spec, str):
         if spec not in BUILTIN_MODELS:
@@ -241,7 +312,8 @@ def model_from_dict(name: str, spec) -> LinearModel:
         return model if name == spec else _renamed(model, name)
     if not isinstance(spec, dict):
         raise ModelError(f'models.{name} must be a built-in name or a mapping, got {spec!r}')
-    known = {'base', 'A', 'B', 'Q', 'R', 'position_indices', 'state_names', 'input_names'}
+    known = {'base', 'A', 'B', 'Q', 'R', 'position_indices', 'state_names', 'input_names',
+             *OUTPUT_FIELDS}
     unknown = set(spec) - known
     if unknown:
         raise ModelError(f'models.{name} has unknown fields {sorted(unknown)}')
@@ -249,7 +321,8 @@ def model_from_dict(name: str, spec) -> LinearModel:
         base = get_model(spec['base'])
         fields = {'A': base.A, 'B': base.B, 'Q': base.Q, 'R': base.R,
                   'position_indices': base.position_indices,
-                  'state_names': base.state_names, 'input_names': base.input_names}
+                  'state_names': base.state_names, 'input_names': base.input_names,
+                  **{k: getattr(base, k) for k in OUTPUT_FIELDS}}
     else:
         missing = {'A', 'B', 'Q', 'R'} - set(spec)
         if missing:
@@ -262,15 +335,31 @@ def model_from_dict(name: str, spec) -> LinearModel:
 def _renamed(model: LinearModel, name: str) -> LinearModel:
     return LinearModel(name=name, A=model.A, B=model.B, Q=model.Q, R=model.R,
                        position_indices=model.position_indices,
-                       state_names=model.state_names, input_names=model.input_names)
+                       state_names=model.state_names, input_names=model.input_names,
+                       **{k: getattr(model, k) for k in OUTPUT_FIELDS})
 
 
 def model_to_dict(model: LinearModel):
-    """The inverse of :func:`model_from_dict`: a built-in name or plain lists."""
+    """The inverse of :func:`model_from_dict`: a built-in name or plain lists.
+
+    Output-tracking fields are written only where they differ from their defaults.
+    """
     if model.name in BUILTIN_MODELS:
         builtin = get_model(model.name)
-        if all(np.array_equal(getattr(builtin, k), getattr(model, k)) for k in 'ABQR'):
+        if (all(np.array_equal(getattr(builtin, k), getattr(model, k))
+                for k in ('A', 'B', 'Q', 'R', 'C', 'Q_e', 'Q_self'))
+                and builtin.output_names == model.output_names):
             return model.name
-    return {'A': model.A.tolist(), 'B': model.B.tolist(), 'Q': model.Q.tolist(),
+    spec = {'A': model.A.tolist(), 'B': model.B.tolist(), 'Q': model.Q.tolist(),
             'R': model.R.tolist(), 'position_indices': list(model.position_indices),
             'state_names': list(model.state_names), 'input_names': list(model.input_names)}
+    d = model.state_dim
+    if not np.array_equal(model.C, np.eye(d)):
+        spec['C'] = model.C.tolist()
+    if not np.array_equal(model.Q_e, model.Q):
+        spec['Q_e'] = model.Q_e.tolist()
+    if np.any(model.Q_self):
+        spec['Q_self'] = model.Q_self.tolist()
+    if model.output_names != model.state_names:
+        spec['output_names'] = list(model.output_names)
+    return spec

@@ -14,13 +14,16 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .assignment import distance_cost_matrix, solve_assignment
-from .lqt import ContinuousLQT, DigitalLQT, TargetRegulator
+from .lqt import ContinuousLQT, DigitalLQT, TargetRegulator, TrackingError
 from .models import ModelError
 
-__all__ = ['POLICIES', 'MODES', 'Pricing', 'Plan', 'make_plan', 'count_switches']
+__all__ = ['POLICIES', 'MODES', 'INFEASIBLE', 'Pricing', 'Plan', 'make_plan', 'count_switches']
 
 POLICIES = ('dyn', 'emd')
 MODES = ('digital', 'continuous')
+
+
+INFEASIBLE = ('error', 'inf')
 
 
 class Pricing:
@@ -32,25 +35,53 @@ class Pricing:
     mode : {'digital', 'continuous'}
     control_period : float
         Controller period h (s), used in digital mode.
+    infeasible : {'error', 'inf'}
+        A model pair whose agent cannot track the target (:class:`TrackingError`):
+        raise (default), or price it +inf so that the assignment avoids it.
     """
 
-    def __init__(self, models: dict, mode: str = 'digital', control_period: float = 0.02):
+    def __init__(self, models: dict, mode: str = 'digital', control_period: float = 0.02,
+                 infeasible: str = 'error'):
         if mode not in MODES:
             raise ValueError(f'mode must be one of {MODES}, got {mode!r}')
+        if infeasible not in INFEASIBLE:
+            raise ValueError(f'infeasible must be one of {INFEASIBLE}, got {infeasible!r}')
         self.models = dict(models)
         self.mode = mode
         self.control_period = float(control_period)
+        self.infeasible = infeasible
         self._pairs = {}
+        self._refused = {}
         self._regulators = {}
 
     def pair(self, agent_model: str, target_model: str):
-        """The LQT design (ContinuousLQT or DigitalLQT) for a model pair."""
+        """The LQT design (ContinuousLQT or DigitalLQT) for a model pair.
+
+        Raises :class:`TrackingError` for a pair that cannot be tracked, whatever
+        ``infeasible`` says (there is no policy to fly).
+        """
         key = (agent_model, target_model)
+        if key in self._refused:
+            raise self._refused[key]
         if key not in self._pairs:
             a, t = self.models[agent_model], self.models[target_model]
-            self._pairs[key] = (DigitalLQT(a, t, self.control_period)
-                                if self.mode == 'digital' else ContinuousLQT(a, t))
+            try:
+                self._pairs[key] = (DigitalLQT(a, t, self.control_period)
+                                    if self.mode == 'digital' else ContinuousLQT(a, t))
+            except TrackingError as err:
+                self._refused[key] = err
+                raise
         return self._pairs[key]
+
+    def trackable(self, agent_model: str, target_model: str) -> bool:
+        """False if the pair is refused and ``infeasible='inf'`` (it is priced +inf)."""
+        try:
+            self.pair(agent_model, target_model)
+        except TrackingError:
+            if self.infeasible == 'error':
+                raise
+            return False
+        return True
 
     def prepare(self, agent_models, target_models) -> None:
         """Design every pair (and target regulator) these models need now, once.
@@ -61,7 +92,7 @@ class Pricing:
         for target_model in set(target_models):
             self.regulator(target_model)
             for agent_model in set(agent_models):
-                self.pair(agent_model, target_model)
+                self.trackable(agent_model, target_model)
 
     def regulator(self, target_model: str) -> TargetRegulator:
         if target_model not in self._regulators:
@@ -76,53 +107,89 @@ class Pricing:
         """C (n, m): exact LQT cost of each agent tracking each target.
 
         ``agent_models`` (n,) and ``target_models`` (m,) name each row's model;
-        one block of C per model-class pair.
+        one block of C per model-class pair (+inf for a refused pair when
+        ``infeasible='inf'``).
+
+        Parameters
+        ----------
+        agent_models : sequence of str (n,)
+        agent_states : array (n, d) or dict of str → array (n_a, d_a)
+            One array when every agent model has the same state dimension; or one
+            array per model class, whose rows are that class's agents in the order
+            they appear in ``agent_models``.
+        target_models : sequence of str (m,)
+        target_states, goals : array (m, d) or dict of str → array (m_t, d_t)
+            Likewise, per target model class.
         """
-        agent_states, target_states, goals = self._check(agent_models, agent_states,
-                                                         target_models, target_states, goals)
-        agent_kinds, target_kinds = set(agent_models), set(target_models)
-        if len(agent_kinds) == 1 and len(target_kinds) == 1:   # one block: the usual swarm
-            return self.pair(agent_kinds.pop(), target_kinds.pop()).cost_matrix(
-                agent_states, target_states, goals)
-        agent_models = np.asarray(agent_models)
-        target_models = np.asarray(target_models)
+        agents = self._by_model('agent', agent_models, agent_states)
+        targets = self._by_model('target', target_models, target_states, goals)
+        if len(agents) == 1 and len(targets) == 1:     # one block: the usual swarm
+            [(a_name, (_, x))], [(t_name, (_, y, g))] = agents.items(), targets.items()
+            if self.trackable(a_name, t_name):
+                return self.pair(a_name, t_name).cost_matrix(x, y, g)
+            return np.full((len(x), len(y)), np.inf)
         C = np.empty((len(agent_models), len(target_models)))
-        for a_name in np.unique(agent_models):
-            rows = np.flatnonzero(agent_models == a_name)
-            for t_name in np.unique(target_models):
-                cols = np.flatnonzero(target_models == t_name)
-                C[np.ix_(rows, cols)] = self.pair(str(a_name), str(t_name)).cost_matrix(
-                    agent_states[rows], target_states[cols], goals[cols])
+        for a_name, (rows, x) in agents.items():
+            for t_name, (cols, y, g) in targets.items():
+                if self.trackable(a_name, t_name):
+                    C[np.ix_(rows, cols)] = self.pair(a_name, t_name).cost_matrix(x, y, g)
+                else:
+                    C[np.ix_(rows, cols)] = np.inf
         return C
 
-    def _check(self, agent_models, agent_states, target_models, target_states, goals):
-        """Validate shapes and values, naming the bad argument (ModelError)."""
-        for name in set(agent_models) | set(target_models):
+    def _by_model(self, side: str, names, states, goals=None) -> dict:
+        """Validated ``{model: (row indices, states[, goals])}`` (ModelError naming the field).
+
+        Model classes in order of first appearance; states per class as described in
+        :meth:`cost_matrix`.
+        """
+        names = list(names)
+        if not names:
+            raise ModelError('cost_matrix needs at least one agent and one target')
+        for name in names:
             if name not in self.models:
                 raise ModelError(f'unknown model {name!r}; this pricing knows '
                                  f'{sorted(self.models)}')
-        some = self.models[next(iter(agent_models))] if len(agent_models) else None
-        if some is None or not len(target_models):
-            raise ModelError('cost_matrix needs at least one agent and one target')
-        agent_states = some.check_states('agent_states', agent_states)
-        target_states = some.check_states('target_states', target_states)
-        goals = some.check_states('goals', goals)
-        for name, array, rows in (('agent_states', agent_states, len(agent_models)),
-                                  ('target_states', target_states, len(target_models)),
-                                  ('goals', goals, len(target_models))):
-            if array.ndim != 2 or array.shape[0] != rows:
-                raise ModelError(f'{name} must have shape ({rows}, {some.state_dim}), got '
-                                 f'{array.shape}')
-        return agent_states, target_states, goals
+        state_field = f'{side}_states'
+        fields = [(state_field, states)] + ([('goals', goals)] if goals is not None else [])
+        classes = list(dict.fromkeys(names))
+        rows = {c: np.array([k for k, name in enumerate(names) if name == c]) for c in classes}
+        out = {c: [rows[c]] for c in classes}
+        for field_name, value in fields:
+            if isinstance(value, dict):
+                missing = [c for c in classes if c not in value]
+                if missing:
+                    raise ModelError(f'{field_name} has no array for model {missing[0]!r}')
+                arrays = {c: self._rows(f'{field_name}[{c!r}]', c, value[c], len(rows[c]))
+                          for c in classes}
+            else:
+                dims = {self.models[c].state_dim for c in classes}
+                if len(dims) > 1:
+                    raise ModelError(f'{field_name}: models of state dimensions {sorted(dims)}'
+                                     ' need one array per model (a dict of model → states)')
+                whole = self._rows(field_name, classes[0], value, len(names))
+                arrays = {c: whole[rows[c]] if len(classes) > 1 else whole for c in classes}
+            for c in classes:
+                out[c].append(arrays[c])
+        return {c: tuple(v) for c, v in out.items()}
+
+    def _rows(self, field_name: str, model_name: str, value, count: int) -> np.ndarray:
+        model = self.models[model_name]
+        array = model.check_states(field_name, value)
+        if array.ndim != 2 or array.shape[0] != count:
+            raise ModelError(f'{field_name} must have shape ({count}, {model.state_dim}), got '
+                             f'{array.shape}')
+        return array
 
     def pair_costs(self, agent_models, agent_states, target_models, target_states, goals):
-        """Cost-to-go (k,) of paired rows (agent k tracks target k)."""
+        """Cost-to-go (k,) of paired rows (agent k tracks target k; +inf if refused)."""
         out = np.empty(len(agent_models))
         keys = list(zip(agent_models, target_models))
         for key in set(keys):
             rows = np.array([i for i, k in enumerate(keys) if k == key])
-            out[rows] = self.pair(*key).pair_costs(agent_states[rows], target_states[rows],
-                                                   goals[rows])
+            out[rows] = (self.pair(*key).pair_costs(agent_states[rows], target_states[rows],
+                                                    goals[rows])
+                         if self.trackable(*key) else np.inf)
         return out
 
 

@@ -154,8 +154,12 @@ class Scenario:
                                         f'{sorted(self.models)}')
         dims = {(mod.state_dim, mod.input_dim) for mod in self.models.values()}
         if len(dims) != 1:
-            raise ScenarioError(f'all models must share state and input dimensions, got '
-                                f'{sorted(dims)}')
+            # core.lqt prices such pairs (output tracking); World, sim and graph hold
+            # one (n, d) array per side so far.
+            raise ScenarioError(f'models of different state and input dimensions '
+                                f'{sorted(dims)} are not yet supported in the simulator and '
+                                'node graph (the pricing handles them: core.lqt output '
+                                'tracking); all models must share state and input dimensions')
         d = next(iter(dims))[0]
         for field_name, rows in (('agent_states', n), ('target_states', m),
                                  ('target_goals', m)):
