@@ -116,6 +116,15 @@ def test_small_model_is_valid():
     (dict(position_indices=(0, 1)), 'position_indices'),
     (dict(state_names=('a', 'b')), 'state_names must have 3'),
     (dict(name=''), 'name must be a non-empty string'),
+    (dict(C=np.eye(3)[:2], output_names=('a', 'b', 'c')),
+     r'toy\.output_names must have 2 names \(rows of C\), got 3'),
+    (dict(C=np.zeros((2, 4))), r'toy\.C must have shape \(p, 3\) with p ≥ 1, got \(2, 4\)'),
+    (dict(C=np.zeros((0, 3))), r'toy\.C must have shape \(p, 3\)'),
+    (dict(C=[[np.nan, 0, 0]]), r'toy\.C contains NaN'),
+    (dict(C=np.eye(3)[:2], Q_e=np.eye(3)), r'toy\.Q_e must have shape \(2, 2\)'),
+    (dict(Q_e=np.diag([1.0, -1.0, 1.0])), r'toy\.Q_e must be positive semi-definite'),
+    (dict(Q_self=[[0, 1.0, 0], [0, 0, 0], [0, 0, 0]]), r'toy\.Q_self must be symmetric'),
+    (dict(Q_self=np.eye(2)), r'toy\.Q_self must have shape \(3, 3\)'),
 ])
 def test_bad_model_is_refused_with_the_problem_named(overrides, message):
     with pytest.raises(ModelError, match=message):
@@ -168,6 +177,50 @@ def test_model_dict_round_trip():
     # A built-in name with altered weights must not serialize to the bare name.
     tweaked = model_from_dict('double_integrator', {'base': 'double_integrator',
                                                     'R': (2 * np.eye(3)).tolist()})
+    assert isinstance(model_to_dict(tweaked), dict)
+
+
+def test_output_defaults_and_builtin_outputs():
+    toy = _small()
+    np.testing.assert_array_equal(toy.C, np.eye(3))
+    np.testing.assert_array_equal(toy.Q_e, toy.Q)
+    np.testing.assert_array_equal(toy.Q_self, np.zeros((3, 3)))
+    assert toy.output_names == toy.state_names
+    assert _small(C=np.eye(3)[:1]).output_names == ('y0',)
+    di, quad = double_integrator(), linearized_quadcopter()
+    assert di.output_names == quad.output_names == ('x', 'y', 'z', 'vx', 'vy', 'vz')
+    np.testing.assert_array_equal(di.C, np.eye(6))
+    # The quadcopter's outputs are the rows x y z u v w: world position and velocity,
+    # since its linearization has ẋ = u, ẏ = v, ż = w.
+    state = np.arange(12, dtype=float)
+    np.testing.assert_array_equal(quad.C @ state, [0, 1, 2, 6, 7, 8])
+    np.testing.assert_array_equal(quad.C[3:] @ state, (quad.A @ state)[:3])
+    np.testing.assert_array_equal(quad.Q_e, np.diag([1e3] * 3 + [0.0] * 3))
+    assert np.flatnonzero(np.diag(quad.Q_self)).tolist() == [QUAD_STATES.index('r')]
+    for m in (di, quad):
+        for value in (m.C, m.Q_e, m.Q_self):
+            with pytest.raises(ValueError):
+                value[0, 0] = 1.0
+
+
+def test_output_fields_round_trip_through_a_dict():
+    spec = {'A': np.diag([-1.0, -2.0]).tolist(), 'B': np.eye(2).tolist(),
+            'Q': np.eye(2).tolist(), 'R': np.eye(2).tolist(), 'position_indices': [0, 1, 1],
+            'C': [[1.0, 0.0]], 'Q_e': [[5.0]], 'Q_self': np.diag([0.0, 2.0]).tolist(),
+            'output_names': ['x']}
+    model = model_from_dict('pair', spec)
+    back = model_to_dict(model)
+    assert back['C'] == [[1.0, 0.0]] and back['Q_e'] == [[5.0]]
+    assert back['Q_self'] == [[0.0, 0.0], [0.0, 2.0]] and back['output_names'] == ['x']
+    again = model_from_dict('pair', back)
+    for key in ('C', 'Q_e', 'Q_self'):
+        np.testing.assert_array_equal(getattr(again, key), getattr(model, key))
+    # Defaults are not written out, and a based model keeps its base's outputs.
+    assert not {'C', 'Q_e', 'Q_self', 'output_names'} & set(model_to_dict(_small()))
+    heavy_quad = model_from_dict('quad_heavy', {'base': 'quadcopter', 'R': np.eye(4) * 2})
+    np.testing.assert_array_equal(heavy_quad.C, linearized_quadcopter().C)
+    assert heavy_quad.output_names == linearized_quadcopter().output_names
+    tweaked = model_from_dict('quadcopter', {'base': 'quadcopter', 'Q_self': np.zeros((12, 12))})
     assert isinstance(model_to_dict(tweaked), dict)
 
 
