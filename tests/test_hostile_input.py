@@ -1,0 +1,337 @@
+"""Hostile input from outside the project: files that are not scenarios, parameter
+changes through the standard parameter services, commands and plans from strangers.
+
+Files go through the real command line in a subprocess; parameters and messages
+come from a separate rclpy process (this test process) on the graph's own
+topics and services, default QoS, while a real graph runs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+import numpy as np
+import pytest
+from rosgraph_msgs.msg import Clock
+import yaml
+
+from dot_assign_ros import msg_conversions as conv
+from dot_assign_ros import qos
+from dot_assign_ros.runner import GraphRun, RunStatus
+
+from dot_assign_ros.core.scenario import (builtin_scenario, MAX_FILE_BYTES, MAX_YAML_DEPTH,
+                                          Scenario, ScenarioError)
+
+from .rosutil import Observer
+from .test_faults import _clock, _finish, _logs, BadInput
+# The bad-input run of test_faults, under a name pytest does not collect twice.
+from .test_faults import test_bad_message_is_dropped_counted_and_changes_nothing as _bad_input_run
+
+#: A refusal must come back long before a graph could start (the interpreter and
+#: package imports take ~2 s of it on a loaded 2-core machine).
+FAST = 10.0
+
+
+def _run(argv, timeout=120.0):
+    start = time.monotonic()
+    proc = subprocess.run([sys.executable, '-m', *argv], capture_output=True, text=True,
+                          timeout=timeout, stdin=subprocess.DEVNULL)
+    return proc, time.monotonic() - start
+
+
+def _alias_bomb() -> str:
+    """'Billion laughs': 9 levels of 9 aliases each, 9^9 strings from 342 bytes."""
+    lines = ['a: &a ["lol","lol","lol","lol","lol","lol","lol","lol","lol"]']
+    for previous, name in zip('abcdefgh', 'bcdefghi'):
+        lines.append(f'{name}: &{name} [' + ','.join([f'*{previous}'] * 9) + ']')
+    return '\n'.join(lines) + '\n'
+
+
+def _many_agents(n: int) -> str:
+    return ('name: big\nmodels: {double_integrator: double_integrator}\n'
+            'agent_models: [' + ','.join(['double_integrator'] * n) + ']\n')
+
+
+def _with(**fields) -> str:
+    data = builtin_scenario('double_integrator', 2, seed=1, duration=0.2).to_dict()
+    data.update(fields)
+    return yaml.safe_dump(data, sort_keys=False)
+
+
+# The issue's four files, through `dot-assign run` (case, file text, what stderr must name).
+HOSTILE_FILES = [
+    ('deep nesting', '[' * 100_000, ['nesting depth']),
+    ('alias bomb', _alias_bomb(), ['aliases are not allowed', '*a', 'line 2']),
+    ('10^6 agents, 18 MB', _many_agents(10 ** 6), ['larger than the limit',
+                                                   str(MAX_FILE_BYTES)]),
+    ('seed abc', _with(seed='abc'), ['seed', "'abc'"]),
+]
+
+# More of the kind, read in process (Scenario.from_yaml is what the commands call).
+MORE_HOSTILE_FILES = [
+    ('nesting past the depth limit', '[' * (MAX_YAML_DEPTH + 1) + ']' * (MAX_YAML_DEPTH + 1),
+     [f'nested deeper than {MAX_YAML_DEPTH} levels']),
+    ('one alias', _with().replace('name: ', 'name: &n ', 1) + 'x: *n\n',
+     ['aliases are not allowed', '*n']),
+    ('seed true', _with(seed=True), ['seed', 'True']),
+    ('seed -1', _with(seed=-1), ['seed', '-1']),
+    ('seed 1.5', _with(seed=1.5), ['seed', '1.5']),
+    ('emd_exponent true', _with(emd_exponent=True), ['emd_exponent', 'True']),
+    ('name a list', _with(name=['a']), ['name', "['a']"]),
+    ('agent_models a string', _with(agent_models='double_integrator'),
+     ['agent_models must be a list', "'double_integrator'"]),
+    ('agent_models[1] a number', _with(agent_models=['double_integrator', 7]),
+     ['agent_models[1]', '7']),
+    ('model name a number', _with(models={1: 'double_integrator'}),
+     ['model names must be strings', '1']),
+    ('events a mapping', _with(events={'time': 0.1}), ['events must be a list']),
+    ('unknown event field', _with(duration=1.0, events=[
+        {'time': 0.5, 'type': 'agent_removed', 'agent': 0, 'extra': 1}]),
+     ['events[0]', "'extra'"]),
+    ('a python tag', _with() + 'x: !!python/object/apply:os.system ["true"]\n',
+     ['not valid YAML', 'python/object/apply']),
+    ('just over the size limit', 'name: x\n' + '#' * MAX_FILE_BYTES + '\n',
+     ['larger than the limit']),
+]
+
+
+@pytest.mark.parametrize('name,text,names', HOSTILE_FILES, ids=[c[0] for c in HOSTILE_FILES])
+def test_hostile_scenario_file_exits_2_at_once(tmp_path, name, text, names):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text(text)
+    logs = tmp_path / 'logs'
+    proc, took = _run(['dot_assign_ros.cli', 'run', '--scenario', str(bad), '--log-dir',
+                       str(logs)])
+    assert proc.returncode == 2, (proc.returncode, proc.stdout, proc.stderr[-2000:])
+    assert proc.stderr.startswith('dot-assign run: error: '), proc.stderr[-2000:]
+    assert 'Traceback' not in proc.stderr, proc.stderr[-2000:]
+    for expected in names:
+        assert expected in proc.stderr, (expected, proc.stderr)
+    assert 'running' not in proc.stdout and not logs.exists(), proc.stdout
+    assert took < FAST, took
+
+
+@pytest.mark.parametrize('name,text,names', MORE_HOSTILE_FILES,
+                         ids=[c[0] for c in MORE_HOSTILE_FILES])
+def test_hostile_scenario_file_is_refused_naming_the_problem(tmp_path, name, text, names):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text(text)
+    start = time.monotonic()
+    with pytest.raises(ScenarioError) as error:
+        Scenario.from_yaml(bad)
+    assert time.monotonic() - start < 1.0
+    for expected in names:
+        assert expected in str(error.value), (expected, str(error.value))
+
+
+def test_reference_refuses_bytes_that_are_not_utf8(tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_bytes(b'name: \xff\xfe\n')
+    proc, took = _run(['dot_assign_ros.cli', 'reference', '--scenario', str(bad)])
+    assert proc.returncode == 2 and 'not UTF-8' in proc.stderr, proc.stderr[-2000:]
+    assert took < FAST, took
+
+
+def test_a_node_refuses_a_hostile_scenario_file(tmp_path, domain_id, monkeypatch):
+    bad = tmp_path / 'bomb.yaml'
+    bad.write_text(_alias_bomb())
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(domain_id))
+    proc, took = _run(['dot_assign_ros.sim_node', '--ros-args', '-p', f'scenario:={bad}'])
+    assert proc.returncode == 2, (proc.returncode, proc.stderr[-2000:])
+    assert proc.stderr.startswith('sim_node: '), proc.stderr[-2000:]
+    assert 'aliases are not allowed' in proc.stderr, proc.stderr
+    assert took < 2 * FAST, took
+
+
+def test_largest_allowed_scenario_still_loads(tmp_path):
+    """The limits leave room: 1000 quadcopters chasing 1000 (the entity limit) load."""
+    from dot_assign_ros.core.scenario import MAX_ENTITIES, paper_quadcopter
+    path = paper_quadcopter(MAX_ENTITIES // 2, MAX_ENTITIES // 2).to_yaml(tmp_path / 'q.yaml')
+    assert path.stat().st_size < MAX_FILE_BYTES / 2
+    assert Scenario.from_yaml(path).num_agents == MAX_ENTITIES // 2
+
+
+# ------------------------------------------------------------------- parameters at run time
+def _call(observer, client, request, timeout: float = 20.0):
+    """The response of a service call, spun by the observer's thread; fails on timeout."""
+    done = threading.Event()
+    future = client.call_async(request)
+    future.add_done_callback(lambda _: done.set())
+    assert done.wait(timeout), f'no response from {client.srv_name} within {timeout} s'
+    return future.result()
+
+
+def _set(observer, client, name, value):
+    """``ros2 param set /sim name value``: the SetParameters call; its one result."""
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+    request = SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])
+    results = _call(observer, client, request).results
+    assert len(results) == 1
+    return results[0]
+
+
+def _events(messages, kind: str) -> int:
+    return sum(1 for m in messages.get('/sim/captures', [])
+               if conv.msg_to_event(m)['event'] == kind)
+
+
+def _wall_to_advance(observer, start: float, stop: float, timeout: float) -> float:
+    """Wall seconds the sim clock takes to go from ``start`` to ``stop`` (s of sim time)."""
+    assert observer.wait_for(lambda m: _clock(m) >= start, timeout)
+    began = time.monotonic()
+    assert observer.wait_for(lambda m: _clock(m) >= stop, timeout)
+    return time.monotonic() - began
+
+
+def test_run_time_parameters_take_effect_and_bad_values_are_refused(domain_id):
+    """What ``ros2 param set /sim …`` does, from a separate rclpy process."""
+    from rcl_interfaces.srv import SetParameters
+    scenario = builtin_scenario('double_integrator', 2, seed=3, duration=4.0)
+    observer = Observer(domain_id)
+    try:
+        observer.subscribe(Clock, '/clock', qos.CLOCK)
+        observer.subscribe(DiagnosticArray, '/sim/captures', qos.EVENTS)
+        client = observer.node.create_client(SetParameters, '/sim/set_parameters')
+        run = GraphRun(scenario, 'dyn', domain_id=domain_id, real_time=True)
+        run.start()
+        try:
+            assert observer.wait_for(lambda m: _clock(m) >= 0.2, 90.0), _logs(run)
+            assert client.wait_for_service(timeout_sec=20.0)
+            # Refused, with the reason: bad values, a wrong type, a start-up parameter.
+            for name, value, reason in (
+                    ('command_timeout', -1.0, 'command_timeout must be finite and > 0'),
+                    ('command_timeout', math.inf, 'command_timeout must be finite'),
+                    ('real_time_factor', 0.0, 'real_time_factor must be finite and > 0'),
+                    ('real_time_factor', 10, 'type'),
+                    ('scenario', 'quadcopter', 'read-only'),
+                    ('real_time', False, 'read-only')):
+                result = _set(observer, client, name, value)
+                assert not result.successful, (name, value)
+                assert reason in result.reason, (name, value, result.reason)
+            # Accepted and in force: a shorter command timeout; pacing at 1/4, then 2x
+            # (lockstep tops out near 6x here: 2x is within reach on a loaded machine).
+            assert _set(observer, client, 'command_timeout', 1.0).successful
+            paced = {}
+            for factor, start, stop in ((1.0, 0.3, 0.6), (0.25, 0.7, 1.2), (2.0, 1.3, 2.3)):
+                if factor != 1.0:
+                    result = _set(observer, client, 'real_time_factor', factor)
+                    assert result.successful, result.reason
+                paced[factor] = _wall_to_advance(observer, start, stop, 30.0) / (stop - start)
+            # Wall seconds per sim second: 1, 4, 0.5 nominally.
+            assert 0.8 < paced[1.0] < 1.6, paced
+            assert 3.5 < paced[0.25] < 5.0, paced
+            assert paced[2.0] < 0.8, paced
+            # A stopped controllers process: lost after the new timeout, not the old 5 s.
+            controllers = run.processes['controllers_0']
+            os.kill(controllers.pid, signal.SIGSTOP)
+            stopped = time.monotonic()
+            try:
+                assert observer.wait_for(lambda m: _events(m, 'lost') == 2, 30.0), _logs(run)
+                lost_after = time.monotonic() - stopped
+            finally:
+                os.kill(controllers.pid, signal.SIGCONT)
+            assert 0.9 < lost_after < 4.0, lost_after
+        finally:
+            result = _finish(run)
+    finally:
+        observer.close()
+    assert result.status == RunStatus.SUCCEEDED, result.message + _logs(run)
+    assert set(result.exit_codes.values()) == {0}, result.exit_codes
+    assert sorted(result.lost_agents) == ['agent_0', 'agent_1']
+    log = (run.log_dir / 'sim.log').read_text()
+    assert 'refused parameter change: parameter command_timeout must be finite and > 0, ' \
+           'got -1.0' in log, log[-3000:]
+
+
+# ------------------------------------------------------------------ plans as assignments
+def _made_plan(n: int, m: int, seed: int = 0):
+    from dot_assign_ros.core.planning import make_plan, Pricing
+    sc = builtin_scenario('double_integrator', n, m, seed=seed)
+    pricing = Pricing(sc.models, 'digital', sc.control_period)
+    plan = make_plan(pricing, 'dyn', 0.0, agents=list(range(n)), agent_models=sc.agent_models,
+                     agent_states=sc.agent_states, targets=list(range(m)),
+                     target_models=sc.target_models, target_states=sc.target_states,
+                     goals=sc.target_goals)
+    return sc, plan
+
+
+@pytest.mark.parametrize('n,m', [(1, 1), (3, 5), (5, 5), (7, 3), (9, 2), (4, 1)])
+def test_every_plan_the_planner_makes_passes_check_plan(n, m):
+    """The oracle: make_plan's assignments (n < m, n = m, n > m) are valid as they are,
+    whole and as each agent's part, and the balanced capacities hold."""
+    from dot_assign_ros.core.planning import check_plan
+    sc, plan = _made_plan(n, m, seed=n * 10 + m)
+    check_plan(plan, n, m, sc.control_period, active_agents=range(n), now=0.0)
+    for i in range(n):
+        part, _ = conv.msg_to_plan(conv.plan_to_msg(plan, sc.target_models, only_agent=i))
+        check_plan(part, n, m, sc.control_period, only_agent=i)
+    counts = np.bincount(list(plan.assignment.values()), minlength=m)
+    assert counts.max() <= max(1, -(-n // m)) and (n <= m or counts.min() >= n // m)
+
+
+def _changed(plan, **fields):
+    return dataclasses.replace(plan, **fields)
+
+
+BAD_PLANS = [
+    ('two agents on one target', lambda p: _changed(p, assignment={0: 0, 1: 0, 2: 2},
+                                                    unassigned_targets=[1]),
+     'over_capacity', 'targets [0] [2] agents; each must take 0..1'),
+    ('an agent without a target', lambda p: _changed(p, assignment={0: 0, 1: 1}),
+     'uncovered_agent', 'leaves agents [2] without a target'),
+    ('an active agent not covered', lambda p: _changed(p, agents=[0, 1],
+                                                       assignment={0: 0, 1: 1},
+                                                       unassigned_targets=[2]),
+     'uncovered_agent', 'does not cover active agents [2]'),
+    ('target_99', lambda p: _changed(p, assignment={**p.assignment, 0: 99}),
+     'unknown_entity', 'target_99'),
+    ('agent_99', lambda p: _changed(p, agents=[0, 1, 2, 99]), 'unknown_entity', '[99]'),
+    ('an agent listed twice', lambda p: _changed(p, agents=[0, 1, 2, 2]),
+     'inconsistent_plan', 'twice'),
+    ('assigned to an unlisted target', lambda p: _changed(p, targets=[0, 1]),
+     'inconsistent_plan', 'does not list'),
+    ('wrong unassigned targets', lambda p: _changed(p, unassigned_targets=[0]),
+     'inconsistent_plan', 'nobody takes []'),
+    ('negative plan id', lambda p: _changed(p, plan_id=-1), 'bad_plan_id', 'plan_id'),
+    ('time off the step grid', lambda p: _changed(p, time=0.013), 'bad_plan_time',
+     'multiple of the control period'),
+    ('time in the future', lambda p: _changed(p, time=1.0), 'bad_plan_time', 'after now'),
+    ('time NaN', lambda p: _changed(p, time=math.nan), 'bad_plan_time', 'finite'),
+    ('valid_until before time', lambda p: _changed(p, valid_until=0.0), 'bad_plan_time',
+     'valid_until'),
+]
+
+
+@pytest.mark.parametrize('name,change,reason,text', BAD_PLANS, ids=[c[0] for c in BAD_PLANS])
+def test_a_plan_that_is_not_an_assignment_is_refused(name, change, reason, text):
+    from dot_assign_ros.core.planning import check_plan, PlanError
+    sc, plan = _made_plan(3, 3)
+    with pytest.raises(PlanError) as error:
+        check_plan(change(plan), 3, 3, sc.control_period, active_agents=[0, 1, 2], now=0.5)
+    assert error.value.reason == reason
+    assert text in str(error.value), str(error.value)
+
+
+def _plan_sharing_target_0(sc, t):
+    from dot_assign_ros.core.planning import Plan
+    plan = Plan(policy='dyn', time=t, agents=[0, 1], targets=[0, 1], assignment={0: 0, 1: 0},
+                unassigned_targets=[1], predicted_cost=1.0, pair_costs={0: 0.5, 1: 0.5},
+                cost_matrix_time=0.0, solve_time=0.0, plan_id=7)
+    return conv.plan_to_msg(plan, list(sc.target_models))
+
+
+def test_a_plan_sharing_a_target_is_dropped_and_changes_nothing(domain_id):
+    """The issue's plan (0:0, 1:0 over 2 agents, 2 targets) on /plan from a separate
+    process: the sim drops and counts it; the run is the reference simulator's."""
+    _bad_input_run(domain_id, BadInput('plan sharing target_0', '/plan', DiagnosticArray,
+                                       qos.PLANS, _plan_sharing_target_0, '/sim',
+                                       'over_capacity', log='sim'))
