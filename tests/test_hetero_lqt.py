@@ -422,3 +422,36 @@ def test_agent_with_only_inf_pairs_is_named(backend):
     C[2] = np.inf
     with pytest.raises(AssignmentError, match='agent row 2 has no finite cost'):
         solve_assignment(C, backend=backend)
+
+
+def test_mixed_cost_factors_equal_the_dense_matrix():
+    """The low-rank factors (issue 11's sparse solver) hold the same blocks."""
+    pricing, quad = mixed_pricing()
+    agent_models, x, target_models, y, g = mixed_swarm(quad, 7, 9, seed=8)
+    dense = pricing.cost_matrix(agent_models, x, target_models, y, g)
+    factors = pricing.cost_factors(agent_models, x, target_models, y, g)
+    assert len(factors.blocks) == 4
+    np.testing.assert_allclose(factors.dense(), dense, rtol=1e-12)
+
+
+def test_plan_with_refused_pairs_stays_dense_and_avoids_them():
+    """spring → DI has no matching rest state; with infeasible='inf' the plan avoids it,
+    on the dense solver even when the sparse one is asked for (+inf has no factors)."""
+    from dot_assign_ros.core.planning import make_plan
+    models = {DI: get_model(DI), 'spring': spring_mass()}
+    pricing = Pricing(models, 'digital', 0.02, infeasible='inf')
+    agent_models = ['spring', DI, DI, 'spring']
+    target_models = [DI, 'spring', DI, 'spring']
+    rng = np.random.default_rng(5)
+    x = paper_states(DI, rng, 4, 'agent')
+    y = paper_states(DI, rng, 4, 'target')
+    g = paper_states(DI, rng, 4, 'goal')
+    g[[1, 3]] = 0.0                                   # the spring rests only at the origin
+    assert not pricing.all_trackable(agent_models, target_models)
+    with pytest.raises(TrackingError, match="'spring' → target model 'double_integrator'"):
+        pricing.cost_factors(agent_models, x, target_models, y, g)
+    plan = make_plan(pricing, 'dyn', 0.0, range(4), agent_models, x, range(4), target_models,
+                     y, g, backend='sparse')
+    assert plan.solver == 'pot' and np.isfinite(plan.predicted_cost)
+    for agent, target in plan.assignment.items():
+        assert not (agent_models[agent] == 'spring' and target_models[target] == DI)

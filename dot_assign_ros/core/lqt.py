@@ -196,6 +196,8 @@ class _LQTBase:
         """M (d_a, d_t) with A_a M g = 0 and C_a M g = C_t g for every rest state g."""
         a, t = self.agent_model, self.target_model
         goals = null_space(t.A)                              # (d_t, k) rest states of t
+        if goals.shape[1] == 0:                              # t rests only at the origin
+            return np.zeros((a.state_dim, t.state_dim))
         lhs = np.vstack([a.A, a.C])
         rhs = np.vstack([np.zeros((a.state_dim, goals.shape[1])), t.C @ goals])
         X = np.linalg.lstsq(lhs, rhs, rcond=None)[0]
