@@ -241,12 +241,34 @@ def _check_cost_matrix(C) -> np.ndarray:
     C = np.asarray(C, dtype=float)
     if C.ndim != 2 or 0 in C.shape:
         raise AssignmentError(f'cost matrix must be a non-empty 2-D array, got shape {C.shape}')
-    bad = ~np.isfinite(C)
+    bad = np.isnan(C) | (C == -np.inf)
     if bad.any():
         i, j = np.argwhere(bad)[0]
         raise AssignmentError(f'cost matrix entry C[{i}, {j}] is {C[i, j]}: costs must be '
-                              'finite')
+                              'finite, or +inf for a pair that may not be assigned')
     return C
+
+
+def _penalized(C: np.ndarray) -> np.ndarray:
+    """C with every +inf (a pair that may not be assigned) replaced by a finite penalty.
+
+    The penalty is max + (span + 1)(N + 1) over the finite entries (N = the larger
+    side), so any assignment through a +inf pair costs more than every assignment
+    avoiding all of them; :func:`solve_assignment` then refuses an optimum that still
+    uses one (no feasible assignment exists).
+    """
+    forbidden = np.isposinf(C)
+    if not forbidden.any():
+        return C
+    agent = np.flatnonzero(forbidden.all(axis=1))
+    if agent.size:
+        raise AssignmentError(f'agent row {agent[0]} has no finite cost: every target is '
+                              'infeasible for it (+inf)')
+    finite = C[~forbidden]
+    span = float(finite.max() - finite.min())
+    out = C.copy()
+    out[forbidden] = finite.max() + (span + 1.0) * (max(C.shape) + 1)
+    return out
 
 
 def _squared(C: np.ndarray):
@@ -315,16 +337,26 @@ def _solve_scipy(square: np.ndarray, forbidden) -> np.ndarray:
 
 
 def _dense_solve(C: np.ndarray, backend: str, num_iter_max: int | None):
-    """Rows (n,) → column of the dense optimum, and the solver wall time (s)."""
+    """Rows (n,) → column of the dense optimum, and the solver wall time (s).
+
+    +inf entries are pairs that may not be assigned (see :func:`_penalized`).
+    """
     n, m = C.shape
-    square, forbidden, columns = _squared(C)
+    square, forbidden, columns = _squared(_penalized(C))
     start = time.perf_counter()
     square = _reduced(square)
     if backend == 'pot':
         rows = _solve_pot(square, forbidden, num_iter_max)
     else:
         rows = _solve_scipy(square, forbidden)
-    return columns[rows[:n]], time.perf_counter() - start
+    elapsed = time.perf_counter() - start
+    agent_to_target = columns[rows[:n]]
+    chosen = C[np.arange(n), agent_to_target]
+    if np.isposinf(chosen).any():
+        i = int(np.flatnonzero(np.isposinf(chosen))[0])
+        raise AssignmentError(f'no assignment avoids every +inf pair (the optimum still '
+                              f'gives agent row {i} target column {agent_to_target[i]})')
+    return agent_to_target, elapsed
 
 
 def solve_assignment(C, backend: str = 'pot', num_iter_max: int | None = None,
@@ -334,7 +366,9 @@ def solve_assignment(C, backend: str = 'pot', num_iter_max: int | None = None,
     Parameters
     ----------
     C : array (n, m) or LowRankCost
-        Finite costs, dense or as low-rank factors.
+        Finite costs, dense or as low-rank factors; in a dense C, +inf marks a pair
+        that may not be assigned (the optimum avoids every such pair, or
+        :class:`AssignmentError` says none can).
     backend : {'pot', 'scipy', 'sparse', 'auto'}
         'sparse' needs a LowRankCost with n ≤ m; 'auto' picks it for such a cost
         with n·m ≥ AUTO_SPARSE_PAIRS and is 'pot' otherwise. The dense solvers
