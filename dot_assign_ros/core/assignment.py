@@ -47,7 +47,7 @@ from .kinds import Backend, PlanBackend, values
 
 __all__ = ['AssignmentError', 'Assignment', 'Certificate', 'CostBlock', 'LowRankCost',
            'solve_assignment', 'distance_cost_matrix', 'distance_cost_factors', 'BACKENDS',
-           'PLAN_BACKENDS', 'uses_sparse', 'warm_up']
+           'PLAN_BACKENDS', 'uses_sparse', 'warm_up', 'warm_up_dense']
 
 #: The dense solvers (exact on any n × m matrix; the sparse solver's fallback and oracle).
 BACKENDS = values(Backend)
@@ -729,6 +729,14 @@ def warm_up() -> None:
     """Compile (or load from numba's cache) the sparse solver's kernels."""
     from . import _lap_kernels
     _lap_kernels.warm_up()
+
+
+def warm_up_dense() -> None:
+    """Import the dense solvers (POT, scipy) and solve a 2 × 2 problem with each, so that a
+    node's first plan does not pay their imports (about 0.1 s)."""
+    square = np.array([[0.0, 1.0], [1.0, 0.0]])
+    for backend in BACKENDS:
+        solve_assignment(square, backend=backend)
 
 
 def distance_cost_factors(agent_positions: np.ndarray,

@@ -19,7 +19,7 @@ import time
 import numpy as np
 
 from .assignment import (CostBlock, distance_cost_factors, distance_cost_matrix, LowRankCost,
-                         solve_assignment, uses_sparse, warm_up)
+                         solve_assignment, uses_sparse, warm_up, warm_up_dense)
 from .kinds import Mode, Policy, values
 from .lqt import ContinuousLQT, DigitalLQT, TargetRegulator, TrackingError
 from .models import ModelError
@@ -104,6 +104,7 @@ class Pricing:
         if sparse or (sparse is None and uses_sparse('auto', len(agent_models),
                                                      len(target_models))):
             warm_up()
+        warm_up_dense()     # the sparse solver's fallback too
 
     def regulator(self, target_model: str) -> TargetRegulator:
         if target_model not in self._regulators:
