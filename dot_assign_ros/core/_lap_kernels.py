@@ -219,8 +219,8 @@ def shortest_augmenting_paths(indptr, indices, costs, u, v, col4row, row4col):
 
 
 @njit(cache=True, parallel=True, fastmath=True)
-def price_rows(X, alpha, Wt, beta, P, A, col_starts, centres, radii, slopes, offsets,
-               margin, threshold, count, active):
+def price_rows(X, alpha, W, beta, P, A, col_starts, centres, radii, slopes, offsets,
+               margin, kept_cols, kept_vals, rest, shift):
     """Reduced costs r_ij = α_i + β_j + x_i·w_j of every pair, by column clusters.
 
     With matching points p_i (``P`` (n, e)) and q_j, r_ij = ½‖p_i − q_j‖² + A_i + B_j.
@@ -231,35 +231,58 @@ def price_rows(X, alpha, Wt, beta, P, A, col_starts, centres, radii, slopes, off
         r_ij ≥ A_i + o_T + g_T·(p_i − c_T) − ½‖g_T‖² + ½ max(0, ‖p_i − g_T − c_T‖ − ρ_T)².
 
     A (row, cluster) pair whose bound exceeds ``margin`` is skipped; every other
-    pair is computed from the factors X (n, d), Wt (d, m). Only rows with
-    ``active[i]`` are priced (the others get row_min inf).
+    pair is computed from the factors X (n, d), W (m, d).
+
+    Each row keeps its ``count`` lowest reduced costs (``kept_cols``, ``kept_vals``
+    (n, count), −1 / inf where fewer) and a bound ``rest`` (n,) on all its other
+    pairs, in place. Between rounds v only decreases, so a row whose u rose by
+    ``shift[i]`` since it was priced has every other pair ≥ rest_i − shift_i: if
+    that exceeds ``margin``, only its kept columns are recomputed (rest = −inf
+    forces a full pricing).
 
     Returns
     -------
     row_min : array (n,)
-        min over computed pairs of row i, or the smallest skipped bound if lower.
-    violators : int array (n, count)
-        Row i's most negative columns below ``threshold``, −1 where fewer.
+        A lower bound on min_j r_ij, attained by a kept column when that is lower.
     computed : int
         Pairs computed.
+    full : int
+        Rows priced in full.
     """
     n, d = X.shape
     e = P.shape[1]
+    count = kept_cols.shape[1]
     n_clusters = col_starts.shape[0] - 1
     row_min = np.full(n, np.inf)
-    violators = np.full((n, count), -1, np.int64)
     computed = np.zeros(n, np.int64)
+    full = np.zeros(n, np.int64)
     half_g2 = np.empty(n_clusters)
     for t in range(n_clusters):
         half_g2[t] = 0.5 * np.sum(slopes[t] ** 2)
-    width_max = np.max(col_starts[1:] - col_starts[:-1])
     for i in prange(n):
-        if not active[i]:
-            continue
-        buf = np.empty(width_max)
-        kept = np.full(count, np.inf)
-        low = np.inf
         ai = alpha[i]
+        xi = X[i]
+        low = rest[i] - shift[i]
+        if low > margin:                          # the kept columns alone can violate
+            for slot in range(count):
+                c = kept_cols[i, slot]
+                if c < 0:
+                    continue
+                value = ai + beta[c]
+                for k in range(d):
+                    value += xi[k] * W[c, k]
+                kept_vals[i, slot] = value
+                if value < low:
+                    low = value
+            computed[i] = count
+            rest[i] -= shift[i]
+            row_min[i] = low
+            continue
+        full[i] = 1
+        for slot in range(count):
+            kept_cols[i, slot] = -1
+            kept_vals[i, slot] = np.inf
+        beyond = np.inf                          # least of the pairs not kept
         for t in range(n_clusters):
             linear = 0.0
             dist2 = 0.0
@@ -273,37 +296,34 @@ def price_rows(X, alpha, Wt, beta, P, A, col_starts, centres, radii, slopes, off
             if gap > 0.0:
                 bound += 0.5 * gap * gap
             if bound > margin:
-                if bound < low:
-                    low = bound
+                if bound < beyond:
+                    beyond = bound
                 continue
             c0 = col_starts[t]
-            width = col_starts[t + 1] - c0
-            computed[i] += width
-            for j in range(width):
-                buf[j] = ai + beta[c0 + j]
-            for k in range(d):
-                xk = X[i, k]
-                for j in range(width):
-                    buf[j] += xk * Wt[k, c0 + j]
-            tile_min = np.inf
-            for j in range(width):
-                if buf[j] < tile_min:
-                    tile_min = buf[j]
-            if tile_min < low:
-                low = tile_min
-            if tile_min < threshold:
-                for j in range(width):
-                    value = buf[j]
-                    if value < threshold and value < kept[count - 1]:
-                        k = count - 1                # insertion into the sorted list
-                        while k > 0 and kept[k - 1] > value:
-                            kept[k] = kept[k - 1]
-                            violators[i, k] = violators[i, k - 1]
-                            k -= 1
-                        kept[k] = value
-                        violators[i, k] = c0 + j
-        row_min[i] = low
-    return row_min, violators, computed.sum()
+            c1 = col_starts[t + 1]
+            computed[i] += c1 - c0
+            for c in range(c0, c1):
+                # one dot product per pair over W's contiguous row (8 ns per pair at
+                # d = 6; d passes over a column tile took 26 ns)
+                value = ai + beta[c]
+                for k in range(d):
+                    value += xi[k] * W[c, k]
+                if value >= kept_vals[i, count - 1]:
+                    if value < beyond:
+                        beyond = value
+                    continue
+                if kept_vals[i, count - 1] < beyond:
+                    beyond = kept_vals[i, count - 1]
+                slot = count - 1                     # insertion into the sorted list
+                while slot > 0 and kept_vals[i, slot - 1] > value:
+                    kept_vals[i, slot] = kept_vals[i, slot - 1]
+                    kept_cols[i, slot] = kept_cols[i, slot - 1]
+                    slot -= 1
+                kept_vals[i, slot] = value
+                kept_cols[i, slot] = c
+        rest[i] = beyond
+        row_min[i] = min(kept_vals[i, 0], beyond)
+    return row_min, computed.sum(), full.sum()
 
 
 def warm_up() -> None:
@@ -315,6 +335,7 @@ def warm_up() -> None:
                              np.full(2, -1, np.int64), np.full(2, -1, np.int64), 4)
     shortest_augmenting_paths(indptr, indices, costs, np.zeros(2), np.zeros(2),
                               np.full(2, -1, np.int64), np.full(2, -1, np.int64))
-    price_rows(np.zeros((2, 1)), np.zeros(2), np.zeros((1, 2)), np.zeros(2), np.zeros((2, 1)),
+    price_rows(np.zeros((2, 1)), np.zeros(2), np.zeros((2, 1)), np.zeros(2), np.zeros((2, 1)),
                np.zeros(2), np.array([0, 2], np.int64), np.zeros((1, 1)), np.zeros(1),
-               np.zeros((1, 1)), np.zeros(1), 0.0, 0.0, 2, np.ones(2, np.bool_))
+               np.zeros((1, 1)), np.zeros(1), 0.0, np.full((2, 2), -1, np.int64),
+               np.full((2, 2), np.inf), np.full(2, -np.inf), np.zeros(2))

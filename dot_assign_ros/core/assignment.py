@@ -493,7 +493,7 @@ class _BlockPricer:
     lowered to a bound, which :func:`_lap_kernels.price_rows` uses to skip clusters.
     """
 
-    ROW_LEAF, COL_LEAF = 32, 128
+    ROW_LEAF, COL_LEAF = 32, 32
 
     def __init__(self, block: CostBlock):
         self.block = block
@@ -503,7 +503,7 @@ class _BlockPricer:
         self.rows = block.rows[self.row_order]
         self.cols = block.cols[self.col_order]
         self.X = np.ascontiguousarray(block.X[self.row_order])
-        self.Wt = np.ascontiguousarray(block.W[self.col_order].T)
+        self.W = np.ascontiguousarray(block.W[self.col_order])
         self.P = np.ascontiguousarray(self.p[self.row_order])
         self.a, self.b = block.a[self.row_order], block.b[self.col_order]
         self.A = self.a + f[self.row_order]
@@ -528,18 +528,27 @@ class _BlockPricer:
         np.minimum.at(offsets, self.owner, residual)
         return slopes, offsets
 
-    def price(self, u, v, tolerance, per_row, active):
-        """Row minima (n_block,) in block row order, violating edges, pairs computed."""
+    def reset(self, per_row: int):
+        """Forget the kept columns: the next :meth:`price` prices every row in full."""
+        k = len(self.rows)
+        self.kept_cols = np.full((k, per_row), -1, np.int64)
+        self.kept_vals = np.full((k, per_row), np.inf)
+        self.rest = np.full(k, -np.inf)
+
+    def price(self, u, v, tolerance, shift):
+        """Row minima (n_block,) in block row order, violating edges, pairs computed and
+        rows priced in full; ``shift`` (n,) is each row's rise of u since its last pricing
+        (v only fell meanwhile)."""
         from . import _lap_kernels as kernels
         ur, vc = u[self.rows], v[self.cols]
         slopes, offsets = self._bounds(self.B - vc)
-        row_min, violators, computed = kernels.price_rows(
-            self.X, self.a - ur, self.Wt, self.b - vc, self.P, self.A - ur, self.col_starts,
-            self.centres, self.radii, slopes, offsets, 10 * tolerance, -tolerance, per_row,
-            active[self.rows])
-        here = np.repeat(np.arange(len(self.rows)), per_row)
-        keep = violators.ravel() >= 0
-        return row_min, self.rows[here[keep]], self.cols[violators.ravel()[keep]], int(computed)
+        row_min, computed, full = kernels.price_rows(
+            self.X, self.a - ur, self.W, self.b - vc, self.P, self.A - ur, self.col_starts,
+            self.centres, self.radii, slopes, offsets, 10 * tolerance, self.kept_cols,
+            self.kept_vals, self.rest, shift[self.rows])
+        here, slot = np.nonzero(self.kept_vals < -tolerance)
+        return (row_min, self.rows[here], self.cols[self.kept_cols[here, slot]], int(computed),
+                int(full))
 
 
 def _initial_candidates(cost: LowRankCost, pricers, neighbours: int):
@@ -567,54 +576,61 @@ def _initial_candidates(cost: LowRankCost, pricers, neighbours: int):
 def _graph(cost: LowRankCost, rows, cols):
     """CSR (indptr, indices, costs) of the unique candidate edges, rows sorted."""
     n, m = cost.shape
-    key = np.unique(rows.astype(np.int64) * m + cols)
+    key = np.sort(rows.astype(np.int64) * m + cols)     # sort + diff: 10x np.unique's hash
+    key = key[np.concatenate([[True], key[1:] != key[:-1]])]
     r, c = key // m, key % m
     indptr = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(np.bincount(r, minlength=n), out=indptr[1:])
-    return indptr, c.astype(np.int64), cost.entries(r, c), r
+    return indptr, c.astype(np.int64), cost.entries(r, c)
 
 
-def _price(pricers, u, v, tolerance, per_row, active, row_low):
-    """Price the ``active`` rows: update the lower bounds ``row_low`` (n,) of
-    min_j c_ij − u_i − v_j in place; returns the violating edges and pairs computed."""
-    add_rows, add_cols, computed = [], [], 0
-    row_low[active] = np.inf
+def _price(pricers, u, v, tolerance, shift):
+    """Lower bounds (n,) of min_j c_ij − u_i − v_j, the violating edges, pairs computed
+    and rows priced in full."""
+    row_low = np.full(len(u), np.inf)
+    add_rows, add_cols, computed, full = [], [], 0, 0
     for pricer in pricers:
-        low, r, c, count = pricer.price(u, v, tolerance, per_row, active)
-        np.minimum.at(row_low, pricer.rows, np.where(active[pricer.rows], low, np.inf))
+        low, r, c, count, rows_full = pricer.price(u, v, tolerance, shift)
+        np.minimum.at(row_low, pricer.rows, low)
         add_rows.append(r)
         add_cols.append(c)
         computed += count
-    return np.concatenate(add_rows), np.concatenate(add_cols), computed
+        full += rows_full
+    return row_low, np.concatenate(add_rows), np.concatenate(add_cols), computed, full
 
 
-def _greedy_start(indptr, indices, costs, edge_rows, n, m):
-    """Feasible duals and a partial matching on tight edges.
+#: Row visits of the augmenting row reduction per row before the shortest-path searches
+#: (each unmatched row left costs one search; at DI 10⁴, 32 leaves about 300 of 10⁴).
+ROW_REDUCTION_STEPS = 32
 
-    Column duals: for n = m the column reduction v_j = min_i c_ij; for n < m,
-    v = 0 (v ≤ 0, and = 0 on free columns, is what the certificate needs). Then
-    u_i = min_j c_ij − v_j, each row takes its tightest
-    column if that is still free, and augmenting row reduction matches more.
+
+def _greedy_start(indptr, indices, costs, n, start_v):
+    """Feasible duals and a partial matching from the column duals ``start_v`` (m,).
+
+    u_i = min_j c_ij − v_j over the candidate edges; then augmenting row reduction
+    (which only lowers v on the columns it matches) matches most rows. For n = m,
+    ``start_v`` is the column term B_j of the matching coordinates (so u, v start
+    near the optimum's: the row/column reduction would mix the large row terms into
+    v); for n < m, 0 (v ≤ 0, and = 0 on free columns, is what the certificate needs).
     """
     from . import _lap_kernels as kernels
-    v = np.zeros(m)
-    if n == m:
-        v = np.full(m, np.inf)
-        np.minimum.at(v, indices, costs)
-    reduced = costs - v[indices]
+    v = np.array(start_v, dtype=float)
+    edge_rows = np.repeat(np.arange(n), np.diff(indptr))
     u = np.full(n, np.inf)
-    np.minimum.at(u, edge_rows, reduced)
+    np.minimum.at(u, edge_rows, costs - v[indices])
     col4row = np.full(n, -1, np.int64)
-    row4col = np.full(m, -1, np.int64)
-    tight = np.flatnonzero(reduced - u[edge_rows] <= 0.0)
-    tight_rows, tight_cols = edge_rows[tight], indices[tight]
-    _, first = np.unique(tight_rows, return_index=True)          # one column per row
-    tight_rows, tight_cols = tight_rows[first], tight_cols[first]
-    _, first = np.unique(tight_cols, return_index=True)          # one row per column
-    col4row[tight_rows[first]] = tight_cols[first]
-    row4col[tight_cols[first]] = tight_rows[first]
-    kernels.augmenting_row_reduction(indptr, indices, costs, u, v, col4row, row4col, 4 * n)
+    row4col = np.full(len(v), -1, np.int64)
+    kernels.augmenting_row_reduction(indptr, indices, costs, u, v, col4row, row4col,
+                                     ROW_REDUCTION_STEPS * n)
     return u, v, col4row, row4col
+
+
+def _start_column_duals(cost: LowRankCost, pricers) -> np.ndarray:
+    """B_j = b_j + g_j of the matching coordinates (m,), the least over blocks."""
+    v = np.full(cost.shape[1], np.inf)
+    for pricer in pricers:
+        np.minimum.at(v, pricer.cols, pricer.B)
+    return v
 
 
 @dataclass
@@ -644,19 +660,18 @@ def _sparse_core(cost: LowRankCost, max_rounds: int, neighbours: int,
     timings['candidates'] = time.perf_counter() - start
     tolerance = 1e-12 * cost.scale()
     u = v = col4row = row4col = priced_u = None
-    row_low = np.full(n, np.inf)
-    freed = np.empty(0, np.int64)
     priced_pairs = 0
     history = []
     converged = False
     for rounds in range(1, max_rounds + 1):
         tick = time.perf_counter()
-        indptr, indices, costs, edge_rows = _graph(cost, rows, cols)
+        indptr, indices, costs = _graph(cost, rows, cols)
         if u is None or not square:          # n < m: a cold start keeps v = 0 on free columns
-            u, v, col4row, row4col = _greedy_start(indptr, indices, costs, edge_rows, n, m)
+            start_v = _start_column_duals(cost, pricers) if square else np.zeros(m)
+            u, v, col4row, row4col = _greedy_start(indptr, indices, costs, n, start_v)
         else:
             kernels.augmenting_row_reduction(indptr, indices, costs, u, v, col4row, row4col,
-                                             4 * n)
+                                             ROW_REDUCTION_STEPS * n)
         failed = kernels.shortest_augmenting_paths(indptr, indices, costs, u, v, col4row,
                                                    row4col)
         if failed >= 0:
@@ -664,21 +679,19 @@ def _sparse_core(cost: LowRankCost, max_rounds: int, neighbours: int,
                                   'in the candidate graph')
         tock = time.perf_counter()
         timings['solve'] += tock - tick
-        # Between rounds v only decreases, so a row whose u is unchanged since it was
-        # last priced cannot have gained a violation: price only the rows whose u moved.
-        if priced_u is None:
-            active = np.ones(n, bool)
+        if priced_u is None:                 # n < m: the cold start may raise v
+            for pricer in pricers:
+                pricer.reset(per_row)
+            shift = np.zeros(n)
         else:
-            active = u != priced_u
-            active[freed] = True
-        add_rows, add_cols, computed = _price(pricers, u, v, tolerance, per_row, active,
-                                              row_low)
+            shift = u - priced_u
+        row_low, add_rows, add_cols, computed, full = _price(pricers, u, v, tolerance, shift)
         priced_u = u.copy() if square else None
         worst = float(row_low.min())
         priced_pairs += computed
         timings['pricing'] += time.perf_counter() - tock
         history.append({'violating_rows': int(len(np.unique(add_rows))),
-                        'priced_rows': int(active.sum()), 'priced_pairs': computed,
+                        'priced_rows': full, 'priced_pairs': computed,
                         'candidate_edges': int(len(indices)), 'worst_reduced_cost': worst})
         if worst >= -tolerance:
             converged = True
