@@ -134,14 +134,31 @@ def test_round_limit_without_room_for_the_dense_fallback_raises(monkeypatch):
         solve_assignment(random_cost(300, 300, seed=600), backend='sparse', max_rounds=1)
 
 
-def test_more_agents_than_targets_is_dense_and_balanced():
-    cost = random_cost(9, 4, seed=1)
-    with pytest.raises(AssignmentError, match='backend sparse needs n ≤ m, got 9 agents > 4'):
-        solve_assignment(cost, backend='sparse')
-    result = solve_assignment(cost, backend='auto')
-    assert result.backend == 'pot'
-    assert result.objective == pytest.approx(scipy_objective(cost.dense()), rel=1e-12)
-    assert sorted(np.bincount(result.agent_to_target, minlength=4)) == [2, 2, 2, 3]
+@pytest.mark.parametrize('n, m', [(9, 4), (10, 5), (50, 7), (600, 250), (1001, 300)])
+def test_more_agents_than_targets_is_sparse_exact_and_balanced(n, m):
+    cost = random_cost(n, m, seed=n)
+    C = cost.dense()
+    result = solve_assignment(cost, backend='sparse')
+    assert result.objective == pytest.approx(scipy_objective(C), rel=1e-12)
+    assert result.objective == pytest.approx(C[np.arange(n), result.agent_to_target].sum(),
+                                             rel=1e-12)
+    counts = np.bincount(result.agent_to_target, minlength=m)
+    assert counts.min() == n // m and counts.max() == -(-n // m)
+    # the certificate is the square problem's: recheck it on that problem's dense matrix
+    square, columns = assignment.balanced_square(cost)
+    S = square.dense()
+    N = S.shape[0]
+    cert = result.certificate
+    assert cert.certified and len(cert.row_duals) == N
+    reduced = S - cert.row_duals[:, None] - cert.column_duals[None, :]
+    assert reduced.min() >= -1e-9 * np.abs(C).max()
+    assert result.objective - cert.dual_objective <= cert.gap_bound + 1e-9 * np.abs(C).max()
+    assert cert.dual_objective <= result.objective + 1e-9 * np.abs(C).max()
+    np.testing.assert_array_equal(columns[:m], np.arange(m))
+    # a dummy agent on one of the first n // m copies costs the penalty, more than the span
+    if N > n:
+        assert S[n:, :m * (n // m)].min() > C.max() - C.min()
+        assert np.all(S[n:, m * (n // m):] == 0.0)
 
 
 def test_bad_inputs_are_named():
@@ -188,7 +205,7 @@ def test_make_plan_sparse_equals_dense(policy, exponent):
 def test_auto_uses_sparse_only_for_large_factored_problems():
     assert assignment.uses_sparse('auto', 500, 500)
     assert not assignment.uses_sparse('auto', 100, 100)
-    assert not assignment.uses_sparse('auto', 600, 500)          # n > m stays dense
+    assert assignment.uses_sparse('auto', 600, 500)              # n > m too (balanced)
     assert assignment.uses_sparse('sparse', 2, 2)
     assert not assignment.uses_sparse('pot', 10 ** 5, 10 ** 5)
 
@@ -238,8 +255,6 @@ def test_cli_plan_refuses_bad_arguments(capsys):
     from dot_assign_ros.cli import main
     assert main(['plan', '--agents', '4', '--out', 'plan.txt']) == 2
     assert "--out must end in .yaml, .yml or .json, got 'plan.txt'" in capsys.readouterr().err
-    assert main(['plan', '--agents', '3', '--targets', '2', '--backend', 'sparse']) == 2
-    assert 'backend sparse needs n ≤ m, got 3 agents > 2 targets' in capsys.readouterr().err
 
 
 def test_graph_with_the_sparse_backend_publishes_the_certified_optimum(domain_id):

@@ -29,7 +29,8 @@ forming C (after Schmitzer, arXiv:1510.05466): a candidate graph of nearest
 neighbours after a covariance-matching linear map, a sparse shortest-augmenting-
 path solve that keeps duals u, v, then a check of every reduced cost
 c_ij − u_i − v_j computed in tiles from the factors; violating pairs join the
-graph and the solve is repeated (warm-started when n = m) until none violates.
+graph and the solve is repeated (warm-started when n = m) until none violates;
+n > m is first made square and still factored (:func:`balanced_square`).
 The result carries its :class:`Certificate`: by LP duality the optimum lies in
 [dual objective − n·max(0, −worst reduced cost), objective]. If no
 certificate is reached within ``max_rounds``, a dense solver takes over
@@ -47,12 +48,12 @@ from .kinds import Backend, PlanBackend, values
 
 __all__ = ['AssignmentError', 'Assignment', 'Certificate', 'CostBlock', 'LowRankCost',
            'solve_assignment', 'distance_cost_matrix', 'distance_cost_factors', 'BACKENDS',
-           'PLAN_BACKENDS', 'uses_sparse', 'warm_up', 'warm_up_dense']
+           'PLAN_BACKENDS', 'balanced_square', 'uses_sparse', 'warm_up', 'warm_up_dense']
 
 #: The dense solvers (exact on any n × m matrix; the sparse solver's fallback and oracle).
 BACKENDS = values(Backend)
-#: Every backend :func:`solve_assignment` takes: 'sparse' needs a LowRankCost with n ≤ m;
-#: 'auto' is 'sparse' for such a cost with n·m ≥ AUTO_SPARSE_PAIRS, else 'pot'.
+#: Every backend :func:`solve_assignment` takes: 'sparse' needs a LowRankCost; 'auto' is
+#: 'sparse' for such a cost with n·m ≥ AUTO_SPARSE_PAIRS, else 'pot'.
 PLAN_BACKENDS = values(PlanBackend)
 AUTO_SPARSE_PAIRS = 250_000
 #: The dense fallback (and 'pot'/'scipy' on a LowRankCost) forms C only up to this many
@@ -370,7 +371,8 @@ def solve_assignment(C, backend: str = 'pot', num_iter_max: int | None = None,
         that may not be assigned (the optimum avoids every such pair, or
         :class:`AssignmentError` says none can).
     backend : {'pot', 'scipy', 'sparse', 'auto'}
-        'sparse' needs a LowRankCost with n ≤ m; 'auto' picks it for such a cost
+        'sparse' needs a LowRankCost (n > m: :func:`balanced_square`, whose problem
+        the certificate is then about); 'auto' picks it for such a cost
         with n·m ≥ AUTO_SPARSE_PAIRS and is 'pot' otherwise. The dense solvers
         form a LowRankCost's matrix (up to DENSE_LIMIT_PAIRS entries).
     num_iter_max : int, optional
@@ -394,9 +396,6 @@ def solve_assignment(C, backend: str = 'pot', num_iter_max: int | None = None,
         if not factored:
             raise AssignmentError('backend sparse needs the cost as a LowRankCost '
                                   '(factors), got a dense array')
-        if n > m:
-            raise AssignmentError(f'backend sparse needs n ≤ m, got {n} agents > {m} '
-                                  'targets; use a dense backend')
         return _solve_sparse(C, max_rounds, fallback, num_iter_max)
     if factored:
         C = _dense_of(C)
@@ -407,8 +406,7 @@ def solve_assignment(C, backend: str = 'pot', num_iter_max: int | None = None,
 
 def uses_sparse(backend: str, n: int, m: int) -> bool:
     """Whether ``backend`` solves an n × m factored cost with the sparse solver."""
-    return backend == 'sparse' or (backend == 'auto' and n <= m
-                                   and n * m >= AUTO_SPARSE_PAIRS)
+    return backend == 'sparse' or (backend == 'auto' and n * m >= AUTO_SPARSE_PAIRS)
 
 
 def _result(agent_to_target, m, objective, backend, elapsed, certificate=None):
@@ -449,11 +447,14 @@ def _matching_coordinates(X: np.ndarray, W: np.ndarray):
         S = Z.T @ Z / len(Z)
         return S + 1e-12 * (np.trace(S) + 1e-300) * np.eye(d)
 
-    Sx, Sw = covariance(Xc), covariance(Wc)
-    root, inv_root = _symmetric_power(Sx, 0.5), _symmetric_power(Sx, -0.5)
-    T = inv_root @ _symmetric_power(root @ Sw @ root, 0.5) @ inv_root
-    p = Xc @ _symmetric_power(T, 0.5)
-    q = -Wc @ _symmetric_power(T, -0.5)
+    if Xc.any() and Wc.any():
+        Sx, Sw = covariance(Xc), covariance(Wc)
+        root, inv_root = _symmetric_power(Sx, 0.5), _symmetric_power(Sx, -0.5)
+        T = inv_root @ _symmetric_power(root @ Sw @ root, 0.5) @ inv_root
+        p = Xc @ _symmetric_power(T, 0.5)
+        q = -Wc @ _symmetric_power(T, -0.5)
+    else:                                   # a constant side (balanced_square's dummies)
+        p, q = Xc, -Wc
     f = Xc @ w_mean - 0.5 * np.einsum('nk,nk->n', p, p)
     g = float(x_mean @ w_mean) + Wc @ x_mean - 0.5 * np.einsum('mk,mk->m', q, q)
     return p, q, f, g
@@ -707,6 +708,34 @@ def _sparse_core(cost: LowRankCost, max_rounds: int, neighbours: int,
                         history=history)
 
 
+def balanced_square(cost: LowRankCost):
+    """The n > m cost as the square N × N problem of :func:`_squared`, still factored.
+
+    Target j's copy c is column c·m + j (N = m·⌈n/m⌉); the N − n dummy agents cost 0
+    on the spare (last) copies and a penalty M > the span of C on the others, so an
+    optimum never puts a dummy on one of the first ⌊n/m⌋ copies (swapping it with a
+    real agent on a spare copy would save M − (c_ij − c_is) > 0). Returns the square
+    LowRankCost and the column → target map (N,).
+    """
+    n, m = cost.shape
+    copies = -(-n // m)
+    N = m * copies
+    columns = np.tile(np.arange(m), copies)
+    offsets = np.arange(copies) * m
+    blocks = [CostBlock(block.rows, (offsets[:, None] + block.cols[None, :]).ravel(),
+                        block.a, np.tile(block.b, copies), block.X, np.tile(block.W, (copies, 1)))
+              for block in cost.blocks]
+    if N > n:
+        dummies, mandatory = np.arange(n, N), m * (n // m)
+        penalty = 2.0 * cost.scale() + 1.0
+        for cols, b in ((np.arange(mandatory), penalty), (np.arange(mandatory, N), 0.0)):
+            if len(cols):
+                blocks.append(CostBlock(dummies, cols, np.zeros(len(dummies)),
+                                        np.full(len(cols), b), np.zeros((len(dummies), 1)),
+                                        np.zeros((len(cols), 1))))
+    return LowRankCost((N, N), blocks), columns
+
+
 def _solve_sparse(cost: LowRankCost, max_rounds: int, fallback: str,
                   num_iter_max: int | None, neighbours: int = 8,
                   per_row: int = 8) -> Assignment:
@@ -714,20 +743,22 @@ def _solve_sparse(cost: LowRankCost, max_rounds: int, fallback: str,
         raise AssignmentError(f'fallback must be one of {BACKENDS}, got {fallback!r}')
     n, m = cost.shape
     start = time.perf_counter()
-    solve = _sparse_core(cost, max_rounds, neighbours, per_row)
+    square, columns = (cost, np.arange(m)) if n <= m else balanced_square(cost)
+    solve = _sparse_core(square, max_rounds, neighbours, per_row)
     if not solve.converged:
         agent_to_target, dense_time = _dense_solve(_dense_of(cost), fallback, num_iter_max)
         return _result(agent_to_target, m,
                        float(cost.entries(np.arange(n), agent_to_target).sum()),
                        f'sparse→{fallback}', time.perf_counter() - start)
     u, v, worst = solve.u, solve.v, solve.worst
-    agent_to_target = solve.col4row.copy()
-    matched = cost.entries(np.arange(n), agent_to_target)
-    objective = float(matched.sum())
+    rows = len(u)
+    matched = square.entries(np.arange(rows), solve.col4row)
+    agent_to_target = columns[solve.col4row[:n]]
+    objective = float(matched.sum())            # the dummies' matched costs are 0
     shift = max(0.0, float(v.max())) if n < m else 0.0          # make v ≤ 0 (n < m)
     u, v = u + shift, v - shift
     dual = float(u.sum() + v.sum())
-    gap = objective - dual + n * max(0.0, -worst)
+    gap = objective - dual + rows * max(0.0, -worst)
     certificate = Certificate(
         dual_objective=dual, worst_reduced_cost=worst, gap_bound=gap, rounds=solve.rounds,
         candidate_edges=solve.candidate_edges, priced_pairs=solve.priced_pairs,
