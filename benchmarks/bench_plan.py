@@ -679,6 +679,9 @@ def main(argv=None) -> int:
                         help='OpenBLAS threads in the plan, write, naive and numItermax '
                              'cases (default 1, as in the study workers)')
     parser.add_argument('--out', default=str(HERE / 'results' / 'plan.json'))
+    parser.add_argument('--dense-rows', default=None,
+                        help='a plan.json whose plan section (the dense solvers) the scaling '
+                             'figure also draws, when this run has no plan section')
     parser.add_argument('--case', help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.case:
@@ -737,7 +740,10 @@ def main(argv=None) -> int:
         tables.append(('Certified sparse plan (factors + solve)',
                        table_sparse(report['sparse'])))
         save()
-        figure_scaling(report, out.parent / 'plan_scaling.png')
+        drawn = report
+        if 'plan' not in report and args.dense_rows:
+            drawn = dict(report, plan=json.loads(Path(args.dense_rows).read_text())['plan'])
+        figure_scaling(drawn, out.parent / 'plan_scaling.png')
     if 'reduce' in args.sections:
         report['reduce'] = bench_reduce([1000] if args.quick else [1000, 5000], args.models,
                                         args.backends, timeout, log)
