@@ -466,13 +466,17 @@ def figure_scaling(report, path: Path) -> None:
     series = {}
     for row in report.get('plan', []) + report.get('sparse', []):
         if 'plan_s' in row and row.get('status') == 'ok':
-            series.setdefault((row['model'], row['backend']), []).append((row['n'],
-                                                                         row['plan_s']))
-    for (model, backend), points in sorted(series.items()):
+            series.setdefault((row['model'], row['backend'], 'wall'), []).append(
+                (row['n'], row['plan_s']))
+            if row['backend'] == 'sparse':       # CPU: what a loaded machine does not inflate
+                series.setdefault((row['model'], 'sparse', 'CPU'), []).append(
+                    (row['n'], row['plan_cpu_s']))
+    for (model, backend, clock), points in sorted(series.items()):
         points.sort()
+        name = 'sparse (certified)' if backend == 'sparse' else backend
         ax.loglog(*zip(*points), marker='o' if backend == 'sparse' else 's',
-                  linestyle='-' if backend == 'sparse' else '--',
-                  label=f'{model}, {"sparse (certified)" if backend == "sparse" else backend}')
+                  linestyle={'CPU': '-', 'wall': ':' if backend == 'sparse' else '--'}[clock],
+                  label=f'{model}, {name}, {clock}')
     ax.set_xlabel('agents n = targets m')
     ax.set_ylabel('plan time (s): cost + solve')
     ax.grid(True, which='both', alpha=0.3)
