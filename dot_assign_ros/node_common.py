@@ -13,6 +13,7 @@ Each node declares the same scenario parameters, so one ``--params-file`` (or
 
 from __future__ import annotations
 
+import faulthandler
 import functools
 import signal
 import sys
@@ -289,6 +290,9 @@ def run_nodes(prog: str, build, args=None, executor: str = Executor.EVENTS,
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
     stop = StopRequest().install()
+    # SIGUSR1 prints every thread's Python stack into the node's log, even when the main
+    # thread is stuck in C: the supervisor sends it before it escalates to SIGKILL.
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     nodes: list = []
     rclpy_executor = None

@@ -393,6 +393,9 @@ class GraphRun:
         failed = self.supervisor.failed(codes)
         if status == RunStatus.SUCCEEDED and failed:
             status, message = RunStatus.FAILED, f'non-zero exit codes {failed}'
+            for name in sorted(self.supervisor.stuck):
+                message += (f'; {name} ignored SIGINT and SIGTERM, its stacks before '
+                            f'SIGKILL:\n{self.supervisor.log_tail(name, 80)}')
         if status == RunStatus.SUCCEEDED and self.died:
             message = '; '.join(f'{n} died mid-run (exit {c}): its agents were lost'
                                 for n, c in self.died.items())

@@ -54,6 +54,7 @@ class ProcessSupervisor:
         self.processes: dict = {}
         self.restarted: dict = {}
         self.killed: set = set()
+        self.stuck: set = set()           # alive after SIGINT and SIGTERM: SIGKILLed at stop
         self.died: dict = {}              # survivable processes that died mid-run: code
         self.shm_removed: list = []       # /dev/shm files removed after dead processes
         self._shm_locks: dict = {}        # process name → Fast DDS lock files it held
@@ -207,6 +208,8 @@ class ProcessSupervisor:
             sig, wait_s = phases[phase]
             try:
                 if sent < phase:
+                    if sig == signal.SIGKILL:
+                        self._dump_stacks(procs)
                     sent, deadline = phase, time.monotonic() + wait_s
                     for proc in procs:
                         if proc.poll() is None and not (sig == signal.SIGINT
@@ -234,6 +237,20 @@ class ProcessSupervisor:
             log.close()
         self._stopped = {name: proc.returncode for name, proc in self.processes.items()}
         return dict(self._stopped)
+
+    def _dump_stacks(self, procs):
+        """SIGUSR1 to each process still alive (the nodes print their threads' stacks
+        into their logs, see ``node_common.run_nodes``); record them in ``stuck``."""
+        names = {proc: name for name, proc in self.processes.items()}
+        alive = [proc for proc in procs if proc.poll() is None]
+        for proc in alive:
+            self.stuck.add(names[proc])
+            try:
+                os.kill(proc.pid, signal.SIGUSR1)
+            except (ProcessLookupError, PermissionError):
+                pass
+        if alive:
+            time.sleep(0.5)               # faulthandler writes synchronously; let it finish
 
     def log_tail(self, name: str, lines: int = 30) -> str:
         path = self.log_dir / f'{name}.log'
