@@ -15,8 +15,11 @@ from __future__ import annotations
 
 import faulthandler
 import functools
+import os
 import signal
 import sys
+import threading
+import time
 
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.waitable import NumberOfEntities, Waitable
@@ -26,11 +29,12 @@ from . import msg_conversions as conv
 from . import topics
 from .core.kinds import Executor, values
 from .core.scenario import builtin_scenario, BUILTIN_SCENARIOS, load_scenario
+from .supervisor import TEARDOWN_MARKER
 
 __all__ = ['read_only', 'declare_scenario', 'StateChannel', 'StepBuffer', 'command_frame',
            'diagnostics_msg', 'make_executor', 'spin_until', 'run_nodes',
            'subscribe_decoded', 'subscribe_attributed', 'destroy_attributed', 'PublisherGate',
-           'limit_blas_threads', 'DropCounter', 'StopRequest', 'RunEnd']
+           'limit_blas_threads', 'DropCounter', 'StopRequest', 'ExitWatchdog', 'RunEnd']
 
 
 def read_only(description: str) -> ParameterDescriptor:
@@ -262,6 +266,40 @@ class StopRequest:
         return self.signal is not None
 
 
+class ExitWatchdog:
+    """Bounds a node's DDS teardown: the process exits ``timeout`` s after :meth:`arm`.
+
+    Seen about once in a hundred runs: a node whose work had ended cleanly (spinning
+    stopped, bag closed) stays in rclpy/Fast DDS teardown — destroying its entities or
+    deleting the participant — and ignores every signal until SIGKILL. Armed when that
+    teardown begins, a daemon thread waits ``timeout`` s; if the process is still alive
+    it prints :data:`MARKER` and every thread's stack to stderr (the node's log) and
+    exits with the code the node was going to return. The supervisor reports the marker.
+    If the teardown holds the GIL, faulthandler's C thread does the same 3 s later but
+    exits 1 (``Timeout (0:00:08)!`` in the log).
+    """
+
+    MARKER = TEARDOWN_MARKER
+
+    def __init__(self, timeout: float = 5.0):
+        self.timeout = timeout
+
+    def arm(self, exit_code: int):
+        threading.Thread(target=self._expire, args=(exit_code,), name='exit watchdog',
+                         daemon=True).start()
+        # The backstop, for a teardown stuck in C with the GIL held (no Python thread can
+        # run): faulthandler's own C thread dumps the stacks and exits 1, 3 s later.
+        faulthandler.dump_traceback_later(self.timeout + 3.0, exit=True)
+
+    def _expire(self, exit_code: int):
+        time.sleep(self.timeout)
+        print(f"{self.MARKER} in {self.timeout:g} s; every thread's stack follows; "
+              f'exiting with {exit_code} without it', file=sys.stderr, flush=True)
+        faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
+        sys.stderr.flush()
+        os._exit(exit_code)
+
+
 def spin_until(executor, done=lambda: False, stop=None):
     """Spin until ROS shuts down, ``done()`` or ``stop`` (a :class:`StopRequest`).
 
@@ -284,7 +322,7 @@ def run_nodes(prog: str, build, args=None, executor: str = Executor.EVENTS,
     node built, in this thread, before shutting rclpy down: a stop ends the run
     normally (0). ``finish(nodes, executor)`` runs after the spinning while the context
     is still up (the recorder drains there); ``close(node)`` runs for each node before
-    it is destroyed.
+    it is destroyed. The DDS teardown after the closes is bounded (:class:`ExitWatchdog`).
     """
     import rclpy
     from rclpy.executors import ExternalShutdownException
@@ -296,6 +334,7 @@ def run_nodes(prog: str, build, args=None, executor: str = Executor.EVENTS,
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     nodes: list = []
     rclpy_executor = None
+    exit_code = 0
     try:
         with limit_blas_threads():
             rclpy_executor = make_executor(executor)
@@ -303,7 +342,8 @@ def run_nodes(prog: str, build, args=None, executor: str = Executor.EVENTS,
                 build(nodes)
             except (ValueError, OSError) as err:
                 print(f'{prog}: {err}', file=sys.stderr)
-                return 2
+                exit_code = 2
+                return exit_code
             for node in nodes:
                 rclpy_executor.add_node(node)
             spin_until(rclpy_executor, lambda: done(nodes), stop)
@@ -311,24 +351,32 @@ def run_nodes(prog: str, build, args=None, executor: str = Executor.EVENTS,
                 finish(nodes, rclpy_executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except BaseException:
+        exit_code = 1                    # a crash: if the teardown hangs, still a failure
+        raise
     finally:
-        # The executor first, while the interpreter is whole: it unregisters the nodes'
-        # callbacks and stops its threads. Left to its destructor, that happens during
-        # interpreter finalization, after the nodes are gone.
-        if rclpy_executor is not None:
-            rclpy_executor.shutdown(timeout_sec=5.0)
-        for node in nodes:
-            if close is not None:
-                close(node)
-            destroy_attributed(node)
-            node.destroy_node()
-        rclpy.try_shutdown()
-        # Delete the DDS participant now, in order: rmw_shutdown only flags the context,
-        # and left to the interpreter's exit the participant's threads die wherever
-        # they are, maybe inside the shared-memory port of a peer still shutting down.
-        rclpy.get_default_context().destroy()
-        stop.uninstall()
-    return 0
+        try:
+            for node in nodes:
+                if close is not None:
+                    close(node)          # the recorder's bag: never cut short
+        finally:
+            ExitWatchdog().arm(exit_code)
+            # The executor first, while the interpreter is whole: it unregisters the
+            # nodes' callbacks and stops its threads. Left to its destructor, that
+            # happens during interpreter finalization, after the nodes are gone.
+            if rclpy_executor is not None:
+                rclpy_executor.shutdown(timeout_sec=5.0)
+            for node in nodes:
+                destroy_attributed(node)
+                node.destroy_node()
+            rclpy.try_shutdown()
+            # Delete the DDS participant now, in order: rmw_shutdown only flags the
+            # context, and left to the interpreter's exit the participant's threads die
+            # wherever they are, maybe inside the shared-memory port of a peer still
+            # shutting down.
+            rclpy.get_default_context().destroy()
+            stop.uninstall()
+    return exit_code
 
 
 def limit_blas_threads():

@@ -393,12 +393,18 @@ class GraphRun:
         failed = self.supervisor.failed(codes)
         if status == RunStatus.SUCCEEDED and failed:
             status, message = RunStatus.FAILED, f'non-zero exit codes {failed}'
-            for name in sorted(self.supervisor.stuck):
-                message += (f'; {name} ignored SIGINT and SIGTERM, its stacks before '
-                            f'SIGKILL:\n{self.supervisor.log_tail(name, 80)}')
+            for name in sorted(self.supervisor.stuck | (self.supervisor.teardown_stuck
+                                                        & set(failed))):
+                message += (f'; {name} did not exit when asked, its stacks:\n'
+                            f'{self.supervisor.log_tail(name, 80)}')
         if status == RunStatus.SUCCEEDED and self.died:
             message = '; '.join(f'{n} died mid-run (exit {c}): its agents were lost'
                                 for n, c in self.died.items())
+        stuck = sorted(self.supervisor.teardown_stuck)
+        if stuck:
+            note = (f"{', '.join(stuck)}: DDS teardown stuck after the run, ended by the "
+                    "node's exit watchdog (every thread's stack is in its log)")
+            message = f'{message}; {note}' if message else note
         summary = listener.summary if listener else None
         if math.isnan(optimum) and summary is not None:
             optimum = summary.predicted_optimum

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+import re
 import signal
 import subprocess
 import threading
@@ -26,7 +27,13 @@ import time
 
 from . import _fastdds_shm
 
-__all__ = ['ProcessSupervisor']
+__all__ = ['ProcessSupervisor', 'TEARDOWN_MARKER']
+
+# What a node's exit watchdog (node_common.ExitWatchdog) prints when it ends a stuck
+# DDS teardown.
+TEARDOWN_MARKER = '[exit watchdog] DDS teardown did not finish'
+# faulthandler.dump_traceback_later's header line, e.g. 'Timeout (0:00:08)!'.
+_FAULTHANDLER_TIMEOUT = re.compile(r'^Timeout \(\d+:\d\d:\d\d(\.\d+)?\)!$', re.MULTILINE)
 
 
 class ProcessSupervisor:
@@ -55,6 +62,7 @@ class ProcessSupervisor:
         self.restarted: dict = {}
         self.killed: set = set()
         self.stuck: set = set()           # alive after SIGINT and SIGTERM: SIGKILLed at stop
+        self.teardown_stuck: set = set()  # ended by their exit watchdog (logged the marker)
         self.died: dict = {}              # survivable processes that died mid-run: code
         self.shm_removed: list = []       # /dev/shm files removed after dead processes
         self._shm_locks: dict = {}        # process name → Fast DDS lock files it held
@@ -236,6 +244,8 @@ class ProcessSupervisor:
         for log in self._logs:
             log.close()
         self._stopped = {name: proc.returncode for name, proc in self.processes.items()}
+        self.teardown_stuck = {name for name in self.processes
+                               if self._ended_by_watchdog(self._read_log(name))}
         return dict(self._stopped)
 
     def _dump_stacks(self, procs):
@@ -252,11 +262,16 @@ class ProcessSupervisor:
         if alive:
             time.sleep(0.5)               # faulthandler writes synchronously; let it finish
 
-    def log_tail(self, name: str, lines: int = 30) -> str:
+    @staticmethod
+    def _ended_by_watchdog(log: str) -> bool:
+        return TEARDOWN_MARKER in log or _FAULTHANDLER_TIMEOUT.search(log) is not None
+
+    def _read_log(self, name: str) -> str:
         path = self.log_dir / f'{name}.log'
-        if not path.exists():
-            return ''
-        return '\n'.join(path.read_text(errors='replace').splitlines()[-lines:])
+        return path.read_text(errors='replace') if path.exists() else ''
+
+    def log_tail(self, name: str, lines: int = 30) -> str:
+        return '\n'.join(self._read_log(name).splitlines()[-lines:])
 
 
 def _signal(proc, sig):

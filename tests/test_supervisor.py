@@ -9,7 +9,9 @@ import sys
 import textwrap
 import time
 
+from dot_assign_ros.node_common import ExitWatchdog
 from dot_assign_ros.supervisor import ProcessSupervisor
+import pytest
 
 # A process that takes SIGINT and SIGTERM as requests (as every node does) and then
 # never returns to look at them: what a node stuck in C at shutdown looks like.
@@ -45,3 +47,49 @@ def test_a_process_stuck_at_stop_is_killed_and_its_stacks_are_in_its_log(tmp_pat
     assert supervisor.stuck == {'stuck'}
     log = (tmp_path / 'stuck.log').read_text()
     assert 'in stuck_in_shutdown' in log, log
+
+
+def _teardown_stuck(exit_code: int, hold_gil: bool) -> str:
+    # The watchdog armed as run_nodes arms it, then a teardown that never returns: in
+    # Python's sleep (the GIL free), or in C holding the GIL (a PyDLL call keeps it).
+    hang = 'ctypes.PyDLL(None).sleep(60)' if hold_gil else 'time.sleep(60)'
+    return textwrap.dedent(f"""
+        import ctypes, time
+        from dot_assign_ros.node_common import ExitWatchdog
+        def stuck_in_teardown():
+            {hang}
+        ExitWatchdog(timeout=0.5).arm({exit_code})
+        stuck_in_teardown()
+    """)
+
+
+@pytest.mark.parametrize('exit_code', [0, 2])
+def test_a_stuck_teardown_ends_with_the_nodes_exit_code_and_its_stacks(tmp_path, exit_code):
+    supervisor = ProcessSupervisor(dict(os.environ), tmp_path)
+    proc = supervisor.start('node', [sys.executable, '-c', _teardown_stuck(exit_code, False)])
+    assert proc.wait(30) == exit_code
+    assert supervisor.stop() == {'node': exit_code}
+    log = (tmp_path / 'node.log').read_text()
+    assert ExitWatchdog.MARKER in log and 'in stuck_in_teardown' in log, log
+    assert supervisor.teardown_stuck == {'node'}
+
+
+def test_a_teardown_stuck_holding_the_gil_is_ended_by_the_backstop(tmp_path):
+    supervisor = ProcessSupervisor(dict(os.environ), tmp_path)
+    proc = supervisor.start('node', [sys.executable, '-c', _teardown_stuck(0, True)])
+    assert proc.wait(30) == 1                       # a failure, but a prompt one
+    supervisor.stop()
+    log = (tmp_path / 'node.log').read_text()
+    assert ExitWatchdog.MARKER not in log           # the Python thread never ran
+    assert 'Timeout (0:00:03.500000)!' in log and 'in stuck_in_teardown' in log, log
+    assert supervisor.teardown_stuck == {'node'}
+
+
+def test_a_clean_exit_is_not_taken_for_a_stuck_one(tmp_path):
+    supervisor = ProcessSupervisor(dict(os.environ), tmp_path)
+    script = ('from dot_assign_ros.node_common import ExitWatchdog\n'
+              'ExitWatchdog(timeout=5.0).arm(0)\nprint("Timeout (soon)!")\n')
+    proc = supervisor.start('node', [sys.executable, '-c', script])
+    assert proc.wait(30) == 0
+    supervisor.stop()
+    assert supervisor.teardown_stuck == set()
