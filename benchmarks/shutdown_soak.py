@@ -10,7 +10,9 @@ Each run is the command line a user types (``dot-assign run --agents 10 --policy
 a subprocess, on its own ROS_DOMAIN_ID), so the whole stop path is exercised: the sim's
 summary, the runner's SIGINT to every node, each node's exit. A run counts as clean when
 the CLI exits 0, every node's exit code in its JSON result is 0 and no process of the run
-is left. A failed run's log tails are printed.
+is left. A failed run's log tails are printed. Runs in which a node's DDS teardown hung
+and its exit watchdog ended it (``node_common.ExitWatchdog``: exit code kept, stacks in
+the log) are counted apart: clean, but not silent.
 
 ``--dump-stuck S``: a node still alive ``S`` s after the summary was logged gets a
 ``py-spy dump`` (py-spy must be installed; it is a diagnosis tool, not a requirement).
@@ -30,6 +32,8 @@ import subprocess
 import sys
 import tempfile
 import time
+
+from dot_assign_ros.supervisor import ended_by_watchdog
 
 
 def processes_mentioning(text: str) -> list:
@@ -93,8 +97,11 @@ def one_run(k: int, args, root: Path) -> dict:
     except ValueError:
         result = {}
     codes = result.get('exit_codes', {})
+    watchdog = sorted(p.stem for p in log_dir.glob('*.log')
+                      if ended_by_watchdog(p.read_text(errors='replace')))
     row = {'run': k, 'exit': proc.returncode, 'status': result.get('status', '?'),
            'exit_codes': codes, 'wall_s': wall, 'leftovers': len(leftovers),
+           'watchdog': watchdog,
            'clean': proc.returncode == 0 and codes and set(codes.values()) == {0}
            and not leftovers}
     if not row['clean']:
@@ -132,7 +139,9 @@ def main(argv=None) -> int:
         rows.append(row)
         codes = ' '.join(f'{n}={c}' for n, c in row['exit_codes'].items())
         print(f'{k:>3} {row["exit"]:>4} {row["status"]:>9} {row["wall_s"]:>7.1f} '
-              f'{row["leftovers"]:>4}  {codes}', flush=True)
+              f'{row["leftovers"]:>4}  {codes}'
+              + (f'  teardown ended by watchdog: {row["watchdog"]}' if row['watchdog']
+                 else ''), flush=True)
         if not row['clean']:
             print(f'    message: {row["message"]}\n    stderr: {row["stderr"][-1500:]}')
             for name, tail in row['logs'].items():
@@ -141,10 +150,12 @@ def main(argv=None) -> int:
         for pid, dump in row.get('py_spy', {}).items():
             print(f'    --- py-spy dump of {pid}\n{dump}', flush=True)
     clean = sum(r['clean'] for r in rows)
+    watchdog = sum(bool(r['watchdog']) for r in rows)
     walls = sorted(r['wall_s'] for r in rows)
     print(f'{args.policy}: {clean}/{len(rows)} runs clean (exit 0, every node 0, nothing '
           f'left); wall {walls[0]:.1f}–{walls[-1]:.1f} s, median '
-          f'{walls[len(walls) // 2]:.1f} s', flush=True)
+          f'{walls[len(walls) // 2]:.1f} s; {watchdog} with a teardown ended by the exit '
+          'watchdog', flush=True)
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=1))
     if clean == len(rows):

@@ -27,7 +27,7 @@ import time
 
 from . import _fastdds_shm
 
-__all__ = ['ProcessSupervisor', 'TEARDOWN_MARKER']
+__all__ = ['ProcessSupervisor', 'TEARDOWN_MARKER', 'ended_by_watchdog']
 
 # What a node's exit watchdog (node_common.ExitWatchdog) prints when it ends a stuck
 # DDS teardown.
@@ -245,7 +245,7 @@ class ProcessSupervisor:
             log.close()
         self._stopped = {name: proc.returncode for name, proc in self.processes.items()}
         self.teardown_stuck = {name for name in self.processes
-                               if self._ended_by_watchdog(self._read_log(name))}
+                               if ended_by_watchdog(self._read_log(name))}
         return dict(self._stopped)
 
     def _dump_stacks(self, procs):
@@ -262,16 +262,17 @@ class ProcessSupervisor:
         if alive:
             time.sleep(0.5)               # faulthandler writes synchronously; let it finish
 
-    @staticmethod
-    def _ended_by_watchdog(log: str) -> bool:
-        return TEARDOWN_MARKER in log or _FAULTHANDLER_TIMEOUT.search(log) is not None
-
     def _read_log(self, name: str) -> str:
         path = self.log_dir / f'{name}.log'
         return path.read_text(errors='replace') if path.exists() else ''
 
     def log_tail(self, name: str, lines: int = 30) -> str:
         return '\n'.join(self._read_log(name).splitlines()[-lines:])
+
+
+def ended_by_watchdog(log: str) -> bool:
+    """Whether a node's log says its exit watchdog ended its stuck teardown."""
+    return TEARDOWN_MARKER in log or _FAULTHANDLER_TIMEOUT.search(log) is not None
 
 
 def _signal(proc, sig):

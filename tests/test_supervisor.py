@@ -40,8 +40,10 @@ def _wait_for_line(path, text, timeout=20.0):
 def test_a_process_stuck_at_stop_is_killed_and_its_stacks_are_in_its_log(tmp_path):
     supervisor = ProcessSupervisor(dict(os.environ), tmp_path)
     supervisor.start('stuck', [sys.executable, '-c', _STUCK])
-    supervisor.start('polite', [sys.executable, '-c', 'import time; time.sleep(60)'])
+    supervisor.start('polite', [sys.executable, '-c',
+                                'import time; print("ready", flush=True); time.sleep(60)'])
     assert _wait_for_line(tmp_path / 'stuck.log', 'ready')
+    assert _wait_for_line(tmp_path / 'polite.log', 'ready')
     codes = supervisor.stop(grace=0.5)
     assert codes == {'stuck': -signal.SIGKILL, 'polite': -signal.SIGINT}
     assert supervisor.stuck == {'stuck'}
