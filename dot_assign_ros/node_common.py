@@ -266,30 +266,36 @@ class StopRequest:
         return self.signal is not None
 
 
+# s a node's DDS teardown may take (ExitWatchdog); the faulthandler backstop 3 s later
+# still comes before the supervisor's SIGTERM (10 s after its SIGINT).
+TEARDOWN_TIMEOUT = 6.0
+
+
 class ExitWatchdog:
     """Bounds a node's DDS teardown: the process exits ``timeout`` s after :meth:`arm`.
 
-    Seen about once in a hundred runs: a node whose work had ended cleanly (spinning
-    stopped, bag closed) stays in rclpy/Fast DDS teardown — destroying its entities or
-    deleting the participant — and ignores every signal until SIGKILL. Armed when that
-    teardown begins, a daemon thread waits ``timeout`` s; if the process is still alive
-    it prints :data:`MARKER` and every thread's stack to stderr (the node's log) and
-    exits with the code the node was going to return. The supervisor reports the marker.
-    If the teardown holds the GIL, faulthandler's C thread does the same 3 s later but
-    exits 1 (``Timeout (0:00:08)!`` in the log).
+    Seen about once in a hundred runs (docs/FAULTS.md): a node whose work had ended
+    cleanly (spinning stopped, bag closed) stays in rclpy/Fast DDS teardown, in
+    ``Node.destroy_node`` or the participant's deletion, and ignores every signal until
+    SIGKILL. Armed when that teardown begins, a daemon thread waits ``timeout`` s; if
+    the process is still alive it prints :data:`MARKER` and every thread's stack to
+    stderr (the node's log) and exits with the code the node was going to return.
+    A teardown stuck in C *holding the GIL* (the case seen) lets no Python thread run:
+    then faulthandler's own C thread, armed for a clean end (code 0) only, prints the
+    stacks under ``Timeout (…)!`` 3 s later and exits 1, which the supervisor, reading
+    that header, takes for what it is (:func:`supervisor.ended_by_watchdog`).
     """
 
     MARKER = TEARDOWN_MARKER
 
-    def __init__(self, timeout: float = 5.0):
+    def __init__(self, timeout: float):
         self.timeout = timeout
 
     def arm(self, exit_code: int):
         threading.Thread(target=self._expire, args=(exit_code,), name='exit watchdog',
                          daemon=True).start()
-        # The backstop, for a teardown stuck in C with the GIL held (no Python thread can
-        # run): faulthandler's own C thread dumps the stacks and exits 1, 3 s later.
-        faulthandler.dump_traceback_later(self.timeout + 3.0, exit=True)
+        if exit_code == 0:
+            faulthandler.dump_traceback_later(self.timeout + 3.0, exit=True)
 
     def _expire(self, exit_code: int):
         time.sleep(self.timeout)
@@ -360,7 +366,7 @@ def run_nodes(prog: str, build, args=None, executor: str = Executor.EVENTS,
                 if close is not None:
                     close(node)          # the recorder's bag: never cut short
         finally:
-            ExitWatchdog().arm(exit_code)
+            ExitWatchdog(TEARDOWN_TIMEOUT).arm(exit_code)
             # The executor first, while the interpreter is whole: it unregisters the
             # nodes' callbacks and stops its threads. Left to its destructor, that
             # happens during interpreter finalization, after the nodes are gone.

@@ -32,8 +32,12 @@ __all__ = ['ProcessSupervisor', 'TEARDOWN_MARKER', 'ended_by_watchdog']
 # What a node's exit watchdog (node_common.ExitWatchdog) prints when it ends a stuck
 # DDS teardown.
 TEARDOWN_MARKER = '[exit watchdog] DDS teardown did not finish'
-# faulthandler.dump_traceback_later's header line, e.g. 'Timeout (0:00:08)!'.
-_FAULTHANDLER_TIMEOUT = re.compile(r'^Timeout \(\d+:\d\d:\d\d(\.\d+)?\)!$', re.MULTILINE)
+# What the exit watchdog's backstop (faulthandler.dump_traceback_later) prints: its header,
+# e.g. 'Timeout (0:00:09)!', then every thread's stack, the main one in run_nodes' teardown.
+_FAULTHANDLER_TIMEOUT = re.compile(
+    r'^Timeout \(\d+:\d\d:\d\d(\.\d+)?\)!\n'
+    r'(((Current thread|Thread) 0x[0-9a-f]+ \(most recent call first\):|  File .*|)\n)*?'
+    r'  File ".*node_common\.py", line \d+ in run_nodes$', re.MULTILINE)
 
 
 class ProcessSupervisor:
@@ -152,9 +156,13 @@ class ProcessSupervisor:
 
     def failed(self, codes: dict) -> dict:
         """The non-zero exit codes among ``codes`` of processes neither killed on purpose
-        nor survivable and dead (:attr:`died`)."""
+        nor survivable and dead (:attr:`died`), nor ended cleanly by their exit watchdog's
+        backstop (code 1 under faulthandler's ``Timeout`` header: armed for a clean end
+        only, see ``node_common.ExitWatchdog``; reported in :attr:`teardown_stuck`)."""
         return {n: c for n, c in codes.items()
-                if c != 0 and n not in self.killed and n not in self.died}
+                if c != 0 and n not in self.killed and n not in self.died
+                and not (c == 1 and n in self.teardown_stuck
+                         and _FAULTHANDLER_TIMEOUT.search(self._read_log(n)))}
 
     # ------------------------------------------------------------- dead processes
     def _note_shared_memory(self, name: str):
