@@ -13,9 +13,13 @@ Each node declares the same scenario parameters, so one ``--params-file`` (or
 
 from __future__ import annotations
 
+import faulthandler
 import functools
+import os
 import signal
 import sys
+import threading
+import time
 
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.waitable import NumberOfEntities, Waitable
@@ -25,11 +29,12 @@ from . import msg_conversions as conv
 from . import topics
 from .core.kinds import Executor, values
 from .core.scenario import builtin_scenario, BUILTIN_SCENARIOS, load_scenario
+from .supervisor import TEARDOWN_MARKER
 
 __all__ = ['read_only', 'declare_scenario', 'StateChannel', 'StepBuffer', 'command_frame',
            'diagnostics_msg', 'make_executor', 'spin_until', 'run_nodes',
            'subscribe_decoded', 'subscribe_attributed', 'destroy_attributed', 'PublisherGate',
-           'limit_blas_threads', 'DropCounter', 'StopRequest', 'RunEnd']
+           'limit_blas_threads', 'DropCounter', 'StopRequest', 'ExitWatchdog', 'RunEnd']
 
 
 def read_only(description: str) -> ParameterDescriptor:
@@ -261,6 +266,46 @@ class StopRequest:
         return self.signal is not None
 
 
+# s a node's DDS teardown may take (ExitWatchdog); the faulthandler backstop 3 s later
+# still comes before the supervisor's SIGTERM (10 s after its SIGINT).
+TEARDOWN_TIMEOUT = 6.0
+
+
+class ExitWatchdog:
+    """Bounds a node's DDS teardown: the process exits ``timeout`` s after :meth:`arm`.
+
+    Seen about once in a hundred runs (docs/FAULTS.md): a node whose work had ended
+    cleanly (spinning stopped, bag closed) stays in rclpy/Fast DDS teardown, in
+    ``Node.destroy_node`` or the participant's deletion, and ignores every signal until
+    SIGKILL. Armed when that teardown begins, a daemon thread waits ``timeout`` s; if
+    the process is still alive it prints :data:`MARKER` and every thread's stack to
+    stderr (the node's log) and exits with the code the node was going to return.
+    A teardown stuck in C *holding the GIL* (the case seen) lets no Python thread run:
+    then faulthandler's own C thread, armed for a clean end (code 0) only, prints the
+    stacks under ``Timeout (…)!`` 3 s later and exits 1, which the supervisor, reading
+    that header, takes for what it is (:func:`supervisor.ended_by_watchdog`).
+    """
+
+    MARKER = TEARDOWN_MARKER
+
+    def __init__(self, timeout: float):
+        self.timeout = timeout
+
+    def arm(self, exit_code: int):
+        threading.Thread(target=self._expire, args=(exit_code,), name='exit watchdog',
+                         daemon=True).start()
+        if exit_code == 0:
+            faulthandler.dump_traceback_later(self.timeout + 3.0, exit=True)
+
+    def _expire(self, exit_code: int):
+        time.sleep(self.timeout)
+        print(f"{self.MARKER} in {self.timeout:g} s; every thread's stack follows; "
+              f'exiting with {exit_code} without it', file=sys.stderr, flush=True)
+        faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
+        sys.stderr.flush()
+        os._exit(exit_code)
+
+
 def spin_until(executor, done=lambda: False, stop=None):
     """Spin until ROS shuts down, ``done()`` or ``stop`` (a :class:`StopRequest`).
 
@@ -283,15 +328,19 @@ def run_nodes(prog: str, build, args=None, executor: str = Executor.EVENTS,
     node built, in this thread, before shutting rclpy down: a stop ends the run
     normally (0). ``finish(nodes, executor)`` runs after the spinning while the context
     is still up (the recorder drains there); ``close(node)`` runs for each node before
-    it is destroyed.
+    it is destroyed. The DDS teardown after the closes is bounded (:class:`ExitWatchdog`).
     """
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
     stop = StopRequest().install()
+    # SIGUSR1 prints every thread's Python stack into the node's log, even when the main
+    # thread is stuck in C: the supervisor sends it before it escalates to SIGKILL.
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     nodes: list = []
     rclpy_executor = None
+    exit_code = 0
     try:
         with limit_blas_threads():
             rclpy_executor = make_executor(executor)
@@ -299,7 +348,8 @@ def run_nodes(prog: str, build, args=None, executor: str = Executor.EVENTS,
                 build(nodes)
             except (ValueError, OSError) as err:
                 print(f'{prog}: {err}', file=sys.stderr)
-                return 2
+                exit_code = 2
+                return exit_code
             for node in nodes:
                 rclpy_executor.add_node(node)
             spin_until(rclpy_executor, lambda: done(nodes), stop)
@@ -307,24 +357,32 @@ def run_nodes(prog: str, build, args=None, executor: str = Executor.EVENTS,
                 finish(nodes, rclpy_executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except BaseException:
+        exit_code = 1                    # a crash: if the teardown hangs, still a failure
+        raise
     finally:
-        # The executor first, while the interpreter is whole: it unregisters the nodes'
-        # callbacks and stops its threads. Left to its destructor, that happens during
-        # interpreter finalization, after the nodes are gone.
-        if rclpy_executor is not None:
-            rclpy_executor.shutdown(timeout_sec=5.0)
-        for node in nodes:
-            if close is not None:
-                close(node)
-            destroy_attributed(node)
-            node.destroy_node()
-        rclpy.try_shutdown()
-        # Delete the DDS participant now, in order: rmw_shutdown only flags the context,
-        # and left to the interpreter's exit the participant's threads die wherever
-        # they are, maybe inside the shared-memory port of a peer still shutting down.
-        rclpy.get_default_context().destroy()
-        stop.uninstall()
-    return 0
+        try:
+            for node in nodes:
+                if close is not None:
+                    close(node)          # the recorder's bag: never cut short
+        finally:
+            ExitWatchdog(TEARDOWN_TIMEOUT).arm(exit_code)
+            # The executor first, while the interpreter is whole: it unregisters the
+            # nodes' callbacks and stops its threads. Left to its destructor, that
+            # happens during interpreter finalization, after the nodes are gone.
+            if rclpy_executor is not None:
+                rclpy_executor.shutdown(timeout_sec=5.0)
+            for node in nodes:
+                destroy_attributed(node)
+                node.destroy_node()
+            rclpy.try_shutdown()
+            # Delete the DDS participant now, in order: rmw_shutdown only flags the
+            # context, and left to the interpreter's exit the participant's threads die
+            # wherever they are, maybe inside the shared-memory port of a peer still
+            # shutting down.
+            rclpy.get_default_context().destroy()
+            stop.uninstall()
+    return exit_code
 
 
 def limit_blas_threads():

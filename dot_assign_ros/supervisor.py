@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+import re
 import signal
 import subprocess
 import threading
@@ -26,7 +27,17 @@ import time
 
 from . import _fastdds_shm
 
-__all__ = ['ProcessSupervisor']
+__all__ = ['ProcessSupervisor', 'TEARDOWN_MARKER', 'ended_by_watchdog']
+
+# What a node's exit watchdog (node_common.ExitWatchdog) prints when it ends a stuck
+# DDS teardown.
+TEARDOWN_MARKER = '[exit watchdog] DDS teardown did not finish'
+# What the exit watchdog's backstop (faulthandler.dump_traceback_later) prints: its header,
+# e.g. 'Timeout (0:00:09)!', then every thread's stack, the main one in run_nodes' teardown.
+_FAULTHANDLER_TIMEOUT = re.compile(
+    r'^Timeout \(\d+:\d\d:\d\d(\.\d+)?\)!\n'
+    r'(((Current thread|Thread) 0x[0-9a-f]+ \(most recent call first\):|  File .*|)\n)*?'
+    r'  File ".*node_common\.py", line \d+ in run_nodes$', re.MULTILINE)
 
 
 class ProcessSupervisor:
@@ -54,6 +65,8 @@ class ProcessSupervisor:
         self.processes: dict = {}
         self.restarted: dict = {}
         self.killed: set = set()
+        self.stuck: set = set()           # alive after SIGINT and SIGTERM: SIGKILLed at stop
+        self.teardown_stuck: set = set()  # ended by their exit watchdog (logged the marker)
         self.died: dict = {}              # survivable processes that died mid-run: code
         self.shm_removed: list = []       # /dev/shm files removed after dead processes
         self._shm_locks: dict = {}        # process name → Fast DDS lock files it held
@@ -143,9 +156,13 @@ class ProcessSupervisor:
 
     def failed(self, codes: dict) -> dict:
         """The non-zero exit codes among ``codes`` of processes neither killed on purpose
-        nor survivable and dead (:attr:`died`)."""
+        nor survivable and dead (:attr:`died`), nor ended cleanly by their exit watchdog's
+        backstop (code 1 under faulthandler's ``Timeout`` header: armed for a clean end
+        only, see ``node_common.ExitWatchdog``; reported in :attr:`teardown_stuck`)."""
         return {n: c for n, c in codes.items()
-                if c != 0 and n not in self.killed and n not in self.died}
+                if c != 0 and n not in self.killed and n not in self.died
+                and not (c == 1 and n in self.teardown_stuck
+                         and _FAULTHANDLER_TIMEOUT.search(self._read_log(n)))}
 
     # ------------------------------------------------------------- dead processes
     def _note_shared_memory(self, name: str):
@@ -207,6 +224,8 @@ class ProcessSupervisor:
             sig, wait_s = phases[phase]
             try:
                 if sent < phase:
+                    if sig == signal.SIGKILL:
+                        self._dump_stacks(procs)
                     sent, deadline = phase, time.monotonic() + wait_s
                     for proc in procs:
                         if proc.poll() is None and not (sig == signal.SIGINT
@@ -233,13 +252,35 @@ class ProcessSupervisor:
         for log in self._logs:
             log.close()
         self._stopped = {name: proc.returncode for name, proc in self.processes.items()}
+        self.teardown_stuck = {name for name in self.processes
+                               if ended_by_watchdog(self._read_log(name))}
         return dict(self._stopped)
 
-    def log_tail(self, name: str, lines: int = 30) -> str:
+    def _dump_stacks(self, procs):
+        """SIGUSR1 to each process still alive (the nodes print their threads' stacks
+        into their logs, see ``node_common.run_nodes``); record them in ``stuck``."""
+        names = {proc: name for name, proc in self.processes.items()}
+        alive = [proc for proc in procs if proc.poll() is None]
+        for proc in alive:
+            self.stuck.add(names[proc])
+            try:
+                os.kill(proc.pid, signal.SIGUSR1)
+            except (ProcessLookupError, PermissionError):
+                pass
+        if alive:
+            time.sleep(0.5)               # faulthandler writes synchronously; let it finish
+
+    def _read_log(self, name: str) -> str:
         path = self.log_dir / f'{name}.log'
-        if not path.exists():
-            return ''
-        return '\n'.join(path.read_text(errors='replace').splitlines()[-lines:])
+        return path.read_text(errors='replace') if path.exists() else ''
+
+    def log_tail(self, name: str, lines: int = 30) -> str:
+        return '\n'.join(self._read_log(name).splitlines()[-lines:])
+
+
+def ended_by_watchdog(log: str) -> bool:
+    """Whether a node's log says its exit watchdog ended its stuck teardown."""
+    return TEARDOWN_MARKER in log or _FAULTHANDLER_TIMEOUT.search(log) is not None
 
 
 def _signal(proc, sig):
