@@ -102,8 +102,8 @@ def one_run(k: int, args, root: Path) -> dict:
     row = {'run': k, 'exit': proc.returncode, 'status': result.get('status', '?'),
            'exit_codes': codes, 'wall_s': wall, 'leftovers': len(leftovers),
            'watchdog': watchdog,
-           'clean': proc.returncode == 0 and codes and set(codes.values()) == {0}
-           and not leftovers}
+           'clean': bool(proc.returncode == 0 and codes and set(codes.values()) == {0}
+                         and not leftovers)}
     if not row['clean']:
         row['message'] = result.get('message', '')
         row['stderr'] = err[-4000:]
