@@ -755,11 +755,12 @@ def _event_from(values: dict, where: str) -> RunEvent:
     return RunEvent(EventKind(kind), time_s, agent, target)
 
 
-_SUMMARY_TEXT = ('scenario', 'policy', 'mode')
+_SUMMARY_TEXT = ('scenario', 'policy', 'mode', 'timing')
 _SUMMARY_INTS = ('agents', 'targets', 'steps', 'switches', 'plans', 'dropped_messages')
 _SUMMARY_FLOATS = ('duration', 'total_cost', 'predicted_optimum', 'remaining_cost',
                    'assignment_time', 'wall_time', 'real_time_factor', 'stepping_wall_time',
-                   'steps_per_second')
+                   'steps_per_second', 'sim_lag_median', 'sim_lag_max',
+                   'command_age_median', 'command_age_max')
 
 
 def summary_to_msg(summary: RunSummary) -> DiagnosticArray:

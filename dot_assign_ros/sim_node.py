@@ -1,18 +1,27 @@
 # Copyright 2026 dot_assign_ros developers
 # SPDX-License-Identifier: Apache-2.0
 
-"""sim_node: the ROS adapter of the core's lockstep run (:mod:`core.lockstep`).
+"""sim_node: the ROS adapter of the core's lockstep run (:mod:`core.lockstep`) and
+live run (:mod:`core.live`), parameter ``timing``.
 
 Publishes the clock, every active entity's state, the targets' goals, the world's
-status, events and, at the end, the run's summary (topics: :mod:`topics`). Each
-step waits until every active agent's command for that step has arrived (and the
-plan in force at that time), then steps the core's :class:`World` exactly. The
-rules — the plan in force, switches, the loss rule, cost accounting — are the
+status, events and, at the end, the run's summary (topics: :mod:`topics`).
+
+* ``lockstep``: each step waits until every active agent's command for that step has
+  arrived (and the plan in force at that time), then steps the core's :class:`World`.
+* ``live``: the world runs on the node's clock (the wall clock times
+  ``real_time_factor``, or ``/clock`` under ``use_sim_time``) at a fine step, holds each
+  agent's newest command, and publishes states at ``state_rate`` stamped on that clock;
+  it holds still at t = 0 until the first plan. Optional ``state_jitter``,
+  ``command_latency``, ``command_drop`` and ``state_drop`` make it a harder world.
+
+The rules — the plan in force, switches, the loss rule, cost accounting — are the
 core's (:mod:`dot_assign_ros.core.run`); this node only moves messages.
 """
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 
@@ -26,7 +35,8 @@ import yaml
 
 from . import msg_conversions as conv
 from . import topics
-from .core.kinds import EntityStatus
+from .core.kinds import EntityStatus, Timing, values
+from .core.live import LiveRun, sample_times
 from .core.lockstep import LockstepRun, Refused
 from .core.planning import PlanError
 from .core.run import LossRule, positive_seconds_problem
@@ -69,10 +79,19 @@ class SimNode(Node):
         self.wait_for = [name for name in _parameter(
             self, 'wait_for', [''], 'names that must report on sim/ready before the first '
             'step (a recorder, the runner); bounded by startup_timeout') if name]
+        self.timing = _parameter(self, 'timing', 'lockstep', f'{values(Timing)}: wait for '
+                                 "every step's commands, or run on the node's clock")
+        if self.timing not in values(Timing):
+            raise ValueError(f'parameter timing must be one of {values(Timing)}, '
+                             f'got {self.timing!r}')
         problem = positive_seconds_problem('real_time_factor', self.real_time_factor)
         if problem:
             raise ValueError(problem)
-        self.run = LockstepRun(sc, LossRule(command_timeout, self.startup_timeout))
+        loss_rule = LossRule(command_timeout, self.startup_timeout)
+        if self.timing == Timing.LIVE:
+            self.run = self._live_run(sc, loss_rule)
+        else:
+            self.run = LockstepRun(sc, loss_rule)
         self.world = self.run.world
         self.drops = DropCounter(self.get_logger())
         channels = [StateChannel(sc.models[m]) for m in sc.agent_models + sc.target_models]
@@ -122,17 +141,114 @@ class SimNode(Node):
         self.create_timer(0.05, self._check_deadline)
         self.create_timer(1.0, self._publish_diagnostics)
         self.pace_timer = None
-        if self.real_time:
+        if self.timing == Timing.LIVE:
+            # A tick per fine step: the world advances and each due state sample goes out.
+            self.create_timer(self.run.step / self._clock_rate(), self._live_tick)
+        elif self.real_time:
             self.pace_timer = self.create_timer(sc.control_period / self.real_time_factor,
                                                 self._try_advance)
         self.get_logger().info(
             f'scenario {sc.name!r}: {sc.num_agents} agents, {sc.num_targets} targets, '
             f'{sc.num_steps} steps of {sc.control_period} s'
-            + (' (real time)' if self.real_time else ' (lockstep)'))
+            + (f' (live, states at {1 / self.state_period:g} Hz)' if self.timing == Timing.LIVE
+               else ' (real time)' if self.real_time else ' (lockstep)'))
 
     @property
     def finished(self) -> bool:
         return self.run.finished
+
+    # ---------------------------------------------------------------- live mode
+    def _live_run(self, sc, loss_rule) -> LiveRun:
+        """Declare the live-mode parameters and build the core's :class:`LiveRun`."""
+        state_rate = _parameter(self, 'state_rate', 0.0, 'live: states published per '
+                                's (Hz, > 0; 0: the control rate)')
+        jitter = _parameter(self, 'state_jitter', 0.0, 'live: each state sample time is '
+                            'off its grid by up to this (s, < half the state period)')
+        run = LiveRun(
+            sc, loss_rule,
+            substeps=_parameter(self, 'substeps', 4, 'live: fine steps per control '
+                                'period the world is integrated at (commands act at them)'),
+            command_latency=_parameter(self, 'command_latency', 0.0, 'live: injected '
+                                       'delay (s) from a command arriving to its effect'),
+            command_drop=_parameter(self, 'command_drop', 0.0, 'live: probability that '
+                                    'a command is lost'),
+            state_drop=_parameter(self, 'state_drop', 0.0, 'live: probability that a '
+                                  'published state sample is lost'),
+            seed=_parameter(self, 'drop_seed', 0, 'live: seed of the jitter and drops'))
+        if state_rate < 0 or not math.isfinite(state_rate):
+            raise ValueError(f'parameter state_rate must be finite and >= 0 Hz, '
+                             f'got {state_rate}')
+        self.state_period = 1.0 / state_rate if state_rate else sc.control_period
+        self.samples = sample_times(self.state_period, jitter,
+                                    int(sc.duration / self.state_period) + 2, run.rng)
+        self.sample_index = 0
+        self.skipped_samples = 0
+        self.sim_time = bool(self.get_parameter('use_sim_time').value)
+        self.origin = None              # clock s at run time 0 (the first plan)
+        self.wall_origin = None         # time.monotonic() then
+        self.next_frozen_sample = 0.0   # clock s of the next t = 0 sample before the start
+        return run
+
+    def _clock_rate(self) -> float:
+        """Run seconds per second of the node's clock."""
+        return 1.0 if self.sim_time else self.real_time_factor
+
+    def _clock_now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _run_time(self) -> float:
+        """Run time τ (s) now: 0 until the first plan."""
+        if self.origin is None:
+            return 0.0
+        if self.sim_time:
+            return self._clock_now() - self.origin
+        return self.real_time_factor * (time.monotonic() - self.wall_origin)
+
+    def _live_tick(self):
+        if not self.started or self.finished:
+            return
+        run = self.run
+        if not run.running:
+            # Held still at t = 0 until the first plan: the initial states, stamped now.
+            now = self._clock_now()
+            if now >= self.next_frozen_sample:
+                self.next_frozen_sample = now + self.state_period / self._clock_rate()
+                self._publish_states(*run.states_at(0.0), now)
+            return
+        tau = self._run_time()
+        due = self.sample_index
+        while due + 1 < len(self.samples) and self.samples[due + 1] <= tau:
+            due += 1
+        if self.samples[due] <= tau:
+            self.skipped_samples += due - self.sample_index
+            sample = self.samples[due]
+            self.sample_index = due + 1
+            self._live_advance(sample)
+            self._publish_states(*run.states_at(sample), self.origin + sample)
+            run.lags.append((self._run_time() - sample) / self._clock_rate())
+        self._live_advance(tau)
+        if not self.sim_time:
+            clock = Clock()
+            clock.clock = conv.to_stamp(self.origin + self.world.time)
+            self.pub[topics.CLOCK].publish(clock)
+        if self.finished:
+            self._finish()
+
+    def _live_advance(self, tau):
+        events, adopted = self.run.advance_to(tau)
+        self._publish_events(events)
+        if events:
+            self.pub[topics.SIM_STATUS].publish(conv.sim_status_to_msg(self.world.status()))
+        self._publish_adopted(adopted)
+
+    def _publish_states(self, x, y, stamp):
+        sc = self.scenario
+        agents = self.run.published(self.world.active_agents())
+        targets = self.run.published(self.world.active_targets())
+        for i in agents:
+            self.state_pubs[i](x[i], stamp)
+        for j in targets:
+            self.state_pubs[sc.num_agents + j](y[j], stamp)
 
     # ---------------------------------------------------------------- publishing
     def _state_publishers(self, name, channel):
@@ -192,7 +308,8 @@ class SimNode(Node):
             problem = positive_seconds_problem(parameter.name, parameter.value)
             if problem is None and parameter.name == 'real_time_factor' and not self.real_time:
                 problem = ('real_time_factor has no effect: this sim steps in lockstep '
-                           '(real_time is false)')
+                           '(real_time is false)' if self.timing == Timing.LOCKSTEP else
+                           'real_time_factor of a live sim is read at start-up')
             if problem:
                 self.get_logger().warning(f'refused parameter change: {problem}')
                 return SetParametersResult(successful=False, reason=problem)
@@ -233,7 +350,10 @@ class SimNode(Node):
             self.get_logger().error(f'{waiting} did not report ready within '
                                     f'{self.startup_timeout} s; starting without them')
         self.started = True
-        self._begin_step()
+        if self.timing == Timing.LIVE:
+            self.pub[topics.SIM_STATUS].publish(conv.sim_status_to_msg(self.world.status()))
+        else:
+            self._begin_step()
 
     def _on_command(self, agent, msg, gid):
         sc = self.scenario
@@ -242,7 +362,9 @@ class SimNode(Node):
             if isinstance(msg, conv.ConversionError):      # undecodable bytes
                 raise msg
             u = conv.msg_to_command(msg, model)
-            step = conv.stamp_to_step(msg.header.stamp, sc.control_period)
+            # Lockstep: the step the command is for; live: its stamp (s on the clock).
+            step = (conv.stamp_to_seconds(msg.header.stamp) if self.timing == Timing.LIVE
+                    else conv.stamp_to_step(msg.header.stamp, sc.control_period))
             frame = command_frame(model, sc.agent_names[agent], self.world_frame)
             if msg.header.frame_id != frame:
                 raise conv.ConversionError(f'{conv.command_message_type(model).__name__}'
@@ -253,21 +375,32 @@ class SimNode(Node):
             return
         if self.finished:
             return
-        try:
-            self.run.check_command(agent, step)
-        except Refused as refused:
-            self.drops.drop(refused.reason, str(refused))
-            return
+        arrived = None
+        if self.timing == Timing.LIVE:
+            arrived = self._run_time()
+        else:
+            try:
+                self.run.check_command(agent, step)
+            except Refused as refused:
+                self.drops.drop(refused.reason, str(refused))
+                return
         verdict = self.command_gates[agent].verdict(gid)
         if verdict is None:
-            self.held_commands[agent] = (gid, step, u)
+            self.held_commands[agent] = (gid, step, u, arrived)
             return
         if not verdict:
             self._drop_foreign(self.command_gates[agent], gid, f'command for agent_{agent}')
             return
-        self._accept_command(agent, step, u)
+        self._accept_command(agent, step, u, arrived)
 
-    def _accept_command(self, agent, step, u):
+    def _accept_command(self, agent, step, u, arrived=None):
+        if self.timing == Timing.LIVE:
+            origin = self.origin if self.origin is not None else self._clock_now()
+            try:
+                self.run.take_command(agent, u, step - origin, arrived)
+            except Refused as refused:
+                self.drops.drop(refused.reason, str(refused))
+            return
         self.run.take_command(agent, step, u)
         if not self.real_time:
             self._try_advance()
@@ -278,7 +411,7 @@ class SimNode(Node):
 
     def _release_held(self):
         """Decide the held messages whose publishers the graph now names."""
-        for agent, (gid, step, u) in list(self.held_commands.items()):
+        for agent, (gid, step, u, arrived) in list(self.held_commands.items()):
             gate = self.command_gates[agent]
             verdict = gate.verdict(gid)
             if verdict is None:
@@ -286,6 +419,8 @@ class SimNode(Node):
             del self.held_commands[agent]
             if not verdict:
                 self._drop_foreign(gate, gid, f'command for agent_{agent}')
+            elif self.timing == Timing.LIVE and not self.finished:
+                self._accept_command(agent, step, u, arrived)
             elif (step == self.world.step_index and not self.finished
                   and self.world.agent_status[agent] == EntityStatus.ACTIVE):
                 self._accept_command(agent, step, u)
@@ -323,6 +458,10 @@ class SimNode(Node):
         self._take_plan(plan, msg)
 
     def _take_plan(self, plan, msg):
+        if self.timing == Timing.LIVE:
+            if self.run.take_plan(plan, self._run_time(), msg):     # the world starts now
+                self.origin, self.wall_origin = self._clock_now(), time.monotonic()
+            return
         self._publish_adopted(self.run.take_plan(plan, msg))
         if not self.real_time:
             self._try_advance()
@@ -347,18 +486,25 @@ class SimNode(Node):
         self._maybe_start()
         if self.held_commands or self.held_plans:
             self._release_held()
-        lost = self.run.overdue()
+        lost = (self.run.overdue(self._run_time()) if self.timing == Timing.LIVE
+                else self.run.overdue())
         if lost:
             self.get_logger().error(
                 f'no command for step {self.world.step_index} from '
                 f'{[self.scenario.agent_names[e.agent] for e in lost]} within '
                 f'{self.run.loss_rule.limit(self.world.step_index)} s: marking them lost')
             self._publish_events(lost)
-            self._try_advance()
+            if self.timing == Timing.LIVE:
+                self.pub[topics.SIM_STATUS].publish(conv.sim_status_to_msg(self.world.status()))
+            else:
+                self._try_advance()
 
     # ------------------------------------------------------------------ the end
     def _finish(self):
-        summary = self.run.summary(self.drops.total)
+        if self.timing == Timing.LIVE:
+            summary = self.run.summary(time.monotonic() - self.wall_origin, self.drops.total)
+        else:
+            summary = self.run.summary(self.drops.total)
         # Logged before the summary goes out: a runner that hears it stops the graph at
         # once, and a log call after that would fail on the shut-down context.
         self.get_logger().info(
@@ -366,7 +512,7 @@ class SimNode(Node):
             f'{summary.switches} switches, {len(summary.captures)} captures, wall '
             f'{summary.wall_time:.2f} s ({summary.real_time_factor:.2f}× real time)')
         clock = Clock()
-        clock.clock = conv.to_stamp(self.world.time)
+        clock.clock = conv.to_stamp(self.world.time + (self.origin or 0.0))
         self.pub[topics.CLOCK].publish(clock)
         # The summary tells the runner to stop the graph: the final clock must be
         # delivered before it, or a subscriber may never see the run's last time.
@@ -387,6 +533,10 @@ class SimNode(Node):
         counts = {'step': self.world.step_index, 'lost_agents': len(self.run.lost),
                   'clamped_commands': self.world.clamped_commands}
         counts.update(self.drops.as_values())
+        if self.timing == Timing.LIVE:
+            counts.update(injected_command_drops=self.run.dropped['command'],
+                          injected_state_drops=self.run.dropped['state'],
+                          skipped_state_samples=self.skipped_samples)
         name = self.get_fully_qualified_name()
         entries = [(name, f'step {self.world.step_index}', counts)]
         # A second publisher on a command topic or plan gets a status of its own.

@@ -1047,7 +1047,11 @@ def test_summary_round_trip_is_exact():
     back = msg_to_summary(msg)
     assert [bits(c) for c in back.agent_costs] == [bits(c) for c in summary.agent_costs]
     assert math.isnan(back.stepping_wall_time)
-    for name in ('agent_costs', 'stepping_wall_time'):
+    # NaN (a field the run did not measure) is kept, but never equals itself.
+    unmeasured = [f.name for f in dataclasses.fields(summary) if isinstance(
+        getattr(summary, f.name), float) and math.isnan(getattr(summary, f.name))]
+    assert all(math.isnan(getattr(back, name)) for name in unmeasured)
+    for name in ['agent_costs'] + unmeasured:
         setattr(back, name, None)
         setattr(summary, name, None)
     assert back == summary

@@ -262,6 +262,13 @@ class RunSummary:
     steps_per_second: float = math.nan
     dropped_messages: int = 0
     plan_ids: list = field(default_factory=list)         # the adopted plans, in order
+    # Live runs (core.live) only: how the sim's published states lagged their sample
+    # times and how old commands were when they took effect (run s).
+    timing: str = 'lockstep'
+    sim_lag_median: float = math.nan
+    sim_lag_max: float = math.nan
+    command_age_median: float = math.nan
+    command_age_max: float = math.nan
 
     @property
     def total_over_optimum(self) -> float:

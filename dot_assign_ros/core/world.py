@@ -93,13 +93,18 @@ class World:
     ----------
     scenario : Scenario
     pricing : Pricing
-        Supplies the LQT designs (for cost accounting and the continuous policy).
+        Supplies the LQT designs (for cost accounting and the continuous policy); its
+        control period must be ``period``.
+    period : float, optional
+        Step (s): the scenario's control period, or (live mode) a fine step that
+        divides it; scheduled events apply at the first step at or after their time.
     """
 
-    def __init__(self, scenario, pricing: Pricing):
+    def __init__(self, scenario, pricing: Pricing, period: float | None = None):
         self.scenario = scenario
         self.pricing = pricing
-        self.period = scenario.control_period
+        self.period = scenario.control_period if period is None else float(period)
+        self.num_steps = int(round(scenario.duration / self.period))
         self.step_index = 0
         self.x = scenario.agent_states.copy()
         self.y = scenario.target_states.copy()
@@ -128,7 +133,7 @@ class World:
 
     @property
     def done(self) -> bool:
-        return self.step_index >= self.scenario.num_steps
+        return self.step_index >= self.num_steps
 
     def next_event_time(self) -> float:
         """Sim time (s) of the next scheduled event, inf if none."""
@@ -187,7 +192,7 @@ class World:
     def apply_due_events(self) -> list:
         """Apply the scheduled events of the current step; returns those applied."""
         applied = []
-        while self._events and self.scenario.step_of(self._events[0].time) <= self.step_index:
+        while self._events and round(self._events[0].time / self.period) <= self.step_index:
             event = self._events.pop(0)
             if event.type == 'agent_removed' and self.agent_status[event.index] == ACTIVE:
                 self.agent_status[event.index] = REMOVED

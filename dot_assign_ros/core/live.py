@@ -1,0 +1,292 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
+"""The simulator's side of a live run, without ROS: what ``sim_node`` drives when
+``timing`` is ``live``.
+
+In live mode the world does not wait for its controllers. :class:`LiveRun` owns a
+:class:`World` stepped exactly at a fine step h_f = h / ``substeps`` (h the scenario's
+control period), the :class:`PlanLedger` and the :class:`LossRule`. Its caller tells it
+the run time τ (s since the world started) of every plan and command as it arrives and
+asks for the states at the sample times it publishes; the run integrates lazily:
+
+* before the first plan the world holds still at τ = 0 (robots waiting to be tasked),
+  so the predicted optimum at t = 0 is the one a live run is measured against;
+* a command arriving at τ is held by its agent (zero-order hold) from the first fine
+  step at or after τ + ``command_latency``; with probability ``command_drop`` it is
+  lost on the way; a plan arriving at τ is in force from the first fine step after τ;
+* :meth:`advance_to` steps the world to τ, adding each assigned agent's exact interval
+  cost with the command it held (:func:`core.world.interval_costs`: one implementation);
+* :meth:`states_at` gives the exact states at any τ between two fine steps (ZOH for
+  the agents, the regulator's closed loop for the targets);
+* :meth:`overdue` applies the loss rule to agents that stopped commanding;
+* the run ends at the scenario's horizon.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import math
+
+import numpy as np
+
+from .kinds import EntityStatus, EventKind, Mode, Timing
+from .lockstep import Refused
+from .lqt import zoh_discretize
+from .planning import check_plan, Pricing
+from .run import LossRule, PlanLedger, predicted_optimum, RunEvent, RunSummary, time_tolerance
+from .world import World
+
+__all__ = ['LiveRun', 'sample_times']
+
+
+def sample_times(period: float, jitter: float, count: int, rng) -> np.ndarray:
+    """``count`` sample times (s) k·period + J_k, J_k uniform in [−jitter, jitter] (J_0 ≥ 0);
+    strictly increasing since jitter < period / 2 (ValueError otherwise)."""
+    if not (math.isfinite(period) and period > 0):
+        raise ValueError(f'state period must be finite and > 0 s, got {period}')
+    if not (math.isfinite(jitter) and 0 <= jitter < period / 2):
+        raise ValueError(f'state_jitter must be in [0, state period / 2 = {period / 2:g}) s, '
+                         f'got {jitter}')
+    times = period * np.arange(count) + rng.uniform(-jitter, jitter, count)
+    if count:
+        times[0] = abs(times[0])
+    return times
+
+
+class LiveRun:
+    """One scenario free-running in run time τ (see module docstring).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    loss_rule : LossRule
+        Applied in run seconds: an agent silent for ``command_timeout`` (or, before its
+        first command, ``startup_timeout`` after the world started) is lost.
+    substeps : int
+        Fine steps per control period (≥ 1).
+    command_latency : float
+        Injected delay (s, ≥ 0) between a command's arrival and its effect.
+    command_drop, state_drop : float
+        Probability in [0, 1] that a command (a published state) is lost.
+    seed : int
+        Seed of the drop and jitter draws.
+    """
+
+    def __init__(self, scenario, loss_rule: LossRule, substeps: int = 4,
+                 command_latency: float = 0.0, command_drop: float = 0.0,
+                 state_drop: float = 0.0, seed: int = 0):
+        if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+            raise ValueError(f'substeps must be an int >= 1, got {substeps!r}')
+        if not (math.isfinite(command_latency) and command_latency >= 0):
+            raise ValueError(f'command_latency must be finite and >= 0 s, got {command_latency}')
+        for name, p in (('command_drop', command_drop), ('state_drop', state_drop)):
+            if not 0.0 <= p <= 1.0:
+                raise ValueError(f'{name} must be a probability in [0, 1], got {p}')
+        self.scenario = sc = scenario
+        self.control_pricing = Pricing(sc.models, Mode.DIGITAL, sc.control_period)
+        self.control_pricing.prepare(sc.agent_models, sc.target_models)
+        self.optimum = predicted_optimum(sc, pricing=self.control_pricing)
+        self.step = sc.control_period / substeps
+        self.substeps = substeps
+        self.pricing = Pricing(sc.models, Mode.DIGITAL, self.step)
+        self.pricing.prepare(sc.agent_models, sc.target_models)
+        self.world = World(sc, self.pricing, period=self.step)
+        self.ledger = PlanLedger()
+        self.loss_rule = loss_rule
+        self.command_latency = float(command_latency)
+        self.command_drop = float(command_drop)
+        self.state_drop = float(state_drop)
+        self.rng = np.random.default_rng(seed)
+        self.held = np.zeros((sc.num_agents, self.world.input_dim))
+        self._inputs: list = []                # heap of (due τ, seq, kind, payload)
+        self._sequence = itertools.count()
+        self.newest_stamp: dict = {}          # agent → newest command stamp taken (τ)
+        self.last_command: dict = {}          # agent → τ its newest command arrived
+        self.command_ages: list = []          # τ applied − τ stamped, per applied command
+        self.lags: list = []                  # run s a sample went out after its time
+        self.dropped = {'command': 0, 'state': 0}
+        self.running = False
+        self.finished = False
+        self.lost: list = []
+        self.removed: list = []
+        self._partial = {}                    # δ → per-model exact maps over δ
+
+    # ---------------------------------------------------------------- inputs
+    def check_plan(self, plan) -> None:
+        """PlanError unless ``plan`` is an assignment this world can adopt (the
+        structural rules of :func:`core.planning.check_plan`; in live mode a plan's
+        time is its maker's clock, not on the control grid)."""
+        sc = self.scenario
+        check_plan(_at(plan, 0.0), sc.num_agents, sc.num_targets, sc.control_period,
+                   active_agents=self.world.active_agents())
+
+    def take_plan(self, plan, at: float, payload=None) -> bool:
+        """Keep a checked plan that arrived at run time ``at`` (s); it is in force from
+        the next fine step. The first plan starts the world (``at`` is then 0).
+        Returns whether this plan started the world."""
+        started = not self.running
+        if started:
+            self.running, at = True, 0.0
+        self._push(at, 'plan', (_at(plan, at), payload))
+        return started
+
+    def take_command(self, agent: int, u, stamp: float, at: float) -> None:
+        """Queue agent's command u (du,) stamped ``stamp`` (run s) that arrived at ``at``:
+        Refused if the agent is not active or the stamp is older than its newest; lost
+        with probability ``command_drop``, else held from ``at + command_latency``."""
+        status = self.world.agent_status[agent]
+        if status != EntityStatus.ACTIVE:
+            raise Refused('inactive_agent', f'command from agent_{agent} ({status})')
+        newest = self.newest_stamp.get(agent, -math.inf)
+        if stamp < newest:
+            raise Refused('stale_or_future_stamp', f'agent_{agent} command stamped '
+                                                   f'{stamp:.6f} s, older than {newest:.6f} s')
+        self.newest_stamp[agent] = stamp
+        self.last_command[agent] = at
+        if self.command_drop and self.rng.random() < self.command_drop:
+            self.dropped['command'] += 1
+            return
+        self._push(at + self.command_latency, 'command',
+                   (agent, np.asarray(u, dtype=float), stamp))
+
+    def _push(self, due, kind, payload):
+        heapq.heappush(self._inputs, (float(due), next(self._sequence), kind, payload))
+
+    # ---------------------------------------------------------------- stepping
+    def advance_to(self, t: float):
+        """Step the world to the last fine step at or before run time ``t``. Returns
+        (events, adopted): the RunEvents of the steps, and the newest (plan, payload)
+        that came into force (None if none did)."""
+        world, events, adopted = self.world, [], None
+        if not self.running:
+            return events, adopted
+        while not self.finished and world.time + self.step <= t + time_tolerance(t):
+            events += self._scheduled_events()
+            adopted = self._apply_inputs() or adopted
+            events += [RunEvent(EventKind.CAPTURED, c.time, c.agent, c.target)
+                       for c in world.step(self.held)]
+            self.finished = world.done
+        return events, adopted
+
+    def _scheduled_events(self) -> list:
+        world, events = self.world, []
+        for event in world.apply_due_events():
+            if event.type == 'agent_removed':
+                self.removed.append(event.index)
+                events.append(RunEvent(EventKind.REMOVED, world.time, agent=event.index))
+            else:
+                events.append(RunEvent(EventKind.APPEARED, world.time, target=event.index))
+        return events
+
+    def _apply_inputs(self):
+        """Apply the plans and commands due by the current fine step."""
+        world, adopted = self.world, None
+        now = world.time
+        while self._inputs and self._inputs[0][0] <= now + time_tolerance(now):
+            _, _, kind, payload = heapq.heappop(self._inputs)
+            if kind == 'plan':
+                self.ledger.receive(*payload)
+            else:
+                agent, u, stamp = payload
+                if world.agent_status[agent] == EntityStatus.ACTIVE:
+                    self.held[agent] = u
+                    self.command_ages.append(now - stamp)
+        found = self.ledger.adopt_in_force(now, world.active_agents())
+        if found is not None and found[2]:
+            world.set_assignment(self.ledger.assignment(world.agent_status))
+            adopted = found[:2]
+        return adopted
+
+    def states_at(self, t: float):
+        """Exact states at run time ``t`` in [world.time, world.time + step]: agents (n, d)
+        under the commands they hold, targets (m, d) under their regulators."""
+        world = self.world
+        delta = max(0.0, t - world.time) if self.running else 0.0
+        if delta <= time_tolerance(t):
+            return world.x.copy(), world.y.copy()
+        maps = self._partial.get(delta)
+        if maps is None:
+            models = self.scenario.models
+            maps = ({name: zoh_discretize(models[name], delta)
+                     for name in set(world.agent_models)},
+                    {name: self.pricing.regulator(name).transition(delta)
+                     for name in set(world.target_models)})
+            self._partial = {delta: maps}          # samples rarely share a δ; keep one
+        x, y = world.x.copy(), world.y.copy()
+        for name, (Phi, Gamma) in maps[0].items():
+            rows = [i for i, m in enumerate(world.agent_models) if m == name]
+            x[rows] = world.x[rows] @ Phi.T + self.held[rows] @ Gamma.T
+        for name, E in maps[1].items():
+            cols = [j for j, m in enumerate(world.target_models) if m == name]
+            y[cols] = world.goals[cols] + (world.y[cols] - world.goals[cols]) @ E.T
+        return x, y
+
+    def published(self, entities) -> list:
+        """The entities (indices) whose state sample is not dropped (``state_drop``)."""
+        if not self.state_drop:
+            return list(entities)
+        kept = [e for e in entities if self.rng.random() >= self.state_drop]
+        self.dropped['state'] += len(entities) - len(kept)
+        return kept
+
+    def overdue(self, t: float) -> list:
+        """Apply the loss rule at run time ``t``: the agents it marks lost, as RunEvents."""
+        if not self.running or self.finished:
+            return []
+        world, rule = self.world, self.loss_rule
+        missing = [i for i in world.active_agents()
+                   if t - self.last_command.get(i, 0.0)
+                   >= rule.limit(1 if i in self.last_command else 0)]
+        world.mark_lost(missing)
+        self.lost.extend(missing)
+        for i in missing:
+            self.held[i] = 0.0
+        return [RunEvent(EventKind.LOST, world.time, agent=i) for i in missing]
+
+    # ---------------------------------------------------------------- the end
+    def summary(self, wall_time: float, dropped_messages: int = 0) -> RunSummary:
+        """The run's summary; ``wall_time`` (s) from the world's start to now."""
+        world, sc, ledger = self.world, self.scenario, self.ledger
+        remaining = 0.0
+        for i in world.active_agents():
+            j = world.assigned[i]
+            if j >= 0 and world.target_status[j] == EntityStatus.ACTIVE:
+                # The cost-to-go of the controllers' own (control-period) design.
+                lqt = self.control_pricing.pair(world.agent_models[i], world.target_models[j])
+                remaining += float(lqt.pair_costs(world.x[[i]], world.y[[j]],
+                                                  world.goals[[j]]).sum())
+        steps = int(round(world.time / sc.control_period))
+        return RunSummary(
+            scenario=sc.name, policy=ledger.current.policy if ledger.current else '',
+            mode=str(Mode.DIGITAL), agents=sc.num_agents, targets=sc.num_targets,
+            steps=steps, duration=float(world.time),
+            total_cost=float(world.cumulative_cost.sum()), predicted_optimum=self.optimum,
+            remaining_cost=remaining, switches=ledger.switches, plans=ledger.plans,
+            captures=[RunEvent(EventKind.CAPTURED, c.time, c.agent, c.target)
+                      for c in world.captures],
+            lost_agents=list(self.lost), removed_agents=list(self.removed),
+            final_assignment={int(i): int(world.assigned[i]) for i in world.active_agents()
+                              if world.assigned[i] >= 0},
+            agent_costs=world.cumulative_cost.tolist(),
+            assignment_time=float(ledger.assignment_time), wall_time=float(wall_time),
+            real_time_factor=float(world.time / wall_time) if wall_time > 0 else math.inf,
+            stepping_wall_time=float(wall_time),
+            steps_per_second=float(steps / wall_time) if wall_time > 0 else math.inf,
+            dropped_messages=int(dropped_messages),
+            plan_ids=[plan.plan_id for _, plan in ledger.adopted],
+            timing=str(Timing.LIVE),
+            sim_lag_median=_quantile(self.lags, 0.5), sim_lag_max=_quantile(self.lags, 1.0),
+            command_age_median=_quantile(self.command_ages, 0.5),
+            command_age_max=_quantile(self.command_ages, 1.0))
+
+
+def _at(plan, t: float):
+    """``plan`` moved to run time ``t``, keeping how long it holds."""
+    from dataclasses import replace
+    return replace(plan, time=float(t), valid_until=t + (plan.valid_until - plan.time))
+
+
+def _quantile(values, q: float) -> float:
+    return float(np.quantile(values, q)) if len(values) else math.nan

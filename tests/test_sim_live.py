@@ -1,0 +1,303 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
+"""sim_node's live mode: the core's LiveRun against oracles, then the node from outside.
+
+The oracles: with no command the run's exact cost is the closed form
+z̃₀ᵀ Q₁(T) z̃₀ of the free closed loop over the horizon T (checked against solve_ivp
+too), whatever the timing; commands held over whole control periods give the lockstep
+world's cost to round-off, however finely the live world is integrated.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+
+from dot_assign_ros.core.live import LiveRun, sample_times
+from dot_assign_ros.core.lockstep import LockstepRun
+from dot_assign_ros.core.lqt import van_loan
+from dot_assign_ros.core.run import LossRule, optimal_plan
+from dot_assign_ros.core.scenario import builtin_scenario
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+
+def _scenario(n=2, duration=1.0, **overrides):
+    return builtin_scenario('double_integrator', n, seed=3, duration=duration,
+                            capture_radius=0.0, **overrides)
+
+
+def _started(sc, **options):
+    run = LiveRun(sc, LossRule(100.0, 100.0), **options)
+    plan = optimal_plan(run.control_pricing, run.world.plan_inputs())
+    assert run.take_plan(plan, 0.7)             # the first plan starts the world at 0
+    return run, plan
+
+
+def _free_cost(sc, plan, pricing):
+    """Closed form of Σ ∫₀ᵀ eᵀQe dt with u = 0: z̃₀ᵀ Q₁(T) z̃₀ per pair (Van Loan)."""
+    total = 0.0
+    for i, j in plan.assignment.items():
+        lqt = pricing.pair(sc.agent_models[i], sc.target_models[j])
+        z = lqt.shifted(sc.agent_states[[i]], sc.target_states[[j]], sc.target_goals[[j]])[0]
+        _, _, W = van_loan(lqt.F, lqt.G, lqt.Q_z, lqt.agent_model.R, sc.duration)
+        n = lqt.F.shape[0]
+        total += float(z @ W[:n, :n] @ z)
+    return total
+
+
+def test_zero_commands_cost_the_closed_form():
+    sc = _scenario()
+    run, plan = _started(sc)
+    events, adopted = run.advance_to(5.0)
+    assert run.finished and adopted[0].plan_id == plan.plan_id and not events
+    summary = run.summary(1.0)
+    expected = _free_cost(sc, plan, run.control_pricing)
+    assert summary.total_cost == pytest.approx(expected, rel=1e-9)
+    assert summary.timing == 'live' and summary.steps == sc.num_steps
+    # The closed form itself against numerical integration of one pair.
+    lqt = run.control_pricing.pair(sc.agent_models[0], sc.target_models[plan.assignment[0]])
+    z0 = lqt.shifted(sc.agent_states[[0]], sc.target_states[[plan.assignment[0]]],
+                     sc.target_goals[[plan.assignment[0]]])[0]
+    sol = solve_ivp(lambda _t, s: np.append(lqt.F @ s[:-1], s[:-1] @ lqt.Q_z @ s[:-1]),
+                    (0.0, sc.duration), np.append(z0, 0.0), method='DOP853', rtol=1e-11,
+                    atol=1e-9)
+    assert summary.agent_costs[0] == pytest.approx(sol.y[-1, -1], rel=1e-8)
+
+
+def test_commands_held_per_control_period_match_lockstep():
+    sc = _scenario(duration=0.4)
+    rng = np.random.default_rng(7)
+    u = rng.normal(size=(sc.num_steps, sc.num_agents, 3))
+    live, plan = _started(sc, substeps=5)
+    lockstep = LockstepRun(sc, LossRule(100.0, 100.0))
+    lockstep.take_plan(plan)
+    h = sc.control_period
+    for k in range(sc.num_steps):
+        lockstep.begin_step()
+        lockstep.adopt()
+        for i in range(sc.num_agents):
+            lockstep.take_command(i, k, u[k, i])
+            live.take_command(i, u[k, i], stamp=k * h, at=k * h)
+        lockstep.advance()
+    live.advance_to(sc.duration)
+    assert live.finished and lockstep.finished
+    np.testing.assert_allclose(live.world.cumulative_cost, lockstep.world.cumulative_cost,
+                               rtol=1e-9)
+    np.testing.assert_allclose(live.world.x, lockstep.world.x, rtol=1e-9, atol=1e-12)
+    assert live.summary(1.0).command_age_median == pytest.approx(0.0, abs=1e-12)
+
+
+def test_latency_and_drop_have_their_effect():
+    sc = _scenario(duration=1.0)
+    accel = np.array([1.0, 0.0, 0.0])
+    for latency, drop, moves_from in ((0.0, 0.0, 0.1), (0.05, 0.0, 0.15), (0.0, 1.0, None)):
+        run, _ = _started(sc, command_latency=latency, command_drop=drop)
+        run.take_command(0, accel, stamp=0.1, at=0.1)
+        run.advance_to(0.3)
+        vx = run.world.x[0, 3] - sc.agent_states[0, 3]
+        if moves_from is None:
+            assert vx == 0.0 and run.dropped['command'] == 1
+        else:
+            assert vx == pytest.approx(accel[0] * (0.3 - moves_from), rel=1e-9)
+            assert run.command_ages == [pytest.approx(latency, abs=1e-12)]
+
+
+def test_states_between_fine_steps_are_exact():
+    sc = _scenario()
+    command = [0.5, -0.2, 0.1]
+    run, _ = _started(sc, substeps=2)         # fine step 0.01 s
+    run.take_command(1, command, stamp=0.0, at=0.0)
+    run.advance_to(0.137)
+    assert run.world.time == pytest.approx(0.13)
+    x, y = run.states_at(0.137)
+    fine, _ = _started(sc, substeps=20)       # 0.137 s is on this one's grid
+    fine.take_command(1, command, stamp=0.0, at=0.0)
+    fine.advance_to(0.137)
+    assert fine.world.time == pytest.approx(0.137)
+    np.testing.assert_allclose(x, fine.world.x, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(y, fine.world.y, rtol=1e-9, atol=1e-12)
+
+
+def test_silent_agent_is_lost_and_stale_commands_refused():
+    from dot_assign_ros.core.lockstep import Refused
+    sc = _scenario(duration=2.0)
+    run = LiveRun(sc, LossRule(0.3, 0.5))
+    run.take_plan(optimal_plan(run.control_pricing, run.world.plan_inputs()), 0.0)
+    run.take_command(0, [0, 0, 0], stamp=0.30, at=0.30)
+    with pytest.raises(Refused, match='older'):
+        run.take_command(0, [0, 0, 0], stamp=0.29, at=0.31)
+    run.advance_to(0.45)
+    assert run.overdue(0.45) == []
+    lost = run.overdue(0.51)               # agent_1 never commanded: startup_timeout
+    assert [e.agent for e in lost] == [1]
+    assert [e.agent for e in run.overdue(0.51)] == []
+    assert [e.agent for e in run.overdue(0.55)] == []
+    assert [e.agent for e in run.overdue(0.61)] == [0]    # 0.31 s after its last command
+    with pytest.raises(Refused, match='lost'):
+        run.take_command(0, [0, 0, 0], stamp=0.6, at=0.6)
+
+
+def test_sample_times_and_bad_parameters():
+    rng = np.random.default_rng(0)
+    times = sample_times(0.04, 0.015, 200, rng)
+    assert np.all(np.diff(times) > 0) and times[0] >= 0
+    assert np.max(np.abs(times - 0.04 * np.arange(200))) <= 0.015
+    with pytest.raises(ValueError, match='state_jitter'):
+        sample_times(0.04, 0.02, 5, rng)
+    sc = _scenario()
+    for options, field in (({'substeps': 0}, 'substeps'),
+                           ({'command_latency': -1.0}, 'command_latency'),
+                           ({'command_drop': 1.5}, 'command_drop')):
+        with pytest.raises(ValueError, match=field):
+            LiveRun(sc, LossRule(), **options)
+
+
+# ------------------------------------------------------------------ the node, from outside
+def _ros_env(domain_id):
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), PYTHONUNBUFFERED='1')
+    env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    return env
+
+
+class _World:
+    """A live sim_node process, and in this process the assignment and agent_0's
+    controller (nodes by those names, so the sim's publisher gates take them)."""
+
+    def __init__(self, domain_id, tmp_path, sc, **parameters):
+        from geometry_msgs.msg import AccelStamped
+        from nav_msgs.msg import Odometry
+        from diagnostic_msgs.msg import DiagnosticArray
+        from dot_assign_ros import qos
+        from .rosutil import Observer
+        path = tmp_path / 'scenario.yaml'
+        sc.to_yaml(path)
+        argv = [sys.executable, '-m', 'dot_assign_ros.sim_node', '--ros-args',
+                '-p', f'scenario:={path}', '-p', 'timing:=live',
+                '-p', 'startup_timeout:=60.0', '-p', 'command_timeout:=60.0']
+        for name, value in parameters.items():
+            argv += ['-p', f'{name}:={value}']
+        self.log = open(tmp_path / 'sim.log', 'w')
+        self.proc = subprocess.Popen(argv, env=_ros_env(domain_id), stdout=self.log,
+                                     stderr=subprocess.STDOUT)
+        self.observer = Observer(domain_id, 'assignment')
+        self.planner = self.observer.publisher(DiagnosticArray, '/plan', qos.PLANS)
+        from dot_assign_ros.background_node import BackgroundNode
+        self.controller = BackgroundNode(domain_id, 'controller', 'agent_0').start()
+        self.command_pub = self.controller.node.create_publisher(
+            AccelStamped, '/agent_0/cmd', qos.COMMAND)
+        self.observer.subscribe(Odometry, '/agent_0/odom', qos.STATE_IN)
+        self.observer.subscribe(DiagnosticArray, '/sim/summary', qos.LATCHED)
+        self.scenario = sc
+
+    def plan(self):
+        from dot_assign_ros import msg_conversions as conv
+        from dot_assign_ros.core.planning import Pricing
+        sc = self.scenario
+        pricing = Pricing(sc.models, 'digital', sc.control_period)
+        run = LockstepRun(sc, LossRule())
+        plan = optimal_plan(pricing, run.world.plan_inputs())
+        assert self.observer.wait_for(lambda m: m['/agent_0/odom'], 60.0), self.tail()
+        self.planner.publish(conv.plan_to_msg(plan, sc.target_models))
+        return plan
+
+    def summary(self, timeout=60.0):
+        from dot_assign_ros import msg_conversions as conv
+        assert self.observer.wait_for(lambda m: m['/sim/summary'], timeout), self.tail()
+        return conv.msg_to_summary(self.observer.messages['/sim/summary'][-1])
+
+    def tail(self):
+        if not self.log.closed:
+            self.log.flush()
+        return self.log.name + ':\n' + open(self.log.name).read()[-3000:]
+
+    def close(self):
+        try:
+            # It exits by itself once its summary is delivered (exit_when_done).
+            code = self.proc.wait(30)
+        finally:
+            if self.proc.poll() is None:
+                self.proc.kill()
+            self.controller.close()
+            self.observer.close()
+            self.log.close()
+        return code
+
+
+@pytest.fixture
+def live_world(domain_id, tmp_path):
+    worlds = []
+
+    def make(sc, **parameters):
+        worlds.append(_World(domain_id, tmp_path, sc, **parameters))
+        return worlds[-1]
+    yield make
+    for world in worlds:
+        code = world.close()
+        assert code == 0, f'exit {code}; ' + world.tail()
+
+
+def _odometry_series(world):
+    from dot_assign_ros import msg_conversions as conv
+    msgs = list(world.observer.messages['/agent_0/odom'])
+    stamps = np.array([conv.stamp_to_seconds(m.header.stamp) for m in msgs])
+    vx = np.array([m.twist.twist.linear.x for m in msgs])
+    return stamps, vx
+
+
+def _first_motion(world, accel):
+    """Publish accel on agent_0 once the world runs; (command stamp, first stamp with
+    velocity)."""
+    from geometry_msgs.msg import AccelStamped
+    from dot_assign_ros import msg_conversions as conv
+    count = len(world.observer.messages['/agent_0/odom'])
+    assert world.observer.wait_for(lambda m: len(m['/agent_0/odom']) > count + 3, 30.0)
+    cmd = AccelStamped()
+    stamp = world.controller.node.get_clock().now()
+    cmd.header.stamp = stamp.to_msg()
+    cmd.header.frame_id = 'map'
+    cmd.accel.linear.x = accel
+    world.command_pub.publish(cmd)
+    world.summary()
+    stamps, vx = _odometry_series(world)
+    moving = stamps[np.abs(vx - vx[0]) > 1e-9]
+    return conv.stamp_to_seconds(cmd.header.stamp), moving
+
+
+def test_live_states_at_state_rate_drops_and_zero_command_cost(live_world):
+    """States at 30 Hz (not a multiple of the 50 Hz control rate) with stamp jitter;
+    every command dropped, so the exact cost is the free closed loop's."""
+    sc = _scenario(duration=2.0)
+    world = live_world(sc, state_rate=30.0, state_jitter=0.005, command_drop=1.0)
+    plan = world.plan()
+    _, moving = _first_motion(world, 1.0)
+    assert len(moving) == 0, 'a dropped command moved the agent'
+    summary = world.summary()
+    assert summary.timing == 'live' and summary.duration == pytest.approx(sc.duration)
+    pricing = LiveRun(sc, LossRule()).control_pricing
+    assert summary.total_cost == pytest.approx(_free_cost(sc, plan, pricing), rel=1e-9)
+    assert summary.lost_agents == [] and summary.sim_lag_max < 0.5
+    stamps, _ = _odometry_series(world)
+    assert np.all(np.diff(stamps) > 0), 'stamps must increase'
+    # The running part: stamps within the world's 2 s; 30 Hz (with jitter, some missed
+    # under load): the median gap is one period.
+    running = stamps[stamps >= stamps[-1] - sc.duration + 0.05]
+    gaps = np.diff(running)
+    assert np.median(gaps) == pytest.approx(1 / 30, abs=0.004), gaps
+    assert len(running) >= 0.7 * 30 * sc.duration
+    assert abs(stamps[-1] - time.time()) < 30.0, 'stamps are on the wall clock'
+
+
+def test_live_command_latency_delays_the_effect(live_world):
+    sc = _scenario(duration=2.0)
+    world = live_world(sc, command_latency=0.4)
+    world.plan()
+    sent, moving = _first_motion(world, 1.0)
+    assert len(moving), world.tail()
+    delay = moving[0] - sent
+    assert 0.4 <= delay < 0.4 + 0.3, delay
