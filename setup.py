@@ -29,6 +29,7 @@ console_scripts = {
     'controller_node': 'dot_assign_ros.controller_node:main',
     'controllers': 'dot_assign_ros.controller_node:main_many',
     'recorder': 'dot_assign_ros.recorder_node:main',
+    'markers_node': 'dot_assign_ros.markers_node:main',
 }
 
 launchers = [os.path.join('scripts', name) for name in console_scripts]

@@ -19,7 +19,7 @@ import signal
 import sys
 
 from .core.assignment import AssignmentError, PLAN_BACKENDS
-from .core.kinds import Executor, Mode, PlanBackend, Policy, RunStatus, Storage, values
+from .core.kinds import Executor, Mode, PlanBackend, Policy, RunStatus, Storage, Timing, values
 from .core.models import ModelError
 from .core.scenario import (builtin_scenario, BUILTIN_SCENARIOS, load_scenario, MAX_ENTITIES,
                             paper_swarm, ScenarioError)
@@ -69,6 +69,15 @@ def _interrupt(signum, frame):
     raise KeyboardInterrupt
 
 
+def _live_sim_parameters(args) -> dict:
+    """The sim's live-mode parameters the run's options set."""
+    chosen = {'state_rate': args.state_rate, 'command_latency': args.command_latency}
+    chosen = {name: float(value) for name, value in chosen.items() if value is not None}
+    if chosen and args.timing != Timing.LIVE:
+        raise ValueError(f'--{next(iter(chosen)).replace("_", "-")} needs --timing live')
+    return chosen
+
+
 def _cmd_run(args) -> int:
     from .runner import GraphRun
     scenario = scenario_from_args(args)
@@ -78,7 +87,8 @@ def _cmd_run(args) -> int:
                    controller_processes=args.processes, real_time=args.real_time,
                    bag=args.bag, bag_storage=args.storage, backend=args.backend,
                    executor=args.executor, command_timeout=args.command_timeout,
-                   log_dir=args.log_dir, namespace=args.namespace)
+                   log_dir=args.log_dir, namespace=args.namespace, timing=args.timing,
+                   markers=args.markers, sim_parameters=_live_sim_parameters(args))
     # Progress on stderr: with --json, stdout is the JSON alone.
     print(f'running {scenario.name}: {scenario.num_agents} agents, {scenario.num_targets} '
           f'targets, policy {args.policy}, {scenario.num_steps} steps at '
@@ -228,6 +238,15 @@ def main(argv=None) -> int:
     run.add_argument('--executor', choices=values(Executor), default=Executor.EVENTS,
                      help='executor of the controller processes (default: %(default)s)')
     run.add_argument('--real-time', action='store_true', help='pace to the wall clock')
+    run.add_argument('--timing', choices=values(Timing), default=Timing.LOCKSTEP,
+                     help='lockstep (deterministic: each step waits for every command) or '
+                          'live (the sim runs on the wall clock, nobody waits)')
+    run.add_argument('--state-rate', type=float, help='live: states per s the sim '
+                     'publishes (default: the control rate)')
+    run.add_argument('--command-latency', type=float, help='live: delay (s) the sim '
+                     'injects between a command arriving and its effect')
+    run.add_argument('--markers', action='store_true', help='also start markers_node: '
+                     'a MarkerArray on markers for RViz / Foxglove')
     run.add_argument('--bag', metavar='DIR', help='record every topic into this bag')
     run.add_argument('--storage', choices=values(Storage), default=Storage.MCAP)
     run.add_argument('--command-timeout', type=float, default=5.0,

@@ -36,7 +36,7 @@ import yaml
 
 from . import _fastdds_shm
 from . import topics
-from .core.kinds import Executor, PlanBackend, Policy, RunStatus, Storage, values
+from .core.kinds import Executor, PlanBackend, Policy, RunStatus, Storage, Timing, values
 from .core.scenario import Scenario
 from .supervisor import ProcessSupervisor
 
@@ -175,6 +175,13 @@ class GraphRun:
         :func:`default_controller_processes`).
     real_time : bool
         Pace the simulator to the wall clock instead of lockstep-as-fast-as-possible.
+    timing : {'lockstep', 'live'}
+        ``live``: every node runs on the clock, nobody waits for anyone (sim_node's live
+        mode; ``sim_parameters`` set its state rate, latency, drops).
+    markers : bool
+        Also start ``markers_node`` (a MarkerArray on ``markers`` for RViz/Foxglove).
+    sim_parameters : dict, optional
+        Further ``-p name:=value`` parameters of the sim.
     bag : str or Path, optional
         Record every topic into this rosbag2 directory (a recorder process).
     bag_storage : {'mcap', 'sqlite3'}
@@ -196,8 +203,10 @@ class GraphRun:
                  real_time: bool = False, bag=None, bag_storage: str = Storage.MCAP,
                  backend: str = PlanBackend.AUTO, executor: str = Executor.EVENTS,
                  command_timeout: float = 5.0, log_dir=None, extra_processes=None,
-                 deferred=None, namespace: str = ''):
+                 deferred=None, namespace: str = '', timing: str = Timing.LOCKSTEP,
+                 markers: bool = False, sim_parameters: dict | None = None):
         for name, value, kind in (('policy', policy, Policy), ('backend', backend, PlanBackend),
+                                  ('timing', timing, Timing),
                                   ('executor', executor, Executor),
                                   ('bag_storage', bag_storage, Storage)):
             if value not in values(kind):
@@ -219,6 +228,9 @@ class GraphRun:
         self.domain_id = domain_id
         self.controller_processes = min(controller_processes, scenario.num_agents)
         self.real_time = real_time
+        self.timing = Timing(timing)
+        self.markers = bool(markers)
+        self.sim_parameters = dict(sim_parameters or {})
         self.bag = None if bag is None else Path(bag)
         self.bag_storage = Storage(bag_storage)
         self.backend = PlanBackend(backend)
@@ -286,13 +298,18 @@ class GraphRun:
             # Nodes on sim time take the graph's clock; '/clock' is what rclpy subscribes.
             ros += ['-r', f'__ns:={self.namespace}',
                     '-r', f'/clock:={topics.CLOCK.resolve(self.namespace)}']
-        sim_time = ['-p', 'use_sim_time:=true']
+        # Live: every node keeps the wall clock (the sim's states are stamped on it).
+        live = self.timing == Timing.LIVE
+        sim_time = [] if live else ['-p', 'use_sim_time:=true']
+        timing = ['-p', f'timing:={self.timing}']
         commands = {
-            'sim': py + ['dot_assign_ros.sim_node'] + ros + [
+            'sim': py + ['dot_assign_ros.sim_node'] + ros + timing + [
                 '-p', f'wait_for:={self._ready_names()}', '-p', 'exit_when_done:=false',
                 '-p', f'real_time:={str(self.real_time).lower()}',
-                '-p', f'command_timeout:={float(self.command_timeout)}'],
-            'assignment': py + ['dot_assign_ros.assignment_node'] + ros + sim_time + [
+                '-p', f'command_timeout:={float(self.command_timeout)}'] + [
+                arg for name, value in self.sim_parameters.items()
+                for arg in ('-p', f'{name}:={value}')],
+            'assignment': py + ['dot_assign_ros.assignment_node'] + ros + sim_time + timing + [
                 '-p', f'policy:={self.policy}', '-p', f'backend:={self.backend}',
                 '-p', 'exit_when_done:=false'],
         }
@@ -303,6 +320,9 @@ class GraphRun:
             commands[f'controllers_{p}'] = py + [
                 'dot_assign_ros.controller_node', '--agents', *agents,
                 '--executor', self.executor, '--namespace', self.namespace] + controller_ros + [
+                '-p', 'exit_when_done:=false'] + timing
+        if self.markers:
+            commands['markers'] = py + ['dot_assign_ros.markers_node'] + ros + [
                 '-p', 'exit_when_done:=false']
         if self.bag is not None:
             commands['recorder'] = py + ['dot_assign_ros.recorder_node', str(self.bag),

@@ -88,6 +88,7 @@ class SimNode(Node):
         if problem:
             raise ValueError(problem)
         loss_rule = LossRule(command_timeout, self.startup_timeout)
+        self.origin = None              # live: clock s at run time 0 (the first plan)
         if self.timing == Timing.LIVE:
             self.run = self._live_run(sc, loss_rule)
         else:
@@ -184,7 +185,6 @@ class SimNode(Node):
         self.sample_index = 0
         self.skipped_samples = 0
         self.sim_time = bool(self.get_parameter('use_sim_time').value)
-        self.origin = None              # clock s at run time 0 (the first plan)
         self.wall_origin = None         # time.monotonic() then
         self.next_frozen_sample = 0.0   # clock s of the next t = 0 sample before the start
         return run

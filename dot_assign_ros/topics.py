@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 __all__ = ['Topic', 'TABLE', 'CLOCK', 'ODOM', 'STATE', 'GOAL', 'CMD', 'ASSIGNED_TARGET',
            'PLAN', 'SIM_STATUS', 'ACTIVE_PLAN', 'EVENTS', 'SUMMARY', 'SCENARIO', 'READY',
-           'DIAGNOSTICS', 'graph_namespace', 'markdown_table']
+           'DIAGNOSTICS', 'MARKERS', 'graph_namespace', 'markdown_table']
 
 
 @dataclass(frozen=True)
@@ -84,8 +84,11 @@ READY = Topic('sim/ready', ('std_msgs/msg/String',), 'EVENTS', 'runner, recorder
 DIAGNOSTICS = Topic('/diagnostics', ('diagnostic_msgs/msg/DiagnosticArray',), 'DIAGNOSTICS',
                     'every node, 1 Hz', 'ROS tools')
 
+MARKERS = Topic('markers', ('visualization_msgs/msg/MarkerArray',), 'DIAGNOSTICS', 'markers',
+                'RViz, Foxglove', 'agents, targets, assignment lines; 5 Hz')
+
 TABLE = (CLOCK, ODOM, STATE, GOAL, CMD, ASSIGNED_TARGET, PLAN, SIM_STATUS, ACTIVE_PLAN,
-         EVENTS, SUMMARY, SCENARIO, READY, DIAGNOSTICS)
+         EVENTS, SUMMARY, SCENARIO, READY, DIAGNOSTICS, MARKERS)
 
 
 def graph_namespace(node_namespace: str, levels: int = 0) -> str:

@@ -21,7 +21,8 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 PACKAGE = 'dot_assign_ros'
-NODE_EXECUTABLES = ('sim_node', 'assignment_node', 'controller_node', 'controllers', 'recorder')
+NODE_EXECUTABLES = ('sim_node', 'assignment_node', 'controller_node', 'controllers', 'recorder',
+                    'markers_node')
 EXECUTABLES = NODE_EXECUTABLES + ('dot-assign',)
 COLCON_BUILD_BUDGET_S = 60.0
 
