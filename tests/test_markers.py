@@ -12,9 +12,9 @@ import sys
 
 from dot_assign_ros import msg_conversions as conv
 from dot_assign_ros import qos
+from dot_assign_ros.core.planning import Pricing
 from dot_assign_ros.core.run import optimal_plan
 from dot_assign_ros.core.scenario import builtin_scenario
-from dot_assign_ros.core.planning import Pricing
 from dot_assign_ros.core.world import World
 from dot_assign_ros.markers_node import markers_msg
 import numpy as np

@@ -301,3 +301,27 @@ def test_live_command_latency_delays_the_effect(live_world):
     assert len(moving), world.tail()
     delay = moving[0] - sent
     assert 0.4 <= delay < 0.4 + 0.3, delay
+
+
+def test_runner_starts_the_graph_live_with_markers(tmp_path):
+    from dot_assign_ros.runner import GraphRun
+    sc = _scenario(n=3)
+    run = GraphRun(sc, timing='live', markers=True, log_dir=tmp_path,
+                   sim_parameters={'state_rate': 25.0, 'command_latency': 0.01})
+    commands = run.commands()
+    assert set(commands) == {'sim', 'assignment', 'controllers_0', 'markers'}
+    for name in ('sim', 'assignment', 'controllers_0'):
+        assert 'timing:=live' in commands[name], name
+        assert 'use_sim_time:=true' not in commands[name], name   # all on the wall clock
+    assert {'state_rate:=25.0', 'command_latency:=0.01'} <= set(commands['sim'])
+    assert commands['markers'][2] == 'dot_assign_ros.markers_node'
+    with pytest.raises(ValueError, match='timing'):
+        GraphRun(sc, timing='free', log_dir=tmp_path)
+    lockstep = GraphRun(sc, log_dir=tmp_path).commands()
+    assert 'markers' not in lockstep and 'timing:=lockstep' in lockstep['sim']
+
+
+def test_cli_live_options_need_timing_live():
+    proc = subprocess.run([sys.executable, '-m', 'dot_assign_ros.cli', 'run', '--agents', '2',
+                           '--state-rate', '25'], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and '--state-rate needs --timing live' in proc.stderr, proc

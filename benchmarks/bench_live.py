@@ -1,0 +1,201 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
+"""Live mode against lockstep, and whether the live simulator keeps real time.
+
+``cost``: the graph (sim, assignment, controllers) on the same scenario in lockstep and
+live, total cost / predicted optimum, for DI 10v10 at 50 Hz and the quadcopter 5v5 at
+100 Hz, states at the control rate and at half of it, 0 / 10 / 50 ms of command latency
+injected by the sim. Needs the tasking nodes' live mode (branch ``live``).
+
+``lag``: DI 100v100 live at 20 Hz: how far the sim's published states lag their sample
+times (median, worst; the summary's ``sim_lag_*``), the sim's CPU share, and, with the
+graph, the controllers' command age when each command took effect
+(``command_age_*``). ``--sim-only`` runs the sim alone (a plan from this process, no
+controllers: every agent holds u = 0), which needs nothing but this branch.
+
+    python benchmarks/bench_live.py cost                # table + docs/figures/live_cost.png
+    python benchmarks/bench_live.py lag [--sim-only]
+
+The machine's load average is recorded with every result (this 2-core machine is
+shared). Results go to benchmarks/results/live_<part>.json and a markdown table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+import subprocess
+import sys
+import tempfile
+import time
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from dot_assign_ros.core.scenario import builtin_scenario  # noqa: E402
+from dot_assign_ros.runner import GraphRun, ros_environment, RunStatus  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+COST_CASES = [  # (model, agents, rate Hz, sim seconds)
+    ('double_integrator', 10, 50.0, 5.0),
+    ('quadcopter', 5, 100.0, 5.0),
+]
+LATENCIES = (0.0, 0.01, 0.05)
+
+
+def _load() -> str:
+    return ' '.join(f'{x:.2f}' for x in os.getloadavg())
+
+
+def _scenario(model, agents, rate, duration):
+    return builtin_scenario(model, agents, seed=0, duration=duration,
+                            control_period=1.0 / rate)
+
+
+def graph_case(model, agents, rate, duration, timing, domain_id, state_rate=None,
+               latency=0.0):
+    sc = _scenario(model, agents, rate, duration)
+    sim = ({} if timing == 'lockstep'
+           else {'state_rate': state_rate or rate, 'command_latency': latency})
+    started = time.monotonic()
+    result = GraphRun(sc, 'dyn', domain_id=domain_id, command_timeout=30.0, timing=timing,
+                      sim_parameters=sim).run(timeout=600)
+    row = {'model': model, 'agents': agents, 'rate': rate, 'timing': timing,
+           'state_rate': sim.get('state_rate', rate), 'latency': latency,
+           'status': str(result.status), 'load': _load(),
+           'wall': time.monotonic() - started}
+    if result.status != RunStatus.SUCCEEDED:
+        row['message'] = result.message
+        return row
+    s = result.summary
+    row.update(total_over_optimum=result.total_cost / result.predicted_optimum,
+               lost=len(s.lost_agents), sim_lag_median=s.sim_lag_median,
+               sim_lag_max=s.sim_lag_max, command_age_median=s.command_age_median,
+               command_age_max=s.command_age_max)
+    return row
+
+
+def cost(domain_id):
+    rows = []
+    for model, agents, rate, duration in COST_CASES:
+        rows.append(graph_case(model, agents, rate, duration, 'lockstep', domain_id))
+        print(rows[-1], flush=True)
+        for state_rate in (rate, rate / 2):
+            for latency in LATENCIES:
+                rows.append(graph_case(model, agents, rate, duration, 'live', domain_id,
+                                       state_rate, latency))
+                print(rows[-1], flush=True)
+    return rows
+
+
+def lag_sim_only(agents, rate, duration, domain_id):
+    """The live sim alone: this process plans (as ``/assignment``), nobody commands."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from nav_msgs.msg import Odometry
+    from dot_assign_ros import msg_conversions as conv
+    from dot_assign_ros import qos
+    from dot_assign_ros.background_node import BackgroundNode
+    from dot_assign_ros.core.planning import Pricing
+    from dot_assign_ros.core.run import optimal_plan
+    from dot_assign_ros.core.world import World
+    sc = _scenario('double_integrator', agents, rate, duration)
+    tmp = Path(tempfile.mkdtemp(prefix='bench-live-'))
+    sc.to_yaml(tmp / 'scenario.yaml')
+    log = open(tmp / 'sim.log', 'w')
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'dot_assign_ros.sim_node', '--ros-args', '-p',
+         f'scenario:={tmp / "scenario.yaml"}', '-p', 'timing:=live', '-p',
+         'startup_timeout:=600.0'], env=ros_environment(domain_id), stdout=log,
+        stderr=subprocess.STDOUT)
+    planner = BackgroundNode(domain_id, 'assignment')
+    heard, summaries = [], []
+    planner.node.create_subscription(Odometry, '/agent_0/odom', heard.append, qos.STATE_IN)
+    planner.node.create_subscription(DiagnosticArray, '/sim/summary', summaries.append,
+                                     qos.LATCHED)
+    plans = planner.node.create_publisher(DiagnosticArray, '/plan', qos.PLANS)
+    planner.start()
+    pricing = Pricing(sc.models, 'digital', sc.control_period)
+    plan = optimal_plan(pricing, World(sc, pricing).plan_inputs())
+    deadline = time.monotonic() + 300
+    while not heard and time.monotonic() < deadline:
+        time.sleep(0.05)
+    plans.publish(conv.plan_to_msg(plan, sc.target_models))
+    while not summaries and time.monotonic() < deadline:
+        time.sleep(0.05)
+    _, status, usage = os.wait4(proc.pid, 0)
+    planner.close()
+    log.close()
+    row = {'agents': agents, 'rate': rate, 'duration': duration, 'mode': 'sim only',
+           'load': _load(), 'exit': os.waitstatus_to_exitcode(status),
+           'sim_cpu_s': usage.ru_utime + usage.ru_stime}
+    if summaries:
+        s = conv.msg_to_summary(summaries[-1])
+        row.update(sim_lag_median=s.sim_lag_median, sim_lag_max=s.sim_lag_max,
+                   wall=s.wall_time, real_time_factor=s.real_time_factor)
+    return row
+
+
+def lag(domain_id, sim_only):
+    if sim_only:
+        return [lag_sim_only(100, 20.0, 10.0, domain_id)]
+    return [graph_case('double_integrator', 100, 20.0, 10.0, 'live', domain_id)]
+
+
+def table(rows) -> str:
+    keys = [k for k in rows[0] if k not in ('message',)]
+    lines = ['| ' + ' | '.join(keys) + ' |', '|' + '---|' * len(keys)]
+    for row in rows:
+        lines.append('| ' + ' | '.join(_cell(row.get(k)) for k in keys) + ' |')
+    return '\n'.join(lines)
+
+
+def _cell(value) -> str:
+    if isinstance(value, float):
+        return f'{value:.4g}'
+    return str(value)
+
+
+def figure(rows, path: Path):
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, len(COST_CASES), figsize=(10, 3.6))
+    for ax, (model, agents, rate, _) in zip(axes, COST_CASES):
+        case = [r for r in rows if r['model'] == model and 'total_over_optimum' in r]
+        lockstep = [r for r in case if r['timing'] == 'lockstep']
+        if lockstep:
+            ax.axhline(lockstep[0]['total_over_optimum'], color='k', ls='--', label='lockstep')
+        for state_rate, marker in ((rate, 'o'), (rate / 2, 's')):
+            live = [r for r in case if r['timing'] == 'live' and r['state_rate'] == state_rate]
+            ax.plot([1e3 * r['latency'] for r in live], [r['total_over_optimum'] for r in live],
+                    marker=marker, label=f'live, states at {state_rate:g} Hz')
+        ax.set(title=f'{model} {agents}v{agents} at {rate:g} Hz',
+               xlabel='injected command latency (ms)', ylabel='total cost / predicted optimum')
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('part', choices=('cost', 'lag'))
+    parser.add_argument('--sim-only', action='store_true',
+                        help='lag: the live sim alone, without tasking nodes')
+    parser.add_argument('--domain-id', type=int,
+                        default=int(os.environ.get('ROS_DOMAIN_ID', '77')))
+    args = parser.parse_args(argv)
+    if args.part == 'cost':
+        rows = cost(args.domain_id)
+        figure(rows, ROOT / 'docs' / 'figures' / 'live_cost.png')
+    else:
+        rows = lag(args.domain_id, args.sim_only)
+    out = ROOT / 'benchmarks' / 'results' / f'live_{args.part}.json'
+    out.write_text(json.dumps(rows, indent=2))
+    print(table(rows))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
