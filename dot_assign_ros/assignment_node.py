@@ -12,6 +12,16 @@ shared target was captured) or ``emd`` (the distance baseline, re-solved every
 
 A restarted instance recovers the plan in force from the simulator's latched
 ``/sim/active_plan`` and republishes it unchanged: nobody is re-assigned.
+
+In ``live`` timing (parameter ``timing``) it tasks a fleet (:mod:`core.fleet`) in any
+world and never waits on ``/sim/status``: it hears every member's state at any stamp
+(:data:`qos.STATE_LIVE`) and the agents' commands, and plans once every member has been
+heard within ``agent_timeout`` (or at ``plan_deadline`` over those heard, naming the
+others), with every state carried exactly to one plan time (:mod:`core.live`). It
+re-plans at live events (:class:`core.run.LiveRoster`): an agent silent for
+``agent_timeout`` is lost, a target first heard appears, a returning agent rejoins; the
+service ``~/replan`` (``std_srvs/Trigger``) forces a plan. ``emd`` also re-plans every
+``replan_period``.
 """
 
 from __future__ import annotations
@@ -27,11 +37,13 @@ from rclpy.node import Node
 from . import msg_conversions as conv
 from . import qos, topics
 from .core.assignment import PLAN_BACKENDS
-from .core.kinds import Mode, PlanBackend, Policy, values
+from .core.kinds import Mode, PlanBackend, Policy, Timing, values
+from .core.live import CommandHistory, NewestStates, propagate_agent, propagate_target
 from .core.planning import check_plan, make_plan, PlanError, Pricing
-from .core.run import ReplanSchedule
-from .node_common import (declare_scenario, diagnostics_msg, DropCounter, read_only, run_nodes,
-                          RunEnd, StateChannel, StepBuffer)
+from .core.run import LiveRoster, positive_seconds_problem, ReplanSchedule
+from .node_common import (declare_fleet, declare_scenario, declare_timing, diagnostics_msg,
+                          DropCounter, read_only, resolve_topic, run_nodes, RunEnd, StateChannel,
+                          StepBuffer)
 
 __all__ = ['AssignmentNode', 'main']
 
@@ -41,7 +53,8 @@ class AssignmentNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('assignment', **kwargs)
-        self.scenario = declare_scenario(self)
+        self.timing = declare_timing(self)
+        self.scenario = None if self.timing == Timing.LIVE else declare_scenario(self)
         self.policy = self.declare_parameter(
             'policy', 'dyn',
             read_only(description=f'assignment policy {values(Policy)}: dyn = exact '
@@ -64,6 +77,9 @@ class AssignmentNode(Node):
         if self.backend not in PLAN_BACKENDS:
             raise ValueError(f'parameter backend must be one of {PLAN_BACKENDS}, got '
                              f'{self.backend!r}')
+        if self.timing == Timing.LIVE:
+            self._init_live()
+            return
         sc = self.scenario
         self.pricing = Pricing(sc.models, Mode.DIGITAL, sc.control_period)
         self.pricing.prepare(sc.agent_models, sc.target_models,
@@ -262,10 +278,216 @@ class AssignmentNode(Node):
 
     def _publish_diagnostics(self):
         counts = {'plans_made': self.plans_made}
+        text = f'{self.plans_made} plans'
+        if self.timing == Timing.LIVE and self.roster is not None:
+            missing = self._missing_names()
+            counts.update({'active_agents': len(self.roster.active('agent')),
+                           'active_targets': len(self.roster.active('target')),
+                           'missing': ' '.join(missing)})
+            if missing:
+                text += f'; not heard: {" ".join(missing)}'
         counts.update(self.drops.as_values())
         self.diagnostics_pub.publish(diagnostics_msg(
             self.get_clock().now().to_msg(),
-            [(self.get_fully_qualified_name(), f'{self.plans_made} plans', counts)]))
+            [(self.get_fully_qualified_name(), text, counts)]))
+
+    # ------------------------------------------------------------- live timing
+    def _init_live(self):
+        self.fleet = fleet = declare_fleet(self)
+        timeouts = {}
+        for name, default, text in (
+                ('agent_timeout', 1.0, 'an agent (or target) silent this long is lost '
+                                       'and the others re-planned'),
+                ('plan_deadline', 10.0, 'the first plan waits this long for every member, '
+                                        'then plans over those heard')):
+            timeouts[name] = self.declare_parameter(
+                name, default, read_only(description=f's (node clock): {text}')).value
+            problem = positive_seconds_problem(name, timeouts[name])
+            if problem:
+                raise ValueError(problem)
+        self.agent_timeout = timeouts['agent_timeout']
+        self.plan_deadline = timeouts['plan_deadline']
+        self.period = fleet.control_period
+        self.pricing = Pricing(fleet.models, Mode.DIGITAL, self.period)
+        self.pricing.prepare(fleet.agent_models, fleet.target_models,
+                             sparse=True if self.backend == PlanBackend.SPARSE else None)
+        self.schedule = ReplanSchedule(self.policy, fleet.step_of(fleet.replan_period))
+        self.drops = DropCounter(self.get_logger())
+        self.roster = None                    # LiveRoster, from the first tick with a clock
+        self.newest = NewestStates()          # ('agent' | 'target', index) → (stamp, state)
+        self.histories = [CommandHistory(fleet.models[a.model].safe_input())
+                          for a in fleet.agents]
+        self.goals = {j: t.goal for j, t in enumerate(fleet.targets) if t.goal is not None}
+        self.current = None
+        self.plans_made = 0
+        self.next_plan_id = 0
+        self.missing_logged = False
+        self.plan_pub = self.create_publisher(DiagnosticArray, topics.PLAN.name,
+                                              topics.PLAN.profile)
+        self.target_pubs = [self.create_publisher(
+            DiagnosticArray, topics.ASSIGNED_TARGET.relative(agent=n),
+            topics.ASSIGNED_TARGET.profile) for n in fleet.agent_names]
+        self.run_end = RunEnd(self)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS.name,
+                                                     topics.DIAGNOSTICS.profile)
+        namespace = self.get_namespace()
+        for kind, members in (('agent', fleet.agents), ('target', fleet.targets)):
+            for k, member in enumerate(members):
+                model = fleet.models[member.model]
+                channel = StateChannel(model, member.state_type)
+                channel.subscribe(self, resolve_topic(member.state_topic, namespace),
+                                  lambda m, key=(kind, k), n=member.name, c=channel:
+                                  self._on_live_state(key, n, c, m), qos.STATE_LIVE)
+                if kind == 'agent':
+                    self.create_subscription(
+                        conv.command_message_type(model),
+                        resolve_topic(member.command_topic, namespace),
+                        lambda m, i=k, n=member.name, mod=model: self._on_command(i, n, mod, m),
+                        topics.CMD.profile)
+                elif member.goal is None:
+                    self.create_subscription(
+                        channel.msg_type, resolve_topic(member.goal_topic, namespace),
+                        lambda m, j=k, n=member.name, c=channel: self._on_live_goal(j, n, c, m),
+                        topics.GOAL.profile)
+        from std_srvs.srv import Trigger
+        self.create_service(Trigger, '~/replan', self._on_replan)
+        # Steady timers (see the lockstep note above); the times they use are the node
+        # clock's, so use_sim_time with the world's /clock works.
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(min(0.05, self.period), self._live_tick, clock=steady)
+        self.create_timer(1.0, self._publish_diagnostics, clock=steady)
+        self.get_logger().info(f'live: policy {self.policy} ({self.backend}) over fleet '
+                               f'{fleet.name!r}: {fleet.num_agents} agents, '
+                               f'{fleet.num_targets} targets')
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_live_state(self, key, name, channel, msg):
+        try:
+            state, stamp = channel.to_state(msg, self.world_frame)
+            t = conv.stamp_to_seconds(stamp)
+        except conv.ConversionError as err:
+            self.drops.drop('bad_state', f'{name}: {err}')
+            return
+        now = self._now()
+        if now > 0 and t > now + self.agent_timeout:
+            self.drops.drop('future_stamp', f'{name} state stamped {t:.6f} s, now is '
+                                            f'{now:.6f} s')
+            return
+        if not self.newest.offer(key, t, state):
+            self.drops.drop('stale_stamp', f'{name} state stamped {t:.6f} s, not after the '
+                                           f'newest ({self.newest.stamp(key):.6f} s)')
+            return
+        kind, index = key
+        # A target without a goal yet cannot be planned: heard once the goal is known.
+        if self.roster is not None and (kind == 'agent' or index in self.goals):
+            self.roster.heard(kind, index, t)
+
+    def _on_command(self, agent, name, model, msg):
+        try:
+            u = conv.msg_to_command(msg, model)
+            t = conv.stamp_to_seconds(msg.header.stamp)
+        except conv.ConversionError as err:
+            self.drops.drop('bad_command', f'{name}: {err}')
+            return
+        self.histories[agent].hold(t, u)
+
+    def _on_live_goal(self, target, name, channel, msg):
+        try:
+            goal, _ = channel.to_state(msg, self.world_frame)
+        except conv.ConversionError as err:
+            self.drops.drop('bad_goal', f'{name}: {err}')
+            return
+        self.goals[target] = goal
+        stamp = self.newest.stamp(('target', target))
+        if self.roster is not None and stamp is not None:
+            self.roster.heard('target', target, stamp)
+
+    def _on_replan(self, request, response):
+        plan = self._live_tick(forced=True)
+        response.success = plan is not None
+        response.message = (f'plan {plan.plan_id} at t = {plan.time:.3f} s' if plan else
+                            'no plan: no agent and target heard within agent_timeout')
+        return response
+
+    def _live_tick(self, forced: bool = False):
+        """Plan if one is due (or ``forced``); the plan made, or None."""
+        now = self._now()
+        if now <= 0:                          # use_sim_time, and no /clock yet
+            return None
+        if self.roster is None:
+            self.roster = LiveRoster(self.fleet.num_agents, self.fleet.num_targets,
+                                     self.agent_timeout, self.plan_deadline, now)
+            for (kind, index), (stamp, _) in self.newest.states.items():
+                if kind == 'agent' or index in self.goals:
+                    self.roster.heard(kind, index, stamp)
+        for event in self.roster.update(now):
+            kind = 'agent' if event.agent is not None else 'target'
+            index = event.agent if event.agent is not None else event.target
+            names = self.fleet.agent_names if kind == 'agent' else self.fleet.target_names
+            self.get_logger().info(f'{kind} {names[index]} {event.kind} at t = {now:.3f} s'
+                                   + (f' (silent > agent_timeout {self.agent_timeout} s)'
+                                      if event.kind == 'lost' else ''))
+        roster = self.roster
+        if self.current is None and not forced:
+            ready = roster.ready(now)
+            if not ready:
+                return None
+            if ready == 'deadline' and not self.missing_logged:
+                self.missing_logged = True
+                self.get_logger().warning(
+                    f'plan_deadline {self.plan_deadline} s: planning without '
+                    f'{self._missing_names()} (not heard within agent_timeout '
+                    f'{self.agent_timeout} s)')
+        reason = 'requested' if forced else self.schedule.live_reason(
+            now, self.period, self.current, roster.agent_status, roster.target_status)
+        if not reason:
+            return None
+        agents, targets = roster.active('agent'), roster.active('target')
+        if not agents or not targets:
+            return None
+        return self._live_plan(now, agents, targets, reason)
+
+    def _missing_names(self) -> list:
+        fleet, roster = self.fleet, self.roster
+        return ([fleet.agent_names[i] for i in roster.missing('agent')]
+                + [fleet.target_names[j] for j in roster.missing('target')])
+
+    def _live_plan(self, now, agents, targets, reason):
+        """Plan at the grid time t ≤ now, every state carried exactly to t."""
+        fleet = self.fleet
+        t = np.floor(now / self.period + 1e-9) * self.period
+        agent_models = [fleet.agents[i].model for i in agents]
+        target_models = [fleet.targets[j].model for j in targets]
+        x = np.array([propagate_agent(fleet.models[fleet.agents[i].model],
+                                      self.newest.newest(('agent', i))[1],
+                                      self.newest.newest(('agent', i))[0], t,
+                                      self.histories[i]) for i in agents])
+        goals = np.array([self.goals[j] for j in targets])
+        y = np.array([propagate_target(self.pricing.regulator(target_models[k]),
+                                       self.newest.newest(('target', j))[1], goals[k],
+                                       self.newest.newest(('target', j))[0], t)
+                      for k, j in enumerate(targets)])
+        plan = make_plan(self.pricing, self.policy, float(t), agents=agents,
+                         agent_models=agent_models, agent_states=x, targets=targets,
+                         target_models=target_models, target_states=y, goals=goals,
+                         backend=self.backend, emd_exponent=fleet.emd_exponent,
+                         plan_id=self.next_plan_id)
+        self.plans_made += 1
+        missing = self._missing_names()
+        self.get_logger().info(
+            f'plan {plan.plan_id} at t = {plan.time:.3f} s over {len(agents)} agents, '
+            f'{len(targets)} targets: predicted cost {plan.predicted_cost:.6g}, '
+            f'{1e3 * plan.compute_time:.2f} ms, {plan.solver} ({reason})'
+            + (f'; without {missing}' if missing else ''))
+        self.current = plan
+        self.next_plan_id = plan.plan_id + 1
+        models = fleet.target_models
+        for i in plan.agents:
+            self.target_pubs[i].publish(conv.plan_to_msg(plan, models, only_agent=i))
+        self.plan_pub.publish(conv.plan_to_msg(plan, models))
+        return plan
 
 
 def main(args=None):

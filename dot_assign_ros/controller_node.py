@@ -10,6 +10,14 @@ plan in force at that time (:func:`core.run.plan_holds`), it publishes
 ``u_k = −K [x − g; y − g]`` on ``cmd`` stamped with the step's time. An agent with no
 target commands zero.
 
+In ``live`` timing (parameter ``timing``) it tasks any world instead: the agent is the
+fleet member named by the namespace's last token (``<graph>/cf3``); states come at any
+stamp from any usual publisher (:data:`qos.STATE_LIVE`), and a timer at the control
+period takes the newest own and target states, carries both exactly to the tick's time
+(:mod:`core.live`), and publishes the digital LQT command on the fleet's command topic.
+An own or target state older than ``state_timeout`` gives the model's safe command
+(:meth:`LinearModel.safe_input`) and a diagnostic, never a stale action.
+
 ``controller_node`` runs one agent per process (with parameter services, so
 ``ros2 param`` reaches it); ``controllers --agents 0 1 …`` hosts many in one
 process and executor, without parameter services or rosout (5× faster to
@@ -28,12 +36,14 @@ from rclpy.utilities import remove_ros_args
 
 from . import msg_conversions as conv
 from . import qos, topics
-from .core.kinds import Executor, Mode, values
+from .core.fleet import FleetError
+from .core.kinds import Executor, Mode, Timing, values
+from .core.live import CommandHistory, NewestStates, propagate_agent, propagate_target
 from .core.planning import check_plan, PlanError, Pricing
-from .core.run import plan_holds
-from .node_common import (command_frame, declare_scenario, diagnostics_msg, DropCounter,
-                          PublisherGate, read_only, run_nodes, RunEnd, StateChannel, StepBuffer,
-                          subscribe_attributed)
+from .core.run import plan_holds, positive_seconds_problem
+from .node_common import (command_frame, declare_fleet, declare_scenario, declare_timing,
+                          diagnostics_msg, DropCounter, PublisherGate, read_only, resolve_topic,
+                          run_nodes, RunEnd, StateChannel, StepBuffer, subscribe_attributed)
 
 __all__ = ['ControllerNode', 'main', 'main_many']
 
@@ -50,6 +60,11 @@ class ControllerNode(Node):
 
     def __init__(self, pricing: Pricing | None = None, **kwargs):
         super().__init__('controller', **kwargs)
+        self.timing = declare_timing(self)
+        if self.timing == Timing.LIVE:
+            self._init_live(pricing)
+            return
+        self.fleet = None
         self.scenario = sc = declare_scenario(self)
         namespace = self.get_namespace().rstrip('/').rpartition('/')[2]
         try:
@@ -126,7 +141,7 @@ class ControllerNode(Node):
         except conv.ConversionError as err:
             self.drops.drop('bad_plan', str(err))
             return
-        sc = self.scenario
+        sc = self.scenario if self.fleet is None else self.fleet
         try:
             # Checked before adopting it: a plan naming a target that does not exist
             # would leave this agent without a command and the sim would mark it lost.
@@ -150,6 +165,10 @@ class ControllerNode(Node):
             return
         self.plan = plan
         target = plan.assignment.get(self.agent)
+        if self.fleet is not None:
+            if target is not None:
+                self._live_subscribe_target(target)
+            return
         if target is not None:
             self._subscribe_target(target)
         self._try_command()
@@ -236,15 +255,166 @@ class ControllerNode(Node):
 
     def diagnostics_entry(self):
         counts = {'commands_sent': self.commands_sent, 'last_step': self.last_step}
+        if self.fleet is not None:
+            counts.update({f'safe_{k}': v for k, v in self.safe_commands.items()})
         counts.update(self.drops.as_values())
         return (self.get_fully_qualified_name(), f'{self.commands_sent} commands', counts)
+
+    # ------------------------------------------------------------- live timing
+    def _init_live(self, pricing):
+        self.scenario = None
+        self.fleet = fleet = declare_fleet(self)
+        self.name = self.get_namespace().rstrip('/').rpartition('/')[2]
+        try:
+            self.agent = fleet.agent_index(self.name)
+        except FleetError as err:
+            raise ValueError(f'controller namespace {self.get_namespace()!r}: {err} (run it '
+                             'in [<graph namespace>]/<agent name>)') from None
+        self.graph_namespace = topics.graph_namespace(self.get_namespace(), 1)
+        self.member = fleet.agents[self.agent]
+        self.model = fleet.models[self.member.model]
+        if pricing is None:
+            pricing = Pricing(fleet.models, Mode.DIGITAL, fleet.control_period)
+        self.pricing = pricing
+        self.pricing.prepare([self.member.model], fleet.target_models)
+        self.world_frame = self.declare_parameter(
+            'world_frame', 'map',
+            read_only(description='REP-105 world-fixed frame of all states')).value
+        self.state_timeout = self.declare_parameter(
+            'state_timeout', 0.5,
+            read_only(description='s (node clock): an own or target state older than this '
+                                  'gives the safe command')).value
+        problem = positive_seconds_problem('state_timeout', self.state_timeout)
+        if problem:
+            raise ValueError(problem)
+        self.period = fleet.control_period
+        self.drops = DropCounter(self.get_logger())
+        self.newest = NewestStates()          # 'own' or target index → (stamp, state)
+        self.history = CommandHistory(self.model.safe_input(),
+                                      keep=max(10.0, 4 * self.state_timeout))
+        self.goals = {j: t.goal for j, t in enumerate(fleet.targets) if t.goal is not None}
+        self.plan = None
+        self.held_plan = None
+        self.target_subscriptions = {}
+        self.last_step = -1
+        self.commands_sent = 0
+        self.safe_commands: dict = {}          # reason → count
+        self.cmd_msg = None
+        self.cmd_pub = self.create_publisher(
+            conv.command_message_type(self.model),
+            resolve_topic(self.member.command_topic, self.graph_namespace),
+            topics.CMD.profile)
+        self._live_subscribe('own', self.member, self.model)
+        assigned = self._topic(topics.ASSIGNED_TARGET, agent=self.name)
+        subscribe_attributed(self, DiagnosticArray, assigned, self._on_plan,
+                             topics.ASSIGNED_TARGET.profile, decoder='rclpy')
+        self.plan_gate = PublisherGate(self, assigned, f'{self.graph_namespace}/assignment')
+        # On the node's clock: with use_sim_time the ticks follow the world's /clock.
+        self.create_timer(self.period, self._live_tick)
+
+    def _live_subscribe(self, key, member, model):
+        channel = StateChannel(model, member.state_type)
+        return channel.subscribe(
+            self, resolve_topic(member.state_topic, self.graph_namespace),
+            lambda m: self._on_live_state(key, member.name, channel, m), qos.STATE_LIVE)
+
+    def _live_subscribe_target(self, target: int):
+        if target in self.target_subscriptions:
+            return
+        member = self.fleet.targets[target]
+        model = self.fleet.models[member.model]
+        subscriptions = [self._live_subscribe(target, member, model)]
+        if member.goal is None:
+            channel = StateChannel(model, member.state_type)
+            subscriptions.append(self.create_subscription(
+                channel.msg_type, resolve_topic(member.goal_topic, self.graph_namespace),
+                lambda m: self._on_live_goal(target, member.name, channel, m),
+                topics.GOAL.profile))
+        self.target_subscriptions[target] = subscriptions
+
+    def _on_live_state(self, key, name, channel, msg):
+        try:
+            state, stamp = channel.to_state(msg, self.world_frame)
+            t = conv.stamp_to_seconds(stamp)
+        except conv.ConversionError as err:
+            self.drops.drop('bad_state', f'{name}: {err}')
+            return
+        now = self._now()
+        if now > 0 and t > now + self.state_timeout:
+            self.drops.drop('future_stamp', f'{name} state stamped {t:.6f} s, now is '
+                                            f'{now:.6f} s')
+            return
+        if not self.newest.offer(key, t, state):
+            self.drops.drop('stale_stamp', f'{name} state stamped {t:.6f} s, not after the '
+                                           f'newest ({self.newest.stamp(key):.6f} s)')
+
+    def _on_live_goal(self, target, name, channel, msg):
+        try:
+            goal, _ = channel.to_state(msg, self.world_frame)
+        except conv.ConversionError as err:
+            self.drops.drop('bad_goal', f'{name}: {err}')
+            return
+        self.goals[target] = goal
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _live_tick(self):
+        t = self._now()
+        if t <= 0:                          # use_sim_time, and no /clock yet
+            return
+        u = self._live_command(t)
+        try:
+            self.cmd_msg = conv.command_to_msg(u, self.model, t, self._command_frame(),
+                                               out=self.cmd_msg)
+        except conv.ConversionError as err:
+            self.cmd_msg = None
+            self.drops.drop('unsendable_command', f't = {t:.6f} s: {err}')
+            u = self.model.safe_input()
+            self.cmd_msg = conv.command_to_msg(u, self.model, t, self._command_frame())
+        self.cmd_pub.publish(self.cmd_msg)
+        self.history.hold(t, u)
+        self.commands_sent += 1
+        self.last_step = int(t / self.period)
+
+    def _live_command(self, t: float):
+        """The command at ``t``: the policy on the states carried to t, else the safe one."""
+        plan = self.plan
+        target = None if plan is None or not plan_holds(plan, t) else \
+            plan.assignment.get(self.agent)
+        if target is None:
+            return self.model.safe_input()       # no target: hold still (as in lockstep)
+        own, other = self.newest.newest('own'), self.newest.newest(target)
+        name = self.fleet.targets[target].name
+        for reason, missing in (('no_state', own is None), ('no_target_state', other is None),
+                                ('no_goal', target not in self.goals)):
+            if missing:
+                return self._safe(reason, f'{reason.replace("_", " ")} (target {name})')
+        for reason, (stamp, _), who in (('stale_state', own, self.name),
+                                        ('stale_target_state', other, name)):
+            if t - stamp > self.state_timeout:
+                return self._safe(reason, f'state of {who} is {t - stamp:.3f} s old '
+                                          f'(state_timeout {self.state_timeout} s)')
+        target_model = self.fleet.target_models[target]
+        goal = self.goals[target]
+        x = propagate_agent(self.model, own[1], own[0], t, self.history)
+        y = propagate_target(self.pricing.regulator(target_model), other[1], goal, other[0], t)
+        lqt = self.pricing.pair(self.member.model, target_model)
+        return lqt.control(x[None], y[None], goal[None])[0]
+
+    def _safe(self, reason: str, detail: str):
+        n = self.safe_commands[reason] = self.safe_commands.get(reason, 0) + 1
+        self.get_logger().warning(f'safe command ({reason}, #{n}): {detail}',
+                                  throttle_duration_sec=1.0)
+        return self.model.safe_input()
 
 
 def _publish_diagnostics(publisher, nodes):
     # Stamped in sim time like the graph's other messages: the time of the newest step
     # commanded (the controllers keep no /clock subscription, one per node, for it).
     step = max(0, max(n.last_step for n in nodes))
-    stamp = conv.to_stamp(step * nodes[0].period)
+    stamp = (conv.to_stamp(step * nodes[0].period) if nodes[0].fleet is None
+             else nodes[0].get_clock().now().to_msg())
     publisher.publish(diagnostics_msg(stamp, [n.diagnostics_entry() for n in nodes]))
 
 
@@ -257,7 +427,8 @@ def main(args=None):
         nodes.append(node)
         _publish_diagnostics_every_second(nodes)
         run_end.append(RunEnd(node, node.graph_namespace))
-        node.get_logger().info(f'controller of {node.name} ({node.model.name})')
+        node.get_logger().info(f'controller of {node.name} ({node.model.name}, '
+                               f'{node.timing})')
     return run_nodes('controller_node', build, args, done=lambda nodes: any(run_end))
 
 
@@ -265,8 +436,8 @@ def main_many(args=None):
     """Many controllers in one process: ``controllers --agents 0 1 2 [--executor events]``."""
     argv = sys.argv if args is None else args
     parser = argparse.ArgumentParser(prog='controllers', description=main_many.__doc__)
-    parser.add_argument('--agents', type=int, nargs='+', required=True,
-                        help='agent indices to host')
+    parser.add_argument('--agents', type=_agent_name, nargs='+', required=True,
+                        help='agents to host: indices (agent_<i>) or fleet names')
     parser.add_argument('--executor', choices=values(Executor), default=Executor.EVENTS,
                         help='rclpy executor (default: events, rclpy.experimental.'
                              'EventsExecutor)')
@@ -282,7 +453,7 @@ def main_many(args=None):
             # start-up time (about 5x); the process's nodes share one set of parameters.
             node = ControllerNode(pricing=pricing,
                                   namespace=f'{topics.graph_namespace(options.namespace)}'
-                                            f'/agent_{i}',
+                                            f'/{i}',
                                   start_parameter_services=False, enable_rosout=False)
             pricing = node.pricing
             nodes.append(node)
@@ -293,6 +464,11 @@ def main_many(args=None):
     run_end = []
     return run_nodes('controllers', build, argv, executor=options.executor,
                      done=lambda nodes: any(run_end))
+
+
+def _agent_name(text: str) -> str:
+    """``3`` → ``agent_3`` (a scenario's agent); any other ROS name token as it is."""
+    return f'agent_{int(text)}' if text.isdigit() else text
 
 
 def _publish_diagnostics_every_second(nodes):

@@ -23,10 +23,11 @@ import threadpoolctl
 
 from . import msg_conversions as conv
 from . import topics
-from .core.kinds import Executor, values
+from .core.kinds import Executor, Timing, values
 from .core.scenario import builtin_scenario, BUILTIN_SCENARIOS, load_scenario
 
-__all__ = ['read_only', 'declare_scenario', 'StateChannel', 'StepBuffer', 'command_frame',
+__all__ = ['read_only', 'declare_scenario', 'declare_timing', 'declare_fleet', 'resolve_topic',
+           'StateChannel', 'StepBuffer', 'command_frame',
            'diagnostics_msg', 'make_executor', 'spin_until', 'run_nodes',
            'subscribe_decoded', 'subscribe_attributed', 'destroy_attributed', 'PublisherGate',
            'limit_blas_threads', 'DropCounter', 'StopRequest', 'RunEnd']
@@ -57,6 +58,38 @@ def declare_scenario(node, default: str = 'double_integrator',
     if scenario in BUILTIN_SCENARIOS:
         return builtin_scenario(scenario, agents, targets or None, seed)
     return _load_cached(scenario)
+
+
+def declare_timing(node) -> Timing:
+    """Declare and validate the ``timing`` parameter (read only): lockstep or live."""
+    timing = node.declare_parameter(
+        'timing', Timing.LOCKSTEP.value,
+        read_only(description=f'{values(Timing)}: lockstep = step by step with sim_node '
+                              '(deterministic); live = on timers, against any world')).value
+    if timing not in values(Timing):
+        raise ValueError(f'parameter timing must be one of {values(Timing)}, got {timing!r}')
+    return Timing(timing)
+
+
+def declare_fleet(node):
+    """Declare ``fleet`` and the scenario parameters; return the Fleet to task: the fleet
+    file's, else the one the scenario implies (:func:`core.fleet.fleet_of`)."""
+    from .core.fleet import fleet_of, load_fleet
+    path = node.declare_parameter(
+        'fleet', '', read_only(description='fleet YAML path (live timing); empty: the '
+                                           'fleet the scenario implies')).value
+    scenario = declare_scenario(node)
+    if path:
+        return load_fleet(path)
+    if scenario is None:
+        raise ValueError('parameters fleet and scenario are both empty: name one')
+    return fleet_of(scenario)
+
+
+def resolve_topic(name: str, namespace: str) -> str:
+    """A fleet topic's fully qualified name: absolute as given, relative in ``namespace``
+    (the graph's, '' for the root), so remapping rules match it as usual."""
+    return name if name.startswith('/') else f'{namespace.rstrip("/")}/{name}'
 
 
 @functools.lru_cache(maxsize=4)
@@ -97,9 +130,11 @@ class StateChannel:
     ``sensor_msgs/JointState`` naming each state component.
     """
 
-    def __init__(self, model):
+    def __init__(self, model, msg_type: str | None = None):
         self.model = model
-        self.exact_odometry = conv.odometry_is_exact(model)
+        # A fleet may name the type (live timing); else it is the sim's, by the model.
+        self.exact_odometry = (conv.odometry_is_exact(model) if msg_type is None
+                               else msg_type == 'nav_msgs/msg/Odometry')
         if self.exact_odometry:
             from nav_msgs.msg import Odometry
             self.topic, self.msg_type = topics.ODOM, Odometry

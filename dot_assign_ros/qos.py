@@ -13,6 +13,14 @@
   publisher (a bad or stale state) can no longer displace the sim's state from
   a depth-1 queue before the callback has taken it (the step would then wait for
   ``command_timeout`` and lose the agent).
+* ``STATE_LIVE``: what the nodes subscribe to states with in ``live`` timing: BEST_EFFORT
+  + VOLATILE, depth 10. QoS matching takes the reader's policy as a minimum the writer must
+  offer: a best-effort reader matches reliable and best-effort writers, a volatile reader
+  volatile and transient-local ones. So every usual odometry publisher is heard: the
+  default (reliable, volatile), sensor data (best effort, PX4's bridge), our sim's
+  latched states. A RELIABLE reader would miss sensor-data publishers, a TRANSIENT_LOCAL
+  one every default publisher (Fast DDS: ``requesting incompatible QoS``). Nothing is
+  lost by it: a live node uses the newest state, and the next one is on its way.
 * ``LATCHED``: facts that hold until replaced (goals, plans, per-agent
   targets, the sim's status and summary). RELIABLE + TRANSIENT_LOCAL, depth 1.
 * ``PLANS``: ``/plan``, RELIABLE + TRANSIENT_LOCAL, depth 100: under ``emd`` a
@@ -28,7 +36,7 @@
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-__all__ = ['STATE', 'STATE_IN', 'LATCHED', 'PLANS', 'EVENTS', 'COMMAND', 'CLOCK',
+__all__ = ['STATE', 'STATE_IN', 'STATE_LIVE', 'LATCHED', 'PLANS', 'EVENTS', 'COMMAND', 'CLOCK',
            'DIAGNOSTICS']
 
 STATE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
@@ -37,6 +45,9 @@ STATE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 STATE_IN = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=4,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+STATE_LIVE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                        reliability=ReliabilityPolicy.BEST_EFFORT,
+                        durability=DurabilityPolicy.VOLATILE)
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)

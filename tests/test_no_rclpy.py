@@ -9,7 +9,7 @@ import subprocess
 import sys
 
 CORE_MODULES = ('models', 'lqt', 'assignment', 'planning', 'world', 'simulator', 'scenario',
-                'kinds', 'run', 'lockstep')
+                'kinds', 'run', 'lockstep', 'live', 'fleet')
 ROOT = Path(__file__).resolve().parents[1]
 
 

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import enum
 
-__all__ = ['Policy', 'Mode', 'Backend', 'PlanBackend', 'Executor', 'Storage', 'EntityStatus',
-           'EventKind', 'RunStatus', 'values']
+__all__ = ['Policy', 'Mode', 'Timing', 'Backend', 'PlanBackend', 'Executor', 'Storage',
+           'EntityStatus', 'EventKind', 'RunStatus', 'values']
 
 
 class Policy(enum.StrEnum):
@@ -27,6 +27,14 @@ class Mode(enum.StrEnum):
 
     DIGITAL = 'digital'
     CONTINUOUS = 'continuous'
+
+
+class Timing(enum.StrEnum):
+    """How the tasking nodes meet the world: step by step with our simulator (``lockstep``,
+    deterministic), or on their own timers against any world's states (``live``)."""
+
+    LOCKSTEP = 'lockstep'
+    LIVE = 'live'
 
 
 class Backend(enum.StrEnum):

@@ -240,6 +240,15 @@ class LinearModel:
         clamped = np.clip(u, -limits, limits)
         return clamped, int(np.any(clamped != u, axis=-1).sum())
 
+    def safe_input(self) -> np.ndarray:
+        """The command (du,) to hold when the policy has no fresh state to act on.
+
+        The input of the model's trim: every model here is linear about it with the trim
+        removed (ẋ = A x + B u holds at rest with u = 0), so it is zero: no acceleration
+        for the double integrator, hover thrust and no torque for the quadcopter.
+        """
+        return np.zeros(self.input_dim)
+
     def equilibrium_residual(self, state: np.ndarray) -> float:
         """‖A g‖ relative to ‖A‖‖g‖: zero when ``g`` is a rest state with u = 0."""
         scale = np.linalg.norm(self.A) * max(np.linalg.norm(state), 1.0)

@@ -7,7 +7,10 @@
 * :func:`plan_holds` — a plan is in force at t from its ``time`` until ``valid_until``;
 * :class:`PlanLedger` — the plans a world has received, the one in force at t, adopting
   it, switches over the agents still active, the assignment compute time;
-* :class:`ReplanSchedule` — when the planner must plan (the re-plan triggers);
+* :class:`ReplanSchedule` — when the planner must plan (the re-plan triggers; in live
+  timing :meth:`ReplanSchedule.live_reason`);
+* :class:`LiveRoster` — in live timing, who is in the world: heard, lost when silent,
+  rejoining, appearing; when the first plan may be made;
 * :class:`LossRule` — an active agent whose command is overdue is lost;
 * :func:`optimal_plan` — the predicted optimum Σ C[i, σ*(i)] at the start;
 * :class:`RunEvent`, :class:`RunSummary` — what a run reports, one schema for all.
@@ -24,7 +27,7 @@ from .kinds import EntityStatus, EventKind, Mode, Policy
 from .planning import count_switches, make_plan, Plan, Pricing
 
 __all__ = ['time_tolerance', 'plan_holds', 'PlanLedger', 'ReplanSchedule', 'LossRule',
-           'positive_seconds_problem',
+           'LiveRoster', 'positive_seconds_problem',
            'optimal_plan', 'predicted_optimum', 'RunEvent', 'RunSummary']
 
 
@@ -150,6 +153,93 @@ class ReplanSchedule:
             return 'expired'
         if self.policy == Policy.EMD and step % self.replan_steps == 0:
             return 'period'
+        return ''
+
+    def live_reason(self, time_s: float, period: float, plan: Plan | None, agent_status,
+                    target_status) -> str:
+        """Why a plan is due at ``time_s`` in live timing ('' if none is): 'start', 'event'
+        (:meth:`unforeseen`, or an active agent the plan does not cover: one that rejoined
+        or was first heard), 'period' (``emd``: ``replan_steps`` periods after the plan).
+
+        Live plans hold until replaced (``valid_until`` = inf): the world does not wait for
+        the next plan, so a plan that expired would leave the agents without one.
+        """
+        if plan is None:
+            return 'start'
+        covered = set(plan.agents)
+        if self.unforeseen(plan, agent_status, target_status) or any(
+                s == EntityStatus.ACTIVE and i not in covered
+                for i, s in enumerate(agent_status)):
+            return 'event'
+        due = plan.time + self.replan_steps * period
+        if self.policy == Policy.EMD and time_s >= due - time_tolerance(due):
+            return 'period'
+        return ''
+
+
+class LiveRoster:
+    """Who is in a live world, from when each entity was last heard (its newest stamp).
+
+    Every entity starts ``pending`` (never heard). Heard within ``timeout`` s of now it is
+    ``active``; an active one silent for longer is ``lost`` and comes back ``active`` when
+    heard again (an agent rejoins; a target reappears). :meth:`update` returns the
+    changes as :class:`RunEvent` s; :meth:`ReplanSchedule.live_reason` turns them into
+    re-plans.
+
+    The first plan waits for every entity (:meth:`ready`) or for ``plan_deadline`` s
+    after ``start``, then plans over those heard (at least one agent and one target).
+    """
+
+    def __init__(self, num_agents: int, num_targets: int, timeout: float,
+                 plan_deadline: float, start: float):
+        for name, value in (('agent_timeout', timeout), ('plan_deadline', plan_deadline)):
+            problem = positive_seconds_problem(name, value)
+            if problem:
+                raise ValueError(problem)
+        self.timeout = float(timeout)
+        self.deadline = float(start) + float(plan_deadline)
+        self.agent_status = [EntityStatus.PENDING] * num_agents
+        self.target_status = [EntityStatus.PENDING] * num_targets
+        self.agent_heard = [-math.inf] * num_agents
+        self.target_heard = [-math.inf] * num_targets
+
+    def heard(self, kind: str, index: int, stamp: float) -> None:
+        """``kind`` ('agent' or 'target') ``index`` sent a state stamped ``stamp`` s."""
+        heard = self.agent_heard if kind == 'agent' else self.target_heard
+        heard[index] = max(heard[index], float(stamp))
+
+    def update(self, now: float) -> list:
+        """Apply silences and returns at ``now``; the events, in index order."""
+        events = []
+        for kind, status, heard in (('agent', self.agent_status, self.agent_heard),
+                                    ('target', self.target_status, self.target_heard)):
+            for k, last in enumerate(heard):
+                fresh = now - last <= self.timeout
+                entity = {kind: k}
+                if status[k] == EntityStatus.ACTIVE and not fresh:
+                    status[k] = EntityStatus.LOST
+                    events.append(RunEvent(EventKind.LOST, now, **entity))
+                elif status[k] != EntityStatus.ACTIVE and fresh:
+                    status[k] = EntityStatus.ACTIVE
+                    events.append(RunEvent(EventKind.APPEARED, now, **entity))
+        return events
+
+    def active(self, kind: str) -> list:
+        status = self.agent_status if kind == 'agent' else self.target_status
+        return [k for k, s in enumerate(status) if s == EntityStatus.ACTIVE]
+
+    def missing(self, kind: str) -> list:
+        """Indices of ``kind`` not active (never heard, or silent)."""
+        status = self.agent_status if kind == 'agent' else self.target_status
+        return [k for k, s in enumerate(status) if s != EntityStatus.ACTIVE]
+
+    def ready(self, now: float) -> str:
+        """Whether the first plan may be made at ``now`` (after :meth:`update`): 'all'
+        (every entity active), 'deadline' (past it, with an agent and a target), ''."""
+        if not self.missing('agent') and not self.missing('target'):
+            return 'all'
+        if now >= self.deadline and self.active('agent') and self.active('target'):
+            return 'deadline'
         return ''
 
 

@@ -23,9 +23,9 @@ from .lqt import check_goals, recommended_control_period
 from .models import get_model, LinearModel, model_from_dict, model_to_dict, ModelError
 
 __all__ = ['ScenarioError', 'Scenario', 'Event', 'EVENT_TYPES', 'MAX_ENTITIES',
-           'MAX_FILE_BYTES', 'MAX_YAML_DEPTH', 'safe_yaml', 'paper_double_integrator',
-           'paper_quadcopter', 'builtin_scenario', 'paper_swarm', 'BUILTIN_SCENARIOS',
-           'load_scenario', 'agent_name', 'target_name']
+           'MAX_FILE_BYTES', 'MAX_YAML_DEPTH', 'safe_yaml', 'read_yaml_file',
+           'paper_double_integrator', 'paper_quadcopter', 'builtin_scenario', 'paper_swarm',
+           'BUILTIN_SCENARIOS', 'load_scenario', 'agent_name', 'target_name']
 
 #: Largest swarm a scenario may hold (agents + targets); the graph runs one
 #: controller node per agent, so this bounds processes' memory and discovery.
@@ -348,21 +348,27 @@ class Scenario:
     @classmethod
     def from_yaml(cls, path) -> 'Scenario':
         """Read a scenario file: at most MAX_FILE_BYTES, parsed by :func:`safe_yaml`."""
-        path = Path(path)
-        where = f'scenario file {str(path)!r}'
-        try:
-            with path.open('rb') as stream:
-                # One byte past the limit tells "too big" without reading the rest.
-                data = stream.read(MAX_FILE_BYTES + 1)
-        except OSError as err:
-            raise ScenarioError(f'cannot read {where}: {err}') from None
-        if len(data) > MAX_FILE_BYTES:
-            raise ScenarioError(f'{where} is larger than the limit of {MAX_FILE_BYTES} bytes')
-        try:
-            text = data.decode('utf-8')
-        except UnicodeDecodeError as err:
-            raise ScenarioError(f'{where} is not UTF-8 text: {err}') from None
-        return cls.from_dict(safe_yaml(text, where))
+        return cls.from_dict(read_yaml_file(path, 'scenario file'))
+
+
+def read_yaml_file(path, what: str = 'YAML file'):
+    """The data of a YAML file that may be hostile: at most MAX_FILE_BYTES of UTF-8, parsed
+    by :func:`safe_yaml`; ScenarioError naming ``what`` and the path otherwise."""
+    path = Path(path)
+    where = f'{what} {str(path)!r}'
+    try:
+        with path.open('rb') as stream:
+            # One byte past the limit tells "too big" without reading the rest.
+            data = stream.read(MAX_FILE_BYTES + 1)
+    except OSError as err:
+        raise ScenarioError(f'cannot read {where}: {err}') from None
+    if len(data) > MAX_FILE_BYTES:
+        raise ScenarioError(f'{where} is larger than the limit of {MAX_FILE_BYTES} bytes')
+    try:
+        text = data.decode('utf-8')
+    except UnicodeDecodeError as err:
+        raise ScenarioError(f'{where} is not UTF-8 text: {err}') from None
+    return safe_yaml(text, where)
 
 
 def safe_yaml(text: str, where: str = 'YAML'):

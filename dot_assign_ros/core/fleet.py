@@ -1,0 +1,312 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
+"""A fleet: who the tasking nodes task in ``live`` timing, and where each one's topics are.
+
+A fleet names each agent and target (any ROS name token: ``cf3``, ``uav_12``), its model
+(a built-in or a user LTI model, as scenarios allow), its state topic and message type
+(``nav_msgs/msg/Odometry``, or ``sensor_msgs/msg/JointState`` for states Odometry cannot
+hold), each agent's command topic, and each target's goal (in the file, or on a latched
+topic). No initial states: the world publishes those. A fleet file::
+
+    name: lab_swarm
+    control_period: 0.02          # s; default: the models' recommended period
+    models:                       # optional: user models, as in a scenario
+      heavy_di: {base: double_integrator, R: [[4, 0, 0], [0, 4, 0], [0, 0, 4]]}
+    agents:
+      - {name: cf1, model: double_integrator}          # cf1/odom in, cf1/cmd out
+      - {name: cf2, model: heavy_di, state_topic: mocap/cf2, command_topic: cf2/accel}
+    targets:
+      - {name: t1, model: double_integrator, goal: [5, 0, 1, 0, 0, 0]}
+      - {name: t2, model: double_integrator}             # goal latched on t2/goal
+
+Topic names are relative (resolved in the node's graph namespace, so namespaces and
+``--ros-args -r`` remapping work as usual) or absolute. A scenario implies its fleet
+(:func:`fleet_of`): the sim's topics, names ``agent_<i>``, ``target_<j>``, its goals.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+import re
+
+import numpy as np
+
+from .lqt import check_goals, recommended_control_period
+from .models import (get_model, LinearModel, model_from_dict, ModelError,
+                     WORLD_POSITION_VELOCITY)
+from .scenario import MAX_ENTITIES, read_yaml_file, ScenarioError
+
+__all__ = ['FleetError', 'Member', 'Fleet', 'fleet_of', 'load_fleet', 'ODOMETRY',
+           'JOINT_STATE', 'STATE_TYPES']
+
+ODOMETRY = 'nav_msgs/msg/Odometry'
+JOINT_STATE = 'sensor_msgs/msg/JointState'
+STATE_TYPES = (ODOMETRY, JOINT_STATE)
+
+#: State vectors an Odometry holds (msg_conversions.odometry_to_state): a point mass's
+#: exactly; the quadcopter's with its angles on the principal branch.
+_ODOMETRY_STATES = (WORLD_POSITION_VELOCITY,
+                    ('x', 'y', 'z', 'psi', 'theta', 'phi', 'u', 'v', 'w', 'p', 'q', 'r'))
+
+_TOKEN = re.compile(r'[A-Za-z_][A-Za-z0-9_]*')
+_TOPIC = re.compile(r'/?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*')
+
+
+class FleetError(ScenarioError):
+    """A fleet field is missing, malformed or inconsistent (the message names it)."""
+
+
+@dataclass(frozen=True)
+class Member:
+    """One agent or target of a fleet.
+
+    ``state_topic``/``command_topic``/``goal_topic`` are ROS topic names (relative to
+    the graph namespace unless absolute); ``command_topic`` is '' for a target, and
+    ``goal`` (d,) is None for a target whose goal comes on ``goal_topic`` (and for
+    agents).
+    """
+
+    name: str
+    model: str
+    state_topic: str
+    state_type: str
+    command_topic: str = ''
+    goal: np.ndarray | None = None
+    goal_topic: str = ''
+
+
+@dataclass(frozen=True)
+class Fleet:
+    """Agents and targets by name, their models and topics, and the run's periods (s)."""
+
+    name: str
+    models: dict
+    agents: tuple
+    targets: tuple
+    control_period: float
+    replan_period: float = 0.1
+    emd_exponent: float = 1.0
+
+    @property
+    def num_agents(self) -> int:
+        return len(self.agents)
+
+    @property
+    def num_targets(self) -> int:
+        return len(self.targets)
+
+    @property
+    def agent_names(self) -> tuple:
+        return tuple(a.name for a in self.agents)
+
+    @property
+    def target_names(self) -> tuple:
+        return tuple(t.name for t in self.targets)
+
+    @property
+    def agent_models(self) -> list:
+        return [a.model for a in self.agents]
+
+    @property
+    def target_models(self) -> list:
+        return [t.model for t in self.targets]
+
+    def agent_index(self, name: str) -> int:
+        """Index of agent ``name``; FleetError naming the fleet's agents if none."""
+        try:
+            return self.agent_names.index(name)
+        except ValueError:
+            raise FleetError(f'fleet {self.name!r} has no agent {name!r}; its agents are '
+                             f'{list(self.agent_names)}') from None
+
+    def step_of(self, time: float) -> int:
+        return int(round(time / self.control_period))
+
+
+def fleet_of(scenario) -> Fleet:
+    """The fleet a scenario implies: ``agent_<i>``, ``target_<j>`` on the sim's topics
+    (``<name>/odom`` or ``<name>/state``, ``<agent>/cmd``), the scenario's goals (the
+    sim latches the same on ``<target>/goal``)."""
+    def member(name, model_name, goal=None, agent=False):
+        model = scenario.models[model_name]
+        return Member(name=name, model=model_name,
+                      state_topic=f'{name}/{_default_channel(model)[0]}',
+                      state_type=_default_channel(model)[1],
+                      command_topic=f'{name}/cmd' if agent else '',
+                      goal=None if goal is None else np.array(goal, dtype=float),
+                      goal_topic='')
+    return Fleet(name=scenario.name, models=dict(scenario.models),
+                 agents=tuple(member(n, m, agent=True)
+                              for n, m in zip(scenario.agent_names, scenario.agent_models)),
+                 targets=tuple(member(n, m, g) for n, m, g in
+                               zip(scenario.target_names, scenario.target_models,
+                                   scenario.target_goals)),
+                 control_period=scenario.control_period, replan_period=scenario.replan_period,
+                 emd_exponent=scenario.emd_exponent)
+
+
+def load_fleet(path) -> Fleet:
+    """A fleet from a YAML file (read as hostile: :func:`~.scenario.read_yaml_file`)."""
+    try:
+        data = read_yaml_file(path, 'fleet file')
+    except FleetError:
+        raise
+    except ScenarioError as err:
+        raise FleetError(str(err)) from None
+    return fleet_from_dict(data)
+
+
+def fleet_from_dict(data) -> Fleet:
+    """Build and validate a fleet from its YAML data (see the module docstring)."""
+    if not isinstance(data, dict):
+        raise FleetError(f'a fleet must be a mapping, got {type(data).__name__}')
+    known = {'name', 'models', 'agents', 'targets', 'control_period', 'replan_period',
+             'emd_exponent'}
+    unknown = set(map(str, data)) - known
+    if unknown:
+        raise FleetError(f'unknown fleet fields {sorted(unknown)}; known: {sorted(known)}')
+    missing = {'agents', 'targets'} - set(data)
+    if missing:
+        raise FleetError(f'fleet is missing fields {sorted(missing)}')
+    name = data.get('name', 'fleet')
+    if not isinstance(name, str) or not name:
+        raise FleetError(f'name must be a non-empty string, got {name!r}')
+    models = _models(data.get('models', {}))
+    agents = _members('agents', data['agents'], models, agent=True)
+    targets = _members('targets', data['targets'], models, agent=False)
+    if len(agents) + len(targets) > MAX_ENTITIES:
+        raise FleetError(f'{len(agents)} agents + {len(targets)} targets exceed the limit of '
+                         f'{MAX_ENTITIES} entities')
+    seen: dict = {}
+    for kind, members in (('agents', agents), ('targets', targets)):
+        for i, m in enumerate(members):
+            if m.name in seen:
+                raise FleetError(f'{kind}[{i}].name = {m.name!r} is taken by {seen[m.name]}: '
+                                 'names must be unique')
+            seen[m.name] = f'{kind}[{i}]'
+    used = {m.model: models[m.model] for m in (*agents, *targets)}
+    dims = {(model.state_dim, model.input_dim) for model in used.values()}
+    if len(dims) != 1:
+        raise FleetError(f'models of different state and input dimensions {sorted(dims)} '
+                         'are not yet supported in the node graph; all models must share '
+                         'state and input dimensions')
+    if 'control_period' in data:
+        period = _seconds('control_period', data['control_period'])
+    else:
+        period = min(recommended_control_period(used[m.model]) for m in agents)
+    replan = _seconds('replan_period', data.get('replan_period', 0.1))
+    steps = replan / period
+    if abs(steps - round(steps)) > 1e-9 * max(1.0, steps) or round(steps) < 1:
+        raise FleetError(f'replan_period = {replan} s must be a whole number of '
+                         f'control_period = {period} s')
+    exponent = data.get('emd_exponent', 1)
+    if isinstance(exponent, bool) or exponent not in (1, 2):
+        raise FleetError(f'emd_exponent must be 1 or 2, got {exponent!r}')
+    return Fleet(name=name, models=used, agents=agents, targets=targets,
+                 control_period=period, replan_period=replan, emd_exponent=float(exponent))
+
+
+def _default_channel(model: LinearModel):
+    """(topic suffix, type) the sim publishes ``model``'s state on (node_common.StateChannel)."""
+    if tuple(model.state_names) == WORLD_POSITION_VELOCITY:
+        return 'odom', ODOMETRY
+    return 'state', JOINT_STATE
+
+
+def _seconds(field: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+            not math.isfinite(value) or value <= 0:
+        raise FleetError(f'{field} must be a finite number of seconds > 0, got {value!r}')
+    return float(value)
+
+
+def _models(specs) -> dict:
+    if not isinstance(specs, dict):
+        raise FleetError(f'models must be a mapping of model names to models, got {specs!r}')
+    models = {}
+    for key, spec in specs.items():
+        if not isinstance(key, str) or not key:
+            raise FleetError(f'models: model names must be non-empty strings, got {key!r}')
+        try:
+            models[key] = model_from_dict(key, spec)
+        except ModelError as err:
+            raise FleetError(f'models: {err}') from None
+    return models
+
+
+def _check_name(field: str, value) -> str:
+    if not isinstance(value, str) or not _TOKEN.fullmatch(value) or '__' in value:
+        raise FleetError(f'{field} = {value!r} is not a ROS name token (letters, digits and '
+                         'single underscores, not starting with a digit)')
+    return value
+
+
+def _check_topic(field: str, value) -> str:
+    if not isinstance(value, str) or not _TOPIC.fullmatch(value) or '__' in value:
+        raise FleetError(f'{field} = {value!r} is not a ROS topic name (tokens of letters, '
+                         'digits and underscores separated by /, relative or absolute)')
+    return value
+
+
+def _members(kind: str, entries, models: dict, agent: bool) -> tuple:
+    if not isinstance(entries, list) or not entries:
+        raise FleetError(f'{kind} must be a non-empty list of mappings, got {entries!r}')
+    known = {'name', 'model', 'state_topic', 'state_type'}
+    known |= {'command_topic'} if agent else {'goal', 'goal_topic'}
+    members = []
+    for i, entry in enumerate(entries):
+        where = f'{kind}[{i}]'
+        if not isinstance(entry, dict):
+            raise FleetError(f'{where} must be a mapping, got {entry!r}')
+        unknown = set(map(str, entry)) - known
+        if unknown:
+            raise FleetError(f'{where} has unknown fields {sorted(unknown)}; known: '
+                             f'{sorted(known)}')
+        for required in ('name', 'model'):
+            if required not in entry:
+                raise FleetError(f'{where} is missing {required!r}')
+        name = _check_name(f'{where}.name', entry['name'])
+        model_name = entry['model']
+        if not isinstance(model_name, str):
+            raise FleetError(f'{where}.model must be a model name, got {model_name!r}')
+        if model_name not in models:
+            try:
+                models[model_name] = get_model(model_name)
+            except ModelError:
+                raise FleetError(f'{where}.model = {model_name!r} is neither in models '
+                                 f'{sorted(models)} nor a built-in') from None
+        model = models[model_name]
+        suffix, default_type = _default_channel(model)
+        state_type = str(entry.get('state_type', default_type)).replace('/msg/', '/')
+        state_type = state_type.replace('/', '/msg/', 1)
+        if state_type not in STATE_TYPES:
+            raise FleetError(f'{where}.state_type = {entry["state_type"]!r} must be one of '
+                             f'{list(STATE_TYPES)}')
+        if state_type == ODOMETRY and tuple(model.state_names) not in _ODOMETRY_STATES:
+            raise FleetError(f'{where}.state_type = {ODOMETRY!r} cannot hold the state of '
+                             f'model {model_name!r} ({",".join(model.state_names)}); use '
+                             f'{JOINT_STATE!r}')
+        state_topic = _check_topic(f'{where}.state_topic',
+                                   entry.get('state_topic', f'{name}/{suffix}'))
+        fields = dict(name=name, model=model_name, state_topic=state_topic,
+                      state_type=state_type)
+        if agent:
+            fields['command_topic'] = _check_topic(f'{where}.command_topic',
+                                                   entry.get('command_topic', f'{name}/cmd'))
+        else:
+            if 'goal' in entry:
+                try:
+                    goal = check_goals(model, np.array(entry['goal'], dtype=float),
+                                       f'{where}.goal')
+                except (TypeError, ValueError) as err:
+                    raise FleetError(f'{where}.goal = {entry["goal"]!r}: {err}') from None
+                fields['goal'] = np.array(goal, dtype=float)
+                if 'goal_topic' in entry:
+                    raise FleetError(f'{where} gives both goal and goal_topic; one of them')
+            else:
+                fields['goal_topic'] = _check_topic(f'{where}.goal_topic',
+                                                    entry.get('goal_topic', f'{name}/goal'))
+        members.append(Member(**fields))
+    return tuple(members)

@@ -1,0 +1,132 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
+"""Live timing: states that arrive at any stamp, carried exactly to the time they are used.
+
+In ``live`` timing (:class:`~dot_assign_ros.core.kinds.Timing`) a node holds the newest
+state of each entity with the time it was measured, and uses it at another time t (a
+controller's tick, a plan's time). The models are known and linear, so the state is
+carried to t exactly:
+
+* an agent under the commands it held since the stamp (zero-order hold; the exact ZOH
+  step of :func:`~dot_assign_ros.core.lqt.zoh_discretize` over each held interval);
+* a target under its LQR regulator, ``y(t) = g + e^{A_cl (t − t₀)} (y₀ − g)``
+  (:meth:`~dot_assign_ros.core.lqt.TargetRegulator.transition`).
+
+Both hold for t before the stamp too (a state stamped slightly ahead of the reader's
+clock is carried back).
+"""
+
+from __future__ import annotations
+
+import bisect
+
+import numpy as np
+
+from .lqt import TargetRegulator, zoh_discretize
+from .models import LinearModel
+
+__all__ = ['NewestStates', 'CommandHistory', 'propagate_agent', 'propagate_target']
+
+
+class NewestStates:
+    """The newest stamped state of each entity; older or equal stamps are refused.
+
+    Keys are whatever the caller names entities by; times are seconds on the
+    reader's clock.
+    """
+
+    def __init__(self):
+        self.states: dict = {}            # key → (stamp s, state (d,))
+
+    def offer(self, key, stamp: float, state: np.ndarray) -> bool:
+        """Keep ``state`` stamped ``stamp`` unless ``key`` has one as new; False if refused."""
+        newest = self.states.get(key)
+        if newest is not None and stamp <= newest[0]:
+            return False
+        self.states[key] = (float(stamp), np.asarray(state, dtype=float))
+        return True
+
+    def newest(self, key):
+        """(stamp, state) or None."""
+        return self.states.get(key)
+
+    def stamp(self, key) -> float | None:
+        newest = self.states.get(key)
+        return None if newest is None else newest[0]
+
+    def age(self, key, now: float) -> float:
+        """Seconds since ``key``'s newest stamp (inf if none)."""
+        newest = self.states.get(key)
+        return float('inf') if newest is None else now - newest[0]
+
+    def forget(self, key) -> None:
+        self.states.pop(key, None)
+
+
+class CommandHistory:
+    """The commands one agent held, by the time each took effect (zero-order hold).
+
+    Before the first command the agent holds ``initial`` (du,) (its model's
+    :meth:`~dot_assign_ros.core.models.LinearModel.safe_input`). ``keep`` s of history
+    are kept behind the newest command (at least the command in force then).
+    """
+
+    def __init__(self, initial: np.ndarray, keep: float = 10.0):
+        self.initial = np.asarray(initial, dtype=float)
+        self.keep = float(keep)
+        self.times: list = []
+        self.commands: list = []
+
+    def hold(self, t: float, u: np.ndarray) -> None:
+        """The agent holds ``u`` from ``t`` on (t not before the newest: else ignored)."""
+        if self.times and t < self.times[-1]:
+            return
+        if self.times and t == self.times[-1]:
+            self.commands[-1] = np.asarray(u, dtype=float)
+            return
+        self.times.append(float(t))
+        self.commands.append(np.asarray(u, dtype=float))
+        cut = bisect.bisect_right(self.times, t - self.keep) - 1
+        if cut > 0:
+            del self.times[:cut], self.commands[:cut]
+
+    def at(self, t: float) -> np.ndarray:
+        """The command held at ``t``."""
+        k = bisect.bisect_right(self.times, t) - 1
+        return self.initial if k < 0 else self.commands[k]
+
+    def switches_between(self, a: float, b: float) -> list:
+        """Times strictly between ``a`` < ``b`` at which the held command changed."""
+        lo, hi = bisect.bisect_right(self.times, a), bisect.bisect_left(self.times, b)
+        return self.times[lo:hi]
+
+
+def propagate_agent(model: LinearModel, x: np.ndarray, t0: float, t: float,
+                    history: CommandHistory) -> np.ndarray:
+    """The agent's state (d,) at ``t`` from ``x`` (d,) at ``t0``, under ``history``.
+
+    Exact for the linear model with the commands piecewise constant as ``history``
+    says: one ZOH step ``x ← Φ(τ) x + Γ(τ) u`` per held interval (τ < 0 when t < t0).
+    """
+    x = np.asarray(x, dtype=float)
+    if t == t0:
+        return x.copy()
+    lo, hi = min(t0, t), max(t0, t)
+    edges = [lo, *history.switches_between(lo, hi), hi]
+    if t < t0:
+        edges.reverse()
+    for a, b in zip(edges[:-1], edges[1:]):
+        Phi, Gamma = zoh_discretize(model, b - a)
+        x = Phi @ x + Gamma @ history.at(min(a, b))
+    return x
+
+
+def propagate_target(regulator: TargetRegulator, y: np.ndarray, goal: np.ndarray,
+                     t0: float, t: float) -> np.ndarray:
+    """The target's state (d,) at ``t`` from ``y`` (d,) at ``t0`` under its regulator to
+    ``goal`` (d,): ``g + e^{A_cl (t − t0)} (y − g)``."""
+    y, goal = np.asarray(y, dtype=float), np.asarray(goal, dtype=float)
+    if t == t0:
+        return y.copy()
+    return goal + regulator.transition(t - t0) @ (y - goal)

@@ -1,0 +1,496 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
+"""Live timing: the tasking nodes fly a world written here, not sim_node.
+
+The world (:class:`OdometryWorld`) is plain rclpy in the test process: double integrators
+publishing ``nav_msgs/Odometry`` at 37 Hz (not a multiple of the 50 Hz control rate) with
+stamps on its own clock, applying each agent's newest command from the moment it arrives
+(zero-order hold, integrated exactly with the core's ZOH step) and targets regulating to
+their goals. ``assignment_node`` and ``controller_node --agents ...`` run as real
+processes with ``timing:=live`` and a fleet file. Checked: they connect, plan once and
+fly every agent onto its target; the world's exact cost from the plan's time is within
+10 % of the plan's predicted optimum; the same with best-effort publishers and with
+``use_sim_time`` and the world's ``/clock``; live events (a late target, a silent agent,
+``~/replan``) re-plan exactly once each; bad states are dropped, counted, and nothing
+crashes.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import subprocess
+import sys
+import threading
+
+from diagnostic_msgs.msg import DiagnosticArray
+from dot_assign_ros import msg_conversions as conv
+from dot_assign_ros import qos
+from dot_assign_ros.core.fleet import fleet_of, FleetError, load_fleet
+from dot_assign_ros.core.kinds import Mode
+from dot_assign_ros.core.live import (CommandHistory, NewestStates, propagate_agent,
+                                      propagate_target)
+from dot_assign_ros.core.lqt import van_loan, zoh_discretize
+from dot_assign_ros.core.models import get_model, model_from_dict
+from dot_assign_ros.core.planning import Pricing
+from dot_assign_ros.core.run import LiveRoster, ReplanSchedule
+from dot_assign_ros.core.scenario import builtin_scenario
+from dot_assign_ros.runner import ros_environment
+from geometry_msgs.msg import AccelStamped
+from nav_msgs.msg import Odometry
+import numpy as np
+import pytest
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from std_srvs.srv import Trigger
+import yaml
+
+from .rosutil import Observer
+
+PERIOD = 0.02                      # control period (s) of the fleet
+STATE_RATE = 37.0                  # Hz the world publishes states at
+CLOCK_STEP = 0.004                 # s: the sim-time world's /clock resolution
+#: A double integrator with a gentler position weight than the paper's (10 vs 10³): its
+#: LQT tolerates the command latency of a loaded 2-core machine (delay margin ≈ 0.5 s).
+MODEL_SPEC = {'base': 'double_integrator', 'Q': np.diag([10.0] * 3 + [0.0] * 3).tolist()}
+MODEL = model_from_dict('gentle_di', MODEL_SPEC)
+
+
+def _fleet_file(tmp_path, agents, targets, goals_in_file=True):
+    """A fleet YAML with agents/targets by name (double integrators), goals of targets."""
+    fleet = {'name': 'test_world', 'control_period': PERIOD,
+             'models': {MODEL.name: MODEL_SPEC},
+             'agents': [{'name': a, 'model': MODEL.name} for a in agents],
+             'targets': [{'name': t, 'model': MODEL.name,
+                          **({'goal': g.tolist()} if goals_in_file else {})}
+                         for t, g in targets.items()]}
+    path = tmp_path / 'fleet.yaml'
+    path.write_text(yaml.safe_dump(fleet))
+    return path
+
+
+# ------------------------------------------------------------------ the core, no ROS
+def _ivp(f, x0, t0, t1):
+    from scipy.integrate import solve_ivp
+    return solve_ivp(f, (t0, t1), x0, rtol=1e-11, atol=1e-12).y[:, -1]
+
+
+@pytest.mark.parametrize('model_name', ['double_integrator', 'quadcopter'])
+def test_propagate_agent_is_the_integral_under_the_held_commands(model_name):
+    model = get_model(model_name)
+    rng = np.random.default_rng(1)
+    history = CommandHistory(model.safe_input())
+    switches = [0.013, 0.031, 0.052]
+    commands = [rng.normal(size=model.input_dim) for _ in switches]
+    for t, u in zip(switches, commands):
+        history.hold(t, u)
+    x0 = rng.normal(size=model.state_dim)
+
+    def held(t):
+        k = np.searchsorted(switches, t, side='right') - 1
+        return model.safe_input() if k < 0 else commands[k]
+    # Oracle: RK45 segment by segment under the same piecewise-constant input.
+    x, edges = x0, [0.005, *switches, 0.06]
+    for a, b in zip(edges[:-1], edges[1:]):
+        x = _ivp(lambda t, z, u=held(a): model.A @ z + model.B @ u, x, a, b)
+    forward = propagate_agent(model, x0, 0.005, 0.06, history)
+    np.testing.assert_allclose(forward, x, rtol=1e-8, atol=1e-9)
+    # And back again: a state stamped after the time it is needed at.
+    np.testing.assert_allclose(propagate_agent(model, forward, 0.06, 0.005, history), x0,
+                               rtol=1e-8, atol=1e-9)
+
+
+def test_propagate_target_follows_its_regulator():
+    model = get_model('double_integrator')
+    regulator = Pricing({model.name: model}, Mode.DIGITAL, PERIOD).regulator(model.name)
+    y0, goal = np.array([1.0, -2, 3, 0.5, 0, -1]), np.array([4.0, 0, -1, 0, 0, 0])
+    oracle = _ivp(lambda t, y: regulator.A_cl @ (y - goal), y0, 0.0, 0.37)
+    np.testing.assert_allclose(propagate_target(regulator, y0, goal, 0.0, 0.37), oracle,
+                               rtol=1e-8, atol=1e-9)
+
+
+def test_newest_states_refuse_older_or_equal_stamps():
+    states = NewestStates()
+    assert states.offer('cf1', 1.0, np.zeros(6))
+    assert not states.offer('cf1', 1.0, np.ones(6))
+    assert not states.offer('cf1', 0.5, np.ones(6))
+    assert states.offer('cf1', 1.25, np.ones(6)) and states.newest('cf1')[0] == 1.25
+    assert states.age('cf1', 2.0) == 0.75 and states.age('t1', 2.0) == math.inf
+
+
+def test_command_history_holds_and_forgets():
+    history = CommandHistory(np.zeros(1), keep=1.0)
+    for t in np.arange(0.0, 3.0, 0.5):
+        history.hold(t, np.array([t]))
+    history.hold(1.0, np.array([-1.0]))              # older than the newest: ignored
+    assert history.at(-1.0)[0] in (0.0, 1.0)         # before what is kept
+    assert history.at(2.7)[0] == 2.5 and history.at(2.0)[0] == 2.0
+    assert history.times[0] >= 1.0                   # 1 s behind the newest, and one more
+
+
+def test_live_roster_events_and_first_plan():
+    roster = LiveRoster(2, 2, timeout=1.0, plan_deadline=5.0, start=0.0)
+    roster.heard('agent', 0, 0.1)
+    roster.heard('target', 0, 0.2)
+    events = roster.update(0.5)
+    assert [(e.kind, e.agent, e.target) for e in events] == [
+        ('appeared', 0, None), ('appeared', None, 0)]
+    assert roster.ready(0.5) == '' and roster.missing('agent') == [1]
+    roster.update(5.0)
+    assert roster.ready(5.0) == ''                   # silent by now: nobody to plan for
+    roster.heard('agent', 0, 4.9)
+    roster.heard('target', 0, 4.9)
+    roster.update(5.0)
+    assert roster.ready(5.0) == 'deadline'
+    for kind in ('agent', 'target'):
+        for k in (0, 1):
+            roster.heard(kind, k, 5.5)
+    roster.update(5.6)
+    assert roster.ready(5.6) == 'all'
+    roster.heard('agent', 0, 7.0)
+    roster.heard('target', 0, 7.0)
+    roster.heard('target', 1, 7.0)
+    lost = roster.update(7.0)                        # agent 1 silent since 5.5
+    assert [(e.kind, e.agent) for e in lost] == [('lost', 1)]
+    roster.heard('agent', 1, 7.1)
+    assert [(e.kind, e.agent) for e in roster.update(7.2)] == [('appeared', 1)]
+    with pytest.raises(ValueError, match='agent_timeout'):
+        LiveRoster(1, 1, timeout=0.0, plan_deadline=1.0, start=0.0)
+
+
+def test_live_reason_replans_at_live_events_only():
+    from dot_assign_ros.core.planning import Plan
+    active, lost, pending = 'active', 'lost', 'pending'
+    plan = Plan(policy='dyn', time=1.0, agents=[0, 1], targets=[0], assignment={0: 0, 1: 0},
+                unassigned_targets=[], predicted_cost=1.0, pair_costs={}, cost_matrix_time=0,
+                solve_time=0)
+    dyn, emd = ReplanSchedule('dyn', 5), ReplanSchedule('emd', 5)
+    assert dyn.live_reason(1.0, PERIOD, None, [active], [active]) == 'start'
+    assert dyn.live_reason(9.0, PERIOD, plan, [active, active], [active, pending]) == ''
+    assert dyn.live_reason(9.0, PERIOD, plan, [active, lost], [active, pending]) == 'event'
+    assert dyn.live_reason(9.0, PERIOD, plan, [active, active], [active, active]) == 'event'
+    assert dyn.live_reason(9.0, PERIOD, plan, [active, active, active],
+                           [active, pending]) == 'event'          # a third agent rejoined
+    assert emd.live_reason(1.09, PERIOD, plan, [active, active], [active, pending]) == ''
+    assert emd.live_reason(1.1, PERIOD, plan, [active, active], [active, pending]) == 'period'
+
+
+def test_safe_input_holds_the_models_at_rest():
+    for name in ('double_integrator', 'quadcopter'):
+        model = get_model(name)
+        rest = np.zeros(model.state_dim)
+        rest[list(model.position_indices)] = [3.0, -1.0, 2.0]    # hovering, level
+        assert np.all(model.A @ rest + model.B @ model.safe_input() == 0), name
+
+
+def test_a_scenario_implies_its_fleet():
+    scenario = builtin_scenario('quadcopter', 2, 3)
+    fleet = fleet_of(scenario)
+    assert fleet.agent_names == ('agent_0', 'agent_1')
+    assert [t.state_topic for t in fleet.targets] == ['target_0/state', 'target_1/state',
+                                                      'target_2/state']
+    assert fleet.agents[1].command_topic == 'agent_1/cmd'
+    assert fleet.agents[0].state_type == 'sensor_msgs/msg/JointState'
+    np.testing.assert_array_equal(fleet.targets[2].goal, scenario.target_goals[2])
+    assert fleet_of(builtin_scenario('double_integrator', 1)).agents[0].state_topic == \
+        'agent_0/odom'
+
+
+def test_fleet_file_round_trip(tmp_path):
+    goals = {'t1': np.array([1.0, 2, 3, 0, 0, 0]), 't2': np.array([0.0, 0, 1, 0, 0, 0])}
+    fleet = load_fleet(_fleet_file(tmp_path, ['cf1', 'uav_12'], goals))
+    assert fleet.agent_names == ('cf1', 'uav_12') and fleet.control_period == PERIOD
+    assert fleet.models[MODEL.name].Q[0, 0] == 10.0
+    assert fleet.agents[1].state_topic == 'uav_12/odom'
+    assert fleet.agents[1].state_type == 'nav_msgs/msg/Odometry'
+    np.testing.assert_array_equal(fleet.targets[0].goal, goals['t1'])
+    latched = load_fleet(_fleet_file(tmp_path, ['cf1'], goals, goals_in_file=False))
+    assert latched.targets[1].goal is None and latched.targets[1].goal_topic == 't2/goal'
+
+
+@pytest.mark.parametrize('change, message', [
+    (lambda f: f['agents'][0].update(name='cf-1'), "agents[0].name = 'cf-1'"),
+    (lambda f: f['agents'][0].update(name='t1'), "targets[0].name = 't1' is taken by agents[0]"),
+    (lambda f: f['agents'][0].update(model='glider'), "agents[0].model = 'glider'"),
+    (lambda f: f['agents'][0].update(state_topic='cf1//odom'), 'agents[0].state_topic'),
+    (lambda f: f['agents'][0].update(state_type='std_msgs/String'), 'agents[0].state_type'),
+    (lambda f: f['agents'][0].update(speed=3), "agents[0] has unknown fields ['speed']"),
+    (lambda f: f['targets'][0].update(goal=[1, 0, 0, 1, 0, 0]), 'targets[0].goal'),
+    (lambda f: f['targets'][0].update(goal=['x']), 'targets[0].goal'),
+    (lambda f: f.update(control_period=-0.02), 'control_period must be'),
+    (lambda f: f.update(replan_period=0.03), 'replan_period = 0.03'),
+    (lambda f: f.update(agents=[]), 'agents must be a non-empty list'),
+    (lambda f: f.update(models={'q': 'quadcopter'}) or f['agents'][0].update(
+        model='q', state_type='nav_msgs/Odometry') or None, None),
+    (lambda f: f.update(models={'m': {'base': 'quadcopter', 'state_names': list('abcdefghijkl')}})
+     or f['agents'][0].update(model='m', state_type='nav_msgs/msg/Odometry'),
+     'cannot hold the state'),
+])
+def test_bad_fleet_files_name_the_field_and_value(tmp_path, change, message):
+    data = {'name': 'lab', 'control_period': 0.02,
+            'agents': [{'name': 'cf1', 'model': 'double_integrator'}],
+            'targets': [{'name': 't1', 'model': 'double_integrator',
+                         'goal': [0, 0, 1, 0, 0, 0]}]}
+    change(data)
+    path = tmp_path / 'fleet.yaml'
+    path.write_text(yaml.safe_dump(data))
+    if message is None:                 # the quadcopter mixed with double integrators
+        with pytest.raises(FleetError, match='different state and input dimensions'):
+            load_fleet(path)
+        return
+    with pytest.raises(FleetError) as err:
+        load_fleet(path)
+    assert message in str(err.value), str(err.value)
+
+
+def test_hostile_fleet_files_are_refused(tmp_path):
+    path = tmp_path / 'fleet.yaml'
+    path.write_text('a: &x [1, 2]\nagents: *x\ntargets: *x\n')
+    with pytest.raises(FleetError, match='aliases are not allowed'):
+        load_fleet(path)
+    path.write_bytes(b'\xff\xfe')
+    with pytest.raises(FleetError, match='not UTF-8'):
+        load_fleet(path)
+    with pytest.raises(FleetError, match='cannot read'):
+        load_fleet(tmp_path / 'missing.yaml')
+
+
+# ------------------------------------------------------------- the world, in plain rclpy
+class OdometryWorld(Observer):
+    """Double integrators in plain rclpy (see the module docstring).
+
+    ``agents`` / ``targets``: name → initial state (6,); ``goals``: target → goal (6,).
+    ``reliability``: the state publishers' (default QoS is reliable, volatile).
+    ``sim_time``: publish ``/clock`` (CLOCK_STEP a wall CLOCK_STEP, or slower) and stamp
+    with it.
+    ``silent``: entity → world time from which it stops publishing; ``late``: target →
+    world time from which it starts.
+    """
+
+    def __init__(self, domain_id, agents, targets, goals, reliability='reliable',
+                 sim_time=False, silent=None, late=None):
+        super().__init__(domain_id, 'test_world')
+        node = self.node
+        self.x = {a: np.array(s, dtype=float) for a, s in agents.items()}
+        self.y = {t: np.array(s, dtype=float) for t, s in targets.items()}
+        self.goals = {t: np.array(g, dtype=float) for t, g in goals.items()}
+        self.u = {a: np.zeros(3) for a in agents}
+        self.segments = {a: [] for a in agents}      # (t0, t1, x0, u) per agent
+        self.target_log = {t: [] for t in targets}   # (t, y)
+        self.commands = {a: 0 for a in agents}
+        self.latencies = []                          # s, command receipt − stamp
+        self.silent, self.late = dict(silent or {}), dict(late or {})
+        self.sim_time = sim_time
+        self.t_sim = 1.0 if sim_time else None
+        self.lock = threading.Lock()
+        pricing = Pricing({MODEL.name: MODEL}, Mode.DIGITAL, PERIOD)
+        self.regulator = pricing.regulator(MODEL.name)
+        self.lqt = pricing.pair(MODEL.name, MODEL.name)
+        profile = QoSProfile(depth=10)                # rclpy's default: reliable, volatile
+        if reliability == 'best_effort':
+            profile.reliability = ReliabilityPolicy.BEST_EFFORT
+        self.pubs = {n: node.create_publisher(Odometry, f'/{n}/odom', profile)
+                     for n in [*agents, *targets]}
+        for a in agents:
+            node.create_subscription(AccelStamped, f'/{a}/cmd',
+                                     lambda m, a=a: self._on_command(a, m), 10)
+        self.subscribe(DiagnosticArray, '/plan', qos.PLANS)
+        self.subscribe(DiagnosticArray, '/diagnostics', 10)
+        self.t_last = self.now()
+        self.t_start = self.t_last
+        self._next_publish = self.t_last
+        if sim_time:
+            self.clock_pub = node.create_publisher(Clock, '/clock', qos.CLOCK)
+            node.create_timer(CLOCK_STEP, self._tick_clock)
+        else:
+            node.create_timer(1.0 / STATE_RATE, self._publish)
+
+    # ----------------------------------------------------------------- clock and physics
+    def now(self) -> float:
+        if self.sim_time:
+            return self.t_sim
+        return self.node.get_clock().now().nanoseconds * 1e-9
+
+    def _tick_clock(self):
+        """Sim time one CLOCK_STEP on (at most real time), and the states when due."""
+        with self.lock:
+            self.t_sim = round(self.t_sim + CLOCK_STEP, 9)
+            msg = Clock()
+            msg.clock = conv.to_stamp(self.t_sim)
+        self.clock_pub.publish(msg)
+        self._publish()
+
+    def _advance(self, t):
+        """Everything to world time ``t``: agents under their held command (exact ZOH)."""
+        tau = t - self.t_last
+        if tau <= 0:
+            return
+        Phi, Gamma = zoh_discretize(MODEL, tau)
+        for a in self.x:
+            self.segments[a].append((self.t_last, t, self.x[a].copy(), self.u[a].copy()))
+            self.x[a] = Phi @ self.x[a] + Gamma @ self.u[a]
+        E = self.regulator.transition(tau)
+        for n in self.y:
+            self.y[n] = self.goals[n] + E @ (self.y[n] - self.goals[n])
+        self.t_last = t
+
+    def _on_command(self, agent, msg):
+        with self.lock:
+            t = self.now()
+            self._advance(t)
+            self.u[agent] = conv.msg_to_command(msg, MODEL)
+            self.commands[agent] += 1
+            self.latencies.append(t - conv.stamp_to_seconds(msg.header.stamp))
+
+    def _publish(self):
+        with self.lock:
+            t = self.now()
+            if self.sim_time:                  # states at 37 Hz of sim time
+                if t < self._next_publish:
+                    return
+                self._next_publish = t + 1.0 / STATE_RATE
+            self._advance(t)
+            elapsed = t - self.t_start
+            msgs = []
+            for name, state in [*self.x.items(), *self.y.items()]:
+                if elapsed >= self.silent.get(name, math.inf):
+                    continue
+                if elapsed < self.late.get(name, -math.inf):
+                    continue
+                msgs.append((name, conv.state_to_odometry(state, MODEL, t, 'map',
+                                                          f'{name}/base_link')))
+            for name in self.y:
+                self.target_log[name].append((t, self.y[name].copy()))
+        for name, msg in msgs:
+            self.pubs[name].publish(msg)
+
+    # ------------------------------------------------------------------ what happened
+    def plans(self):
+        return [conv.msg_to_plan(m)[0] for m in list(self.messages.get('/plan', []))]
+
+    def counter(self, node: str, key: str) -> int:
+        best = 0
+        for msg in list(self.messages.get('/diagnostics', [])):
+            for status in msg.status:
+                if status.name == node:
+                    for kv in status.values:
+                        if kv.key == key:
+                            best = max(best, int(kv.value))
+        return best
+
+    def cost_since(self, t0: float, assignment: dict, agents, targets) -> tuple:
+        """(accrued, remaining): the exact cost of the assigned pairs from ``t0`` on, and
+        the digital LQT's cost-to-go at the end, from the world's own record."""
+        with self.lock:
+            segments = {a: list(s) for a, s in self.segments.items()}
+            x_end = {a: s.copy() for a, s in self.x.items()}
+            y_end = {n: s.copy() for n, s in self.y.items()}
+            t_end = self.t_last
+        lqt, accrued, remaining = self.lqt, 0.0, 0.0
+        for i, j in assignment.items():
+            a, n = agents[i], targets[j]
+            goal = self.goals[n]
+            for s0, s1, x0, u in segments[a]:
+                if s1 <= t0:
+                    continue
+                start = max(s0, t0)
+                Phi, Gamma = zoh_discretize(MODEL, start - s0)
+                x = Phi @ x0 + Gamma @ u
+                y = self._target_at(n, start)
+                _, _, W = van_loan(lqt.F, lqt.G, lqt.Q_z, MODEL.R, s1 - start)
+                w = np.concatenate([lqt.shifted(x[None], y[None], goal[None])[0], u])
+                accrued += float(w @ W @ w)
+            remaining += float(lqt.pair_costs(x_end[a][None], y_end[n][None],
+                                              goal[None])[0])
+            assert t_end >= t0
+        return accrued, remaining
+
+    def _target_at(self, name, t):
+        """The target's state at ``t`` from the newest logged state before it."""
+        log = self.target_log[name]
+        t_log, y = max((entry for entry in log if entry[0] <= t), key=lambda e: e[0])
+        goal = self.goals[name]
+        return goal + self.regulator.transition(t - t_log) @ (y - goal)
+
+
+def _start(domain_id, fleet_path, agents, *extra, sim_time=False):
+    params = ['-p', 'timing:=live', '-p', f'fleet:={fleet_path}', *extra]
+    if sim_time:
+        params += ['-p', 'use_sim_time:=true']
+    argv = {'assignment': ['dot_assign_ros.assignment_node', '--ros-args', *params],
+            'controllers': ['dot_assign_ros.controller_node', '--agents', *agents,
+                            '--ros-args', *params]}
+    env = ros_environment(domain_id)
+    return {name: subprocess.Popen([sys.executable, '-m', *args], env=env,
+                                   stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                   stdin=subprocess.DEVNULL, text=True)
+            for name, args in argv.items()}
+
+
+def _stop(procs) -> dict:
+    """SIGINT every process; their outputs (each must exit 0 within 20 s)."""
+    outputs = {}
+    for proc in procs.values():
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+    for name, proc in procs.items():
+        try:
+            outputs[name] = proc.communicate(timeout=20)[0]
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            outputs[name] = proc.communicate()[0]
+    codes = {n: p.returncode for n, p in procs.items()}
+    assert codes == {n: 0 for n in procs}, (codes, outputs)
+    return outputs
+
+
+def _world_setup(seed=7):
+    rng = np.random.default_rng(seed)
+    agents = {a: np.concatenate([rng.uniform(-10, 10, 3), rng.uniform(-2, 2, 3)])
+              for a in ('cf1', 'uav_2', 'cf3')}
+    targets = {t: np.concatenate([rng.uniform(-10, 10, 3), rng.uniform(-1, 1, 3)])
+               for t in ('t1', 't2', 't3')}
+    goals = {t: np.concatenate([rng.uniform(-10, 10, 3), np.zeros(3)]) for t in targets}
+    return agents, targets, goals
+
+
+def _separation(world, plan, agents, targets):
+    with world.lock:
+        return {agents[i]: float(np.linalg.norm(world.x[agents[i]][:3]
+                                                - world.y[targets[j]][:3]))
+                for i, j in plan.assignment.items()}
+
+
+@pytest.mark.parametrize('flavour', ['default_qos', 'best_effort', 'sim_time'])
+def test_live_nodes_fly_a_plain_odometry_world(domain_id, tmp_path, flavour):
+    agents, targets, goals = _world_setup()
+    names, target_names = list(agents), list(targets)
+    fleet = _fleet_file(tmp_path, names, goals)
+    world = OdometryWorld(domain_id, agents, targets, goals,
+                          reliability='best_effort' if flavour == 'best_effort' else 'reliable',
+                          sim_time=flavour == 'sim_time')
+    procs = _start(domain_id, fleet, names, sim_time=flavour == 'sim_time')
+    try:
+        assert world.wait_for(lambda m: m.get('/plan'), 90), 'no plan'
+        plan = world.plans()[0]
+        assert sorted(plan.agents) == [0, 1, 2] and sorted(plan.targets) == [0, 1, 2]
+        # Fly: every agent onto its target (its LQT settles in ≈ 5 s, slower when the
+        # machine is loaded and commands arrive late).
+        landed = world.wait_for(
+            lambda m: max(_separation(world, plan, names, target_names).values()) < 0.05, 60)
+        separation = _separation(world, plan, names, target_names)
+        accrued, remaining = world.cost_since(plan.time, plan.assignment, names,
+                                              target_names)
+        plans = world.plans()
+    finally:
+        outputs = _stop(procs)
+        world.close()
+    assert len(plans) == 1, [(p.plan_id, p.time) for p in plans]
+    assert landed, separation
+    ratio = (accrued + remaining) / plan.predicted_cost
+    print(f'{flavour}: cost / predicted optimum = {ratio:.4f}; command latency median '
+          f'{1e3 * np.median(world.latencies):.1f} ms, max {1e3 * max(world.latencies):.1f} ms')
+    assert 0.98 < ratio < 1.10, (ratio, accrued, remaining, plan.predicted_cost)
+    assert min(world.commands.values()) > 100, world.commands
+    assert 'Traceback' not in ''.join(outputs.values()), outputs
