@@ -105,10 +105,12 @@ def lag_sim_only(agents, rate, duration, domain_id):
     sc.to_yaml(tmp / 'scenario.yaml')
     log = open(tmp / 'sim.log', 'w')
     proc = subprocess.Popen(
-        [sys.executable, '-m', 'dot_assign_ros.sim_node', '--ros-args', '-p',
-         f'scenario:={tmp / "scenario.yaml"}', '-p', 'timing:=live', '-p',
-         'startup_timeout:=600.0'], env=ros_environment(domain_id), stdout=log,
-        stderr=subprocess.STDOUT)
+        # BENCH_LIVE_PROFILE='-m cProfile -o FILE' profiles the sim.
+        [sys.executable] + os.environ.get('BENCH_LIVE_PROFILE', '').split() + [
+            '-m', 'dot_assign_ros.sim_node', '--ros-args',
+            '-p', f'scenario:={tmp / "scenario.yaml"}', '-p', 'timing:=live',
+            '-p', 'startup_timeout:=600.0'],
+        env=ros_environment(domain_id), stdout=log, stderr=subprocess.STDOUT)
     planner = BackgroundNode(domain_id, 'assignment')
     heard, summaries = [], []
     planner.node.create_subscription(Odometry, '/agent_0/odom', heard.append, qos.STATE_IN)

@@ -2,7 +2,7 @@
 # SPDX-License-Identifier: Apache-2.0
 
 """sim_node: the ROS adapter of the core's lockstep run (:mod:`core.lockstep`) and
-live run (:mod:`core.live`), parameter ``timing``.
+live run (:mod:`core.live_world`), parameter ``timing``.
 
 Publishes the clock, every active entity's state, the targets' goals, the world's
 status, events and, at the end, the run's summary (topics: :mod:`topics`).
@@ -36,7 +36,7 @@ import yaml
 from . import msg_conversions as conv
 from . import topics
 from .core.kinds import EntityStatus, Timing, values
-from .core.live import LiveRun, sample_times
+from .core.live_world import LiveRun, sample_times
 from .core.lockstep import LockstepRun, Refused
 from .core.planning import PlanError
 from .core.run import LossRule, positive_seconds_problem

@@ -16,7 +16,7 @@ import subprocess
 import sys
 import time
 
-from dot_assign_ros.core.live import LiveRun, sample_times
+from dot_assign_ros.core.live_world import LiveRun, sample_times
 from dot_assign_ros.core.lockstep import LockstepRun
 from dot_assign_ros.core.lqt import van_loan
 from dot_assign_ros.core.run import LossRule, optimal_plan

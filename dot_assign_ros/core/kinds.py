@@ -30,8 +30,9 @@ class Mode(enum.StrEnum):
 
 
 class Timing(enum.StrEnum):
-    """How the graph keeps time: each step waits for every command (``lockstep``,
-    deterministic), or the world runs on its clock and nobody waits (``live``)."""
+    """How the graph keeps time: step by step with our simulator, each step waiting for
+    every command (``lockstep``, deterministic), or every node on its own clock and timers
+    against any world's states, nobody waiting (``live``)."""
 
     LOCKSTEP = 'lockstep'
     LIVE = 'live'
