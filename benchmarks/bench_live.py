@@ -39,8 +39,8 @@ from dot_assign_ros.runner import GraphRun, ros_environment, RunStatus  # noqa: 
 
 ROOT = Path(__file__).resolve().parents[1]
 COST_CASES = [  # (model, agents, rate Hz, sim seconds)
-    ('double_integrator', 10, 50.0, 5.0),
-    ('quadcopter', 5, 100.0, 5.0),
+    ('double_integrator', 10, 50.0, 3.0),
+    ('quadcopter', 5, 100.0, 3.0),
 ]
 LATENCIES = (0.0, 0.01, 0.05)
 

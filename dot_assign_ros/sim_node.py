@@ -143,8 +143,10 @@ class SimNode(Node):
         self.create_timer(1.0, self._publish_diagnostics)
         self.pace_timer = None
         if self.timing == Timing.LIVE:
-            # A tick per fine step: the world advances and each due state sample goes out.
-            self.create_timer(self.run.step / self._clock_rate(), self._live_tick)
+            # Two ticks per state period: each due sample goes out, the world integrated
+            # up to it (commands act from the fine step they arrived at, whenever that is).
+            self.create_timer(min(self.state_period / 2, sc.control_period)
+                              / self._clock_rate(), self._live_tick)
         elif self.real_time:
             self.pace_timer = self.create_timer(sc.control_period / self.real_time_factor,
                                                 self._try_advance)

@@ -129,6 +129,8 @@ class LiveRun:
         started = not self.running
         if started:
             self.running, at = True, 0.0
+            # Stamps so far were relative to their arrival, not to the world's start.
+            self.newest_stamp.clear()
         self._push(at, 'plan', (_at(plan, at), payload))
         return started
 
