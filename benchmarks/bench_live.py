@@ -6,7 +6,8 @@
 ``cost``: the graph (sim, assignment, controllers) on the same scenario in lockstep and
 live, total cost / predicted optimum, for DI 10v10 at 50 Hz and the quadcopter 5v5 at
 100 Hz, states at the control rate and at half of it, 0 / 10 / 50 ms of command latency
-injected by the sim. Needs the tasking nodes' live mode (branch ``live``).
+injected by the sim. ``model``: the same cases with ideal controllers in the core's live
+loop (no ROS), the floor that the injected latency alone sets.
 
 ``lag``: DI 100v100 live at 20 Hz: how far the sim's published states lag their sample
 times (median, worst; the summary's ``sim_lag_*``), the sim's CPU share, and, with the
@@ -15,7 +16,8 @@ graph, the controllers' command age when each command took effect
 controllers: every agent holds u = 0), which needs nothing but this branch.
 
     python benchmarks/bench_live.py cost                # table + docs/figures/live_cost.png
-    python benchmarks/bench_live.py lag [--sim-only]
+    python benchmarks/bench_live.py model               # ideal controllers, no ROS
+    python benchmarks/bench_live.py lag [--sim-only]   # live_lag[_sim_only].json
 
 The machine's load average is recorded with every result (this 2-core machine is
 shared). Results go to benchmarks/results/live_<part>.json and a markdown table.
@@ -90,6 +92,21 @@ def cost(domain_id):
     return rows
 
 
+def model():
+    """The floor: ideal controllers in the live loop (core.live_world.ideal_live_run), the
+    commands late by the injected latency only; no ROS."""
+    from dot_assign_ros.core.live_world import ideal_live_run
+    rows = []
+    for model_name, agents, rate, duration in COST_CASES:
+        sc = _scenario(model_name, agents, rate, duration)
+        for latency in LATENCIES:
+            s = ideal_live_run(sc, latency)
+            rows.append({'model': model_name, 'agents': agents, 'rate': rate,
+                         'timing': 'ideal live', 'latency': latency,
+                         'total_over_optimum': s.total_cost / s.predicted_optimum})
+    return rows
+
+
 def lag_sim_only(agents, rate, duration, domain_id):
     """The live sim alone: this process plans (as ``/assignment``), nobody commands."""
     from diagnostic_msgs.msg import DiagnosticArray
@@ -159,7 +176,7 @@ def _cell(value) -> str:
     return str(value)
 
 
-def figure(rows, path: Path):
+def figure(rows, path: Path, ideal=()):
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
@@ -169,12 +186,17 @@ def figure(rows, path: Path):
         lockstep = [r for r in case if r['timing'] == 'lockstep']
         if lockstep:
             ax.axhline(lockstep[0]['total_over_optimum'], color='k', ls='--', label='lockstep')
+        floor = [r for r in ideal if r['model'] == model]
+        if floor:
+            ax.plot([1e3 * r['latency'] for r in floor], [r['total_over_optimum'] for r in floor],
+                    'k:', marker='^', label='ideal controllers (no ROS)')
         for state_rate, marker in ((rate, 'o'), (rate / 2, 's')):
             live = [r for r in case if r['timing'] == 'live' and r['state_rate'] == state_rate]
             ax.plot([1e3 * r['latency'] for r in live], [r['total_over_optimum'] for r in live],
                     marker=marker, label=f'live, states at {state_rate:g} Hz')
         ax.set(title=f'{model} {agents}v{agents} at {rate:g} Hz',
                xlabel='injected command latency (ms)', ylabel='total cost / predicted optimum')
+        ax.set_yscale('log')
         ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
@@ -182,18 +204,27 @@ def figure(rows, path: Path):
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('part', choices=('cost', 'lag'))
+    parser.add_argument('part', choices=('cost', 'lag', 'model'))
+    parser.add_argument('--replot', action='store_true',
+                        help='cost: redraw the figure from the saved results only')
     parser.add_argument('--sim-only', action='store_true',
                         help='lag: the live sim alone, without tasking nodes')
     parser.add_argument('--domain-id', type=int,
                         default=int(os.environ.get('ROS_DOMAIN_ID', '77')))
     args = parser.parse_args(argv)
+    results = ROOT / 'benchmarks' / 'results'
     if args.part == 'cost':
-        rows = cost(args.domain_id)
-        figure(rows, ROOT / 'docs' / 'figures' / 'live_cost.png')
+        rows = (json.loads((results / 'live_cost.json').read_text()) if args.replot
+                else cost(args.domain_id))
+        model_path = results / 'live_model.json'
+        ideal = json.loads(model_path.read_text()) if model_path.exists() else []
+        figure(rows, ROOT / 'docs' / 'figures' / 'live_cost.png', ideal)
+    elif args.part == 'model':
+        rows = model()
     else:
         rows = lag(args.domain_id, args.sim_only)
-    out = ROOT / 'benchmarks' / 'results' / f'live_{args.part}.json'
+    suffix = '_sim_only' if args.part == 'lag' and args.sim_only else ''
+    out = results / f'live_{args.part}{suffix}.json'
     out.write_text(json.dumps(rows, indent=2))
     print(table(rows))
     return 0

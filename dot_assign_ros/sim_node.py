@@ -36,7 +36,7 @@ import yaml
 from . import msg_conversions as conv
 from . import topics
 from .core.kinds import EntityStatus, Timing, values
-from .core.live_world import LiveRun, sample_times
+from .core.live_world import LiveRun
 from .core.lockstep import LockstepRun, Refused
 from .core.planning import PlanError
 from .core.run import LossRule, positive_seconds_problem
@@ -165,6 +165,9 @@ class SimNode(Node):
         """Declare the live-mode parameters and build the core's :class:`LiveRun`."""
         state_rate = _parameter(self, 'state_rate', 0.0, 'live: states published per '
                                 's (Hz, > 0; 0: the control rate)')
+        if state_rate < 0 or not math.isfinite(state_rate):
+            raise ValueError(f'parameter state_rate must be finite and >= 0 Hz, '
+                             f'got {state_rate}')
         jitter = _parameter(self, 'state_jitter', 0.0, 'live: each state sample time is '
                             'off its grid by up to this (s, < half the state period)')
         run = LiveRun(
@@ -175,17 +178,12 @@ class SimNode(Node):
                                        'delay (s) from a command arriving to its effect'),
             command_drop=_parameter(self, 'command_drop', 0.0, 'live: probability that '
                                     'a command is lost'),
+            state_period=1.0 / state_rate if state_rate > 0 else None,
+            state_jitter=jitter,
             state_drop=_parameter(self, 'state_drop', 0.0, 'live: probability that a '
                                   'published state sample is lost'),
             seed=_parameter(self, 'drop_seed', 0, 'live: seed of the jitter and drops'))
-        if state_rate < 0 or not math.isfinite(state_rate):
-            raise ValueError(f'parameter state_rate must be finite and >= 0 Hz, '
-                             f'got {state_rate}')
-        self.state_period = 1.0 / state_rate if state_rate else sc.control_period
-        self.samples = sample_times(self.state_period, jitter,
-                                    int(sc.duration / self.state_period) + 2, run.rng)
-        self.sample_index = 0
-        self.skipped_samples = 0
+        self.state_period = run.state_period
         self.sim_time = bool(self.get_parameter('use_sim_time').value)
         self.wall_origin = None         # time.monotonic() then
         self.next_frozen_sample = 0.0   # clock s of the next t = 0 sample before the start
@@ -218,13 +216,8 @@ class SimNode(Node):
                 self._publish_states(*run.states_at(0.0), now)
             return
         tau = self._run_time()
-        due = self.sample_index
-        while due + 1 < len(self.samples) and self.samples[due + 1] <= tau:
-            due += 1
-        if self.samples[due] <= tau:
-            self.skipped_samples += due - self.sample_index
-            sample = self.samples[due]
-            self.sample_index = due + 1
+        sample = run.due_sample(tau)
+        if sample is not None:
             self._live_advance(sample)
             self._publish_states(*run.states_at(sample), self.origin + sample)
             run.lags.append((self._run_time() - sample) / self._clock_rate())
@@ -538,7 +531,7 @@ class SimNode(Node):
         if self.timing == Timing.LIVE:
             counts.update(injected_command_drops=self.run.dropped['command'],
                           injected_state_drops=self.run.dropped['state'],
-                          skipped_state_samples=self.skipped_samples)
+                          skipped_state_samples=self.run.skipped_samples)
         name = self.get_fully_qualified_name()
         entries = [(name, f'step {self.world.step_index}', counts)]
         # A second publisher on a command topic or plan gets a status of its own.

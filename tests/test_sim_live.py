@@ -16,7 +16,7 @@ import subprocess
 import sys
 import time
 
-from dot_assign_ros.core.live_world import LiveRun, sample_times
+from dot_assign_ros.core.live_world import ideal_live_run, LiveRun, sample_times
 from dot_assign_ros.core.lockstep import LockstepRun
 from dot_assign_ros.core.lqt import van_loan
 from dot_assign_ros.core.run import LossRule, optimal_plan
@@ -92,6 +92,16 @@ def test_commands_held_per_control_period_match_lockstep():
     assert live.summary(1.0).command_age_median == pytest.approx(0.0, abs=1e-12)
 
 
+def test_ideal_controllers_in_the_live_loop_fly_the_optimum():
+    sc = _scenario(n=3, duration=2.0)
+    on_time = ideal_live_run(sc, latency=0.0)
+    assert on_time.total_cost + on_time.remaining_cost == pytest.approx(
+        on_time.predicted_optimum, rel=1e-9)
+    late = ideal_live_run(sc, latency=0.005)
+    assert late.total_cost > 1.001 * on_time.total_cost
+    assert late.command_age_median == pytest.approx(0.005, abs=1e-12)
+
+
 def test_latency_and_drop_have_their_effect():
     sc = _scenario(duration=1.0)
     accel = np.array([1.0, 0.0, 0.0])
@@ -140,6 +150,13 @@ def test_silent_agent_is_lost_and_stale_commands_refused():
     assert [e.agent for e in run.overdue(0.61)] == [0]    # 0.31 s after its last command
     with pytest.raises(Refused, match='lost'):
         run.take_command(0, [0, 0, 0], stamp=0.6, at=0.6)
+
+
+def test_due_samples_are_taken_once_and_missed_ones_counted():
+    run = LiveRun(_scenario(), LossRule(), state_period=0.05)
+    assert run.due_sample(0.0) == 0.0 and run.due_sample(0.04) is None
+    assert run.due_sample(0.051) == pytest.approx(0.05)
+    assert run.due_sample(0.21) == pytest.approx(0.2) and run.skipped_samples == 2
 
 
 def test_sample_times_and_bad_parameters():

@@ -35,10 +35,11 @@ from .kinds import EntityStatus, EventKind, Mode, Timing
 from .lockstep import Refused
 from .lqt import zoh_discretize
 from .planning import check_plan, Pricing
-from .run import LossRule, PlanLedger, predicted_optimum, RunEvent, RunSummary, time_tolerance
+from .run import (LossRule, optimal_plan, PlanLedger, predicted_optimum, RunEvent, RunSummary,
+                  time_tolerance)
 from .world import World
 
-__all__ = ['LiveRun', 'sample_times']
+__all__ = ['LiveRun', 'sample_times', 'ideal_live_run']
 
 
 def sample_times(period: float, jitter: float, count: int, rng) -> np.ndarray:
@@ -70,13 +71,16 @@ class LiveRun:
         Injected delay (s, ≥ 0) between a command's arrival and its effect.
     command_drop, state_drop : float
         Probability in [0, 1] that a command (a published state) is lost.
+    state_period, state_jitter : float
+        The state samples (s): :func:`sample_times` (period default: the control period).
     seed : int
         Seed of the drop and jitter draws.
     """
 
     def __init__(self, scenario, loss_rule: LossRule, substeps: int = 4,
                  command_latency: float = 0.0, command_drop: float = 0.0,
-                 state_drop: float = 0.0, seed: int = 0):
+                 state_drop: float = 0.0, seed: int = 0, state_period: float | None = None,
+                 state_jitter: float = 0.0):
         if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
             raise ValueError(f'substeps must be an int >= 1, got {substeps!r}')
         if not (math.isfinite(command_latency) and command_latency >= 0):
@@ -99,6 +103,11 @@ class LiveRun:
         self.command_drop = float(command_drop)
         self.state_drop = float(state_drop)
         self.rng = np.random.default_rng(seed)
+        self.state_period = float(state_period or sc.control_period)
+        self.samples = sample_times(self.state_period, state_jitter,
+                                    int(sc.duration / self.state_period) + 2, self.rng)
+        self.sample_index = 0
+        self.skipped_samples = 0
         self.held = np.zeros((sc.num_agents, self.world.input_dim))
         self._inputs: list = []                # heap of (due τ, seq, kind, payload)
         self._sequence = itertools.count()
@@ -201,6 +210,16 @@ class LiveRun:
             adopted = found[:2]
         return adopted
 
+    def due_sample(self, t: float) -> float | None:
+        """The newest sample time (s) at or before run time ``t`` not yet taken, or None;
+        older ones not taken are missed (counted in ``skipped_samples``)."""
+        due = int(np.searchsorted(self.samples, t, side='right')) - 1
+        if due < self.sample_index:
+            return None
+        self.skipped_samples += due - self.sample_index
+        self.sample_index = due + 1
+        return float(self.samples[due])
+
     def states_at(self, t: float):
         """Exact states at run time ``t`` in [world.time, world.time + step]: agents (n, d)
         under the commands they hold, targets (m, d) under their regulators."""
@@ -292,3 +311,28 @@ def _at(plan, t: float):
 
 def _quantile(values, q: float) -> float:
     return float(np.quantile(values, q)) if len(values) else math.nan
+
+
+def ideal_live_run(scenario, latency: float = 0.0, substeps: int = 4) -> RunSummary:
+    """A live run with ideal controllers in the loop, without ROS: at every control tick
+    t_k each assigned agent's digital LQT command from the exact states at t_k (the
+    optimal plan at t = 0) arrives ``latency`` s later. With no latency it flies the
+    lockstep run exactly (total = the predicted optimum, to round-off); with latency it
+    is the excess cost the delay alone costs, a floor for the live graph."""
+    run = LiveRun(scenario, LossRule(1e9, 1e9), substeps=substeps)
+    plan = optimal_plan(run.control_pricing, run.world.plan_inputs())
+    run.take_plan(plan, 0.0)
+    h, world = scenario.control_period, run.world
+    for k in range(scenario.num_steps):
+        t = k * h
+        run.advance_to(t)
+        x, y = run.states_at(t)
+        for i in world.active_agents():
+            j = world.assigned[i] if world.assigned[i] >= 0 else plan.assignment.get(i, -1)
+            if j < 0:
+                continue
+            lqt = run.control_pricing.pair(world.agent_models[i], world.target_models[j])
+            u = lqt.control(x[[i]], y[[j]], world.goals[[j]])[0]
+            run.take_command(i, u, stamp=t, at=t + latency)
+    run.advance_to(scenario.duration)
+    return run.summary(math.nan)
