@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import enum
 
-__all__ = ['Policy', 'Mode', 'Backend', 'PlanBackend', 'Executor', 'Storage', 'EntityStatus',
-           'EventKind', 'RunStatus', 'values']
+__all__ = ['Policy', 'Mode', 'Timing', 'Backend', 'PlanBackend', 'Executor', 'Storage',
+           'EntityStatus', 'EventKind', 'RunStatus', 'values']
 
 
 class Policy(enum.StrEnum):
@@ -27,6 +27,15 @@ class Mode(enum.StrEnum):
 
     DIGITAL = 'digital'
     CONTINUOUS = 'continuous'
+
+
+class Timing(enum.StrEnum):
+    """How the graph keeps time: step by step with our simulator, each step waiting for
+    every command (``lockstep``, deterministic), or every node on its own clock and timers
+    against any world's states, nobody waiting (``live``)."""
+
+    LOCKSTEP = 'lockstep'
+    LIVE = 'live'
 
 
 class Backend(enum.StrEnum):
