@@ -320,8 +320,9 @@ def test_killed_controller_is_lost_and_the_rest_replanned_once(domain_id):
 
 
 def test_restarted_assignment_node_recovers_the_plan(domain_id):
-    # Long enough that the new instance (seconds to import and start) joins before the end.
-    scenario = builtin_scenario('double_integrator', 3, seed=9, duration=6.0)
+    # Long enough that the new instance (seconds to import and start: rclpy, scipy,
+    # python-control with matplotlib; over 6 s on a busy 2-core machine) joins before the end.
+    scenario = builtin_scenario('double_integrator', 3, seed=9, duration=12.0)
     observer = Observer(domain_id)
     try:
         observer.subscribe(Clock, '/clock', qos.CLOCK)
