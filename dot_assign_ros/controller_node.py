@@ -56,13 +56,16 @@ class ControllerNode(Node):
     pricing : Pricing, optional
         Shared LQT designs, so controllers in one process solve each model
         pair's Riccati equation once.
+    targets : LiveTargets, optional
+        Live timing: the targets' states as another controller of this process hears
+        them (one subscription per target a process).
     """
 
-    def __init__(self, pricing: Pricing | None = None, **kwargs):
+    def __init__(self, pricing: Pricing | None = None, targets=None, **kwargs):
         super().__init__('controller', **kwargs)
         self.timing = declare_timing(self)
         if self.timing == Timing.LIVE:
-            self._init_live(pricing)
+            self._init_live(pricing, targets)
             return
         self.fleet = None
         self.scenario = sc = declare_scenario(self)
@@ -166,9 +169,7 @@ class ControllerNode(Node):
         self.plan = plan
         target = plan.assignment.get(self.agent)
         if self.fleet is not None:
-            if target is not None:
-                self._live_subscribe_target(target)
-            return
+            return                  # live: the timer commands
         if target is not None:
             self._subscribe_target(target)
         self._try_command()
@@ -261,7 +262,7 @@ class ControllerNode(Node):
         return (self.get_fully_qualified_name(), f'{self.commands_sent} commands', counts)
 
     # ------------------------------------------------------------- live timing
-    def _init_live(self, pricing):
+    def _init_live(self, pricing, targets):
         self.scenario = None
         self.fleet = fleet = declare_fleet(self)
         self.name = self.get_namespace().rstrip('/').rpartition('/')[2]
@@ -289,13 +290,11 @@ class ControllerNode(Node):
             raise ValueError(problem)
         self.period = fleet.control_period
         self.drops = DropCounter(self.get_logger())
-        self.newest = NewestStates()          # 'own' or target index → (stamp, state)
+        self.newest = NewestStates()          # 'own' → (stamp, state)
         self.history = CommandHistory(self.model.safe_input(),
                                       keep=max(10.0, 4 * self.state_timeout))
-        self.goals = {j: t.goal for j, t in enumerate(fleet.targets) if t.goal is not None}
         self.plan = None
         self.held_plan = None
-        self.target_subscriptions = {}
         self.last_step = -1
         self.commands_sent = 0
         self.safe_commands: dict = {}          # reason → count
@@ -304,7 +303,10 @@ class ControllerNode(Node):
             conv.command_message_type(self.model),
             resolve_topic(self.member.command_topic, self.graph_namespace),
             topics.CMD.profile)
-        self._live_subscribe('own', self.member, self.model)
+        self._live_subscribe(self.newest, 'own', self.member, self.model)
+        # Every target's state, heard before a plan needs it (a subscription made when the
+        # plan comes would leave the agent on safe commands until discovery completes).
+        self.targets = targets if targets is not None else LiveTargets(self)
         assigned = self._topic(topics.ASSIGNED_TARGET, agent=self.name)
         subscribe_attributed(self, DiagnosticArray, assigned, self._on_plan,
                              topics.ASSIGNED_TARGET.profile, decoder='rclpy')
@@ -312,27 +314,13 @@ class ControllerNode(Node):
         # On the node's clock: with use_sim_time the ticks follow the world's /clock.
         self.create_timer(self.period, self._live_tick)
 
-    def _live_subscribe(self, key, member, model):
+    def _live_subscribe(self, store, key, member, model):
         channel = StateChannel(model, member.state_type)
         return channel.subscribe(
             self, resolve_topic(member.state_topic, self.graph_namespace),
-            lambda m: self._on_live_state(key, member.name, channel, m), qos.STATE_LIVE)
+            lambda m: self._on_live_state(store, key, member.name, channel, m), qos.STATE_LIVE)
 
-    def _live_subscribe_target(self, target: int):
-        if target in self.target_subscriptions:
-            return
-        member = self.fleet.targets[target]
-        model = self.fleet.models[member.model]
-        subscriptions = [self._live_subscribe(target, member, model)]
-        if member.goal is None:
-            channel = StateChannel(model, member.state_type)
-            subscriptions.append(self.create_subscription(
-                channel.msg_type, resolve_topic(member.goal_topic, self.graph_namespace),
-                lambda m: self._on_live_goal(target, member.name, channel, m),
-                topics.GOAL.profile))
-        self.target_subscriptions[target] = subscriptions
-
-    def _on_live_state(self, key, name, channel, msg):
+    def _on_live_state(self, store, key, name, channel, msg):
         try:
             state, stamp = channel.to_state(msg, self.world_frame)
             t = conv.stamp_to_seconds(stamp)
@@ -344,17 +332,17 @@ class ControllerNode(Node):
             self.drops.drop('future_stamp', f'{name} state stamped {t:.6f} s, now is '
                                             f'{now:.6f} s')
             return
-        if not self.newest.offer(key, t, state):
+        if not store.offer(key, t, state):
             self.drops.drop('stale_stamp', f'{name} state stamped {t:.6f} s, not after the '
-                                           f'newest ({self.newest.stamp(key):.6f} s)')
+                                           f'newest ({store.stamp(key):.6f} s)')
 
-    def _on_live_goal(self, target, name, channel, msg):
+    def _on_live_goal(self, goals, target, name, channel, msg):
         try:
             goal, _ = channel.to_state(msg, self.world_frame)
         except conv.ConversionError as err:
             self.drops.drop('bad_goal', f'{name}: {err}')
             return
-        self.goals[target] = goal
+        goals[target] = goal
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -384,10 +372,10 @@ class ControllerNode(Node):
             plan.assignment.get(self.agent)
         if target is None:
             return self.model.safe_input()       # no target: hold still (as in lockstep)
-        own, other = self.newest.newest('own'), self.newest.newest(target)
+        own, other = self.newest.newest('own'), self.targets.newest.newest(target)
         name = self.fleet.targets[target].name
         for reason, missing in (('no_state', own is None), ('no_target_state', other is None),
-                                ('no_goal', target not in self.goals)):
+                                ('no_goal', target not in self.targets.goals)):
             if missing:
                 return self._safe(reason, f'{reason.replace("_", " ")} (target {name})')
         for reason, (stamp, _), who in (('stale_state', own, self.name),
@@ -396,7 +384,7 @@ class ControllerNode(Node):
                 return self._safe(reason, f'state of {who} is {t - stamp:.3f} s old '
                                           f'(state_timeout {self.state_timeout} s)')
         target_model = self.fleet.target_models[target]
-        goal = self.goals[target]
+        goal = self.targets.goals[target]
         x = propagate_agent(self.model, own[1], own[0], t, self.history)
         y = propagate_target(self.pricing.regulator(target_model), other[1], goal, other[0], t)
         lqt = self.pricing.pair(self.member.model, target_model)
@@ -407,6 +395,30 @@ class ControllerNode(Node):
         self.get_logger().warning(f'safe command ({reason}, #{n}): {detail}',
                                   throttle_duration_sec=1.0)
         return self.model.safe_input()
+
+
+class LiveTargets:
+    """Every fleet target's newest state and goal (file or latched topic), heard through
+    one controller node for all the controllers of its process.
+
+    ``newest``: target index → (stamp, state); ``goals``: target index → goal (d,).
+    Drops are counted by that node.
+    """
+
+    def __init__(self, node: ControllerNode):
+        fleet = node.fleet
+        self.newest = NewestStates()
+        self.goals = {j: t.goal for j, t in enumerate(fleet.targets) if t.goal is not None}
+        for j, member in enumerate(fleet.targets):
+            model = fleet.models[member.model]
+            node._live_subscribe(self.newest, j, member, model)
+            if member.goal is None:
+                channel = StateChannel(model, member.state_type)
+                node.create_subscription(
+                    channel.msg_type, resolve_topic(member.goal_topic, node.graph_namespace),
+                    lambda m, j=j, n=member.name, c=channel: node._on_live_goal(
+                        self.goals, j, n, c, m),
+                    topics.GOAL.profile)
 
 
 def _publish_diagnostics(publisher, nodes):
@@ -448,14 +460,16 @@ def main_many(args=None):
 
     def build(nodes):
         pricing = None       # one Pricing (one Riccati solve per model pair) for all
+        targets = None       # live: one subscription per target for all
         for i in options.agents:
             # Parameter services and /rosout on every one of many nodes would multiply
             # start-up time (about 5x); the process's nodes share one set of parameters.
-            node = ControllerNode(pricing=pricing,
+            node = ControllerNode(pricing=pricing, targets=targets,
                                   namespace=f'{topics.graph_namespace(options.namespace)}'
                                             f'/{i}',
                                   start_parameter_services=False, enable_rosout=False)
             pricing = node.pricing
+            targets = getattr(node, 'targets', None)
             nodes.append(node)
         _publish_diagnostics_every_second(nodes)
         run_end.append(RunEnd(nodes[0], nodes[0].graph_namespace))
