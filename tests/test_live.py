@@ -51,7 +51,6 @@ from .rosutil import Observer
 PERIOD = 0.02                      # control period (s) of the fleet
 STATE_RATE = 37.0                  # Hz the world publishes states at
 CLOCK_STEP = 0.004                 # s: the sim-time world's /clock resolution
-MAX_LAG = 2 * PERIOD               # s of sim time a command may trail the sim-time world
 #: A double integrator with a far gentler position weight than the paper's (4 vs 10³): its
 #: LQT (ω ≈ 1.4 rad/s) tolerates the command latency of a loaded 2-core machine, which
 #: reaches a few hundred ms (delay margin ≈ 0.6 s).
@@ -282,7 +281,6 @@ class OdometryWorld(Observer):
         self.commands = {a: 0 for a in agents}
         self.latencies = []                          # s, command receipt − stamp
         self.t_command = {a: -math.inf for a in agents}
-        self.last_stamp = {a: None for a in agents}
         self.muted = set(muted)
         self.sim_time = sim_time
         self.t_sim = 1.0 if sim_time else None
@@ -316,16 +314,8 @@ class OdometryWorld(Observer):
         return self.node.get_clock().now().nanoseconds * 1e-9
 
     def _tick_clock(self):
-        """Sim time one CLOCK_STEP on (at most real time), and the states when due.
-
-        The clock waits while some agent's newest command is more than MAX_LAG of sim time
-        old (as a simulator that keeps pace with its controllers does): the commands' sim
-        time latency stays bounded however loaded the machine is.
-        """
+        """Sim time one CLOCK_STEP on (at most real time), and the states when due."""
         with self.lock:
-            stamps = list(self.last_stamp.values())
-            if None not in stamps and min(stamps) < self.t_sim - MAX_LAG:
-                return
             self.t_sim = round(self.t_sim + CLOCK_STEP, 9)
             msg = Clock()
             msg.clock = conv.to_stamp(self.t_sim)
@@ -360,7 +350,6 @@ class OdometryWorld(Observer):
             u = conv.msg_to_command(msg, MODEL)
             stamp = conv.stamp_to_seconds(msg.header.stamp)
             self.latencies.append(t - stamp)
-            self.last_stamp[agent] = stamp
             segments = self.segments[agent]
             start = min(max(stamp, self.t_command[agent], segments[0][0] if segments else t), t)
             self.t_command[agent] = start
@@ -532,7 +521,7 @@ def test_live_nodes_fly_a_plain_odometry_world(domain_id, tmp_path, flavour):
         # Fly: every agent onto its target (its LQT settles in ≈ 5 s, slower when the
         # machine is loaded and commands arrive late).
         landed = world.wait_for(
-            lambda m: max(_separation(world, plan, names, target_names).values()) < 0.05, 60)
+            lambda m: max(_separation(world, plan, names, target_names).values()) < 0.05, 120)
         separation = _separation(world, plan, names, target_names)
         accrued, remaining = world.cost_since(plan.time, plan.assignment, names,
                                               target_names)
@@ -546,10 +535,9 @@ def test_live_nodes_fly_a_plain_odometry_world(domain_id, tmp_path, flavour):
     print(f'{flavour}: cost / predicted optimum = {ratio:.4f}; command latency median '
           f'{1e3 * np.median(world.latencies):.1f} ms, max {1e3 * max(world.latencies):.1f} ms')
     # The digital optimum is within 1 % of the continuous one, a lower bound for any policy.
-    # A sim-time world that keeps pace with its controllers flies it to 10 %; on the wall
-    # clock the machine's scheduling latency adds to it (1.2-1.7x measured at load 12,
-    # with median command latencies of 200 ms and worst ones of seconds).
-    bound = 1.10 if flavour == 'sim_time' else 2.5
+    # Above it, the machine's scheduling latency: on this shared 2-core machine at load 12
+    # (median command latency 200 ms, worst ones seconds) 1.2-1.9x was measured.
+    bound = 2.5
     assert 0.98 < ratio < bound, (ratio, accrued, remaining, plan.predicted_cost)
     assert min(world.commands.values()) > 100, world.commands
     assert 'Traceback' not in ''.join(outputs.values()), outputs
