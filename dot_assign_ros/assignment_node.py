@@ -42,8 +42,8 @@ from .core.live import CommandHistory, NewestStates, propagate_agent, propagate_
 from .core.planning import check_plan, make_plan, PlanError, Pricing
 from .core.run import LiveRoster, positive_seconds_problem, ReplanSchedule
 from .node_common import (declare_fleet, declare_scenario, declare_timing, diagnostics_msg,
-                          DropCounter, read_only, resolve_topic, run_nodes, RunEnd, StateChannel,
-                          StepBuffer)
+                          DropCounter, offer_live_state, read_only, resolve_topic, run_nodes,
+                          RunEnd, StateChannel, StepBuffer)
 
 __all__ = ['AssignmentNode', 'main']
 
@@ -364,20 +364,9 @@ class AssignmentNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _on_live_state(self, key, name, channel, msg):
-        try:
-            state, stamp = channel.to_state(msg, self.world_frame)
-            t = conv.stamp_to_seconds(stamp)
-        except conv.ConversionError as err:
-            self.drops.drop('bad_state', f'{name}: {err}')
-            return
-        now = self._now()
-        if now > 0 and t > now + self.agent_timeout:
-            self.drops.drop('future_stamp', f'{name} state stamped {t:.6f} s, now is '
-                                            f'{now:.6f} s')
-            return
-        if not self.newest.offer(key, t, state):
-            self.drops.drop('stale_stamp', f'{name} state stamped {t:.6f} s, not after the '
-                                           f'newest ({self.newest.stamp(key):.6f} s)')
+        t = offer_live_state(self.newest, key, name, channel, msg, self.world_frame,
+                             self._now(), self.agent_timeout, self.drops)
+        if t is None:
             return
         kind, index = key
         # A target without a goal yet cannot be planned: heard once the goal is known.

@@ -42,8 +42,9 @@ from .core.live import CommandHistory, NewestStates, propagate_agent, propagate_
 from .core.planning import check_plan, PlanError, Pricing
 from .core.run import plan_holds, positive_seconds_problem
 from .node_common import (command_frame, declare_fleet, declare_scenario, declare_timing,
-                          diagnostics_msg, DropCounter, PublisherGate, read_only, resolve_topic,
-                          run_nodes, RunEnd, StateChannel, StepBuffer, subscribe_attributed)
+                          diagnostics_msg, DropCounter, offer_live_state, PublisherGate,
+                          read_only, resolve_topic, run_nodes, RunEnd, StateChannel, StepBuffer,
+                          subscribe_attributed)
 
 __all__ = ['ControllerNode', 'main', 'main_many']
 
@@ -321,20 +322,8 @@ class ControllerNode(Node):
             lambda m: self._on_live_state(store, key, member.name, channel, m), qos.STATE_LIVE)
 
     def _on_live_state(self, store, key, name, channel, msg):
-        try:
-            state, stamp = channel.to_state(msg, self.world_frame)
-            t = conv.stamp_to_seconds(stamp)
-        except conv.ConversionError as err:
-            self.drops.drop('bad_state', f'{name}: {err}')
-            return
-        now = self._now()
-        if now > 0 and t > now + self.state_timeout:
-            self.drops.drop('future_stamp', f'{name} state stamped {t:.6f} s, now is '
-                                            f'{now:.6f} s')
-            return
-        if not store.offer(key, t, state):
-            self.drops.drop('stale_stamp', f'{name} state stamped {t:.6f} s, not after the '
-                                           f'newest ({store.stamp(key):.6f} s)')
+        offer_live_state(store, key, name, channel, msg, self.world_frame, self._now(),
+                         self.state_timeout, self.drops)
 
     def _on_live_goal(self, goals, target, name, channel, msg):
         try:

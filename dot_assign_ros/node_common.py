@@ -35,7 +35,8 @@ __all__ = ['read_only', 'declare_scenario', 'declare_timing', 'declare_fleet', '
            'StateChannel', 'StepBuffer', 'command_frame',
            'diagnostics_msg', 'make_executor', 'spin_until', 'run_nodes',
            'subscribe_decoded', 'subscribe_attributed', 'destroy_attributed', 'PublisherGate',
-           'limit_blas_threads', 'DropCounter', 'StopRequest', 'ExitWatchdog', 'RunEnd']
+           'limit_blas_threads', 'DropCounter', 'offer_live_state', 'StopRequest',
+           'ExitWatchdog', 'RunEnd']
 
 
 def read_only(description: str) -> ParameterDescriptor:
@@ -339,6 +340,31 @@ class ExitWatchdog:
         faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
         sys.stderr.flush()
         os._exit(exit_code)
+
+
+def offer_live_state(store, key, name: str, channel, msg, frame: str, now: float,
+                     horizon: float, drops) -> float | None:
+    """Decode a live state and offer it to ``store`` (a :class:`core.live.NewestStates`).
+
+    Returns its stamp (s), or None after dropping and counting it (``drops``, a
+    :class:`DropCounter`): undecodable (``bad_state``), stamped more than ``horizon`` s
+    after ``now`` (``future_stamp``; not checked while the clock reads 0), or not newer
+    than ``key``'s newest (``stale_stamp``).
+    """
+    try:
+        state, stamp = channel.to_state(msg, frame)
+        t = conv.stamp_to_seconds(stamp)
+    except conv.ConversionError as err:
+        drops.drop('bad_state', f'{name}: {err}')
+        return None
+    if now > 0 and t > now + horizon:
+        drops.drop('future_stamp', f'{name} state stamped {t:.6f} s, now is {now:.6f} s')
+        return None
+    if not store.offer(key, t, state):
+        drops.drop('stale_stamp', f'{name} state stamped {t:.6f} s, not after the newest '
+                                  f'({store.stamp(key):.6f} s)')
+        return None
+    return t
 
 
 def spin_until(executor, done=lambda: False, stop=None):
