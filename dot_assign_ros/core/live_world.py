@@ -279,24 +279,13 @@ class LiveRun:
                 remaining += float(lqt.pair_costs(world.x[[i]], world.y[[j]],
                                                   world.goals[[j]]).sum())
         steps = int(round(world.time / sc.control_period))
-        return RunSummary(
-            scenario=sc.name, policy=ledger.current.policy if ledger.current else '',
-            mode=str(Mode.DIGITAL), agents=sc.num_agents, targets=sc.num_targets,
-            steps=steps, duration=float(world.time),
-            total_cost=float(world.cumulative_cost.sum()), predicted_optimum=self.optimum,
-            remaining_cost=remaining, switches=ledger.switches, plans=ledger.plans,
-            captures=[RunEvent(EventKind.CAPTURED, c.time, c.agent, c.target)
-                      for c in world.captures],
-            lost_agents=list(self.lost), removed_agents=list(self.removed),
-            final_assignment={int(i): int(world.assigned[i]) for i in world.active_agents()
-                              if world.assigned[i] >= 0},
-            agent_costs=world.cumulative_cost.tolist(),
-            assignment_time=float(ledger.assignment_time), wall_time=float(wall_time),
+        return RunSummary.of_world(
+            sc, world, ledger, self.optimum, self.lost, self.removed,
+            steps=steps, remaining_cost=remaining, wall_time=float(wall_time),
             real_time_factor=float(world.time / wall_time) if wall_time > 0 else math.inf,
             stepping_wall_time=float(wall_time),
             steps_per_second=float(steps / wall_time) if wall_time > 0 else math.inf,
             dropped_messages=int(dropped_messages),
-            plan_ids=[plan.plan_id for _, plan in ledger.adopted],
             timing=str(Timing.LIVE),
             sim_lag_median=_quantile(self.lags, 0.5), sim_lag_max=_quantile(self.lags, 1.0),
             command_age_median=_quantile(self.command_ages, 0.5),

@@ -162,24 +162,13 @@ class LockstepRun:
         now = self.clock()
         wall = now - self.wall_start if self.wall_start is not None else 0.0
         stepping = now - self.first_step_wall if self.first_step_wall is not None else 0.0
-        return RunSummary(
-            scenario=sc.name, policy=ledger.current.policy if ledger.current else '',
-            mode=str(Mode.DIGITAL), agents=sc.num_agents, targets=sc.num_targets,
-            steps=world.step_index, duration=float(world.time),
-            total_cost=float(world.cumulative_cost.sum()), predicted_optimum=self.optimum,
-            remaining_cost=float(world.remaining_cost()), switches=ledger.switches,
-            plans=ledger.plans,
-            captures=[RunEvent(EventKind.CAPTURED, c.time, c.agent, c.target)
-                      for c in world.captures],
-            lost_agents=list(self.lost), removed_agents=list(self.removed),
-            final_assignment={int(i): int(world.assigned[i]) for i in world.active_agents()
-                              if world.assigned[i] >= 0},
-            agent_costs=world.cumulative_cost.tolist(),
-            assignment_time=float(ledger.assignment_time), wall_time=float(wall),
+        return RunSummary.of_world(
+            sc, world, ledger, self.optimum, self.lost, self.removed,
+            steps=world.step_index, remaining_cost=float(world.remaining_cost()),
+            wall_time=float(wall),
             real_time_factor=float(world.time / wall) if wall > 0 else math.inf,
             # Lockstep speed once the first plan is in: the benchmarks' steps per second.
             stepping_wall_time=float(stepping),
             steps_per_second=(float((world.step_index - 1) / stepping) if stepping > 0
                               else math.inf),
-            dropped_messages=int(dropped_messages),
-            plan_ids=[plan.plan_id for _, plan in ledger.adopted])
+            dropped_messages=int(dropped_messages))

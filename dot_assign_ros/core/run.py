@@ -360,6 +360,24 @@ class RunSummary:
     command_age_median: float = math.nan
     command_age_max: float = math.nan
 
+    @classmethod
+    def of_world(cls, scenario, world, ledger, optimum: float, lost, removed, **fields):
+        """The fields every simulator reads off its ``World`` and :class:`PlanLedger`
+        at the end; ``fields`` gives the rest (steps, remaining cost, wall times …)."""
+        return cls(
+            scenario=scenario.name, policy=ledger.current.policy if ledger.current else '',
+            mode=str(Mode.DIGITAL), agents=scenario.num_agents, targets=scenario.num_targets,
+            duration=float(world.time), total_cost=float(world.cumulative_cost.sum()),
+            predicted_optimum=optimum, switches=ledger.switches, plans=ledger.plans,
+            captures=[RunEvent(EventKind.CAPTURED, c.time, c.agent, c.target)
+                      for c in world.captures],
+            lost_agents=list(lost), removed_agents=list(removed),
+            final_assignment={int(i): int(world.assigned[i]) for i in world.active_agents()
+                              if world.assigned[i] >= 0},
+            agent_costs=world.cumulative_cost.tolist(),
+            assignment_time=float(ledger.assignment_time),
+            plan_ids=[plan.plan_id for _, plan in ledger.adopted], **fields)
+
     @property
     def total_over_optimum(self) -> float:
         return (self.total_cost / self.predicted_optimum if self.predicted_optimum
