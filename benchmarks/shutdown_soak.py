@@ -95,7 +95,7 @@ def one_run(k: int, args, root: Path) -> dict:
     try:            # stdout is the JSON result alone
         result = json.loads(out)
     except ValueError:
-        result = {}
+        result = {'message': f'stdout is not one JSON document: {out[-2000:]!r}'}
     codes = result.get('exit_codes', {})
     watchdog = sorted(p.stem for p in log_dir.glob('*.log')
                       if ended_by_watchdog(p.read_text(errors='replace')))

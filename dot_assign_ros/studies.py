@@ -66,8 +66,8 @@ from .core.planning import MODES, POLICIES, Pricing
 from .core.scenario import builtin_scenario, Scenario, ScenarioError
 from .core.simulator import simulate
 
-__all__ = ['RunSpec', 'StudyTask', 'run_task', 'run_study', 'summarize', 'write_figures',
-           'parse_grid', 'main', 'CSV_FIELDS', 'TIMING_FIELDS', 'GRID_FIELDS', 'FIGURES',
+__all__ = ['RunSpec', 'StudyTask', 'run_task', 'run_batch', 'batches', 'run_study', 'summarize',
+           'write_figures', 'parse_grid', 'main', 'CSV_FIELDS', 'TIMING_FIELDS', 'GRID_FIELDS', 'FIGURES',
            'QUAD_SIZE']
 
 DI, QUAD = 'double_integrator', 'quadcopter'
@@ -170,6 +170,27 @@ def run_task(task: StudyTask) -> dict:
     return out
 
 
+def run_batch(tasks) -> list:
+    """:func:`run_task` of each task in turn: one Dask task carries a few short runs."""
+    return [run_task(task) for task in tasks]
+
+
+def batches(tasks, workers: int, max_size: int = 8) -> list:
+    """Split ``tasks`` (in order) into consecutive batches of decreasing size.
+
+    A batch holds about 1/(4·workers) of the runs still left, between 1 and
+    ``max_size``: early batches amortize the scheduler's per-task cost, the last
+    ones are single runs so that no worker idles at the end while another finishes
+    a long batch (guided self-scheduling).
+    """
+    tasks, out, start = list(tasks), [], 0
+    while start < len(tasks):
+        size = max(1, min(max_size, (len(tasks) - start) // (4 * max(workers, 1))))
+        out.append(tasks[start:start + size])
+        start += size
+    return out
+
+
 def run_one(spec: RunSpec) -> dict:
     """:func:`run_task` of ``spec`` with its scenario built here."""
     return run_task(StudyTask(spec, spec.scenario()))
@@ -252,17 +273,19 @@ class StudyCluster:
         """Outputs of :func:`run_task` for every task, in completion order."""
         from distributed import as_completed
         prefix = f'dot-assign-study-{uuid.uuid4().hex[:8]}'
+        tasks = list(tasks)
         # Submitted in order; the scheduler runs earlier submissions first.
-        futures = [self.client.submit(run_task, task, key=f'{prefix}-{index}', pure=False)
-                   for index, task in enumerate(tasks)]
+        futures = [self.client.submit(run_batch, batch, key=f'{prefix}-{index}', pure=False)
+                   for index, batch in enumerate(batches(tasks, self.worker_count()))]
         outputs = []
         try:
-            with tqdm(total=len(futures), desc=desc, unit='run', disable=not progress,
+            with tqdm(total=len(tasks), desc=desc, unit='run', disable=not progress,
                       dynamic_ncols=True) as bar:
                 for future in as_completed(futures):
-                    outputs.append(future.result())
+                    done = future.result()
+                    outputs += done
                     future.release()
-                    bar.update()
+                    bar.update(len(done))
         finally:
             self.client.cancel(futures)
         return outputs

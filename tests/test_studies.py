@@ -159,6 +159,17 @@ def test_kept_series_are_ordered_dyn_then_emd():
     assert list(kept[()]['big']) == ['dyn', 'emd']
 
 
+@pytest.mark.parametrize('count, workers', [(0, 2), (1, 2), (7, 1), (604, 2), (604, 16)])
+def test_batches_keep_every_task_in_order_and_end_in_single_runs(count, workers):
+    from dot_assign_ros.studies import batches
+    parts = batches(range(count), workers)
+    assert [t for part in parts for t in part] == list(range(count))
+    sizes = [len(part) for part in parts]
+    assert all(1 <= size <= 8 for size in sizes)
+    assert sizes == sorted(sizes, reverse=True)            # guided: large first, then smaller
+    assert sizes[-2 * workers:] == [1] * min(count, 2 * workers)
+
+
 # ------------------------------------------------------------------ parameter grids
 def test_grid_multiplies_the_runs_and_its_default_point_reproduces_the_study(study, tmp_path):
     out, _, _ = study
