@@ -67,8 +67,8 @@ from .core.scenario import builtin_scenario, Scenario, ScenarioError
 from .core.simulator import simulate
 
 __all__ = ['RunSpec', 'StudyTask', 'run_task', 'run_batch', 'batches', 'run_study', 'summarize',
-           'write_figures', 'parse_grid', 'main', 'CSV_FIELDS', 'TIMING_FIELDS', 'GRID_FIELDS', 'FIGURES',
-           'QUAD_SIZE']
+           'write_figures', 'parse_grid', 'main', 'CSV_FIELDS', 'TIMING_FIELDS', 'GRID_FIELDS',
+           'FIGURES', 'QUAD_SIZE']
 
 DI, QUAD = 'double_integrator', 'quadcopter'
 #: Size of the quadcopter engagement (the paper's 5 vs 5).
