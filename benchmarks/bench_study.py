@@ -3,7 +3,7 @@
 # SPDX-License-Identifier: Apache-2.0
 """Study engines: the default study's runs on a process pool, a LocalCluster, a scheduler.
 
-    python benchmarks/bench_study.py [--mode digital] [--workers 2] [--quick]
+    python benchmarks/bench_study.py [--mode digital] [--workers 2] [--repeat 3] [--quick]
 
 Runs the task list of the default ``dot-assign study`` (100 realizations each of
 5v5, 10v10, 20v20, one 100v100, one quadcopter 5v5, both policies: 604 runs) in
@@ -142,6 +142,9 @@ def main(argv=None) -> int:
                         help='5v5 × 10 realizations only (a smoke run)')
     parser.add_argument('--engines', nargs='+', default=['pool', 'local', 'scheduler'],
                         choices=('pool', 'local', 'scheduler'))
+    parser.add_argument('--repeat', type=int, default=1,
+                        help='run the engines this many times, interleaved, and report '
+                             "each engine's median (the load of a 2-core machine drifts)")
     parser.add_argument('--out', default=str(HERE / 'results' / 'study.json'))
     args = parser.parse_args(argv)
 
@@ -151,31 +154,38 @@ def main(argv=None) -> int:
         study = dict(sizes=[5, 10, 20], realizations=100, big=100, quad_realizations=1)
     specs = studies.study_specs(mode=args.mode, **study)
     tasks = [studies.StudyTask(s, s.scenario()) for s in specs]
+    trials = {engine: [] for engine in args.engines}
+    for trial in range(args.repeat):
+        for engine in args.engines:
+            load = os.getloadavg()
+            if engine == 'pool':
+                result = run_pool(tasks, args.workers)
+            elif engine == 'local':
+                result = run_cluster(tasks, args.workers)
+            else:
+                with tempfile.TemporaryDirectory() as root, \
+                        DaskProcesses(args.workers, Path(root)) as cluster:
+                    result = run_cluster(tasks, args.workers, cluster.address)
+                    result['scheduler_startup_s'] = cluster.startup_s
+            result['load_average_before'] = load
+            result['load_average_after'] = os.getloadavg()
+            trials[engine].append(result)
+            print(f'{engine} (trial {trial + 1}): {result["engine_wall_s"]:.1f} s', flush=True)
+    first = trials[args.engines[0]][0]['rows']
+    identical = all(_same_rows(first, r['rows']) for runs in trials.values() for r in runs)
     results = {}
-    for engine in args.engines:
-        load = os.getloadavg()
-        if engine == 'pool':
-            result = run_pool(tasks, args.workers)
-        elif engine == 'local':
-            result = run_cluster(tasks, args.workers)
-        else:
-            with tempfile.TemporaryDirectory() as root, \
-                    DaskProcesses(args.workers, Path(root)) as cluster:
-                result = run_cluster(tasks, args.workers, cluster.address)
-                result['scheduler_startup_s'] = cluster.startup_s
-        result['load_average_before'] = load
-        result['load_average_after'] = os.getloadavg()
-        results[engine] = result
-        print(f'{engine}: {result["engine_wall_s"]:.1f} s', flush=True)
-    first = next(iter(results.values()))['rows']
-    identical = all(_same_rows(first, r['rows']) for r in results.values())
-    for result in results.values():
-        del result['rows']
+    for engine, runs in trials.items():
+        for result in runs:
+            del result['rows']
+        walls = sorted(r['engine_wall_s'] for r in runs)
+        median = min(runs, key=lambda r: abs(r['engine_wall_s'] - walls[len(walls) // 2]))
+        results[engine] = dict(median, trials=runs)
 
     names = {'pool': 'ProcessPoolExecutor (before Dask)', 'local': 'LocalCluster',
              'scheduler': f'dask scheduler + {args.workers} dask workers'}
     print(f'\n{len(tasks)} runs, {args.mode} mode, {args.workers} worker processes; '
-          f'rows identical across engines: {identical}\n')
+          f'rows identical across engines: {identical}; median of {args.repeat} '
+          f'interleaved trial(s)\n')
     print('| engine | engine wall (s) | runs wall (s) | startup (s) | load avg before / after |')
     print('|---|---|---|---|---|')
     for engine, r in results.items():
@@ -187,7 +197,7 @@ def main(argv=None) -> int:
               f'{r["load_average_after"][0]:.1f} |')
     report = {'meta': {'python': platform.python_version(), 'cpu_count': os.cpu_count(),
                        'mode': args.mode, 'workers': args.workers, 'runs': len(tasks),
-                       'study': study, 'quick': args.quick,
+                       'study': study, 'quick': args.quick, 'repeat': args.repeat,
                        'command': 'python benchmarks/bench_study.py ' + ' '.join(
                            sys.argv[1:] if argv is None else argv),
                        'rows_identical': identical},
