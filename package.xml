@@ -38,6 +38,9 @@
       `dot-assign study`), numba (pip: numba, the sparse assignment kernels; a python3-numba
       key was not verified against rosdistro). They are declared in setup.py install_requires and
       requirements.txt instead; declaring an unknown key here would make `rosdep install` fail.
+    Not declared either: iproute2 (the `ip` command), which only the runner's virtual hosts
+      (`GraphRun(hosts=...)`) and tests/test_multihost.py use (they skip without it), and which
+      Debian and Ubuntu install by default.
   -->
 
   <test_depend>python3-pytest</test_depend>

@@ -78,6 +78,20 @@ def _live_sim_parameters(args) -> dict:
     return chosen
 
 
+def _parse_hosts(items) -> dict:
+    """``['ground:sim,assignment', 'robots:controllers']`` → ``{host: [process, …]}``."""
+    hosts = {}
+    for item in items or ():
+        host, sep, names = item.partition(':')
+        if not sep or not host or not names:
+            raise ValueError(f'--hosts {item!r}: expected HOST:PROCESS[,PROCESS…], e.g. '
+                             'ground:sim,assignment')
+        if host in hosts:
+            raise ValueError(f'--hosts: host {host!r} is given twice')
+        hosts[host] = [n for n in names.split(',') if n]
+    return hosts
+
+
 def _cmd_run(args) -> int:
     from .runner import GraphRun
     scenario = scenario_from_args(args)
@@ -88,7 +102,8 @@ def _cmd_run(args) -> int:
                    bag=args.bag, bag_storage=args.storage, backend=args.backend,
                    executor=args.executor, command_timeout=args.command_timeout,
                    log_dir=args.log_dir, namespace=args.namespace, timing=args.timing,
-                   markers=args.markers, sim_parameters=_live_sim_parameters(args))
+                   markers=args.markers, sim_parameters=_live_sim_parameters(args),
+                   hosts=_parse_hosts(args.hosts))
     # Progress on stderr: with --json, stdout is the JSON alone.
     print(f'running {scenario.name}: {scenario.num_agents} agents, {scenario.num_targets} '
           f'targets, policy {args.policy}, {scenario.num_steps} steps at '
@@ -245,6 +260,9 @@ def main(argv=None) -> int:
                      'publishes (default: the control rate)')
     run.add_argument('--command-latency', type=float, help='live: delay (s) the sim '
                      'injects between a command arriving and its effect')
+    run.add_argument('--hosts', nargs='+', metavar='HOST:PROCS',
+                     help='spread the graph over virtual hosts (network namespaces made for '
+                          'the run; root): e.g. ground:sim,assignment robots:controllers')
     run.add_argument('--markers', action='store_true', help='also start markers_node: '
                      'a MarkerArray on markers for RViz / Foxglove')
     run.add_argument('--bag', metavar='DIR', help='record every topic into this bag')

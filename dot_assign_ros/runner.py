@@ -23,6 +23,7 @@ marks its agents lost after ``command_timeout`` and the run completes
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass, field
 import math
 import os
@@ -196,6 +197,13 @@ class GraphRun:
     deferred : list of str
         Process names :meth:`start` leaves out, for :meth:`start_process` later
         (a late-joining controller, say).
+    hosts : dict of str to list of str, optional
+        Spread the graph over virtual hosts (:mod:`virtual_hosts`: network namespaces on
+        one switch, made for the run and removed after it): host name → the processes it
+        runs, by name (``sim``, ``assignment``, ``controllers_0`` …) or ``controllers``
+        for every controller process. Processes not named (recorder, markers) run on the
+        sim's host, and so does the runner's listener. DDS then goes over UDPv4 on the
+        subnet (:data:`virtual_hosts.HOST_ENVIRONMENT`).
     """
 
     def __init__(self, scenario: Scenario, policy: str = Policy.DYN,
@@ -204,7 +212,8 @@ class GraphRun:
                  backend: str = PlanBackend.AUTO, executor: str = Executor.EVENTS,
                  command_timeout: float = 5.0, log_dir=None, extra_processes=None,
                  deferred=None, namespace: str = '', timing: str = Timing.LOCKSTEP,
-                 markers: bool = False, sim_parameters: dict | None = None):
+                 markers: bool = False, sim_parameters: dict | None = None,
+                 hosts: dict | None = None):
         for name, value, kind in (('policy', policy, Policy), ('backend', backend, PlanBackend),
                                   ('timing', timing, Timing),
                                   ('executor', executor, Executor),
@@ -240,16 +249,24 @@ class GraphRun:
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.extra_processes = list(extra_processes or [])
         self.deferred = set(deferred or [])
+        self.hosts = _check_hosts(hosts)
+        self.network = None               # the VirtualHosts of a run across hosts
+        env = ros_environment(domain_id)
+        if self.hosts:
+            from .virtual_hosts import HOST_ENVIRONMENT
+            env.update(HOST_ENVIRONMENT)
         # A dead controller process is a loss the run survives (the sim marks its agents
         # lost after command_timeout); any other process that dies fails the run.
         self.supervisor = ProcessSupervisor(
-            ros_environment(domain_id), self.log_dir, first_to_stop='recorder',
+            env, self.log_dir, first_to_stop='recorder',
             survivable=lambda name: name.startswith('controllers_'))
         self._env = self.supervisor.env       # what every process of the run gets
         self._listener_locks: set = set()
         self._failure = ''
         self._listener = None
         self._started = None
+        if self.hosts:
+            self.placement()              # a bad placement fails here, before any host exists
 
     # The supervisor's state, under the names tests and scripts use.
     @property
@@ -329,7 +346,30 @@ class GraphRun:
                                          '--storage', self.bag_storage] + ros + sim_time
         for name, argv in self.extra_processes:
             commands[name] = list(argv)
+        if self.network is not None:
+            placement = self.placement(commands)
+            commands = {name: self.network.command(placement[name], argv)
+                        for name, argv in commands.items()}
         return commands
+
+    def placement(self, commands=None) -> dict:
+        """The host of every process (a run across hosts): process name → host."""
+        names = list(commands or self.commands())
+        placed = {}
+        for host, entries in self.hosts.items():
+            for entry in entries:
+                matched = [n for n in names if n == entry or (
+                    entry == 'controllers' and n.startswith('controllers_'))]
+                if not matched:
+                    raise ValueError(f'hosts: {host} names {entry!r}, which is no process of '
+                                     f'this run ({", ".join(names)})')
+                for name in matched:
+                    if name in placed:
+                        raise ValueError(f'hosts: {name} is placed on both {placed[name]} '
+                                         f'and {host}')
+                    placed[name] = host
+        home = placed.get('sim', next(iter(self.hosts)))
+        return {name: placed.get(name, home) for name in names}
 
     # ----------------------------------------------------------------- the verbs
     def start(self):
@@ -339,9 +379,17 @@ class GraphRun:
         # The listener in this process must discover like the graph's processes do.
         os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
         held = _fastdds_shm.owned_lock_files(os.getpid())
-        self._listener = RunListener(self.domain_id, self.namespace)
+        if self.hosts:
+            from .virtual_hosts import VirtualHosts
+            self.network = VirtualHosts(list(self.hosts))
+            self.supervisor.commands = self.commands()
+            with self.network.entered(self.placement()['sim']), \
+                    _environment(self.supervisor.env):
+                self._listener = RunListener(self.domain_id, self.namespace)
+        else:
+            self._listener = RunListener(self.domain_id, self.namespace)
+            self.supervisor.commands = self.commands()
         self._listener_locks = _fastdds_shm.owned_lock_files(os.getpid()) - held
-        self.supervisor.commands = self.commands()
         unknown = self.deferred - set(self.supervisor.commands)
         if unknown:
             raise ValueError(f'deferred names unknown processes {sorted(unknown)}')
@@ -383,6 +431,8 @@ class GraphRun:
             self._listener.close()
             self.supervisor.shm_removed += _fastdds_shm.remove_stale(self._listener_locks)
             self._listener_locks = set()
+        if self.network is not None:
+            self.network.close()
         return codes
 
     def run(self, timeout: float | None = None) -> GraphResult:
@@ -440,6 +490,32 @@ class GraphRun:
 
     def log_tail(self, name: str, lines: int = 30) -> str:
         return self.supervisor.log_tail(name, lines)
+
+
+def _check_hosts(hosts) -> dict:
+    """``{host: [process, …]}`` as given (lists of names), or {} for one host."""
+    if not hosts:
+        return {}
+    checked = {}
+    for host, entries in dict(hosts).items():
+        entries = [entries] if isinstance(entries, str) else list(entries)
+        if not entries or not all(isinstance(e, str) and e for e in entries):
+            raise ValueError(f'hosts: {host!r} must name at least one process, got {entries!r}')
+        checked[str(host)] = entries
+    return checked
+
+
+@contextlib.contextmanager
+def _environment(env: dict):
+    """``os.environ`` as ``env`` for the body (a participant made in it reads it)."""
+    saved = dict(os.environ)
+    os.environ.clear()
+    os.environ.update(env)
+    try:
+        yield
+    finally:
+        os.environ.clear()
+        os.environ.update(saved)
 
 
 def _check_namespace(namespace: str) -> str:
