@@ -103,7 +103,7 @@ def _cmd_run(args) -> int:
                    executor=args.executor, command_timeout=args.command_timeout,
                    log_dir=args.log_dir, namespace=args.namespace, timing=args.timing,
                    markers=args.markers, sim_parameters=_live_sim_parameters(args),
-                   hosts=_parse_hosts(args.hosts))
+                   hosts=_parse_hosts(args.hosts), discovery_server=args.discovery_server)
     # Progress on stderr: with --json, stdout is the JSON alone.
     print(f'running {scenario.name}: {scenario.num_agents} agents, {scenario.num_targets} '
           f'targets, policy {args.policy}, {scenario.num_steps} steps at '
@@ -263,6 +263,9 @@ def main(argv=None) -> int:
     run.add_argument('--hosts', nargs='+', metavar='HOST:PROCS',
                      help='spread the graph over virtual hosts (network namespaces made for '
                           'the run; root): e.g. ground:sim,assignment robots:controllers')
+    run.add_argument('--discovery-server', action='store_true',
+                     help='with --hosts: discover through a Fast DDS discovery server on the '
+                          "sim's host instead of multicast")
     run.add_argument('--markers', action='store_true', help='also start markers_node: '
                      'a MarkerArray on markers for RViz / Foxglove')
     run.add_argument('--bag', metavar='DIR', help='record every topic into this bag')

@@ -42,7 +42,9 @@ from .core.scenario import Scenario
 from .supervisor import ProcessSupervisor
 
 __all__ = ['RunStatus', 'GraphResult', 'GraphRun', 'ros_environment',
-           'default_controller_processes']
+           'default_controller_processes', 'DISCOVERY_PORT']
+
+DISCOVERY_PORT = 11811                    # Fast DDS's default discovery server port
 
 
 def default_controller_processes(num_agents: int) -> int:
@@ -204,6 +206,12 @@ class GraphRun:
         for every controller process. Processes not named (recorder, markers) run on the
         sim's host, and so does the runner's listener. DDS then goes over UDPv4 on the
         subnet (:data:`virtual_hosts.HOST_ENVIRONMENT`).
+    discovery_server : bool
+        With ``hosts``: discover through a Fast DDS discovery server
+        (``fast-discovery-server``, a process ``discovery`` on the sim's host, port
+        :data:`DISCOVERY_PORT`) instead of multicast: every process gets
+        ``ROS_DISCOVERY_SERVER``. Not with ``bag`` (the
+        recorder discovers every topic, which needs a super client).
     """
 
     def __init__(self, scenario: Scenario, policy: str = Policy.DYN,
@@ -213,7 +221,7 @@ class GraphRun:
                  command_timeout: float = 5.0, log_dir=None, extra_processes=None,
                  deferred=None, namespace: str = '', timing: str = Timing.LOCKSTEP,
                  markers: bool = False, sim_parameters: dict | None = None,
-                 hosts: dict | None = None):
+                 hosts: dict | None = None, discovery_server: bool = False):
         for name, value, kind in (('policy', policy, Policy), ('backend', backend, PlanBackend),
                                   ('timing', timing, Timing),
                                   ('executor', executor, Executor),
@@ -251,6 +259,12 @@ class GraphRun:
         self.deferred = set(deferred or [])
         self.hosts = _check_hosts(hosts)
         self.network = None               # the VirtualHosts of a run across hosts
+        self.discovery_server = bool(discovery_server)
+        if self.discovery_server and not self.hosts:
+            raise ValueError('discovery_server is an option of a run across hosts (hosts=...)')
+        if self.discovery_server and self.bag is not None:
+            raise ValueError('discovery_server: the recorder needs simple discovery (it '
+                             'discovers every topic); record without discovery_server')
         env = ros_environment(domain_id)
         if self.hosts:
             from .virtual_hosts import HOST_ENVIRONMENT
@@ -346,11 +360,24 @@ class GraphRun:
                                          '--storage', self.bag_storage] + ros + sim_time
         for name, argv in self.extra_processes:
             commands[name] = list(argv)
+        if self.discovery_server:
+            commands['discovery'] = [_discovery_server_program(), '-i', '0', '-l',
+                                     self._discovery_address(), '-p', str(DISCOVERY_PORT)]
         if self.network is not None:
             placement = self.placement(commands)
             commands = {name: self.network.command(placement[name], argv)
                         for name, argv in commands.items()}
         return commands
+
+    def _discovery_address(self) -> str:
+        """Where the discovery server listens: the sim's host's address, or loopback."""
+        if self.network is None:
+            return '127.0.0.1'
+        return self.network.addresses[self._sim_host()].split('/')[0]
+
+    def _sim_host(self) -> str:
+        return next((h for h, entries in self.hosts.items() if 'sim' in entries),
+                    next(iter(self.hosts)))
 
     def placement(self, commands=None) -> dict:
         """The host of every process (a run across hosts): process name → host."""
@@ -368,7 +395,7 @@ class GraphRun:
                         raise ValueError(f'hosts: {name} is placed on both {placed[name]} '
                                          f'and {host}')
                     placed[name] = host
-        home = placed.get('sim', next(iter(self.hosts)))
+        home = self._sim_host()
         return {name: placed.get(name, home) for name in names}
 
     # ----------------------------------------------------------------- the verbs
@@ -382,20 +409,24 @@ class GraphRun:
         if self.hosts:
             from .virtual_hosts import VirtualHosts
             self.network = VirtualHosts(list(self.hosts))
-            self.supervisor.commands = self.commands()
-            with self.network.entered(self.placement()['sim']), \
+        self.supervisor.commands = self.commands()
+        if self.discovery_server:
+            self.supervisor.env['ROS_DISCOVERY_SERVER'] = \
+                f'{self._discovery_address()}:{DISCOVERY_PORT}'
+            self.supervisor.start('discovery')
+        if self.network is not None:
+            with self.network.entered(self._sim_host()), \
                     _environment(self.supervisor.env):
                 self._listener = RunListener(self.domain_id, self.namespace)
         else:
             self._listener = RunListener(self.domain_id, self.namespace)
-            self.supervisor.commands = self.commands()
         self._listener_locks = _fastdds_shm.owned_lock_files(os.getpid()) - held
         unknown = self.deferred - set(self.supervisor.commands)
         if unknown:
             raise ValueError(f'deferred names unknown processes {sorted(unknown)}')
         order = sorted(self.supervisor.commands, key=lambda n: (n != 'recorder', n == 'sim'))
         for name in order:
-            if name not in self.deferred:
+            if name not in self.deferred and name not in self.supervisor.processes:
                 self.supervisor.start(name)
         return self
 
@@ -490,6 +521,15 @@ class GraphRun:
 
     def log_tail(self, name: str, lines: int = 30) -> str:
         return self.supervisor.log_tail(name, lines)
+
+
+def _discovery_server_program() -> str:
+    """Fast DDS's ``fast-discovery-server`` (what ``fastdds discovery`` runs): the one
+    installed beside this Python (the ROS wheels put it there), else on PATH."""
+    import shutil
+    beside = Path(sys.executable).with_name('fast-discovery-server')
+    return str(beside) if beside.exists() else (shutil.which('fast-discovery-server')
+                                                or 'fast-discovery-server')
 
 
 def _check_hosts(hosts) -> dict:

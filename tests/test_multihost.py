@@ -167,3 +167,14 @@ def test_a_long_link_outage_loses_that_hosts_agents_and_replans_the_rest(domain_
     assert sorted(result.lost_agents) == [1, 3]
     assert result.summary.plans == 2                 # the first plan, and one re-plan
     assert set(result.final_assignment) == {0, 2}
+
+
+@needs_hosts
+def test_a_run_discovering_through_a_discovery_server_equals_the_reference(domain_id):
+    scenario = builtin_scenario('double_integrator', 4, seed=3, duration=0.5)
+    run = GraphRun(scenario, 'dyn', domain_id=domain_id, controller_processes=2,
+                   hosts=THREE_HOSTS, discovery_server=True)
+    result = run.run(timeout=240)
+    _check_against_reference(result, scenario, 'dyn')
+    assert 'discovery' in result.exit_codes
+    assert run.supervisor.env['ROS_DISCOVERY_SERVER'] == '10.231.0.1:11811'
