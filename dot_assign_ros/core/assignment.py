@@ -736,12 +736,28 @@ def balanced_square(cost: LowRankCost):
     return LowRankCost((N, N), blocks), columns
 
 
+def _candidate_neighbours(cost: LowRankCost) -> int:
+    """Nearest neighbours each way per point in the initial candidate graph: 2·d for the
+    factor dimension d, at least 8.
+
+    A k-nearest-neighbour graph in more dimensions needs more neighbours to hold the
+    optimal pairs: at 10⁴ × 10⁴ (benchmarks/bench_plan.py), k = 8 left 407 violating
+    rows after the first solve for the double integrator (d = 6) and 8303 of 10⁴ for the
+    quadcopter (d = 12); k = 12 and 24 leave 67 and 588, and the whole solve takes
+    0.9x and 0.47x the CPU time of k = 8.
+    """
+    dimension = max(block.X.shape[1] for block in cost.blocks)
+    return max(8, 2 * dimension)
+
+
 def _solve_sparse(cost: LowRankCost, max_rounds: int, fallback: str,
-                  num_iter_max: int | None, neighbours: int = 8,
+                  num_iter_max: int | None, neighbours: int | None = None,
                   per_row: int = 8) -> Assignment:
     if fallback not in BACKENDS:
         raise AssignmentError(f'fallback must be one of {BACKENDS}, got {fallback!r}')
     n, m = cost.shape
+    if neighbours is None:
+        neighbours = _candidate_neighbours(cost)
     start = time.perf_counter()
     square, columns = (cost, np.arange(m)) if n <= m else balanced_square(cost)
     solve = _sparse_core(square, max_rounds, neighbours, per_row)
