@@ -22,7 +22,7 @@ from .core.assignment import AssignmentError, PLAN_BACKENDS
 from .core.kinds import Executor, Mode, PlanBackend, Policy, RunStatus, Storage, Timing, values
 from .core.models import ModelError
 from .core.scenario import (builtin_scenario, BUILTIN_SCENARIOS, load_scenario, MAX_ENTITIES,
-                            paper_swarm, ScenarioError)
+                            MAX_PLAN_ENTITIES, paper_swarm, ScenarioError)
 
 __all__ = ['main', 'scenario_from_args']
 
@@ -264,7 +264,8 @@ def main(argv=None) -> int:
     ref.add_argument('--json', action='store_true')
 
     plan = sub.add_parser('plan', help='one plan without the graph: cost, certificate, '
-                                       'timings (any swarm size with --model/--agents)')
+                                       'timings (with --model/--agents up to '
+                                       f'{MAX_PLAN_ENTITIES} agents + targets)')
     _add_scenario_arguments(plan)
     plan.add_argument('--policy', choices=values(Policy), default=Policy.DYN)
     plan.add_argument('--mode', choices=values(Mode), default=Mode.DIGITAL)

@@ -273,3 +273,15 @@ def test_graph_with_the_sparse_backend_publishes_the_certified_optimum(domain_id
     assert plan.certificate['gap_bound'] <= 1e-9 * plan.predicted_cost
     assert plan.predicted_cost == pytest.approx(reference.predicted_optimum, rel=1e-12)
     assert plan.assignment == reference.plans[0].assignment
+
+
+def test_cli_plan_refuses_a_swarm_beyond_the_plan_limit(capsys):
+    from dot_assign_ros.cli import main
+    from dot_assign_ros.core.scenario import MAX_ENTITIES, MAX_PLAN_ENTITIES
+    assert MAX_PLAN_ENTITIES > MAX_ENTITIES
+    agents = MAX_PLAN_ENTITIES // 2 + 1
+    assert main(['plan', '--model', 'double_integrator', '--agents', str(agents),
+                 '--targets', str(MAX_PLAN_ENTITIES // 2)]) == 2
+    err = capsys.readouterr().err
+    assert (f'agents = {agents} with targets = {MAX_PLAN_ENTITIES // 2} exceed the plan limit '
+            f'of {MAX_PLAN_ENTITIES} entities') in err

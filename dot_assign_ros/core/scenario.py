@@ -23,13 +23,22 @@ from .lqt import check_goals, recommended_control_period
 from .models import get_model, LinearModel, model_from_dict, model_to_dict, ModelError
 
 __all__ = ['ScenarioError', 'Scenario', 'Event', 'EVENT_TYPES', 'MAX_ENTITIES',
-           'MAX_FILE_BYTES', 'MAX_YAML_DEPTH', 'safe_yaml', 'read_yaml_file',
+           'MAX_PLAN_ENTITIES', 'MAX_FILE_BYTES', 'MAX_YAML_DEPTH', 'safe_yaml', 'read_yaml_file',
            'paper_double_integrator', 'paper_quadcopter', 'builtin_scenario', 'paper_swarm',
            'BUILTIN_SCENARIOS', 'load_scenario', 'agent_name', 'target_name']
 
 #: Largest swarm a scenario may hold (agents + targets); the graph runs one
 #: controller node per agent, so this bounds processes' memory and discovery.
+#: Kept at what the graph was measured to carry (README, "Planning at scale"):
+#: ``dot-assign run --agents 1000 --duration 1`` (2000 entities, lockstep) completed
+#: but took 17 min of wall time at load 14-22, stepped at 0.43 steps/s and dropped
+#: 150 messages; more would not be honest.
 MAX_ENTITIES = 2000
+
+#: Largest swarm planned without the graph (agents + targets: ``dot-assign plan
+#: --model M --agents N``, :func:`paper_swarm`): the certified sparse solver's measured
+#: range, 10⁵ agents onto 10⁵ targets.
+MAX_PLAN_ENTITIES = 200_000
 
 EVENT_TYPES = ('agent_removed', 'target_appears')
 
@@ -517,8 +526,8 @@ def paper_swarm(model: str, agents: int, targets: int | None = None, seed: int =
     """The paper's states for a swarm of any size, for planning without the graph.
 
     Stacks built-in scenarios of ≤ 1000 agents (seeds seed, seed + 1, …), so
-    sizes beyond :data:`MAX_ENTITIES` (which bounds what the node graph runs)
-    follow the same distributions. Returns a dict with ``models``,
+    sizes beyond :data:`MAX_ENTITIES` (which bounds what the node graph runs), up to
+    :data:`MAX_PLAN_ENTITIES`, follow the same distributions. Returns a dict with ``models``,
     ``agent_models``, ``agent_states`` (n, d), ``target_models``,
     ``target_states`` (m, d), ``goals`` (m, d) and ``control_period``.
     """
@@ -526,6 +535,9 @@ def paper_swarm(model: str, agents: int, targets: int | None = None, seed: int =
     for name, value in (('agents', agents), ('targets', targets)):
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise ScenarioError(f'{name} must be a whole number ≥ 1, got {value!r}')
+    if agents + targets > MAX_PLAN_ENTITIES:
+        raise ScenarioError(f'agents = {agents} with targets = {targets} exceed the plan limit '
+                            f'of {MAX_PLAN_ENTITIES} entities (agents + targets)')
     chunks = -(-max(agents, targets) // 1000)
 
     def split(total):
