@@ -285,3 +285,23 @@ def test_cli_plan_refuses_a_swarm_beyond_the_plan_limit(capsys):
     err = capsys.readouterr().err
     assert (f'agents = {agents} with targets = {MAX_PLAN_ENTITIES // 2} exceed the plan limit '
             f'of {MAX_PLAN_ENTITIES} entities') in err
+
+
+def test_candidate_graph_grows_with_the_factor_dimension():
+    """2·d neighbours (d = 12 for the quadcopter) leave fewer violating rows after the first
+    solve than 8 do, and both reach scipy's optimum with a certificate."""
+    sc = builtin_scenario('quadcopter', 1000, seed=4)
+    pricing = Pricing(sc.models, 'digital', sc.control_period)
+    cost = pricing.cost_factors(sc.agent_models, sc.agent_states, sc.target_models,
+                                sc.target_states, sc.target_goals)
+    assert assignment._candidate_neighbours(cost) == 24
+    assert assignment._candidate_neighbours(random_cost(5, 5, d=2)) == 8
+    C = cost.dense()
+    optimum = scipy_objective(C)
+    first_round = {}
+    for neighbours in (8, None):
+        result = assignment._solve_sparse(cost, 30, 'pot', None, neighbours=neighbours)
+        assert result.objective == pytest.approx(optimum, rel=1e-12)
+        check_certificate(result, C)
+        first_round[neighbours] = result.certificate.history[0]['violating_rows']
+    assert first_round[None] < first_round[8] / 2, first_round
