@@ -273,3 +273,35 @@ def test_graph_with_the_sparse_backend_publishes_the_certified_optimum(domain_id
     assert plan.certificate['gap_bound'] <= 1e-9 * plan.predicted_cost
     assert plan.predicted_cost == pytest.approx(reference.predicted_optimum, rel=1e-12)
     assert plan.assignment == reference.plans[0].assignment
+
+
+def test_cli_plan_refuses_a_swarm_beyond_the_plan_limit(capsys):
+    from dot_assign_ros.cli import main
+    from dot_assign_ros.core.scenario import MAX_ENTITIES, MAX_PLAN_ENTITIES
+    assert MAX_PLAN_ENTITIES > MAX_ENTITIES
+    agents = MAX_PLAN_ENTITIES // 2 + 1
+    assert main(['plan', '--model', 'double_integrator', '--agents', str(agents),
+                 '--targets', str(MAX_PLAN_ENTITIES // 2)]) == 2
+    err = capsys.readouterr().err
+    assert (f'agents = {agents} with targets = {MAX_PLAN_ENTITIES // 2} exceed the plan limit '
+            f'of {MAX_PLAN_ENTITIES} entities') in err
+
+
+def test_candidate_graph_grows_with_the_factor_dimension():
+    """2·d neighbours (d = 12 for the quadcopter) leave fewer violating rows after the first
+    solve than 8 do, and both reach scipy's optimum with a certificate."""
+    sc = builtin_scenario('quadcopter', 1000, seed=4)
+    pricing = Pricing(sc.models, 'digital', sc.control_period)
+    cost = pricing.cost_factors(sc.agent_models, sc.agent_states, sc.target_models,
+                                sc.target_states, sc.target_goals)
+    assert assignment._candidate_neighbours(cost) == 24
+    assert assignment._candidate_neighbours(random_cost(5, 5, d=2)) == 8
+    C = cost.dense()
+    optimum = scipy_objective(C)
+    first_round = {}
+    for neighbours in (8, None):
+        result = assignment._solve_sparse(cost, 30, 'pot', None, neighbours=neighbours)
+        assert result.objective == pytest.approx(optimum, rel=1e-12)
+        check_certificate(result, C)
+        first_round[neighbours] = result.certificate.history[0]['violating_rows']
+    assert first_round[None] < first_round[8] / 2, first_round
