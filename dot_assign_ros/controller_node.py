@@ -13,8 +13,10 @@ target commands zero.
 In ``live`` timing (parameter ``timing``) it tasks any world instead: the agent is the
 fleet member named by the namespace's last token (``<graph>/cf3``); states come at any
 stamp from any usual publisher (:data:`qos.STATE_LIVE`), and a timer at the control
-period takes the newest own and target states, carries both exactly to the tick's time
-(:mod:`core.live`), and publishes the digital LQT command on the fleet's command topic.
+period takes the newest own and target states, carries both exactly to the time its
+command will act, the tick + ``command_delay`` (:class:`core.live.LiveController`: the
+agent under the commands it sent, the target under its regulator), and publishes the
+digital LQT command on the fleet's command topic.
 An own or target state older than ``state_timeout`` gives the model's safe command
 (:meth:`LinearModel.safe_input`) and a diagnostic, never a stale action.
 
@@ -27,7 +29,9 @@ create, and there may be hundreds).
 from __future__ import annotations
 
 import argparse
+import math
 import sys
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
@@ -38,7 +42,7 @@ from . import msg_conversions as conv
 from . import qos, topics
 from .core.fleet import FleetError
 from .core.kinds import Executor, Mode, Timing, values
-from .core.live import CommandHistory, NewestStates, propagate_agent, propagate_target
+from .core.live import LiveController, NewestStates
 from .core.planning import check_plan, PlanError, Pricing
 from .core.run import plan_holds, positive_seconds_problem
 from .node_common import (command_frame, declare_fleet, declare_scenario, declare_timing,
@@ -290,10 +294,19 @@ class ControllerNode(Node):
         if problem:
             raise ValueError(problem)
         self.period = fleet.control_period
+        command_delay = self.declare_parameter(
+            'command_delay', -1.0,
+            read_only(description='s: expected time from a tick to the world holding its '
+                                  'command, compensated (core.live.LiveController); '
+                                  '< 0: one control period')).value
+        if not math.isfinite(command_delay):
+            raise ValueError(f'parameter command_delay must be finite, got {command_delay}')
+        self.command_delay = self.period if command_delay < 0 else command_delay
         self.drops = DropCounter(self.get_logger())
         self.newest = NewestStates()          # 'own' → (stamp, state)
-        self.history = CommandHistory(self.model.safe_input(),
-                                      keep=max(10.0, 4 * self.state_timeout))
+        self.policy = LiveController(self.model, self.command_delay,
+                                     keep=max(10.0, 4 * self.state_timeout))
+        self.last_warning: dict = {}           # reason → time.monotonic() of its last log
         self.plan = None
         self.held_plan = None
         self.last_step = -1
@@ -350,7 +363,7 @@ class ControllerNode(Node):
             u = self.model.safe_input()
             self.cmd_msg = conv.command_to_msg(u, self.model, t, self._command_frame())
         self.cmd_pub.publish(self.cmd_msg)
-        self.history.hold(t, u)
+        self.policy.sent(t, u)
         self.commands_sent += 1
         self.last_step = int(t / self.period)
 
@@ -373,16 +386,18 @@ class ControllerNode(Node):
                 return self._safe(reason, f'state of {who} is {t - stamp:.3f} s old '
                                           f'(state_timeout {self.state_timeout} s)')
         target_model = self.fleet.target_models[target]
-        goal = self.targets.goals[target]
-        x = propagate_agent(self.model, own[1], own[0], t, self.history)
-        y = propagate_target(self.pricing.regulator(target_model), other[1], goal, other[0], t)
-        lqt = self.pricing.pair(self.member.model, target_model)
-        return lqt.control(x[None], y[None], goal[None])[0]
+        return self.policy.command(t, self.pricing.pair(self.member.model, target_model),
+                                   self.pricing.regulator(target_model), own, other,
+                                   self.targets.goals[target])
 
     def _safe(self, reason: str, detail: str):
         n = self.safe_commands[reason] = self.safe_commands.get(reason, 0) + 1
-        self.get_logger().warning(f'safe command ({reason}, #{n}): {detail}',
-                                  throttle_duration_sec=1.0)
+        # Throttled here: rclpy's throttle_duration_sec inspects the caller's frame on
+        # every call, which cost a third of a loaded controllers process at 50 Hz.
+        now = time.monotonic()
+        if now - self.last_warning.get(reason, -math.inf) >= 1.0:
+            self.last_warning[reason] = now
+            self.get_logger().warning(f'safe command ({reason}, #{n}): {detail}')
         return self.model.safe_input()
 
 

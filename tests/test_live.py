@@ -29,7 +29,8 @@ from dot_assign_ros import msg_conversions as conv
 from dot_assign_ros import qos
 from dot_assign_ros.core.fleet import fleet_of, FleetError, load_fleet
 from dot_assign_ros.core.kinds import Mode
-from dot_assign_ros.core.live import (CommandHistory, NewestStates, propagate_agent,
+from dot_assign_ros.core.live import (CommandHistory, LiveController, NewestStates,
+                                      propagate_agent,
                                       propagate_target)
 from dot_assign_ros.core.lqt import van_loan, zoh_discretize
 from dot_assign_ros.core.models import get_model, model_from_dict
@@ -100,6 +101,46 @@ def test_propagate_agent_is_the_integral_under_the_held_commands(model_name):
     # And back again: a state stamped after the time it is needed at.
     np.testing.assert_allclose(propagate_agent(model, forward, 0.06, 0.005, history), x0,
                                rtol=1e-8, atol=1e-9)
+
+
+def test_live_controller_commands_for_the_state_when_its_command_acts():
+    """Closed form of the double integrator (p + v τ + a τ²/2): the command sent at a tick
+    is the policy's at the states carried to tick + command_delay, the agent under the
+    commands sent before, each held from its tick + command_delay."""
+    model = get_model('double_integrator')
+    pricing = Pricing({model.name: model}, Mode.DIGITAL, PERIOD)
+    lqt, regulator = pricing.pair(model.name, model.name), pricing.regulator(model.name)
+    delay = 0.03
+    policy = LiveController(model, command_delay=delay)
+    rng = np.random.default_rng(4)
+    sent = {0.0: rng.normal(size=3), 0.02: rng.normal(size=3), 0.04: rng.normal(size=3)}
+    for t, u in sent.items():
+        policy.sent(t, u)
+    x0, y0 = rng.normal(size=6), rng.normal(size=6)
+    goal = np.array([1.0, 2, 3, 0, 0, 0])
+    stamp, tick = 0.01, 0.06
+    acts = tick + delay
+    # Held: zero until 0.03, then each sent command from its tick + delay.
+    edges = [stamp, 0.03, 0.05, 0.07, acts]
+    held = [np.zeros(3), *sent.values()]
+    x = x0.copy()
+    for (begin, end), u in zip(zip(edges[:-1], edges[1:]), held):
+        tau = end - begin
+        x = np.concatenate([x[:3] + x[3:] * tau + 0.5 * u * tau ** 2, x[3:] + u * tau])
+    y = goal + regulator.transition(acts - stamp) @ (y0 - goal)
+    expected = lqt.control(x[None], y[None], goal[None])[0]
+    got = policy.command(tick, lqt, regulator, (stamp, x0), (stamp, y0), goal)
+    np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-12)
+    # No compensation: the states at the tick itself.
+    plain = LiveController(model)
+    x_tick = x0[:3] + x0[3:] * (tick - stamp), x0[3:]
+    np.testing.assert_allclose(
+        plain.command(tick, lqt, regulator, (stamp, x0), (stamp, y0), goal),
+        lqt.control(np.concatenate(x_tick)[None],
+                    (goal + regulator.transition(tick - stamp) @ (y0 - goal))[None],
+                    goal[None])[0], rtol=1e-9)
+    with pytest.raises(ValueError, match='command_delay'):
+        LiveController(model, command_delay=-0.01)
 
 
 def test_propagate_target_follows_its_regulator():
@@ -512,8 +553,10 @@ def test_live_nodes_fly_a_plain_odometry_world(domain_id, tmp_path, flavour):
                           reliability='best_effort' if flavour == 'best_effort' else 'reliable',
                           sim_time=flavour == 'sim_time')
     # agent_timeout: a loaded machine starves the world's publisher for seconds at times.
+    # command_delay 0: this world acts on each command from its stamp.
     procs = _start(domain_id, tmp_path, fleet, names, '-p', 'agent_timeout:=10.0',
-                   '-p', 'state_timeout:=2.0', sim_time=flavour == 'sim_time')
+                   '-p', 'state_timeout:=2.0', '-p', 'command_delay:=0.0',
+                   sim_time=flavour == 'sim_time')
     try:
         assert world.wait_for(lambda m: m.get('/plan'), 120), ('no plan', _output(procs))
         plan = world.plans()[0]

@@ -102,6 +102,36 @@ def test_ideal_controllers_in_the_live_loop_fly_the_optimum():
     assert late.command_age_median == pytest.approx(0.005, abs=1e-12)
 
 
+def test_delay_compensation_restores_the_quadcopter():
+    """The quadcopter's 100 Hz design diverges with one period of command delay; the
+    controllers' compensation (core.live.LiveController) brings it back to the optimum's
+    neighbourhood, also with states at half rate and 30 ms old."""
+    sc = builtin_scenario('quadcopter', 2, seed=0, duration=1.0, control_period=0.01)
+    ratio = {}
+    for name, options in (('late', {'latency': 0.01}),
+                          ('compensated', {'latency': 0.01, 'command_delay': 0.01}),
+                          ('old_states', {'latency': 0.01, 'command_delay': 0.01,
+                                          'state_period': 0.02, 'state_delay': 0.03})):
+        s = ideal_live_run(sc, **options)
+        ratio[name] = (s.total_cost + s.remaining_cost) / s.predicted_optimum
+    # Measured: 6.4e37, 1.037, 1.157.
+    assert ratio['late'] > 1e6 and ratio['compensated'] < 1.1 and ratio['old_states'] < 1.25, \
+        ratio
+
+
+def test_delays_the_graph_measured_reproduce_its_blow_up():
+    """States 100 ms old at 25 Hz, commands acting 300 ms after their tick (as measured in
+    the loaded graph): uncompensated, the double integrators' cost explodes; compensated,
+    what is left is the cost of starting late."""
+    sc = _scenario(n=3, duration=2.0)
+    delays = {'latency': 0.3, 'state_delay': 0.1, 'state_period': 0.04}
+    late = ideal_live_run(sc, **delays)
+    compensated = ideal_live_run(sc, command_delay=0.3, **delays)
+    ratios = [(s.total_cost + s.remaining_cost) / s.predicted_optimum
+              for s in (late, compensated)]
+    assert ratios[0] > 100 and ratios[1] < ratios[0] / 20, ratios
+
+
 def test_latency_and_drop_have_their_effect():
     sc = _scenario(duration=1.0)
     accel = np.array([1.0, 0.0, 0.0])

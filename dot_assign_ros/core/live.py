@@ -15,18 +15,26 @@ carried to t exactly:
 
 Both hold for t before the stamp too (a state stamped slightly ahead of the reader's
 clock is carried back).
+
+A command does not act when it is computed: it reaches the world some time later (the
+network, the world's own step). :class:`LiveController` compensates that delay: it
+carries both states to the time its command will act, the agent under the commands it
+sent before (each held from when it acts), so that the digital LQT command is the one
+for the states at the start of the interval it holds over.
 """
 
 from __future__ import annotations
 
 import bisect
+import math
 
 import numpy as np
 
 from .lqt import TargetRegulator, zoh_discretize
 from .models import LinearModel
 
-__all__ = ['NewestStates', 'CommandHistory', 'propagate_agent', 'propagate_target']
+__all__ = ['NewestStates', 'CommandHistory', 'LiveController', 'propagate_agent',
+           'propagate_target']
 
 
 class NewestStates:
@@ -130,3 +138,47 @@ def propagate_target(regulator: TargetRegulator, y: np.ndarray, goal: np.ndarray
     if t == t0:
         return y.copy()
     return goal + regulator.transition(t - t0) @ (y - goal)
+
+
+class LiveController:
+    """One agent's digital LQT policy on states of any stamp, its command delay compensated.
+
+    A command computed at tick t is taken to act from t + ``command_delay`` (s, ≥ 0: the
+    expected time from the tick to the world holding it). :meth:`command` carries the
+    agent's newest state to that time under the commands already sent, each held from
+    its own tick + ``command_delay`` (:func:`propagate_agent`), and the target's under its
+    regulator (:func:`propagate_target`), and returns the policy's command there. With
+    ``command_delay`` = 0 the states are carried to the tick (no compensation).
+
+    Parameters
+    ----------
+    model : LinearModel
+        The agent's model; before its first command it holds ``model.safe_input()``.
+    command_delay : float
+        Expected command delay (s).
+    keep : float
+        Seconds of command history kept (≥ the oldest state age that is still used).
+    """
+
+    def __init__(self, model: LinearModel, command_delay: float = 0.0, keep: float = 10.0):
+        if not (math.isfinite(command_delay) and command_delay >= 0):
+            raise ValueError(f'command_delay must be finite and >= 0 s, got {command_delay}')
+        self.model = model
+        self.command_delay = float(command_delay)
+        self.history = CommandHistory(model.safe_input(), keep=keep)
+
+    def command(self, t: float, lqt, regulator: TargetRegulator, own, target,
+                goal: np.ndarray) -> np.ndarray:
+        """The command u (du,) to send at tick ``t`` (s).
+
+        ``own``, ``target``: (stamp s, state (d,)) of the agent and of its target;
+        ``lqt``: the pair's digital design; ``regulator``: the target's; ``goal`` (d,).
+        """
+        acts = t + self.command_delay
+        x = propagate_agent(self.model, own[1], own[0], acts, self.history)
+        y = propagate_target(regulator, target[1], goal, target[0], acts)
+        return lqt.control(x[None], y[None], np.asarray(goal, dtype=float)[None])[0]
+
+    def sent(self, t: float, u: np.ndarray) -> None:
+        """Record that ``u`` (du,) went out at tick ``t``: held from t + command_delay."""
+        self.history.hold(t + self.command_delay, u)

@@ -302,26 +302,49 @@ def _quantile(values, q: float) -> float:
     return float(np.quantile(values, q)) if len(values) else math.nan
 
 
-def ideal_live_run(scenario, latency: float = 0.0, substeps: int = 4) -> RunSummary:
-    """A live run with ideal controllers in the loop, without ROS: at every control tick
-    t_k each assigned agent's digital LQT command from the exact states at t_k (the
-    optimal plan at t = 0) arrives ``latency`` s later. With no latency it flies the
-    lockstep run exactly (total = the predicted optimum, to round-off); with latency it
-    is the excess cost the delay alone costs, a floor for the live graph."""
-    run = LiveRun(scenario, LossRule(1e9, 1e9), substeps=substeps)
+def ideal_live_run(scenario, latency: float = 0.0, substeps: int = 4,
+                   command_delay: float = 0.0, state_period: float | None = None,
+                   state_delay: float = 0.0) -> RunSummary:
+    """A live run with the controllers' own logic in the loop, without ROS.
+
+    At every control tick t_k = k h each assigned agent's :class:`core.live.LiveController`
+    (compensating ``command_delay`` s) takes the newest exact state sample (one every
+    ``state_period`` s, default h) stamped at or before t_k − ``state_delay``, and its
+    command arrives at the world ``latency`` s after t_k (the optimal plan at t = 0).
+    With no latency, delays or compensation it flies the lockstep run exactly (total =
+    the predicted optimum, to round-off); with them it is the cost that the delays alone
+    cost, a floor for the live graph, and a deterministic reproduction of it.
+    """
+    from .live import LiveController
+    run = LiveRun(scenario, LossRule(1e9, 1e9), substeps=substeps, state_period=state_period)
     plan = optimal_plan(run.control_pricing, run.world.plan_inputs())
     run.take_plan(plan, 0.0)
-    h, world = scenario.control_period, run.world
+    h, world, models = scenario.control_period, run.world, scenario.models
+    controllers = [LiveController(models[name], command_delay, keep=1.0 + state_delay)
+                   for name in world.agent_models]
+    samples: list = []                     # (stamp, agents (n, d), targets (m, d))
     for k in range(scenario.num_steps):
         t = k * h
+        while run.sample_index < len(run.samples) and \
+                run.samples[run.sample_index] <= t + time_tolerance(t):
+            stamp = run.due_sample(run.samples[run.sample_index])
+            run.advance_to(stamp)
+            samples.append((stamp, *run.states_at(stamp)))
         run.advance_to(t)
-        x, y = run.states_at(t)
+        usable = [s for s in samples if s[0] <= t - state_delay + time_tolerance(t)]
+        if not usable:
+            continue
+        del samples[:len(usable) - 1]      # older samples are never used again
+        stamp, x, y = usable[-1]
         for i in world.active_agents():
             j = world.assigned[i] if world.assigned[i] >= 0 else plan.assignment.get(i, -1)
             if j < 0:
                 continue
             lqt = run.control_pricing.pair(world.agent_models[i], world.target_models[j])
-            u = lqt.control(x[[i]], y[[j]], world.goals[[j]])[0]
+            regulator = run.control_pricing.regulator(world.target_models[j])
+            u = controllers[i].command(t, lqt, regulator, (stamp, x[i]), (stamp, y[j]),
+                                       world.goals[j])
+            controllers[i].sent(t, u)
             run.take_command(i, u, stamp=t, at=t + latency)
     run.advance_to(scenario.duration)
     return run.summary(math.nan)
