@@ -16,12 +16,12 @@ A restarted instance recovers the plan in force from the simulator's latched
 In ``live`` timing (parameter ``timing``) it tasks a fleet (:mod:`core.fleet`) in any
 world and never waits on ``/sim/status``: it hears every member's state at any stamp
 (:data:`qos.STATE_LIVE`) and the agents' commands, and plans once every member has been
-heard within ``agent_timeout`` (or at ``plan_deadline`` over those heard, naming the
-others), with every state carried exactly to one plan time (:mod:`core.live`). It
-re-plans at live events (:class:`core.run.LiveRoster`): an agent silent for
-``agent_timeout`` is lost, a target first heard appears, a returning agent rejoins; the
-service ``~/replan`` (``std_srvs/Trigger``) forces a plan. ``emd`` also re-plans every
-``replan_period``.
+heard within ``agent_timeout`` and every agent's controller has commanded (or at
+``plan_deadline`` over those heard, naming the others), with every state carried
+exactly to one plan time (:mod:`core.live`). It re-plans at live events
+(:class:`core.run.LiveRoster`): an agent silent for ``agent_timeout`` is lost, a target
+first heard appears, a returning agent rejoins; the service ``~/replan``
+(``std_srvs/Trigger``) forces a plan. ``emd`` also re-plans every ``replan_period``.
 """
 
 from __future__ import annotations
@@ -422,6 +422,12 @@ class AssignmentNode(Node):
         if self.current is None and not forced:
             ready = roster.ready(now)
             if not ready:
+                return None
+            # The first plan also waits (up to plan_deadline) for every agent's controller:
+            # a world that starts at its first plan would otherwise run its agents
+            # uncommanded while a slow controllers process is still starting.
+            uncommanded = [i for i in roster.active('agent') if not self.histories[i].times]
+            if uncommanded and now < roster.deadline:
                 return None
             if ready == 'deadline' and not self.missing_logged:
                 self.missing_logged = True
