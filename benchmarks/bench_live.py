@@ -93,17 +93,23 @@ def cost(domain_id):
 
 
 def model():
-    """The floor: ideal controllers in the live loop (core.live_world.ideal_live_run), the
-    commands late by the injected latency only; no ROS."""
+    """The floor: the controllers' logic in the live loop (core.live_world.ideal_live_run)
+    on exact states, the commands late by the injected latency only, uncompensated
+    (command_delay 0) and compensated (command_delay = the latency); no ROS."""
+    import threadpoolctl
     from dot_assign_ros.core.live_world import ideal_live_run
     rows = []
-    for model_name, agents, rate, duration in COST_CASES:
-        sc = _scenario(model_name, agents, rate, duration)
-        for latency in LATENCIES:
-            s = ideal_live_run(sc, latency)
-            rows.append({'model': model_name, 'agents': agents, 'rate': rate,
-                         'timing': 'ideal live', 'latency': latency,
-                         'total_over_optimum': s.total_cost / s.predicted_optimum})
+    with threadpoolctl.threadpool_limits(1):       # OpenBLAS threads slow 9x9 expm 10x
+        for model_name, agents, rate, duration in COST_CASES:
+            sc = _scenario(model_name, agents, rate, duration)
+            for latency in LATENCIES:
+                for delay in sorted({0.0, latency}):
+                    s = ideal_live_run(sc, latency, command_delay=delay)
+                    rows.append({'model': model_name, 'agents': agents, 'rate': rate,
+                                 'timing': 'ideal live', 'latency': latency,
+                                 'command_delay': delay,
+                                 'total_over_optimum': s.total_cost / s.predicted_optimum})
+                    print(rows[-1], flush=True)
     return rows
 
 
@@ -186,10 +192,15 @@ def figure(rows, path: Path, ideal=()):
         lockstep = [r for r in case if r['timing'] == 'lockstep']
         if lockstep:
             ax.axhline(lockstep[0]['total_over_optimum'], color='k', ls='--', label='lockstep')
-        floor = [r for r in ideal if r['model'] == model]
-        if floor:
-            ax.plot([1e3 * r['latency'] for r in floor], [r['total_over_optimum'] for r in floor],
-                    'k:', marker='^', label='ideal controllers (no ROS)')
+        for compensated, style in ((False, 'k:'), (True, 'g-.')):
+            floor = [r for r in ideal if r['model'] == model
+                     and (r.get('command_delay', 0.0) == r['latency']) == compensated
+                     and (compensated or not r.get('command_delay'))]
+            if floor:
+                ax.plot([1e3 * r['latency'] for r in floor],
+                        [r['total_over_optimum'] for r in floor], style, marker='^',
+                        label='ideal, delay compensated' if compensated else
+                        'ideal, uncompensated (no ROS)')
         for state_rate, marker in ((rate, 'o'), (rate / 2, 's')):
             live = [r for r in case if r['timing'] == 'live' and r['state_rate'] == state_rate]
             ax.plot([1e3 * r['latency'] for r in live], [r['total_over_optimum'] for r in live],
