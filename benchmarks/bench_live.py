@@ -193,9 +193,8 @@ def figure(rows, path: Path, ideal=()):
         if lockstep:
             ax.axhline(lockstep[0]['total_over_optimum'], color='k', ls='--', label='lockstep')
         for compensated, style in ((False, 'k:'), (True, 'g-.')):
-            floor = [r for r in ideal if r['model'] == model
-                     and (r.get('command_delay', 0.0) == r['latency']) == compensated
-                     and (compensated or not r.get('command_delay'))]
+            floor = [r for r in ideal if r['model'] == model and r.get('command_delay', 0.0)
+                     == (r['latency'] if compensated else 0.0)]
             if floor:
                 ax.plot([1e3 * r['latency'] for r in floor],
                         [r['total_over_optimum'] for r in floor], style, marker='^',
