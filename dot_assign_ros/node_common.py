@@ -32,9 +32,10 @@ from .core.scenario import builtin_scenario, BUILTIN_SCENARIOS, load_scenario
 from .supervisor import TEARDOWN_MARKER
 
 __all__ = ['read_only', 'declare_scenario', 'declare_timing', 'declare_fleet', 'resolve_topic',
-           'StateChannel', 'StepBuffer', 'command_frame',
+           'StateChannel', 'StepBuffer', 'command_frame', 'decode_command',
            'diagnostics_msg', 'make_executor', 'spin_until', 'run_nodes',
            'subscribe_decoded', 'subscribe_attributed', 'destroy_attributed', 'PublisherGate',
+           'GatedIntake',
            'limit_blas_threads', 'DropCounter', 'offer_live_state', 'StopRequest',
            'ExitWatchdog', 'RunEnd']
 
@@ -206,6 +207,20 @@ def command_frame(model, agent: str, world_frame: str = 'map') -> str:
     if conv.command_message_type(model).__name__ == 'AccelStamped':
         return world_frame
     return f'{agent}/base_link'
+
+
+def decode_command(msg, model, agent: str, world_frame: str = 'map'):
+    """The input u (du,) of agent's command ``msg`` (:func:`msg_conversions.msg_to_command`);
+    ConversionError if undecodable, bad, or not in :func:`command_frame`."""
+    if isinstance(msg, conv.ConversionError):      # undecodable bytes
+        raise msg
+    u = conv.msg_to_command(msg, model)
+    frame = command_frame(model, agent, world_frame)
+    if msg.header.frame_id != frame:
+        raise conv.ConversionError(f'{conv.command_message_type(model).__name__}'
+                                   f'.header.frame_id is {msg.header.frame_id!r}, '
+                                   f'expected {frame!r}')
+    return u
 
 
 def diagnostics_msg(stamp, entries):
@@ -702,3 +717,41 @@ class PublisherGate:
                 f'foreign publishers {sorted(set(self.foreign.values()))}',
                 {'foreign_publishers': len(self.foreign),
                  'dropped_foreign_publisher': self.dropped})
+
+
+class GatedIntake:
+    """A topic's messages through a :class:`PublisherGate`: taken if their publisher is
+    the expected node, dropped (counted as ``foreign_publisher``) if another node's, and
+    held if the graph does not name the publisher yet (the newest ``keep``), to be decided
+    by :meth:`release` once it does."""
+
+    def __init__(self, gate: PublisherGate, drops: DropCounter, keep: int = 1):
+        self.gate, self.drops, self.keep = gate, drops, keep
+        self.held: list = []              # (gid, what, item)
+
+    def offer(self, gid: bytes, what: str, item, take) -> None:
+        """``take(item)`` if ``gid`` is trusted; ``what`` names the message in a drop."""
+        verdict = self._vet(gid, what)
+        if verdict is None:
+            self.held = (self.held + [(gid, what, item)])[-self.keep:]
+        elif verdict:
+            take(item)
+
+    def release(self, take) -> None:
+        """Decide the held messages whose publishers the graph now names."""
+        for held in list(self.held):
+            gid, what, item = held
+            verdict = self._vet(gid, what)
+            if verdict is None:
+                continue
+            self.held.remove(held)
+            if verdict:
+                take(item)
+
+    def _vet(self, gid, what):
+        verdict = self.gate.verdict(gid)
+        if verdict is False:
+            gate = self.gate
+            self.drops.drop('foreign_publisher', f'{what} on {gate.topic} from '
+                                                 f'{gate.foreign[gid]}, not {gate.expected}')
+        return verdict

@@ -9,7 +9,7 @@ import subprocess
 import sys
 
 CORE_MODULES = ('models', 'lqt', 'assignment', 'planning', 'world', 'simulator', 'scenario',
-                'kinds', 'run', 'lockstep', 'live', 'live_world', 'fleet')
+                'kinds', 'run', 'lockstep', 'live', 'live_world', 'fleet', 'sim_timing')
 ROOT = Path(__file__).resolve().parents[1]
 
 

@@ -12,6 +12,8 @@ clock; it answers what to publish. A step k goes:
 3. once :meth:`ready` (every active agent has commanded, a plan is in force),
    :meth:`advance` steps the world exactly and returns the captures;
 4. meanwhile :meth:`overdue` applies the loss rule.
+
+In real time, :meth:`pace_due` holds each step until the wall clock reaches it.
 """
 
 from __future__ import annotations
@@ -132,6 +134,26 @@ class LockstepRun:
         if self.finished or self.commandable_since is None:
             return False
         return all(i in self.commands for i in self.world.active_agents())
+
+    def wants_command(self, agent: int, step: int) -> bool:
+        """Whether a command of agent for ``step`` would still be taken now."""
+        try:
+            self.check_command(agent, step)
+        except Refused:
+            return False
+        return not self.finished
+
+    def pace_due(self, real_time_factor: float) -> bool:
+        """Real time: whether the wall clock has reached the current step, which is
+        due t_k / ``real_time_factor`` wall s after the first published step."""
+        return self.clock() >= self.wall_start + self.world.time / real_time_factor
+
+    def repace(self, old_factor: float, new_factor: float) -> None:
+        """Pace from now on at ``new_factor``: the wall anchor moves so that the current
+        step is due now (or when it was due, if that is earlier)."""
+        if self.wall_start is not None:
+            due = self.wall_start + self.world.time / old_factor
+            self.wall_start = min(self.clock(), due) - self.world.time / new_factor
 
     def advance(self) -> list:
         """Step the world with the commands held; returns the captures (RunEvents)."""

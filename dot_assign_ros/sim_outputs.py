@@ -1,0 +1,123 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
+"""What sim_node publishes (topics: :mod:`topics`), for both timings.
+
+The scenario (YAML) and the targets' goals once, latched; then the clock, the states
+of the active entities, the world's status, its events, each plan the world adopts,
+and at the end the run's summary.
+"""
+
+from __future__ import annotations
+
+from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Odometry
+from rclpy.duration import Duration
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+import yaml
+
+from . import msg_conversions as conv
+from . import topics
+
+__all__ = ['SimOutputs']
+
+
+class SimOutputs:
+    """The publishers of ``node`` for ``scenario``'s ``world``; states in ``world_frame``.
+
+    ``channels`` are the entities' :class:`node_common.StateChannel` s, agents first.
+    """
+
+    def __init__(self, node, scenario, world, channels, world_frame: str):
+        self.node, self.scenario, self.world = node, scenario, world
+        self.pub = {t: node.create_publisher(msg_type, t.name, t.profile) for t, msg_type in (
+            (topics.CLOCK, Clock), (topics.SIM_STATUS, DiagnosticArray),
+            (topics.ACTIVE_PLAN, DiagnosticArray), (topics.EVENTS, DiagnosticArray),
+            (topics.SUMMARY, DiagnosticArray), (topics.DIAGNOSTICS, DiagnosticArray),
+            (topics.SCENARIO, String))}
+        names = scenario.agent_names + scenario.target_names
+        self.state_pubs = [self._state_publisher(name, channel, world_frame)
+                           for name, channel in zip(names, channels)]
+        # The scenario, latched: a bag of the run holds the models it was run with.
+        self.pub[topics.SCENARIO].publish(String(data=yaml.safe_dump(scenario.to_dict(),
+                                                                     sort_keys=False)))
+        self.goal_pubs = []
+        for j, name in enumerate(scenario.target_names):
+            channel = channels[scenario.num_agents + j]
+            self.goal_pubs.append(node.create_publisher(
+                channel.msg_type, topics.GOAL.relative(target=name), topics.GOAL.profile))
+            self.goal_pubs[j].publish(channel.to_msg(scenario.target_goals[j], 0.0,
+                                                     world_frame, f'{name}/goal'))
+
+    def _state_publisher(self, name, channel, frame):
+        """publish(state, t) for an entity's state topics (odom, and state if needed)."""
+        node, model, body = self.node, channel.model, f'{name}/base_link'
+        odom_pub = node.create_publisher(Odometry, topics.ODOM.relative(entity=name),
+                                         topics.ODOM.profile)
+        state_pub = (None if channel.exact_odometry else node.create_publisher(
+            JointState, topics.STATE.relative(entity=name), topics.STATE.profile))
+        # rclpy serializes in publish(), so one message per topic is refilled each step.
+        odometry, joint_state = Odometry(), JointState()
+
+        def publish(state, t):
+            odom_pub.publish(conv.state_to_odometry(state, model, t, frame, body,
+                                                    out=odometry))
+            if state_pub is not None:
+                state_pub.publish(conv.state_to_joint_state(state, model, t, frame,
+                                                            out=joint_state))
+        return publish
+
+    def states(self, x, y, stamp: float, agents, targets):
+        """Agents' states x[i] and targets' y[j] (of the given indices), stamped s."""
+        for i in agents:
+            self.state_pubs[i](x[i], stamp)
+        for j in targets:
+            self.state_pubs[self.scenario.num_agents + j](y[j], stamp)
+
+    def clock(self, t: float):
+        clock = Clock()
+        clock.clock = conv.to_stamp(t)
+        self.pub[topics.CLOCK].publish(clock)
+
+    def status(self):
+        self.pub[topics.SIM_STATUS].publish(conv.sim_status_to_msg(self.world.status()))
+
+    def events(self, events):
+        for event in events:
+            self.pub[topics.EVENTS].publish(conv.event_to_msg(event))
+
+    def adopted(self, adopted):
+        """A newly adopted (plan, msg), or None: on sim/active_plan, stamped now."""
+        if adopted is not None:
+            _, msg = adopted
+            msg.header.stamp = conv.to_stamp(self.world.time)
+            self.pub[topics.ACTIVE_PLAN].publish(msg)
+
+    def diagnostics(self, msg):
+        self.pub[topics.DIAGNOSTICS].publish(msg)
+
+    def summary(self, summary, final_clock: float, wait: bool):
+        """The final clock, then ``summary``; ``wait`` until subscribers have it."""
+        # Logged before the summary goes out: a runner that hears it stops the graph at
+        # once, and a log call after that would fail on the shut-down context.
+        self.node.get_logger().info(
+            f'done: {summary.steps} steps, total cost {summary.total_cost:.6g}, '
+            f'{summary.switches} switches, {len(summary.captures)} captures, wall '
+            f'{summary.wall_time:.2f} s ({summary.real_time_factor:.2f}× real time)')
+        self.clock(final_clock)
+        # The summary tells the runner to stop the graph: the final clock must be
+        # delivered before it, or a subscriber may never see the run's last time.
+        self.pub[topics.CLOCK].wait_for_all_acked(Duration(seconds=2.0))
+        try:
+            self.pub[topics.SUMMARY].publish(conv.summary_to_msg(summary))
+        except Exception:   # rclpy's RCLError
+            # The summary was written, and a runner that heard it stopped the graph while
+            # publish() was returning: the context is gone. Anything else is a real error.
+            if self.node.context.ok():
+                raise
+            return
+        if wait:
+            # Give subscribers the summary before this process (and its latch) goes.
+            self.pub[topics.SUMMARY].wait_for_all_acked(Duration(seconds=5.0))
