@@ -91,19 +91,19 @@ def _states(model: str, n: int):
 
 
 def case_plan(model: str, n: int, backend: str, mode: str, repeats: int):
-    from dot_assign_ros.core.planning import make_plan, Pricing
+    from dot_assign_ros.core.planning import make_plan, PlanOptions, PlanSide, Pricing
     (x, y, g), models, period = _states(model, n)
     start = time.perf_counter()
     pricing = Pricing(models, mode, period)
     pricing.pair(model, model)
     design = time.perf_counter() - start
     baseline = _rss_mb()
-    kwargs = dict(agents=range(n), agent_models=[model] * n, agent_states=x,
-                  targets=range(n), target_models=[model] * n, target_states=y, goals=g)
+    sides = dict(agents=PlanSide(range(n), [model] * n, x),
+                 targets=PlanSide(range(n), [model] * n, y, g))
     runs = []
     for _ in range(repeats):
         start, cpu = time.perf_counter(), time.process_time()
-        plan = make_plan(pricing, 'dyn', 0.0, backend=backend, **kwargs)
+        plan = make_plan(pricing, 'dyn', 0.0, **sides, options=PlanOptions(backend))
         total = time.perf_counter() - start
         runs.append(dict(plan_s=total, plan_cpu_s=time.process_time() - cpu,
                          cost_matrix_s=plan.cost_matrix_time, solve_s=plan.solve_time))

@@ -68,7 +68,7 @@ from . import topics
 from .core.kinds import EventKind, Mode
 from .core.lqt import zoh_discretize
 from .core.models import BUILTIN_MODELS, get_model
-from .core.planning import Pricing
+from .core.planning import PlanSide, Pricing
 from .core.run import optimal_plan, PlanLedger
 from .core.scenario import agent_name, safe_yaml, Scenario, ScenarioError, target_name
 from .core.world import interval_costs
@@ -555,11 +555,11 @@ def _analyze(path: Path, storage: str, setup: _Setup, rec: _Recorded) -> BagAnal
                 and 0 in target_states[j] and j in goals]
     if agents0 and targets0:
         optimum = optimal_plan(pricing, dict(
-            agents=agents0, agent_models=[setup.agent_models[i] for i in agents0],
-            agent_states=np.array([agent_states[i][0] for i in agents0]), targets=targets0,
-            target_models=[setup.target_models[j] for j in targets0],
-            target_states=np.array([target_states[j][0] for j in targets0]),
-            goals=np.array([goals[j] for j in targets0]))).predicted_cost
+            agents=PlanSide(agents0, [setup.agent_models[i] for i in agents0],
+                            [agent_states[i][0] for i in agents0]),
+            targets=PlanSide(targets0, [setup.target_models[j] for j in targets0],
+                             [target_states[j][0] for j in targets0],
+                             [goals[j] for j in targets0]))).predicted_cost
     if reconstructed:
         notes.append(f'{reconstructed} command(s) missing from the bag were solved from '
                      'consecutive states (x_{k+1} = Φ x_k + Γ u_k; exact to rounding)')

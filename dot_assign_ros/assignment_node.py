@@ -39,7 +39,7 @@ from . import qos, topics
 from .core.assignment import PLAN_BACKENDS
 from .core.kinds import Mode, PlanBackend, Policy, Timing, values
 from .core.live import CommandHistory, NewestStates, propagate_agent, propagate_target
-from .core.planning import check_plan, make_plan, PlanError, Pricing
+from .core.planning import check_plan, make_plan, PlanError, PlanOptions, PlanSide, Pricing
 from .core.run import LiveRoster, positive_seconds_problem, ReplanSchedule
 from .node_common import (declare_fleet, declare_scenario, declare_timing, diagnostics_msg,
                           DropCounter, offer_live_state, read_only, resolve_topic, run_nodes,
@@ -228,13 +228,13 @@ class AssignmentNode(Node):
             return
         sc = self.scenario
         plan = make_plan(
-            self.pricing, self.policy, t, agents=agents,
-            agent_models=[sc.agent_models[i] for i in agents],
-            agent_states=self._stack(self.agent_states, agents),
-            targets=targets, target_models=[sc.target_models[j] for j in targets],
-            target_states=self._stack(self.target_states, targets),
-            goals=self._stack_goals(targets), backend=self.backend, emd_exponent=sc.emd_exponent,
-            plan_id=self.next_plan_id)
+            self.pricing, self.policy, t,
+            agents=PlanSide(agents, [sc.agent_models[i] for i in agents],
+                            self._stack(self.agent_states, agents)),
+            targets=PlanSide(targets, [sc.target_models[j] for j in targets],
+                             self._stack(self.target_states, targets),
+                             self._stack_goals(targets)),
+            options=PlanOptions(self.backend, sc.emd_exponent, self.next_plan_id))
         plan.valid_until = self.schedule.valid_until(t, sc.control_period,
                                                      status.next_event_time)
         self.handled_step = step
@@ -458,11 +458,11 @@ class AssignmentNode(Node):
                                        self.newest.newest(('target', j))[1], goals[k],
                                        self.newest.newest(('target', j))[0], t)
                       for k, j in enumerate(targets)])
-        plan = make_plan(self.pricing, self.policy, float(t), agents=agents,
-                         agent_models=agent_models, agent_states=x, targets=targets,
-                         target_models=target_models, target_states=y, goals=goals,
-                         backend=self.backend, emd_exponent=fleet.emd_exponent,
-                         plan_id=self.next_plan_id)
+        plan = make_plan(self.pricing, self.policy, float(t),
+                         agents=PlanSide(agents, agent_models, x),
+                         targets=PlanSide(targets, target_models, y, goals),
+                         options=PlanOptions(self.backend, fleet.emd_exponent,
+                                             self.next_plan_id))
         self.plans_made += 1
         missing = self._missing_names()
         self.get_logger().info(

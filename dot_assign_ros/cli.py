@@ -136,34 +136,34 @@ def _plan_inputs(args):
         world = World(scenario, Pricing(scenario.models, args.mode, scenario.control_period))
         return (world.plan_inputs(), scenario.models, scenario.control_period, scenario.name,
                 scenario.emd_exponent)
+    from .core.planning import PlanSide
     if args.model not in BUILTIN_SCENARIOS:
         raise ScenarioError(f'--model {args.model!r} has no built-in scenario; choose one of '
                             f'{sorted(BUILTIN_SCENARIOS)}')
     swarm = paper_swarm(args.model, args.agents, args.targets, args.seed)
     period = 1.0 / args.rate if args.rate else swarm['control_period']
-    inputs = dict(agents=list(range(args.agents)), agent_models=swarm['agent_models'],
-                  agent_states=swarm['agent_states'],
-                  targets=list(range(len(swarm['target_models']))),
-                  target_models=swarm['target_models'], target_states=swarm['target_states'],
-                  goals=swarm['goals'])
+    inputs = dict(agents=PlanSide(range(args.agents), swarm['agent_models'],
+                                  swarm['agent_states']),
+                  targets=PlanSide(range(len(swarm['target_models'])), swarm['target_models'],
+                                   swarm['target_states'], swarm['goals']))
     name = f'paper_{args.model}_{args.agents}v{len(swarm["target_models"])}'
     return inputs, swarm['models'], period, name, 1.0
 
 
 def _cmd_plan(args) -> int:
     import time
-    from .core.planning import make_plan, Pricing
+    from .core.planning import make_plan, PlanOptions, Pricing
     if args.out and not args.out.endswith(('.yaml', '.yml', '.json')):
         raise ValueError(f'--out must end in .yaml, .yml or .json, got {args.out!r}')
     inputs, models, period, name, exponent = _plan_inputs(args)
     start = time.perf_counter()
     pricing = Pricing(models, args.mode, period)
-    pricing.prepare(inputs['agent_models'], inputs['target_models'],
+    pricing.prepare(inputs['agents'].models, inputs['targets'].models,
                     sparse=True if args.backend == 'sparse' else None)
     design = time.perf_counter() - start
     start = time.perf_counter()
-    plan = make_plan(pricing, args.policy, 0.0, backend=args.backend, emd_exponent=exponent,
-                     **inputs)
+    plan = make_plan(pricing, args.policy, 0.0, **inputs,
+                     options=PlanOptions(args.backend, emd_exponent=exponent))
     total = time.perf_counter() - start
     summary = {'scenario': name, 'policy': args.policy, 'mode': args.mode,
                'agents': len(plan.agents), 'targets': len(plan.targets),

@@ -439,7 +439,7 @@ def test_mixed_cost_factors_equal_the_dense_matrix():
 def test_plan_with_refused_pairs_stays_dense_and_avoids_them():
     """spring → DI has no matching rest state; with infeasible='inf' the plan avoids it,
     on the dense solver even when the sparse one is asked for (+inf has no factors)."""
-    from dot_assign_ros.core.planning import make_plan
+    from dot_assign_ros.core.planning import make_plan, PlanOptions, PlanSide
     models = {DI: get_model(DI), 'spring': spring_mass()}
     pricing = Pricing(models, 'digital', 0.02, infeasible='inf')
     agent_models = ['spring', DI, DI, 'spring']
@@ -452,8 +452,8 @@ def test_plan_with_refused_pairs_stays_dense_and_avoids_them():
     assert not pricing.all_trackable(agent_models, target_models)
     with pytest.raises(TrackingError, match="'spring' → target model 'double_integrator'"):
         pricing.cost_factors(agent_models, x, target_models, y, g)
-    plan = make_plan(pricing, 'dyn', 0.0, range(4), agent_models, x, range(4), target_models,
-                     y, g, backend='sparse')
+    plan = make_plan(pricing, 'dyn', 0.0, PlanSide(range(4), agent_models, x),
+                     PlanSide(range(4), target_models, y, g), PlanOptions('sparse'))
     assert plan.solver == 'pot' and np.isfinite(plan.predicted_cost)
     for agent, target in plan.assignment.items():
         assert not (agent_models[agent] == 'spring' and target_models[target] == DI)

@@ -265,13 +265,13 @@ def test_run_time_parameters_take_effect_and_bad_values_are_refused(domain_id):
 
 # ------------------------------------------------------------------ plans as assignments
 def _made_plan(n: int, m: int, seed: int = 0):
-    from dot_assign_ros.core.planning import make_plan, Pricing
+    from dot_assign_ros.core.planning import make_plan, PlanSide, Pricing
     sc = builtin_scenario('double_integrator', n, m, seed=seed)
     pricing = Pricing(sc.models, 'digital', sc.control_period)
-    plan = make_plan(pricing, 'dyn', 0.0, agents=list(range(n)), agent_models=sc.agent_models,
-                     agent_states=sc.agent_states, targets=list(range(m)),
-                     target_models=sc.target_models, target_states=sc.target_states,
-                     goals=sc.target_goals)
+    plan = make_plan(pricing, 'dyn', 0.0,
+                     agents=PlanSide(range(n), sc.agent_models, sc.agent_states),
+                     targets=PlanSide(range(m), sc.target_models, sc.target_states,
+                                      sc.target_goals))
     return sc, plan
 
 

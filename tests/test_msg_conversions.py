@@ -22,7 +22,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from dot_assign_ros.core import world as world_module
 from dot_assign_ros.core.kinds import EntityStatus, EventKind
 from dot_assign_ros.core.models import get_model, LinearModel, model_from_dict
-from dot_assign_ros.core.planning import make_plan, Pricing
+from dot_assign_ros.core.planning import make_plan, PlanOptions, PlanSide, Pricing
 from dot_assign_ros.core.run import RunEvent, RunSummary
 from dot_assign_ros.core.scenario import builtin_scenario
 from dot_assign_ros.core.world import World, WorldStatus
@@ -683,7 +683,8 @@ def small_world(agents=4, targets=None):
 
 def world_plan(policy='dyn', agents=4, targets=None, plan_id=3):
     sc, pricing, world = small_world(agents, targets)
-    plan = make_plan(pricing, policy, world.time, **world.plan_inputs(), plan_id=plan_id)
+    plan = make_plan(pricing, policy, world.time, **world.plan_inputs(),
+                     options=PlanOptions(plan_id=plan_id))
     return sc, plan
 
 
@@ -713,9 +714,9 @@ def test_plan_round_trip_preserves_every_field(policy, agents, targets):
 def test_plan_round_trip_subset_time_and_finite_valid_until():
     sc, pricing, world = small_world(5, 6)
     agents, targets = [0, 2, 4], [1, 3, 5]
-    plan = make_plan(pricing, 'dyn', 0.1 + 0.2, agents, [sc.agent_models[i] for i in agents],
-                     world.x[agents], targets, [sc.target_models[j] for j in targets],
-                     world.y[targets], world.goals[targets], plan_id=17)
+    plan = make_plan(pricing, 'dyn', 0.1 + 0.2, PlanSide.of(agents, sc.agent_models, world.x),
+                     PlanSide.of(targets, sc.target_models, world.y, world.goals),
+                     PlanOptions(plan_id=17))
     plan = dataclasses.replace(plan, valid_until=1.7000000000000002)
     models = ['double_integrator', 'm1', 'di_b', 'm3', 'quad, b', 'm5']
     back, target_models = msg_to_plan(plan_to_msg(plan, models))
@@ -726,9 +727,9 @@ def test_plan_round_trip_subset_time_and_finite_valid_until():
 
 def test_empty_plan_round_trip():
     sc, pricing, world = small_world()
-    plan = make_plan(pricing, 'emd', 2.5, [], [], np.zeros((0, 6)), [1, 2],
-                     [sc.target_models[1], sc.target_models[2]], world.y[[1, 2]],
-                     world.goals[[1, 2]], plan_id=9)
+    plan = make_plan(pricing, 'emd', 2.5, PlanSide([], [], np.zeros((0, 6))),
+                     PlanSide.of([1, 2], sc.target_models, world.y, world.goals),
+                     PlanOptions(plan_id=9))
     msg = plan_to_msg(plan, sc.target_models)
     assert [s.name for s in msg.status] == ['plan']
     back, target_models = msg_to_plan(msg)

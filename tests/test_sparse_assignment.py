@@ -7,7 +7,7 @@ from dot_assign_ros.core import assignment
 from dot_assign_ros.core.assignment import (AssignmentError, distance_cost_factors,
                                             distance_cost_matrix, LowRankCost, solve_assignment)
 from dot_assign_ros.core.models import get_model, model_from_dict
-from dot_assign_ros.core.planning import make_plan, Pricing
+from dot_assign_ros.core.planning import make_plan, PlanOptions, PlanSide, Pricing
 from dot_assign_ros.core.scenario import builtin_scenario
 import numpy as np
 import pytest
@@ -185,12 +185,13 @@ def test_distance_factors_are_the_squared_distance_matrix():
 def test_make_plan_sparse_equals_dense(policy, exponent):
     sc = builtin_scenario('double_integrator', 200, targets=260, seed=7)
     pricing = Pricing(sc.models, 'digital', sc.control_period)
-    inputs = dict(agents=range(200), agent_models=sc.agent_models, agent_states=sc.agent_states,
-                  targets=range(260), target_models=sc.target_models,
-                  target_states=sc.target_states, goals=sc.target_goals,
-                  emd_exponent=exponent)
-    dense = make_plan(pricing, policy, 0.0, backend='scipy', **inputs)
-    sparse = make_plan(pricing, policy, 0.0, backend='sparse', **inputs)
+    inputs = dict(agents=PlanSide(range(200), sc.agent_models, sc.agent_states),
+                  targets=PlanSide(range(260), sc.target_models, sc.target_states,
+                                   sc.target_goals))
+    dense = make_plan(pricing, policy, 0.0, **inputs,
+                      options=PlanOptions('scipy', emd_exponent=exponent))
+    sparse = make_plan(pricing, policy, 0.0, **inputs,
+                       options=PlanOptions('sparse', emd_exponent=exponent))
     assert dense.solver == 'scipy' and dense.certificate == {}
     assert sparse.predicted_cost == pytest.approx(dense.predicted_cost, rel=1e-9)
     if policy == 'emd' and exponent == 1.0:          # not low-rank: the dense path
@@ -214,10 +215,11 @@ def test_sparse_plan_message_round_trip_carries_the_certificate():
     from dot_assign_ros.msg_conversions import ConversionError, msg_to_plan, plan_to_msg
     sc = builtin_scenario('double_integrator', 60, seed=8)
     pricing = Pricing(sc.models, 'digital', sc.control_period)
-    plan = make_plan(pricing, 'dyn', 0.0, agents=range(60), agent_models=sc.agent_models,
-                     agent_states=sc.agent_states, targets=range(60),
-                     target_models=sc.target_models, target_states=sc.target_states,
-                     goals=sc.target_goals, backend='sparse')
+    plan = make_plan(pricing, 'dyn', 0.0,
+                     agents=PlanSide(range(60), sc.agent_models, sc.agent_states),
+                     targets=PlanSide(range(60), sc.target_models, sc.target_states,
+                                      sc.target_goals),
+                     options=PlanOptions('sparse'))
     assert plan.solver == 'sparse' and plan.certificate
     msg = plan_to_msg(plan, sc.target_models)
     back, _ = msg_to_plan(msg)

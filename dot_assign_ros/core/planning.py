@@ -24,8 +24,8 @@ from .kinds import Mode, Policy, values
 from .lqt import ContinuousLQT, DigitalLQT, TargetRegulator, TrackingError
 from .models import ModelError
 
-__all__ = ['POLICIES', 'MODES', 'INFEASIBLE', 'Pricing', 'Plan', 'make_plan', 'count_switches',
-           'PlanError', 'check_plan']
+__all__ = ['POLICIES', 'MODES', 'INFEASIBLE', 'Pricing', 'Plan', 'PlanSide', 'PlanOptions',
+           'make_plan', 'count_switches', 'PlanError', 'check_plan']
 
 POLICIES = values(Policy)
 MODES = values(Mode)
@@ -276,10 +276,61 @@ class Plan:
         return self.cost_matrix_time + self.solve_time
 
 
-def make_plan(pricing: Pricing, policy: str, time_s: float, agents, agent_models,
-              agent_states, targets, target_models, target_states, goals,
-              backend: str = 'auto', emd_exponent: float = 1.0, plan_id: int = 0) -> Plan:
-    """Plan over the given active agents (indices, models, states (n, d)) and targets.
+@dataclass(frozen=True)
+class PlanSide:
+    """One side of a plan: the entities' ``indices`` (k,), ``models`` (k,) and ``states``
+    (k, d); the targets' side also their ``goals`` (k, d).
+
+    ValueError, naming the field, if the lengths or shapes disagree.
+    """
+
+    indices: tuple
+    models: tuple
+    states: np.ndarray
+    goals: np.ndarray | None = None
+
+    def __post_init__(self):
+        indices = tuple(int(i) for i in self.indices)
+        models = tuple(str(m) for m in self.models)
+        states = np.asarray(self.states, dtype=float)
+        goals = None if self.goals is None else np.asarray(self.goals, dtype=float)
+        k = len(indices)
+        if len(models) != k:
+            raise ValueError(f'PlanSide.models has {len(models)} names for {k} indices')
+        if k and (states.ndim != 2 or len(states) != k):
+            raise ValueError(f'PlanSide.states has shape {states.shape}, expected ({k}, d)')
+        if goals is not None and k and goals.shape != states.shape:
+            raise ValueError(f'PlanSide.goals has shape {goals.shape}, expected '
+                             f'{states.shape} (as states)')
+        for name, value in (('indices', indices), ('models', models), ('states', states),
+                            ('goals', goals)):
+            object.__setattr__(self, name, value)
+
+    @classmethod
+    def of(cls, indices, models, states, goals=None) -> PlanSide:
+        """The side of entities ``indices`` picked out of all entities' ``models`` (N,),
+        ``states`` (N, d) and ``goals`` (N, d)."""
+        indices = list(indices)
+        return cls(indices, [models[i] for i in indices], np.asarray(states)[indices],
+                   None if goals is None else np.asarray(goals)[indices])
+
+    def __len__(self) -> int:
+        return len(self.indices)
+
+
+@dataclass(frozen=True)
+class PlanOptions:
+    """How :func:`make_plan` plans: the assignment ``backend``, the ``emd`` distance
+    exponent α and the new plan's ``plan_id``."""
+
+    backend: str = 'auto'
+    emd_exponent: float = 1.0
+    plan_id: int = 0
+
+
+def make_plan(pricing: Pricing, policy: str, time_s: float, agents: PlanSide,
+              targets: PlanSide, options: PlanOptions = PlanOptions()) -> Plan:
+    """Plan at ``time_s`` (s) over the active ``agents`` and ``targets`` (with goals).
 
     ``dyn`` prices pairs by the exact LQT cost; ``emd`` by ‖p − q‖^α of the
     model positions. Either way ``predicted_cost`` is the LQT cost of the plan.
@@ -289,10 +340,12 @@ def make_plan(pricing: Pricing, policy: str, time_s: float, agents, agent_models
     """
     if policy not in POLICIES:
         raise ValueError(f'policy must be one of {POLICIES}, got {policy!r}')
-    agents, targets = list(agents), list(targets)
-    agent_states = np.asarray(agent_states, dtype=float)
-    target_states = np.asarray(target_states, dtype=float)
-    goals = np.asarray(goals, dtype=float)
+    if targets.goals is None:
+        raise ValueError('make_plan: the targets PlanSide has no goals')
+    backend, emd_exponent, plan_id = options.backend, options.emd_exponent, options.plan_id
+    agent_models, agent_states = list(agents.models), agents.states
+    target_models, target_states, goals = list(targets.models), targets.states, targets.goals
+    agents, targets = list(agents.indices), list(targets.indices)
     if not agents or not targets:
         return Plan(policy=policy, time=time_s, agents=agents, targets=targets, assignment={},
                     unassigned_targets=targets, predicted_cost=0.0, pair_costs={},

@@ -24,7 +24,7 @@ from dataclasses import asdict, dataclass, field
 import math
 
 from .kinds import EntityStatus, EventKind, Mode, Policy
-from .planning import count_switches, make_plan, Plan, Pricing
+from .planning import count_switches, make_plan, Plan, PlanOptions, Pricing
 
 __all__ = ['time_tolerance', 'plan_holds', 'PlanLedger', 'ReplanSchedule', 'LossRule',
            'LiveRoster', 'positive_seconds_problem',
@@ -290,7 +290,8 @@ def optimal_plan(pricing: Pricing, inputs: dict, time_s: float = 0.0,
     """The optimal (``dyn``) plan over ``inputs`` (:meth:`World.plan_inputs`: the active
     agents and targets, their models and states, the goals): its ``predicted_cost`` is
     the predicted optimum Σ C[i, σ*(i)]."""
-    return make_plan(pricing, Policy.DYN, time_s, backend=backend, **inputs)
+    return make_plan(pricing, Policy.DYN, time_s, options=PlanOptions(backend=backend),
+                     **inputs)
 
 
 def predicted_optimum(scenario, backend: str = 'pot', pricing: Pricing | None = None) -> float:

@@ -18,7 +18,7 @@ import time
 import numpy as np
 
 from .kinds import EventKind, Mode, Policy, values
-from .planning import make_plan, Pricing
+from .planning import make_plan, PlanOptions, Pricing
 from .run import optimal_plan, PlanLedger, ReplanSchedule, RunEvent, RunSummary
 from .world import World
 
@@ -136,9 +136,9 @@ def simulate(scenario, policy: str = 'dyn', mode: str = 'digital', backend: str 
             if k == 0 and policy == Policy.DYN:
                 plan = optimum
             else:
-                plan = make_plan(pricing, policy, world.time, backend=backend,
-                                 emd_exponent=scenario.emd_exponent, plan_id=len(plans),
-                                 **world.plan_inputs())
+                plan = make_plan(pricing, policy, world.time, **world.plan_inputs(),
+                                 options=PlanOptions(backend, scenario.emd_exponent,
+                                                     plan_id=len(plans)))
             plan.valid_until = schedule.valid_until(plan.time, scenario.control_period,
                                                     world.next_event_time())
             ledger.adopt(plan, world.time, world.active_agents())

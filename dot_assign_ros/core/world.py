@@ -30,7 +30,7 @@ from scipy.integrate import solve_ivp
 
 from .kinds import EntityStatus
 from .lqt import zoh_discretize
-from .planning import Pricing
+from .planning import PlanSide, Pricing
 
 __all__ = ['World', 'WorldStatus', 'Capture', 'interval_costs']
 
@@ -149,13 +149,11 @@ class World:
         return WorldStatus(self.step_index, self.time, self.next_event_time(),
                            tuple(self.agent_status), tuple(self.target_status))
 
-    def plan_inputs(self):
-        """Arguments for :func:`make_plan` over the active sets (after ``time``)."""
-        agents, targets = self.active_agents(), self.active_targets()
-        return dict(agents=agents, agent_models=[self.agent_models[i] for i in agents],
-                    agent_states=self.x[agents], targets=targets,
-                    target_models=[self.target_models[j] for j in targets],
-                    target_states=self.y[targets], goals=self.goals[targets])
+    def plan_inputs(self) -> dict:
+        """The active sets as :func:`make_plan`'s ``agents`` and ``targets`` (PlanSide)."""
+        return dict(agents=PlanSide.of(self.active_agents(), self.agent_models, self.x),
+                    targets=PlanSide.of(self.active_targets(), self.target_models, self.y,
+                                        self.goals))
 
     def _assigned_groups(self):
         """(pair, agent rows, target rows) for active agents with an active target."""
