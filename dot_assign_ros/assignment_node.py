@@ -96,14 +96,7 @@ class AssignmentNode(Node):
         self.next_plan_id = 0
         self.first_status_wall = None
 
-        self.plan_pub = self.create_publisher(DiagnosticArray, topics.PLAN.name,
-                                              topics.PLAN.profile)
-        self.target_pubs = [self.create_publisher(
-            DiagnosticArray, topics.ASSIGNED_TARGET.relative(agent=n),
-            topics.ASSIGNED_TARGET.profile) for n in sc.agent_names]
-        self.run_end = RunEnd(self)
-        self.diagnostics_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS.name,
-                                                     topics.DIAGNOSTICS.profile)
+        self._create_outputs(sc.agent_names)
         self.state_subscriptions = []
         self._subscribe_states()
         for j, name in enumerate(sc.target_names):
@@ -125,6 +118,17 @@ class AssignmentNode(Node):
                                f'{sc.num_agents} agents, {sc.num_targets} targets')
 
     # ----------------------------------------------------------------- inputs
+    def _create_outputs(self, agent_names):
+        """The plan, each agent's assigned target, diagnostics and the run's end (both timings)."""
+        self.plan_pub = self.create_publisher(DiagnosticArray, topics.PLAN.name,
+                                              topics.PLAN.profile)
+        self.target_pubs = [self.create_publisher(
+            DiagnosticArray, topics.ASSIGNED_TARGET.relative(agent=n),
+            topics.ASSIGNED_TARGET.profile) for n in agent_names]
+        self.run_end = RunEnd(self)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS.name,
+                                                     topics.DIAGNOSTICS.profile)
+
     def _subscribe_states(self):
         """Subscribe to every entity's state (latched: the current one arrives at once)."""
         if self.state_subscriptions:
@@ -322,14 +326,7 @@ class AssignmentNode(Node):
         self.plans_made = 0
         self.next_plan_id = 0
         self.missing_logged = False
-        self.plan_pub = self.create_publisher(DiagnosticArray, topics.PLAN.name,
-                                              topics.PLAN.profile)
-        self.target_pubs = [self.create_publisher(
-            DiagnosticArray, topics.ASSIGNED_TARGET.relative(agent=n),
-            topics.ASSIGNED_TARGET.profile) for n in fleet.agent_names]
-        self.run_end = RunEnd(self)
-        self.diagnostics_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS.name,
-                                                     topics.DIAGNOSTICS.profile)
+        self._create_outputs(fleet.agent_names)
         namespace = self.get_namespace()
         for kind, members in (('agent', fleet.agents), ('target', fleet.targets)):
             for k, member in enumerate(members):

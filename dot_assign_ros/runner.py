@@ -159,6 +159,11 @@ def ros_environment(domain_id: int) -> dict:
     return env
 
 
+def _ros_params(params: dict) -> list:
+    """``-p name:=value`` arguments for each of ``params``, in order."""
+    return [arg for name, value in params.items() for arg in ('-p', f'{name}:={value}')]
+
+
 class GraphRun:
     """One run of the graph.
 
@@ -299,34 +304,30 @@ class GraphRun:
             ros += ['-r', f'__ns:={self.namespace}',
                     '-r', f'/clock:={topics.CLOCK.resolve(self.namespace)}']
         # Live: every node keeps the wall clock (the sim's states are stamped on it).
-        live = self.timing == Timing.LIVE
-        sim_time = [] if live else ['-p', 'use_sim_time:=true']
-        timing = ['-p', f'timing:={self.timing}']
+        sim_time = {} if self.timing == Timing.LIVE else {'use_sim_time': 'true'}
+        timing, stay = {'timing': self.timing}, {'exit_when_done': 'false'}
+
+        def node(module, *args, params, ros=ros):
+            return py + [f'dot_assign_ros.{module}', *args] + ros + _ros_params(params)
         commands = {
-            'sim': py + ['dot_assign_ros.sim_node'] + ros + timing + [
-                '-p', f'wait_for:={self._ready_names()}', '-p', 'exit_when_done:=false',
-                '-p', f'real_time:={str(self.real_time).lower()}',
-                '-p', f'command_timeout:={float(self.command_timeout)}'] + [
-                arg for name, value in self.sim_parameters.items()
-                for arg in ('-p', f'{name}:={value}')],
-            'assignment': py + ['dot_assign_ros.assignment_node'] + ros + sim_time + timing + [
-                '-p', f'policy:={self.policy}', '-p', f'backend:={self.backend}',
-                '-p', 'exit_when_done:=false'],
+            'sim': node('sim_node', params={
+                **timing, 'wait_for': self._ready_names(), **stay,
+                'real_time': str(self.real_time).lower(),
+                'command_timeout': float(self.command_timeout), **self.sim_parameters}),
+            'assignment': node('assignment_node', params={
+                **sim_time, **timing, 'policy': self.policy, 'backend': self.backend, **stay}),
         }
         n, k = self.scenario.num_agents, self.controller_processes
-        controller_ros = ['--ros-args', '--params-file', params]
         for p in range(k):
-            agents = [str(i) for i in range(p, n, k)]
-            commands[f'controllers_{p}'] = py + [
-                'dot_assign_ros.controller_node', '--agents', *agents,
-                '--executor', self.executor, '--namespace', self.namespace] + controller_ros + [
-                '-p', 'exit_when_done:=false'] + timing
+            commands[f'controllers_{p}'] = node(
+                'controller_node', '--agents', *[str(i) for i in range(p, n, k)],
+                '--executor', self.executor, '--namespace', self.namespace,
+                ros=['--ros-args', '--params-file', params], params={**stay, **timing})
         if self.markers:
-            commands['markers'] = py + ['dot_assign_ros.markers_node'] + ros + [
-                '-p', 'exit_when_done:=false']
+            commands['markers'] = node('markers_node', params=stay)
         if self.bag is not None:
-            commands['recorder'] = py + ['dot_assign_ros.recorder_node', str(self.bag),
-                                         '--storage', self.bag_storage] + ros + sim_time
+            commands['recorder'] = node('recorder_node', str(self.bag), '--storage',
+                                        self.bag_storage, params=sim_time)
         for name, argv in self.extra_processes:
             commands[name] = list(argv)
         return commands

@@ -170,11 +170,6 @@ def run_task(task: StudyTask) -> dict:
     return out
 
 
-def run_one(spec: RunSpec) -> dict:
-    """:func:`run_task` of ``spec`` with its scenario built here."""
-    return run_task(StudyTask(spec, spec.scenario()))
-
-
 class OneBlasThread(WorkerPlugin):
     """One BLAS thread in every worker process of the cluster, present and future.
 

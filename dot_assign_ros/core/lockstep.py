@@ -25,7 +25,8 @@ import numpy as np
 
 from .kinds import EntityStatus, EventKind, Mode
 from .planning import check_plan, Pricing
-from .run import LossRule, PlanLedger, predicted_optimum, RunEvent, RunSummary
+from .run import (apply_scheduled_events, LossRule, PlanLedger, predicted_optimum, RunEvent,
+                  RunSummary)
 from .world import World
 
 __all__ = ['LockstepRun', 'Refused']
@@ -100,13 +101,7 @@ class LockstepRun:
         """Apply the step's scheduled events (returned as RunEvents); adopt the plan in
         force. The caller then publishes the world at ``world.time``."""
         world = self.world
-        events = []
-        for event in world.apply_due_events():
-            if event.type == 'agent_removed':
-                self.removed.append(event.index)
-                events.append(RunEvent(EventKind.REMOVED, world.time, agent=event.index))
-            else:
-                events.append(RunEvent(EventKind.APPEARED, world.time, target=event.index))
+        events = apply_scheduled_events(world, self.removed)
         self.commands = {i: c for i, c in self.commands.items() if c[0] == world.step_index}
         self.commandable_since = None
         if self.wall_start is None:

@@ -28,7 +28,8 @@ from .planning import count_switches, make_plan, Plan, PlanOptions, Pricing
 
 __all__ = ['time_tolerance', 'plan_holds', 'PlanLedger', 'ReplanSchedule', 'LossRule',
            'LiveRoster', 'positive_seconds_problem',
-           'optimal_plan', 'predicted_optimum', 'RunEvent', 'RunSummary']
+           'optimal_plan', 'predicted_optimum', 'RunEvent', 'apply_scheduled_events',
+           'RunSummary']
 
 
 def time_tolerance(t: float) -> float:
@@ -317,6 +318,21 @@ class RunEvent:
         object.__setattr__(self, 'kind', EventKind(self.kind))
         if self.agent is None and self.target is None:
             raise ValueError(f'event {str(self.kind)!r} names neither an agent nor a target')
+
+
+def apply_scheduled_events(world, removed: list) -> list:
+    """Apply the scheduled events of ``world`` due now, as :class:`RunEvent` s.
+
+    The agents removed are appended to ``removed``.
+    """
+    events = []
+    for event in world.apply_due_events():
+        if event.type == 'agent_removed':
+            removed.append(event.index)
+            events.append(RunEvent(EventKind.REMOVED, world.time, agent=event.index))
+        else:
+            events.append(RunEvent(EventKind.APPEARED, world.time, target=event.index))
+    return events
 
 
 @dataclass

@@ -19,7 +19,8 @@ import numpy as np
 
 from .kinds import EventKind, Mode, Policy, values
 from .planning import make_plan, PlanOptions, Pricing
-from .run import optimal_plan, PlanLedger, ReplanSchedule, RunEvent, RunSummary
+from .run import (apply_scheduled_events, optimal_plan, PlanLedger, ReplanSchedule, RunEvent,
+                  RunSummary)
 from .world import World
 
 __all__ = ['RunResult', 'simulate']
@@ -118,13 +119,13 @@ def simulate(scenario, policy: str = 'dyn', mode: str = 'digital', backend: str 
     agent_traj = np.full((K + 1, n, d), np.nan)
     target_traj = np.full((K + 1, m, d), np.nan)
 
-    removed = [e.index for e in world.apply_due_events() if e.type == 'agent_removed']
+    removed = []
+    apply_scheduled_events(world, removed)
     optimum = optimal_plan(pricing, world.plan_inputs(), world.time, backend)
     plans = []
     for k in range(K + 1):
         if k > 0:
-            removed += [e.index for e in world.apply_due_events()
-                        if e.type == 'agent_removed']
+            apply_scheduled_events(world, removed)
         agents, targets = world.active_agents(), world.active_targets()
         agent_traj[k, agents] = world.x[agents]
         target_traj[k, targets] = world.y[targets]

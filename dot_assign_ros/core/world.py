@@ -328,8 +328,3 @@ class World:
                 made.append(Capture(time=self.time, agent=int(i), target=int(j)))
         self.captures.extend(made)
         return made
-
-    def orphaned_agents(self) -> list:
-        """Active agents whose assigned target is no longer active."""
-        return [i for i in self.active_agents()
-                if self.assigned[i] >= 0 and self.target_status[self.assigned[i]] != ACTIVE]
