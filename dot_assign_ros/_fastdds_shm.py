@@ -61,15 +61,19 @@ def owned_lock_files(pid: int) -> set:
 
 
 def files_of(lock_file: Path) -> list:
-    """Every file that belongs with ``lock_file``: the segment or port, the lock, and a
-    port's semaphore."""
+    """Every file that belongs with ``lock_file``.
+
+    The segment or port, the lock, and a port's semaphore.
+    """
     base = lock_file.name[:-len(_LOCK_SUFFIX)]
     return [SHM_DIR / base, lock_file, SHM_DIR / f'sem.{base}_mutex']
 
 
 def remove_stale(lock_files) -> list:
-    """Remove the files of each of ``lock_files`` that no live process holds; returns the
-    paths removed. Call it only for lock files a dead process held."""
+    """Remove the files of each of ``lock_files`` that no live process holds.
+
+    Returns the paths removed. Call it only for lock files a dead process held.
+    """
     removed = []
     for lock_file in sorted(lock_files):
         if not any(path.exists() for path in files_of(lock_file)):

@@ -88,9 +88,11 @@ class RunListener(BackgroundNode):
                 self.plans.append(plan)
 
     def adopted_plans(self) -> list:
-        """The plans the sim adopted, in order: those of the summary's ``plan_ids`` (a
-        plan the sim dropped, heard on ``plan`` all the same, is not one); before the
-        summary, every plan heard."""
+        """The plans the sim adopted, in order.
+
+        Those of the summary's ``plan_ids`` (a plan the sim dropped, heard on ``plan`` all the
+        same, is not one); before the summary, every plan heard.
+        """
         with self._lock:
             plans, summary = list(self.plans), self.summary
         if summary is None:

@@ -588,8 +588,9 @@ def _analyze(path: Path, storage: str, setup: _Setup, rec: _Recorded) -> BagAnal
 
 
 def analyze_bag(path, out_dir=None) -> BagAnalysis:
-    """Analyse one bag (see module docstring); with ``out_dir``, also write its figures
-    and ``analysis.json`` there.
+    """Analyse one bag (see module docstring).
+
+    With ``out_dir``, also write its figures and ``analysis.json`` there.
 
     A bag that does not open as is (its recorder was killed) is first recovered into
     a temporary copy (:func:`bag_io.recover_bag`); ``recovered_from`` then says so.

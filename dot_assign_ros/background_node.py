@@ -57,8 +57,10 @@ class BackgroundNode:
                 self.on_error(err)
 
     def close(self):
-        """Shut the context down, stop the thread, destroy the node and the participant;
-        again, nothing."""
+        """Shut the context down, stop the thread, destroy the node and the participant.
+
+        Closing it again does nothing.
+        """
         if self._closed:
             return
         self._closed = True

@@ -86,8 +86,10 @@ class BagError(RuntimeError):
 
 @functools.lru_cache(maxsize=1)
 def typestore():
-    """rosbags' type store for ROS 2 Jazzy: message definitions and hashes of the
-    standard interfaces."""
+    """rosbags' type store for ROS 2 Jazzy.
+
+    Message definitions and hashes of the standard interfaces.
+    """
     return get_typestore(Stores.ROS2_JAZZY)
 
 
@@ -141,8 +143,10 @@ def qos_from_rmw(history: int, depth: int, reliability: int, durability: int,
 
 # ------------------------------------------------------------------ checkpointing
 class _Tail:
-    """Stands in for McapWriter.bio during a checkpoint: collects the bytes in memory,
-    reports file offsets, ignores close()."""
+    """Stands in for McapWriter.bio during a checkpoint.
+
+    Collects the bytes in memory, reports file offsets, ignores close().
+    """
 
     def __init__(self, offset: int):
         self.offset = offset

@@ -128,8 +128,11 @@ def ros_type_name(msg_type) -> str:
 
 
 def is_message_of(msg, msg_type) -> bool:
-    """Whether ``msg`` is a ``msg_type``: an rclpy message, or the dataclass rosbags
-    decodes one into (same fields, ``__msgtype__`` = the ROS type name)."""
+    """Whether ``msg`` is a ``msg_type``.
+
+    An rclpy message, or the dataclass rosbags decodes one into (same fields, ``__msgtype__`` = the
+    ROS type name).
+    """
     return (isinstance(msg, msg_type)
             or getattr(type(msg), '__msgtype__', None) == ros_type_name(msg_type))
 
@@ -797,8 +800,10 @@ def summary_to_msg(summary: RunSummary) -> DiagnosticArray:
 
 
 def msg_to_summary(msg: DiagnosticArray) -> RunSummary:
-    """Inverse of :func:`summary_to_msg`: every number bit-exact (inf and nan kept, so a
-    diverged run still reports)."""
+    """Inverse of :func:`summary_to_msg`.
+
+    Every number bit-exact (inf and nan kept, so a diverged run still reports).
+    """
     where = 'summary'
     values = _head(msg, SUMMARY_STATUS, where)
     fields = {key: _text(values, key, where) for key in _SUMMARY_TEXT}

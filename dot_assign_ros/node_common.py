@@ -41,8 +41,10 @@ __all__ = ['read_only', 'declare_scenario', 'declare_timing', 'declare_fleet', '
 
 
 def read_only(description: str) -> ParameterDescriptor:
-    """Descriptor of a parameter read once at start-up: ``ros2 param set`` is refused
-    (it would report success and change nothing)."""
+    """Descriptor of a parameter read once at start-up.
+
+    ``ros2 param set`` is refused (it would report success and change nothing).
+    """
     return ParameterDescriptor(description=description, read_only=True)
 
 
@@ -79,8 +81,10 @@ def declare_timing(node) -> Timing:
 
 
 def declare_fleet(node):
-    """Declare ``fleet`` and the scenario parameters; return the Fleet to task: the fleet
-    file's, else the one the scenario implies (:func:`core.fleet.fleet_of`)."""
+    """Declare ``fleet`` and the scenario parameters; return the Fleet to task.
+
+    The fleet file's, else the one the scenario implies (:func:`core.fleet.fleet_of`).
+    """
     from .core.fleet import fleet_of, load_fleet
     path = node.declare_parameter(
         'fleet', '', read_only(description='fleet YAML path (live timing); empty: the '
@@ -94,8 +98,11 @@ def declare_fleet(node):
 
 
 def resolve_topic(name: str, namespace: str) -> str:
-    """A fleet topic's fully qualified name: absolute as given, relative in ``namespace``
-    (the graph's, '' for the root), so remapping rules match it as usual."""
+    """A fleet topic's fully qualified name.
+
+    Absolute as given, relative in ``namespace`` (the graph's, '' for the root), so remapping rules
+    match it as usual.
+    """
     return name if name.startswith('/') else f'{namespace.rstrip("/")}/{name}'
 
 
@@ -181,8 +188,10 @@ class StateChannel:
 
 
 class StepBuffer:
-    """The last few states of one entity, by step: a stray message (a stale or
-    future stamp) cannot push out the state a step is waiting for."""
+    """The last few states of one entity, by step.
+
+    A stray message (a stale or future stamp) cannot push out the state a step is waiting for.
+    """
 
     def __init__(self, size: int = 4):
         self.size = size
@@ -202,16 +211,20 @@ class StepBuffer:
 
 
 def command_frame(model, agent: str, world_frame: str = 'map') -> str:
-    """Frame of an agent's command: accelerations of the double integrator are in the
-    world frame; the quadcopter's wrench acts on its body."""
+    """Frame of an agent's command: accelerations of the double integrator are in the world frame.
+
+    The quadcopter's wrench acts on its body.
+    """
     if conv.command_message_type(model).__name__ == 'AccelStamped':
         return world_frame
     return f'{agent}/base_link'
 
 
 def decode_command(msg, model, agent: str, world_frame: str = 'map'):
-    """The input u (du,) of agent's command ``msg`` (:func:`msg_conversions.msg_to_command`);
-    ConversionError if undecodable, bad, or not in :func:`command_frame`."""
+    """The input u (du,) of agent's command ``msg`` (:func:`msg_conversions.msg_to_command`).
+
+    ConversionError if undecodable, bad, or not in :func:`command_frame`.
+    """
     if isinstance(msg, conv.ConversionError):      # undecodable bytes
         raise msg
     u = conv.msg_to_command(msg, model)
@@ -720,10 +733,12 @@ class PublisherGate:
 
 
 class GatedIntake:
-    """A topic's messages through a :class:`PublisherGate`: taken if their publisher is
-    the expected node, dropped (counted as ``foreign_publisher``) if another node's, and
-    held if the graph does not name the publisher yet (the newest ``keep``), to be decided
-    by :meth:`release` once it does."""
+    """A topic's messages through a :class:`PublisherGate`.
+
+    Taken if their publisher is the expected node, dropped (counted as ``foreign_publisher``) if
+    another node's, and held if the graph does not name the publisher yet (the newest ``keep``), to
+    be decided by :meth:`release` once it does.
+    """
 
     def __init__(self, gate: PublisherGate, drops: DropCounter, keep: int = 1):
         self.gate, self.drops, self.keep = gate, drops, keep

@@ -45,17 +45,22 @@ __all__ = ['RunStatus', 'GraphResult', 'GraphRun', 'ros_environment',
 
 
 def default_controller_processes(num_agents: int) -> int:
-    """Controller processes for a 2-core machine (README, *Benchmarks*): one up to 100
-    agents (the simulator and one controller process keep both cores busy; a second one
-    gained nothing at 10v10 or 100v100), two above (unmeasured: it halves the time to
-    create the nodes)."""
+    """Controller processes for a 2-core machine (README, *Benchmarks*).
+
+    One up to 100 agents (the simulator and one controller process keep both cores busy; a second
+    one gained nothing at 10v10 or 100v100), two above (unmeasured: it halves the time to create
+    the nodes).
+    """
     return 1 if num_agents <= 100 else 2
 
 
 @dataclass
 class GraphResult:
-    """What a graph run produced: the sim's :class:`RunSummary` (None if it never came),
-    the plans and events the runner heard, and every process's exit code."""
+    """What a graph run produced.
+
+    The sim's :class:`RunSummary` (None if it never came), the plans and events the runner heard,
+    and every process's exit code.
+    """
 
     status: RunStatus
     scenario: str
@@ -149,8 +154,10 @@ class GraphResult:
 
 
 def ros_environment(domain_id: int) -> dict:
-    """The environment every process of a run gets: the run's domain and, unless the
-    caller chose otherwise, localhost-only discovery."""
+    """The environment every process of a run gets.
+
+    The run's domain and, unless the caller chose otherwise, localhost-only discovery.
+    """
     env = dict(os.environ)
     env['ROS_DOMAIN_ID'] = str(domain_id)
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -358,7 +365,9 @@ class GraphRun:
 
     def kill_process(self, name: str, sig=signal.SIGKILL, timeout: float = 10.0) -> int:
         """Send ``sig`` to one process and wait for it to end; returns its exit code.
-        The run is meant to survive it: its exit code does not fail the run."""
+
+        The run is meant to survive it: its exit code does not fail the run.
+        """
         return self.supervisor.kill(name, sig, timeout)
 
     def wait(self, timeout: float | None = None) -> bool:
@@ -444,8 +453,10 @@ class GraphRun:
 
 
 def _check_namespace(namespace: str) -> str:
-    """'/a/b' (or '' for the root) from 'a/b', '/a/b' or '/'; ValueError if not a valid
-    ROS namespace."""
+    """'/a/b' (or '' for the root) from 'a/b', '/a/b' or '/'.
+
+    ValueError if not a valid ROS namespace.
+    """
     import re
     text = str(namespace or '').strip('/')
     if not text:

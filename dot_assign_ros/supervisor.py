@@ -138,9 +138,11 @@ class ProcessSupervisor:
         return code
 
     def watch(self) -> str:
-        """One look at the processes: why the run has failed, or ''. A survivable
-        process that died is recorded in ``died``; any other that died with a non-zero
-        code fails the run."""
+        """One look at the processes: why the run has failed, or ''.
+
+        A survivable process that died is recorded in ``died``; any other that died with a non-zero
+        code fails the run.
+        """
         for name, proc in self.processes.items():
             if proc.poll() is None or name in self.killed or name in self.died:
                 continue

@@ -171,8 +171,10 @@ def test_killed_writer_leaves_a_bag_that_opens(tmp_path, storage):
 
 
 def test_torn_mcap_tail_is_recovered(tmp_path):
-    """A kill while a checkpoint writes its tail leaves no footer: recover_bag reads every
-    complete chunk, whatever byte the file ends at."""
+    """A kill while a checkpoint writes its tail leaves no footer.
+
+    recover_bag reads every complete chunk, whatever byte the file ends at.
+    """
     bag = tmp_path / 'bag'
     with bag_io.BagWriter(bag, 'mcap') as writer:
         writer.add_topic('/clock', CLOCK)
@@ -226,8 +228,11 @@ def _metadata_counts(bag) -> dict:
 
 
 def test_recorder_alone_discovers_topics_and_keeps_the_cdr(tmp_path):
-    """``ros2 run dot_assign_ros recorder BAG`` beside any graph: it finds the topics,
-    gets a latched sample published before it started, and stores rclpy's CDR bytes."""
+    """``ros2 run dot_assign_ros recorder BAG`` beside any graph.
+
+    It finds the topics, gets a latched sample published before it started, and stores rclpy's CDR
+    bytes.
+    """
     import time
 
     from dot_assign_ros import msg_conversions as conv
@@ -454,8 +459,10 @@ def test_analyze_command_compares_dyn_and_emd(recorded, tmp_path, capsys):
 
 # ------------------------------------------------------------------ crash safety
 def test_killed_and_interrupted_recorders_leave_bags_that_open(tmp_path):
-    """A real-time run with two recorders: SIGKILL one at t ≈ 1.2 s, SIGINT the other
-    at t ≈ 2 s. Both bags open as they are and hold the run up to then."""
+    """A real-time run with two recorders: SIGKILL one at t ≈ 1.2 s, SIGINT the other at t ≈ 2 s.
+
+    Both bags open as they are and hold the run up to then.
+    """
     from dot_assign_ros import qos
     from dot_assign_ros.runner import GraphRun
     from rosgraph_msgs.msg import Clock

@@ -611,8 +611,11 @@ def _own_shm_files(pid: int) -> list:
 
 @pytest.fixture
 def other_runs_segment():
-    """A Fast DDS segment of another run on this machine: its owner holds the flock on
-    its ``_el`` file (this test does, as Fast DDS would). The runner must leave it."""
+    """A Fast DDS segment of another run on this machine.
+
+    Its owner holds the flock on its ``_el`` file (this test does, as Fast DDS would). The runner
+    must leave it.
+    """
     import fcntl
     name = f'fastrtps_{os.getpid():08x}{time.monotonic_ns() % 10**8:08x}'
     files = [_fastdds_shm.SHM_DIR / name, _fastdds_shm.SHM_DIR / f'{name}_el']

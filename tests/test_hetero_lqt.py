@@ -437,8 +437,11 @@ def test_mixed_cost_factors_equal_the_dense_matrix():
 
 
 def test_plan_with_refused_pairs_stays_dense_and_avoids_them():
-    """spring → DI has no matching rest state; with infeasible='inf' the plan avoids it,
-    on the dense solver even when the sparse one is asked for (+inf has no factors)."""
+    """spring → DI has no matching rest state.
+
+    With infeasible='inf' the plan avoids it, on the dense solver even when the sparse one is asked
+    for (+inf has no factors).
+    """
     from dot_assign_ros.core.planning import make_plan, PlanOptions, PlanSide
     models = {DI: get_model(DI), 'spring': spring_mass()}
     pricing = Pricing(models, 'digital', 0.02, infeasible='inf')

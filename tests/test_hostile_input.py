@@ -1,8 +1,10 @@
 # Copyright 2026 dot_assign_ros developers
 # SPDX-License-Identifier: Apache-2.0
 
-"""Hostile input from outside the project: files that are not scenarios, parameter
-changes through the standard parameter services, commands and plans from strangers.
+"""Hostile input from outside the project.
+
+Files that are not scenarios, parameter changes through the standard parameter services, commands
+and plans from strangers.
 
 Files go through the real command line in a subprocess; parameters and messages
 come from a separate rclpy process (this test process) on the graph's own
@@ -341,8 +343,10 @@ def _plan_sharing_target_0(sc, t):
 
 
 def test_a_plan_sharing_a_target_is_dropped_and_changes_nothing(domain_id):
-    """The issue's plan (0:0, 1:0 over 2 agents, 2 targets) on /plan from a separate
-    process: the sim drops and counts it; the run is the reference simulator's."""
+    """The issue's plan (0:0, 1:0 over 2 agents, 2 targets) on /plan from a separate process.
+
+    The sim drops and counts it; the run is the reference simulator's.
+    """
     _bad_input_run(domain_id, BadInput('plan sharing target_0', '/plan', DiagnosticArray,
                                        qos.PLANS, _plan_sharing_target_0, '/sim',
                                        'over_capacity', log='sim'))
@@ -350,9 +354,11 @@ def test_a_plan_sharing_a_target_is_dropped_and_changes_nothing(domain_id):
 
 # --------------------------------------------------------- commands and plans from strangers
 def _commands_for_steps(agent: int, value: float, steps: int = 10):
-    """AccelStamped of ``value`` for ``agent`` stamped for the next ``steps`` steps: one
-    of them is for the step the sim is at when they arrive. Latest step first: a
-    default-QoS publisher keeps the last 10, so the current step's must come last."""
+    """AccelStamped of ``value`` for ``agent`` stamped for the next ``steps`` steps.
+
+    One of them is for the step the sim is at when they arrive. Latest step first: a default-QoS
+    publisher keeps the last 10, so the current step's must come last.
+    """
     def make(sc, t):
         model = sc.models[sc.agent_models[agent]]
         k = int(round(t / sc.control_period))
@@ -434,10 +440,12 @@ def test_plans_from_a_stranger_are_dropped(domain_id, bad):
 
 
 def test_a_controller_survives_states_that_overflow_its_command(domain_id, monkeypatch):
-    """States of ±1.7e308 (finite, so they pass every check) make the LQT command -inf:
-    the controller logs and counts it, sends nothing for that step, and commands the
-    next step as usual. Its plan comes from a node named /assignment, the one
-    publisher the controller takes plans from."""
+    """States of ±1.7e308 (finite, so they pass every check) make the LQT command -inf.
+
+    The controller logs and counts it, sends nothing for that step, and commands the next step as
+    usual. Its plan comes from a node named /assignment, the one publisher the controller takes
+    plans from.
+    """
     sc = builtin_scenario('double_integrator', 1, seed=2)
     model = sc.models[sc.agent_models[0]]
     monkeypatch.setenv('ROS_DOMAIN_ID', str(domain_id))
@@ -506,8 +514,11 @@ def test_a_controller_survives_states_that_overflow_its_command(domain_id, monke
 
 # ------------------------------------------------------------------------- input limits
 def test_declared_input_limits_clamp_commands_in_the_world():
-    """The stated rule: a model may declare input_limits; each command component is
-    clamped to ±limit (saturation) where the world applies it, and counted."""
+    """The stated rule: a model may declare input_limits.
+
+    Each command component is clamped to ±limit (saturation) where the world applies it, and
+    counted.
+    """
     from dot_assign_ros.core.planning import Pricing
     from dot_assign_ros.core.world import World
     data = builtin_scenario('double_integrator', 2, seed=4).to_dict()

@@ -12,8 +12,9 @@ SOURCES = [str(ROOT / name) for name in ('dot_assign_ros', 'tests', 'benchmarks'
 # ament's own ignore list, plus what numpydoc docstrings (STYLE.md) do differently: the
 # summary on the first line (D213), a descriptive summary ('The ...', D401), a summary
 # that starts with a code name (D403), sections without a trailing blank line (D413) or
-# argument lists (D417). Not yet rewritten: 58 docstrings whose summary wraps onto a
-# second line (D205, D209, D400, D415).
+# argument lists (D417). Not yet rewritten: the docstrings whose summary wraps onto a
+# second line (D205, D209, D400, D415) in the files of the live and scale branches and ~30
+# others whose summary needs rewording, not re-wrapping.
 PEP257_IGNORE = ['D100', 'D101', 'D102', 'D103', 'D104', 'D105', 'D106', 'D107', 'D203',
                  'D212', 'D404', 'D213', 'D401', 'D403', 'D413', 'D417',
                  'D205', 'D209', 'D400', 'D415']

@@ -1,9 +1,11 @@
 # Copyright 2026 dot_assign_ros developers
 # SPDX-License-Identifier: Apache-2.0
 
-"""The Monte Carlo study: a tiny run writes consistent results and figures; it gives the
-same rows, bit for bit, in this process, on a LocalCluster, on a real `dask scheduler` with
-two `dask worker` processes, and when one of those workers is killed mid-study."""
+"""The Monte Carlo study: a tiny run writes consistent results and figures.
+
+It gives the same rows, bit for bit, in this process, on a LocalCluster, on a real `dask scheduler`
+with two `dask worker` processes, and when one of those workers is killed mid-study.
+"""
 
 import csv
 import json

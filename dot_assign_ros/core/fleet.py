@@ -126,9 +126,11 @@ class Fleet:
 
 
 def fleet_of(scenario) -> Fleet:
-    """The fleet a scenario implies: ``agent_<i>``, ``target_<j>`` on the sim's topics
-    (``<name>/odom`` or ``<name>/state``, ``<agent>/cmd``), the scenario's goals (the
-    sim latches the same on ``<target>/goal``)."""
+    """The fleet a scenario implies.
+
+    ``agent_<i>``, ``target_<j>`` on the sim's topics (``<name>/odom`` or ``<name>/state``,
+    ``<agent>/cmd``), the scenario's goals (the sim latches the same on ``<target>/goal``).
+    """
     def member(name, model_name, goal=None, agent=False):
         model = scenario.models[model_name]
         return Member(name=name, model=model_name,

@@ -70,15 +70,16 @@ class LockstepRun:
 
     # ---------------------------------------------------------------- inputs
     def check_plan(self, plan) -> None:
-        """PlanError unless ``plan`` is an assignment this world can adopt now
-        (:func:`core.planning.check_plan`)."""
+        """PlanError unless ``plan`` is an assignment this world can adopt now.
+
+        The rule is :func:`core.planning.check_plan`.
+        """
         sc = self.scenario
         check_plan(plan, sc.num_agents, sc.num_targets, sc.control_period,
                    active_agents=self.world.active_agents(), now=self.world.time)
 
     def take_plan(self, plan, payload=None):
-        """Keep a checked plan; (plan, payload) if that made it the one in force now,
-        else None."""
+        """Keep a checked plan; (plan, payload) if that made it the one in force now, else None."""
         self.ledger.receive(plan, payload)
         return self._adopt()
 
@@ -98,8 +99,10 @@ class LockstepRun:
 
     # ---------------------------------------------------------------- stepping
     def begin_step(self) -> list:
-        """Apply the step's scheduled events (returned as RunEvents); adopt the plan in
-        force. The caller then publishes the world at ``world.time``."""
+        """Apply the step's scheduled events (returned as RunEvents); adopt the plan in force.
+
+        The caller then publishes the world at ``world.time``.
+        """
         world = self.world
         events = apply_scheduled_events(world, self.removed)
         self.commands = {i: c for i, c in self.commands.items() if c[0] == world.step_index}
@@ -139,13 +142,18 @@ class LockstepRun:
         return not self.finished
 
     def pace_due(self, real_time_factor: float) -> bool:
-        """Real time: whether the wall clock has reached the current step, which is
-        due t_k / ``real_time_factor`` wall s after the first published step."""
+        """Real time: whether the wall clock has reached the current step.
+
+        Step k is due t_k / ``real_time_factor`` wall s after the first published step.
+        """
         return self.clock() >= self.wall_start + self.world.time / real_time_factor
 
     def repace(self, old_factor: float, new_factor: float) -> None:
-        """Pace from now on at ``new_factor``: the wall anchor moves so that the current
-        step is due now (or when it was due, if that is earlier)."""
+        """Pace from now on at ``new_factor``.
+
+        The wall anchor moves so that the current step is due now (or when it was due, if that is
+        earlier).
+        """
         if self.wall_start is not None:
             due = self.wall_start + self.world.time / old_factor
             self.wall_start = min(self.clock(), due) - self.world.time / new_factor

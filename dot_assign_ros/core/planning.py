@@ -278,8 +278,9 @@ class Plan:
 
 @dataclass(frozen=True)
 class PlanSide:
-    """One side of a plan: the entities' ``indices`` (k,), ``models`` (k,) and ``states``
-    (k, d); the targets' side also their ``goals`` (k, d).
+    """One side of a plan: the entities' ``indices`` (k,), ``models`` (k,) and ``states`` (k, d).
+
+    The targets' side also their ``goals`` (k, d).
 
     ValueError, naming the field, if the lengths or shapes disagree.
     """
@@ -308,8 +309,10 @@ class PlanSide:
 
     @classmethod
     def of(cls, indices, models, states, goals=None) -> PlanSide:
-        """The side of entities ``indices`` picked out of all entities' ``models`` (N,),
-        ``states`` (N, d) and ``goals`` (N, d)."""
+        """The side of entities ``indices``, picked out of all entities' data.
+
+        ``models`` (N,), ``states`` (N, d) and ``goals`` (N, d) are those of all N entities.
+        """
         indices = list(indices)
         return cls(indices, [models[i] for i in indices], np.asarray(states)[indices],
                    None if goals is None else np.asarray(goals)[indices])
@@ -320,8 +323,10 @@ class PlanSide:
 
 @dataclass(frozen=True)
 class PlanOptions:
-    """How :func:`make_plan` plans: the assignment ``backend``, the ``emd`` distance
-    exponent α and the new plan's ``plan_id``."""
+    """How :func:`make_plan` plans.
+
+    The assignment ``backend``, the ``emd`` distance exponent α and the new plan's ``plan_id``.
+    """
 
     backend: str = 'auto'
     emd_exponent: float = 1.0

@@ -1,8 +1,10 @@
 # Copyright 2026 dot_assign_ros developers
 # SPDX-License-Identifier: Apache-2.0
 
-"""The rules of a run, each written once: used by the reference simulator, ``sim_node``,
-``assignment_node``, the controllers, the bag analysis and the runner alike.
+"""The rules of a run, each written once.
+
+Used by the reference simulator, ``sim_node``, ``assignment_node``, the controllers, the bag
+analysis and the runner alike.
 
 * :func:`plan_holds` — a plan is in force at t from its ``time`` until ``valid_until``;
 * :class:`PlanLedger` — the plans a world has received, the one in force at t, adopting
@@ -109,8 +111,9 @@ class PlanLedger:
 
 
 class ReplanSchedule:
-    """When a planner plans: at the start, at an event the plan did not foresee, and
-    (``emd``) every ``replan_steps`` steps.
+    """When a planner plans: at the start, at an unforeseen event, and on a period.
+
+    The period (``emd`` only) is every ``replan_steps`` steps.
 
     An unforeseen event is a planned agent lost or removed, an active target the plan
     did not cover (one appeared), or an active agent whose target is no longer active
@@ -124,8 +127,10 @@ class ReplanSchedule:
 
     def valid_until(self, time_s: float, period: float,
                     next_event_time: float = math.inf) -> float:
-        """Sim time until which a plan made at ``time_s`` holds: the next scheduled event,
-        and for ``emd`` the next re-plan period."""
+        """Sim time until which a plan made at ``time_s`` holds.
+
+        The next scheduled event, and for ``emd`` the next re-plan period.
+        """
         until = math.inf if self.policy == Policy.DYN else time_s + self.replan_steps * period
         return min(until, next_event_time)
 
@@ -144,8 +149,10 @@ class ReplanSchedule:
 
     def reason(self, step: int, time_s: float, plan: Plan | None, agent_status,
                target_status) -> str:
-        """Why a plan is due at this step ('' if none is): 'start', 'event', 'expired',
-        'period'."""
+        """Why a plan is due at this step ('' if none is).
+
+        'start', 'event', 'expired', 'period'.
+        """
         if plan is None:
             return 'start'
         if self.unforeseen(plan, agent_status, target_status):
@@ -158,9 +165,10 @@ class ReplanSchedule:
 
     def live_reason(self, time_s: float, period: float, plan: Plan | None, agent_status,
                     target_status) -> str:
-        """Why a plan is due at ``time_s`` in live timing ('' if none is): 'start', 'event'
-        (:meth:`unforeseen`, or an active agent the plan does not cover: one that rejoined
-        or was first heard), 'period' (``emd``: ``replan_steps`` periods after the plan).
+        """Why a plan is due at ``time_s`` in live timing ('' if none is).
+
+        'start', 'event' (:meth:`unforeseen`, or an active agent the plan does not cover: one that
+        rejoined or was first heard), 'period' (``emd``: ``replan_steps`` periods after the plan).
 
         Live plans hold until replaced (``valid_until`` = inf): the world does not wait for
         the next plan, so a plan that expired would leave the agents without one.
@@ -235,8 +243,10 @@ class LiveRoster:
         return [k for k, s in enumerate(status) if s != EntityStatus.ACTIVE]
 
     def ready(self, now: float) -> str:
-        """Whether the first plan may be made at ``now`` (after :meth:`update`): 'all'
-        (every entity active), 'deadline' (past it, with an agent and a target), ''."""
+        """Whether the first plan may be made at ``now`` (after :meth:`update`).
+
+        'all' (every entity active), 'deadline' (past it, with an agent and a target), ''.
+        """
         if not self.missing('agent') and not self.missing('target'):
             return 'all'
         if now >= self.deadline and self.active('agent') and self.active('target'):
@@ -379,8 +389,10 @@ class RunSummary:
 
     @classmethod
     def of_world(cls, scenario, world, ledger, optimum: float, lost, removed, **fields):
-        """The fields every simulator reads off its ``World`` and :class:`PlanLedger`
-        at the end; ``fields`` gives the rest (steps, remaining cost, wall times …)."""
+        """The fields every simulator reads off its ``World`` and :class:`PlanLedger` at the end.
+
+        ``fields`` gives the rest (steps, remaining cost, wall times …).
+        """
         return cls(
             scenario=scenario.name, policy=ledger.current.policy if ledger.current else '',
             mode=str(Mode.DIGITAL), agents=scenario.num_agents, targets=scenario.num_targets,

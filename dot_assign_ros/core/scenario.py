@@ -352,8 +352,11 @@ class Scenario:
 
 
 def read_yaml_file(path, what: str = 'YAML file'):
-    """The data of a YAML file that may be hostile: at most MAX_FILE_BYTES of UTF-8, parsed
-    by :func:`safe_yaml`; ScenarioError naming ``what`` and the path otherwise."""
+    """The data of a YAML file that may be hostile.
+
+    At most MAX_FILE_BYTES of UTF-8, parsed by :func:`safe_yaml`; ScenarioError naming ``what`` and
+    the path otherwise.
+    """
     path = Path(path)
     where = f'{what} {str(path)!r}'
     try:

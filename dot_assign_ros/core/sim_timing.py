@@ -27,8 +27,10 @@ RUN_TIME_PARAMETERS = ('real_time_factor', 'command_timeout')
 
 
 class StartBarrier:
-    """The run starts once every name in ``wait_for`` reported ready, or ``timeout`` wall
-    seconds after ``clock()`` was first read (then without the missing ones)."""
+    """The run's start, once every name in ``wait_for`` reported ready.
+
+    Or ``timeout`` wall seconds after ``clock()`` was first read, then without the missing ones.
+    """
 
     def __init__(self, wait_for, timeout: float, clock=time.monotonic):
         self.wait_for = [name for name in wait_for if name]
@@ -130,13 +132,17 @@ class RunClock:
         return (self.now() - tau) / self.rate
 
     def tick_period(self, state_period: float, control_period: float) -> float:
-        """Seconds of the node's clock between ticks: two per state period (each due
-        sample goes out), at least one per control period."""
+        """Seconds of the node's clock between ticks.
+
+        Two per state period (each due sample goes out), at least one per control period.
+        """
         return min(state_period / 2, control_period) / self.rate
 
     def frozen_sample(self, state_period: float) -> float | None:
-        """Before the start: the clock stamp (s) of a t = 0 sample due now, or None (one
-        goes out per state period)."""
+        """Before the start: the clock stamp (s) of a t = 0 sample due now, or None.
+
+        One goes out per state period.
+        """
         now = self.clock()
         if now < self._next_frozen:
             return None

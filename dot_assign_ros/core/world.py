@@ -229,8 +229,10 @@ class World:
         return self.check_captures()
 
     def _limited(self, u: np.ndarray) -> np.ndarray:
-        """Commands clamped to each agent model's input limits (counted in
-        ``clamped_commands``); models without limits pass through."""
+        """Commands clamped to each agent model's input limits (counted in ``clamped_commands``).
+
+        Models without limits pass through.
+        """
         models = self.scenario.models
         limited = [name for name in self._agent_zoh if models[name].input_limits]
         if not limited:
