@@ -12,6 +12,8 @@ clock; it answers what to publish. A step k goes:
 3. once :meth:`ready` (every active agent has commanded, a plan is in force),
    :meth:`advance` steps the world exactly and returns the captures;
 4. meanwhile :meth:`overdue` applies the loss rule.
+
+In real time, :meth:`pace_due` holds each step until the wall clock reaches it.
 """
 
 from __future__ import annotations
@@ -23,7 +25,8 @@ import numpy as np
 
 from .kinds import EntityStatus, EventKind, Mode
 from .planning import check_plan, Pricing
-from .run import LossRule, PlanLedger, predicted_optimum, RunEvent, RunSummary
+from .run import (apply_scheduled_events, LossRule, PlanLedger, predicted_optimum, RunEvent,
+                  RunSummary)
 from .world import World
 
 __all__ = ['LockstepRun', 'Refused']
@@ -67,15 +70,16 @@ class LockstepRun:
 
     # ---------------------------------------------------------------- inputs
     def check_plan(self, plan) -> None:
-        """PlanError unless ``plan`` is an assignment this world can adopt now
-        (:func:`core.planning.check_plan`)."""
+        """PlanError unless ``plan`` is an assignment this world can adopt now.
+
+        The rule is :func:`core.planning.check_plan`.
+        """
         sc = self.scenario
         check_plan(plan, sc.num_agents, sc.num_targets, sc.control_period,
                    active_agents=self.world.active_agents(), now=self.world.time)
 
     def take_plan(self, plan, payload=None):
-        """Keep a checked plan; (plan, payload) if that made it the one in force now,
-        else None."""
+        """Keep a checked plan; (plan, payload) if that made it the one in force now, else None."""
         self.ledger.receive(plan, payload)
         return self._adopt()
 
@@ -95,16 +99,12 @@ class LockstepRun:
 
     # ---------------------------------------------------------------- stepping
     def begin_step(self) -> list:
-        """Apply the step's scheduled events (returned as RunEvents); adopt the plan in
-        force. The caller then publishes the world at ``world.time``."""
+        """Apply the step's scheduled events (returned as RunEvents); adopt the plan in force.
+
+        The caller then publishes the world at ``world.time``.
+        """
         world = self.world
-        events = []
-        for event in world.apply_due_events():
-            if event.type == 'agent_removed':
-                self.removed.append(event.index)
-                events.append(RunEvent(EventKind.REMOVED, world.time, agent=event.index))
-            else:
-                events.append(RunEvent(EventKind.APPEARED, world.time, target=event.index))
+        events = apply_scheduled_events(world, self.removed)
         self.commands = {i: c for i, c in self.commands.items() if c[0] == world.step_index}
         self.commandable_since = None
         if self.wall_start is None:
@@ -132,6 +132,31 @@ class LockstepRun:
         if self.finished or self.commandable_since is None:
             return False
         return all(i in self.commands for i in self.world.active_agents())
+
+    def wants_command(self, agent: int, step: int) -> bool:
+        """Whether a command of agent for ``step`` would still be taken now."""
+        try:
+            self.check_command(agent, step)
+        except Refused:
+            return False
+        return not self.finished
+
+    def pace_due(self, real_time_factor: float) -> bool:
+        """Real time: whether the wall clock has reached the current step.
+
+        Step k is due t_k / ``real_time_factor`` wall s after the first published step.
+        """
+        return self.clock() >= self.wall_start + self.world.time / real_time_factor
+
+    def repace(self, old_factor: float, new_factor: float) -> None:
+        """Pace from now on at ``new_factor``.
+
+        The wall anchor moves so that the current step is due now (or when it was due, if that is
+        earlier).
+        """
+        if self.wall_start is not None:
+            due = self.wall_start + self.world.time / old_factor
+            self.wall_start = min(self.clock(), due) - self.world.time / new_factor
 
     def advance(self) -> list:
         """Step the world with the commands held; returns the captures (RunEvents)."""
