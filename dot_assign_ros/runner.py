@@ -48,17 +48,22 @@ DISCOVERY_PORT = 11811                    # Fast DDS's default discovery server 
 
 
 def default_controller_processes(num_agents: int) -> int:
-    """Controller processes for a 2-core machine (README, *Benchmarks*): one up to 100
-    agents (the simulator and one controller process keep both cores busy; a second one
-    gained nothing at 10v10 or 100v100), two above (unmeasured: it halves the time to
-    create the nodes)."""
+    """Controller processes for a 2-core machine (README, *Benchmarks*).
+
+    One up to 100 agents (the simulator and one controller process keep both cores busy; a second
+    one gained nothing at 10v10 or 100v100), two above (unmeasured: it halves the time to create
+    the nodes).
+    """
     return 1 if num_agents <= 100 else 2
 
 
 @dataclass
 class GraphResult:
-    """What a graph run produced: the sim's :class:`RunSummary` (None if it never came),
-    the plans and events the runner heard, and every process's exit code."""
+    """What a graph run produced.
+
+    The sim's :class:`RunSummary` (None if it never came), the plans and events the runner heard,
+    and every process's exit code.
+    """
 
     status: RunStatus
     scenario: str
@@ -152,14 +157,21 @@ class GraphResult:
 
 
 def ros_environment(domain_id: int) -> dict:
-    """The environment every process of a run gets: the run's domain and, unless the
-    caller chose otherwise, localhost-only discovery."""
+    """The environment every process of a run gets.
+
+    The run's domain and, unless the caller chose otherwise, localhost-only discovery.
+    """
     env = dict(os.environ)
     env['ROS_DOMAIN_ID'] = str(domain_id)
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
     env['PYTHONUNBUFFERED'] = '1'
     return env
+
+
+def _ros_params(params: dict) -> list:
+    """``-p name:=value`` arguments for each of ``params``, in order."""
+    return [arg for name, value in params.items() for arg in ('-p', f'{name}:={value}')]
 
 
 class GraphRun:
@@ -330,34 +342,30 @@ class GraphRun:
             ros += ['-r', f'__ns:={self.namespace}',
                     '-r', f'/clock:={topics.CLOCK.resolve(self.namespace)}']
         # Live: every node keeps the wall clock (the sim's states are stamped on it).
-        live = self.timing == Timing.LIVE
-        sim_time = [] if live else ['-p', 'use_sim_time:=true']
-        timing = ['-p', f'timing:={self.timing}']
+        sim_time = {} if self.timing == Timing.LIVE else {'use_sim_time': 'true'}
+        timing, stay = {'timing': self.timing}, {'exit_when_done': 'false'}
+
+        def node(module, *args, params, ros=ros):
+            return py + [f'dot_assign_ros.{module}', *args] + ros + _ros_params(params)
         commands = {
-            'sim': py + ['dot_assign_ros.sim_node'] + ros + timing + [
-                '-p', f'wait_for:={self._ready_names()}', '-p', 'exit_when_done:=false',
-                '-p', f'real_time:={str(self.real_time).lower()}',
-                '-p', f'command_timeout:={float(self.command_timeout)}'] + [
-                arg for name, value in self.sim_parameters.items()
-                for arg in ('-p', f'{name}:={value}')],
-            'assignment': py + ['dot_assign_ros.assignment_node'] + ros + sim_time + timing + [
-                '-p', f'policy:={self.policy}', '-p', f'backend:={self.backend}',
-                '-p', 'exit_when_done:=false'],
+            'sim': node('sim_node', params={
+                **timing, 'wait_for': self._ready_names(), **stay,
+                'real_time': str(self.real_time).lower(),
+                'command_timeout': float(self.command_timeout), **self.sim_parameters}),
+            'assignment': node('assignment_node', params={
+                **sim_time, **timing, 'policy': self.policy, 'backend': self.backend, **stay}),
         }
         n, k = self.scenario.num_agents, self.controller_processes
-        controller_ros = ['--ros-args', '--params-file', params]
         for p in range(k):
-            agents = [str(i) for i in range(p, n, k)]
-            commands[f'controllers_{p}'] = py + [
-                'dot_assign_ros.controller_node', '--agents', *agents,
-                '--executor', self.executor, '--namespace', self.namespace] + controller_ros + [
-                '-p', 'exit_when_done:=false'] + timing
+            commands[f'controllers_{p}'] = node(
+                'controller_node', '--agents', *[str(i) for i in range(p, n, k)],
+                '--executor', self.executor, '--namespace', self.namespace,
+                ros=['--ros-args', '--params-file', params], params={**stay, **timing})
         if self.markers:
-            commands['markers'] = py + ['dot_assign_ros.markers_node'] + ros + [
-                '-p', 'exit_when_done:=false']
+            commands['markers'] = node('markers_node', params=stay)
         if self.bag is not None:
-            commands['recorder'] = py + ['dot_assign_ros.recorder_node', str(self.bag),
-                                         '--storage', self.bag_storage] + ros + sim_time
+            commands['recorder'] = node('recorder_node', str(self.bag), '--storage',
+                                        self.bag_storage, params=sim_time)
         for name, argv in self.extra_processes:
             commands[name] = list(argv)
         if self.discovery_server:
@@ -436,7 +444,9 @@ class GraphRun:
 
     def kill_process(self, name: str, sig=signal.SIGKILL, timeout: float = 10.0) -> int:
         """Send ``sig`` to one process and wait for it to end; returns its exit code.
-        The run is meant to survive it: its exit code does not fail the run."""
+
+        The run is meant to survive it: its exit code does not fail the run.
+        """
         return self.supervisor.kill(name, sig, timeout)
 
     def wait(self, timeout: float | None = None) -> bool:
@@ -559,8 +569,10 @@ def _environment(env: dict):
 
 
 def _check_namespace(namespace: str) -> str:
-    """'/a/b' (or '' for the root) from 'a/b', '/a/b' or '/'; ValueError if not a valid
-    ROS namespace."""
+    """'/a/b' (or '' for the root) from 'a/b', '/a/b' or '/'.
+
+    ValueError if not a valid ROS namespace.
+    """
     import re
     text = str(namespace or '').strip('/')
     if not text:
