@@ -112,7 +112,7 @@ class SimNode(Node):
             f'{sc.num_steps} steps of {sc.control_period} s ({self.mode.description})')
 
     def parameter(self, name, default, description):
-        """Declare a parameter (read-only unless in ``RUN_TIME_PARAMETERS``); its value."""
+        """Declare a parameter, read-only unless in ``RUN_TIME_PARAMETERS``; its value."""
         descriptor = (ParameterDescriptor(description=description)
                       if name in RUN_TIME_PARAMETERS else read_only(description))
         return self.declare_parameter(name, default, descriptor).value

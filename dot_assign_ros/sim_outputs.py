@@ -89,7 +89,7 @@ class SimOutputs:
             self.pub[topics.EVENTS].publish(conv.event_to_msg(event))
 
     def adopted(self, adopted):
-        """A newly adopted (plan, msg), or None: on sim/active_plan, stamped now."""
+        """Publish a new plan's msg (the pair's second item) on sim/active_plan, stamped now."""
         if adopted is not None:
             _, msg = adopted
             msg.header.stamp = conv.to_stamp(self.world.time)
