@@ -93,9 +93,11 @@ def cost(domain_id):
 
 
 def model():
-    """The floor: the controllers' logic in the live loop (core.live_world.ideal_live_run)
-    on exact states, the commands late by the injected latency only, uncompensated
-    (command_delay 0) and compensated (command_delay = the latency); no ROS."""
+    """The floor: the controllers' logic in the live loop on exact states; no ROS.
+
+    core.live_world.ideal_live_run with the commands late by the injected latency only,
+    uncompensated (command_delay 0) and compensated (command_delay = the latency).
+    """
     import threadpoolctl
     from dot_assign_ros.core.live_world import ideal_live_run
     rows = []

@@ -50,8 +50,10 @@ class RunListener(BackgroundNode):
         self.start()
 
     def _report_ready(self):
-        """Tell the sim (``wait_for: [runner]``) once the summary, event and plan topics
-        match, so that nothing the run publishes is published before we listen."""
+        """Tell the sim (``wait_for: [runner]``) once the summary, event and plan topics match.
+
+        Then nothing the run publishes is published before we listen.
+        """
         if self.reported_ready:
             return
         if all(s.get_publisher_count() > 0 for s in self.node.subscriptions):

@@ -624,8 +624,10 @@ def analyze_bag(path, out_dir=None) -> BagAnalysis:
 
 
 def analyze_bags(paths, out_dir=None) -> list:
-    """Analyse several bags (e.g. a dyn and an emd bag of one scenario) and, with
-    ``out_dir``, draw them on shared figures and write ``analysis.json``."""
+    """Analyse several bags (e.g. a dyn and an emd bag of one scenario).
+
+    With ``out_dir``, draw them on shared figures and write ``analysis.json``.
+    """
     results = [analyze_bag(p) for p in paths]
     if out_dir is not None:
         write_figures(results, out_dir)
@@ -642,8 +644,10 @@ def _labels(results) -> list:
 
 
 def write_figures(results, out_dir, dpi: int = 100) -> dict:
-    """cumulative_cost.png, trajectories_3d.png, trajectories_xy.png for the bags, all
-    drawn together; returns name → path and sets each result's ``figures``."""
+    """Draw the bags together on cumulative_cost.png, trajectories_3d.png, trajectories_xy.png.
+
+    Returns name → path and sets each result's ``figures``.
+    """
     from . import figures
     out_dir = Path(out_dir)
     labels = _labels(results)

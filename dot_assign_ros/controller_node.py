@@ -402,8 +402,9 @@ class ControllerNode(Node):
 
 
 class LiveTargets:
-    """Every fleet target's newest state and goal (file or latched topic), heard through
-    one controller node for all the controllers of its process.
+    """Every fleet target's newest state and goal (file or latched topic).
+
+    Heard through one controller node for all the controllers of its process.
 
     ``newest``: target index → (stamp, state); ``goals``: target index → goal (d,).
     Drops are counted by that node.

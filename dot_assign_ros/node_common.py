@@ -50,8 +50,11 @@ def read_only(description: str) -> ParameterDescriptor:
 
 def declare_scenario(node, default: str = 'double_integrator',
                      description: str = 'scenario YAML path, or a built-in model name'):
-    """Declare the scenario parameters on ``node`` (read only: the graph is built from
-    them at start-up) and return the Scenario they name; None if ``scenario`` is ''."""
+    """Declare the scenario parameters on ``node`` and return the Scenario they name.
+
+    The parameters are read only: the graph is built from them at start-up. Returns None
+    if ``scenario`` is ''.
+    """
     scenario = node.declare_parameter(
         'scenario', default,
         read_only(description=f'{description} {sorted(BUILTIN_SCENARIOS)}')).value
@@ -252,8 +255,11 @@ def diagnostics_msg(stamp, entries):
 
 
 def make_executor(name: str = Executor.EVENTS):
-    """``events``: rclpy.experimental.EventsExecutor (C++, several times less overhead per
-    callback); ``single``: rclpy's SingleThreadedExecutor."""
+    """The executor called ``name``: ``events`` or ``single``.
+
+    ``events``: rclpy.experimental.EventsExecutor (C++, several times less overhead per
+    callback); ``single``: rclpy's SingleThreadedExecutor.
+    """
     if name == Executor.EVENTS:
         from rclpy.experimental import EventsExecutor
         return EventsExecutor()
@@ -264,8 +270,10 @@ def make_executor(name: str = Executor.EVENTS):
 
 
 class RunEnd:
-    """Notices the end of the run on the sim's latched ``sim/summary``, for a node
-    started on its own (``ros2 run``) to exit with the sim: parameter ``exit_when_done``.
+    """Notices the end of the run on the sim's latched ``sim/summary``.
+
+    For a node started on its own (``ros2 run``) to exit with the sim: parameter
+    ``exit_when_done``.
 
     ``namespace``: the graph's, if not the node's own (a controller's is its parent).
     Only a summary that decodes counts; true once it has come.
@@ -475,8 +483,10 @@ def run_nodes(prog: str, build, args=None, executor: str = Executor.EVENTS,
 
 
 def limit_blas_threads():
-    """One BLAS thread: the graph's linear algebra is small (≤ 24 × 24), and
-    OpenBLAS on 2 threads is ~10× slower for it when the cores are busy."""
+    """One BLAS thread: the graph's linear algebra is small (≤ 24 × 24).
+
+    OpenBLAS on 2 threads is ~10× slower for it when the cores are busy.
+    """
     return threadpoolctl.threadpool_limits(1)
 
 
@@ -557,8 +567,9 @@ def _rcl():
 
 def subscribe_attributed(node, msg_type, topic: str, callback, qos_profile,
                          decoder: str = 'rosbags'):
-    """A subscription whose ``callback(msg, publisher_gid)`` learns who published each
-    message (``publisher_gid``: 16 bytes, as in the graph's endpoint info).
+    """A subscription whose ``callback(msg, publisher_gid)`` learns who published each message.
+
+    ``publisher_gid``: 16 bytes, as in the graph's endpoint info.
 
     ``decoder``: ``rosbags`` (as :func:`subscribe_decoded`: cheap, a dataclass) or
     ``rclpy`` (an rclpy message, which can be republished). Undecodable bytes reach

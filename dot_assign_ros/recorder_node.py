@@ -77,8 +77,10 @@ def _message_class(type_name: str):
 
 
 def graph_topics(scenario, namespace: str = '') -> dict:
-    """Topic → (message class, QoS) of every topic the graph of ``scenario`` uses, in
-    graph ``namespace``: the rows of :data:`topics.TABLE`, filled in for each entity."""
+    """Topic → (message class, QoS) of every topic the graph of ``scenario`` uses.
+
+    In graph ``namespace``: the rows of :data:`topics.TABLE`, filled in for each entity.
+    """
     from diagnostic_msgs.msg import DiagnosticArray
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import String

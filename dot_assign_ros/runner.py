@@ -112,8 +112,10 @@ class GraphResult:
         return list(self._get('captures', []))
 
     def as_dict(self) -> dict:
-        """JSON-ready: the summary's fields (as ``dot-assign reference --json`` prints
-        them), then the run's status, exit codes and wall time."""
+        """JSON-ready: the summary's fields, then the run's status, exit codes and wall time.
+
+        The summary's fields are as ``dot-assign reference --json`` prints them.
+        """
         data = self.summary.as_dict() if self.summary is not None else {
             'scenario': self.scenario, 'policy': self.policy}
         data['predicted_optimum'] = self.predicted_optimum
@@ -497,8 +499,10 @@ class GraphRun:
         return self.result(status, codes, optimum)
 
     def result(self, status: RunStatus, codes: dict, optimum: float = math.nan) -> GraphResult:
-        """The result of a run driven with :meth:`start`, :meth:`wait` and :meth:`stop`
-        (``codes`` is what :meth:`stop` returned); :meth:`run` returns it too."""
+        """The result of a run driven with :meth:`start`, :meth:`wait` and :meth:`stop`.
+
+        ``codes`` is what :meth:`stop` returned; :meth:`run` returns it too.
+        """
         listener = self._listener
         message = self._failure
         failed = self.supervisor.failed(codes)
@@ -534,8 +538,10 @@ class GraphRun:
 
 
 def _discovery_server_program() -> str:
-    """Fast DDS's ``fast-discovery-server`` (what ``fastdds discovery`` runs): the one
-    installed beside this Python (the ROS wheels put it there), else on PATH."""
+    """Fast DDS's ``fast-discovery-server`` (what ``fastdds discovery`` runs).
+
+    The one installed beside this Python (the ROS wheels put it there), else on PATH.
+    """
     import shutil
     beside = Path(sys.executable).with_name('fast-discovery-server')
     return str(beside) if beside.exists() else (shutil.which('fast-discovery-server')

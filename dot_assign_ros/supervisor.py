@@ -157,10 +157,13 @@ class ProcessSupervisor:
         return ''
 
     def failed(self, codes: dict) -> dict:
-        """The non-zero exit codes among ``codes`` of processes neither killed on purpose
-        nor survivable and dead (:attr:`died`), nor ended cleanly by their exit watchdog's
-        backstop (code 1 under faulthandler's ``Timeout`` header: armed for a clean end
-        only, see ``node_common.ExitWatchdog``; reported in :attr:`teardown_stuck`)."""
+        """The non-zero exit codes among ``codes`` that count as failures.
+
+        Those of processes neither killed on purpose nor survivable and dead
+        (:attr:`died`), nor ended cleanly by their exit watchdog's backstop (code 1 under
+        faulthandler's ``Timeout`` header: armed for a clean end only, see
+        ``node_common.ExitWatchdog``; reported in :attr:`teardown_stuck`).
+        """
         return {n: c for n, c in codes.items()
                 if c != 0 and n not in self.killed and n not in self.died
                 and not (c == 1 and n in self.teardown_stuck
@@ -182,9 +185,11 @@ class ProcessSupervisor:
                 self._note_shared_memory(name)
 
     def _release_shared_memory(self, name: str, killed_only: bool = True):
-        """Remove the /dev/shm files that process ``name``, killed (or, at the end of the
-        run, any), left behind: only its own, and only those no live participant has
-        taken over."""
+        """Remove the /dev/shm files that process ``name`` left behind if it was killed.
+
+        With ``killed_only`` False (at the end of the run), however it ended. Only its own
+        files, and only those no live participant has taken over.
+        """
         proc = self.processes.get(name)
         if proc is None or proc.poll() is None or (killed_only and proc.returncode >= 0):
             return
@@ -259,8 +264,11 @@ class ProcessSupervisor:
         return dict(self._stopped)
 
     def _dump_stacks(self, procs):
-        """SIGUSR1 to each process still alive (the nodes print their threads' stacks
-        into their logs, see ``node_common.run_nodes``); record them in ``stuck``."""
+        """SIGUSR1 to each process still alive; record them in ``stuck``.
+
+        The nodes print their threads' stacks into their logs (see
+        ``node_common.run_nodes``).
+        """
         names = {proc: name for name, proc in self.processes.items()}
         alive = [proc for proc in procs if proc.poll() is None]
         for proc in alive:

@@ -92,8 +92,10 @@ TABLE = (CLOCK, ODOM, STATE, GOAL, CMD, ASSIGNED_TARGET, PLAN, SIM_STATUS, ACTIV
 
 
 def graph_namespace(node_namespace: str, levels: int = 0) -> str:
-    """The graph's namespace, ``/a/b`` or '' for the root, from a node's namespace (with
-    or without its leading slash), ``levels`` up."""
+    """The graph's namespace, ``/a/b`` or '' for the root, ``levels`` up from a node's.
+
+    The node's namespace may have its leading slash or not.
+    """
     namespace = '/' + node_namespace.strip('/') if node_namespace.strip('/') else ''
     for _ in range(levels):
         namespace = namespace.rpartition('/')[0]

@@ -603,8 +603,10 @@ def _pid_of(log_dir, module: str, *args: str) -> int:
 
 
 def _own_shm_files(pid: int) -> list:
-    """The /dev/shm files Fast DDS made for process ``pid`` (those of the lock files it
-    holds), which exist now."""
+    """The /dev/shm files Fast DDS made for process ``pid`` that exist now.
+
+    Found by the lock files it holds.
+    """
     return [path for lock in _fastdds_shm.owned_lock_files(pid)
             for path in _fastdds_shm.files_of(lock) if path.exists()]
 

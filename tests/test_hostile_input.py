@@ -279,8 +279,10 @@ def _made_plan(n: int, m: int, seed: int = 0):
 
 @pytest.mark.parametrize('n,m', [(1, 1), (3, 5), (5, 5), (7, 3), (9, 2), (4, 1)])
 def test_every_plan_the_planner_makes_passes_check_plan(n, m):
-    """The oracle: make_plan's assignments (n < m, n = m, n > m) are valid as they are,
-    whole and as each agent's part, and the balanced capacities hold."""
+    """The oracle: make_plan's assignments (n < m, n = m, n > m) are valid as they are.
+
+    Valid whole and as each agent's part; the balanced capacities hold.
+    """
     from dot_assign_ros.core.planning import check_plan
     sc, plan = _made_plan(n, m, seed=n * 10 + m)
     check_plan(plan, n, m, sc.control_period, active_agents=range(n), now=0.0)
@@ -373,10 +375,12 @@ def _diagnostic_status(messages, name: str):
 
 @pytest.mark.parametrize('value', [1e6, 1.7e308])
 def test_commands_from_a_stranger_are_dropped_and_flagged(domain_id, value):
-    """The issue's takeover: a well-formed AccelStamped on /agent_1/cmd for the current
-    step from a separate process. The sim takes only agent_1's controller's commands:
-    it drops and counts the stranger's, flags the second publisher on /diagnostics,
-    and the run is the reference simulator's (nobody died, nothing changed)."""
+    """The issue's takeover: a well-formed AccelStamped on /agent_1/cmd from a separate process.
+
+    The command is for the current step. The sim takes only agent_1's controller's
+    commands: it drops and counts the stranger's, flags the second publisher on
+    /diagnostics, and the run is the reference simulator's (nobody died, nothing changed).
+    """
     scenario = builtin_scenario('double_integrator', 2, seed=21, duration=1.0)
     observer = Observer(domain_id, name='intruder')
     try:

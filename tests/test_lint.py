@@ -12,12 +12,9 @@ SOURCES = [str(ROOT / name) for name in ('dot_assign_ros', 'tests', 'benchmarks'
 # ament's own ignore list, plus what numpydoc docstrings (STYLE.md) do differently: the
 # summary on the first line (D213), a descriptive summary ('The ...', D401), a summary
 # that starts with a code name (D403), sections without a trailing blank line (D413) or
-# argument lists (D417). Not yet rewritten: the docstrings whose summary wraps onto a
-# second line (D205, D209, D400, D415) in the files of the live and scale branches and ~30
-# others whose summary needs rewording, not re-wrapping.
+# argument lists (D417).
 PEP257_IGNORE = ['D100', 'D101', 'D102', 'D103', 'D104', 'D105', 'D106', 'D107', 'D203',
-                 'D212', 'D404', 'D213', 'D401', 'D403', 'D413', 'D417',
-                 'D205', 'D209', 'D400', 'D415']
+                 'D212', 'D404', 'D213', 'D401', 'D403', 'D413', 'D417']
 
 SPDX = re.compile(r'^# SPDX-License-Identifier: (\S+)$', re.MULTILINE)
 COPYRIGHT = re.compile(r'^# Copyright \d{4}(-\d{4})? .+$', re.MULTILINE)
@@ -59,8 +56,10 @@ def test_copyright():
 
 
 def test_package_xml_declares_exactly_the_imported_interface_packages():
-    """package.xml's exec_depend on ROS interface packages (``*_msgs``, ``*_interfaces``)
-    are the ones the package imports: none missing, none unused."""
+    """package.xml's exec_depend on ROS interface packages are the ones the package imports.
+
+    Interface packages: ``*_msgs``, ``*_interfaces``; none missing, none unused.
+    """
     from xml.etree import ElementTree
     manifest = ElementTree.parse(ROOT / 'package.xml').getroot()
     declared = {e.text for e in manifest.iter('exec_depend')

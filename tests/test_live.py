@@ -104,9 +104,11 @@ def test_propagate_agent_is_the_integral_under_the_held_commands(model_name):
 
 
 def test_live_controller_commands_for_the_state_when_its_command_acts():
-    """Closed form of the double integrator (p + v τ + a τ²/2): the command sent at a tick
-    is the policy's at the states carried to tick + command_delay, the agent under the
-    commands sent before, each held from its tick + command_delay."""
+    """The command sent at a tick is the policy's at the states carried to tick + command_delay.
+
+    Oracle: the closed form of the double integrator (p + v τ + a τ²/2), the agent under
+    the commands sent before, each held from its tick + command_delay.
+    """
     model = get_model('double_integrator')
     pricing = Pricing({model.name: model}, Mode.DIGITAL, PERIOD)
     lqt, regulator = pricing.pair(model.name, model.name), pricing.regulator(model.name)
@@ -469,8 +471,11 @@ class OdometryWorld(Observer):
         return best
 
     def cost_since(self, t0: float, assignment: dict, agents, targets) -> tuple:
-        """(accrued, remaining): the exact cost of the assigned pairs from ``t0`` on, and
-        the digital LQT's cost-to-go at the end, from the world's own record."""
+        """(accrued, remaining), from the world's own record.
+
+        accrued: the exact cost of the assigned pairs from ``t0`` on; remaining: the
+        digital LQT's cost-to-go at the end.
+        """
         with self.lock:
             segments = {a: list(s) for a, s in self.segments.items()}
             x_end = {a: s.copy() for a, s in self.x.items()}

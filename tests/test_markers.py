@@ -1,8 +1,10 @@
 # Copyright 2026 dot_assign_ros developers
 # SPDX-License-Identifier: Apache-2.0
 
-"""markers_node: a real subscriber gets MarkerArrays with the right markers and ids from
-a world of plain publishers (default and best-effort QoS), and silent entities go."""
+"""markers_node: a real subscriber gets MarkerArrays with the right markers and ids.
+
+The world is plain publishers (default and best-effort QoS); silent entities go.
+"""
 
 from __future__ import annotations
 

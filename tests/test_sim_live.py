@@ -103,9 +103,12 @@ def test_ideal_controllers_in_the_live_loop_fly_the_optimum():
 
 
 def test_delay_compensation_restores_the_quadcopter():
-    """The quadcopter's 100 Hz design diverges with one period of command delay; the
-    controllers' compensation (core.live.LiveController) brings it back to the optimum's
-    neighbourhood, also with states at half rate and 30 ms old."""
+    """Delay compensation brings the quadcopter back to the optimum's neighbourhood.
+
+    Its 100 Hz design diverges with one period of command delay; the controllers'
+    compensation (core.live.LiveController) brings it back, also with states at half rate
+    and 30 ms old.
+    """
     sc = builtin_scenario('quadcopter', 2, seed=0, duration=1.0, control_period=0.01)
     ratio = {}
     for name, options in (('late', {'latency': 0.01}),
@@ -120,9 +123,11 @@ def test_delay_compensation_restores_the_quadcopter():
 
 
 def test_delays_the_graph_measured_reproduce_its_blow_up():
-    """States 100 ms old at 25 Hz, commands acting 300 ms after their tick (as measured in
-    the loaded graph): uncompensated, the double integrators' cost explodes; compensated,
-    what is left is the cost of starting late."""
+    """States 100 ms old at 25 Hz, commands acting 300 ms after their tick (as measured).
+
+    These are the delays the loaded graph measured: uncompensated, the double
+    integrators' cost explodes; compensated, what is left is the cost of starting late.
+    """
     sc = _scenario(n=3, duration=2.0)
     delays = {'latency': 0.3, 'state_delay': 0.1, 'state_period': 0.04}
     late = ideal_live_run(sc, **delays)
@@ -213,8 +218,10 @@ def _ros_env(domain_id):
 
 
 class _World:
-    """A live sim_node process, and in this process the assignment and agent_0's
-    controller (nodes by those names, so the sim's publisher gates take them)."""
+    """A live sim_node process, and in this process the assignment and agent_0's controller.
+
+    Nodes by those names, so that the sim's publisher gates take them.
+    """
 
     def __init__(self, domain_id, tmp_path, sc, **parameters):
         from geometry_msgs.msg import AccelStamped
@@ -298,8 +305,10 @@ def _odometry_series(world):
 
 
 def _first_motion(world, accel):
-    """Publish accel on agent_0 once the world runs; (command stamp, first stamp with
-    velocity)."""
+    """Publish accel on agent_0 once the world runs.
+
+    Returns (command stamp, first stamp with velocity).
+    """
     from geometry_msgs.msg import AccelStamped
     from dot_assign_ros import msg_conversions as conv
     count = len(world.observer.messages['/agent_0/odom'])
@@ -317,8 +326,10 @@ def _first_motion(world, accel):
 
 
 def test_live_states_at_state_rate_drops_and_zero_command_cost(live_world):
-    """States at 30 Hz (not a multiple of the 50 Hz control rate) with stamp jitter;
-    every command dropped, so the exact cost is the free closed loop's."""
+    """States at 30 Hz (not a multiple of the 50 Hz control rate) with stamp jitter.
+
+    Every command is dropped, so the exact cost is the free closed loop's.
+    """
     sc = _scenario(duration=2.0)
     world = live_world(sc, state_rate=30.0, state_jitter=0.005, command_drop=1.0)
     plan = world.plan()

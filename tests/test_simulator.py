@@ -102,8 +102,11 @@ def test_emd_exponent_is_used():
 
 @pytest.mark.parametrize('name,radius', [('double_integrator', 5.0), ('quadcopter', 1.0)])
 def test_captures_deactivate_the_pair_and_stop_its_cost(name, radius):
-    """n = m under dyn: pairs evolve independently, so each capture happens exactly when
-    the same pair, run without captures, first comes within the radius."""
+    """n = m under dyn: pairs evolve independently, so captures match the pairs run alone.
+
+    Each capture happens exactly when the same pair, run without captures, first comes
+    within the radius.
+    """
     scenario = GENERATORS[name](4, seed=0, duration=3.0, capture_radius=radius)
     result = simulate(scenario, 'dyn')
     free = simulate(GENERATORS[name](4, seed=0, duration=3.0), 'dyn')

@@ -290,8 +290,10 @@ def test_cli_plan_refuses_a_swarm_beyond_the_plan_limit(capsys):
 
 
 def test_candidate_graph_grows_with_the_factor_dimension():
-    """2·d neighbours (d = 12 for the quadcopter) leave fewer violating rows after the first
-    solve than 8 do, and both reach scipy's optimum with a certificate."""
+    """2·d neighbours (d = 12 for the quadcopter) leave fewer violating rows than 8 do.
+
+    Counted after the first solve; both reach scipy's optimum with a certificate.
+    """
     sc = builtin_scenario('quadcopter', 1000, seed=4)
     pricing = Pricing(sc.models, 'digital', sc.control_period)
     cost = pricing.cost_factors(sc.agent_models, sc.agent_states, sc.target_models,

@@ -261,8 +261,10 @@ def _stop(process):
 
 @pytest.fixture(scope='module')
 def dask_cluster(tmp_path_factory):
-    """A real `dask scheduler` and two `dask worker` processes (with nannies) on 127.0.0.1,
-    on free ports; yields (address, log directory)."""
+    """A real `dask scheduler` and two `dask worker` processes (with nannies) on 127.0.0.1.
+
+    On free ports; yields (address, log directory).
+    """
     import distributed
     root = tmp_path_factory.mktemp('dask')
     scheduler_file = root / 'scheduler.json'

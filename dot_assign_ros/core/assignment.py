@@ -461,8 +461,10 @@ def _matching_coordinates(X: np.ndarray, W: np.ndarray):
 
 
 def _clusters(points: np.ndarray, leaf: int):
-    """k-d order of the points: a permutation (k,) and cluster starts (c + 1,), each
-    cluster a contiguous run of ≤ ``leaf`` points split on the widest coordinate."""
+    """k-d order of the points: a permutation (k,) and cluster starts (c + 1,).
+
+    Each cluster is a contiguous run of ≤ ``leaf`` points, split on the widest coordinate.
+    """
     order = np.arange(len(points))
     stack, starts = [(0, len(points))], []
     while stack:
@@ -537,9 +539,11 @@ class _BlockPricer:
         self.rest = np.full(k, -np.inf)
 
     def price(self, u, v, tolerance, shift):
-        """Row minima (n_block,) in block row order, violating edges, pairs computed and
-        rows priced in full; ``shift`` (n,) is each row's rise of u since its last pricing
-        (v only fell meanwhile)."""
+        """Row minima (n_block,), violating edges, pairs computed and rows priced in full.
+
+        The minima are in block row order; ``shift`` (n,) is each row's rise of u since its
+        last pricing (v only fell meanwhile).
+        """
         from . import _lap_kernels as kernels
         ur, vc = u[self.rows], v[self.cols]
         slopes, offsets = self._bounds(self.B - vc)
@@ -553,9 +557,11 @@ class _BlockPricer:
 
 
 def _initial_candidates(cost: LowRankCost, pricers, neighbours: int):
-    """Candidate edges (rows, cols): k nearest neighbours both ways in every block
-    (matching coordinates), plus one injective row → column map so the graph
-    always has a full matching."""
+    """Candidate edges (rows, cols): k nearest neighbours both ways in every block.
+
+    Neighbours in the matching coordinates, plus one injective row → column map so that
+    the graph always has a full matching.
+    """
     from scipy.spatial import cKDTree
     n, m = cost.shape
     rows, cols = [np.arange(n)], [(np.arange(n) * m) // n]
@@ -586,8 +592,10 @@ def _graph(cost: LowRankCost, rows, cols):
 
 
 def _price(pricers, u, v, tolerance, shift):
-    """Lower bounds (n,) of min_j c_ij − u_i − v_j, the violating edges, pairs computed
-    and rows priced in full."""
+    """Row bounds (n,), the violating edges, pairs computed and rows priced in full.
+
+    The bounds are lower bounds of min_j c_ij − u_i − v_j.
+    """
     row_low = np.full(len(u), np.inf)
     add_rows, add_cols, computed, full = [], [], 0, 0
     for pricer in pricers:
@@ -737,14 +745,13 @@ def balanced_square(cost: LowRankCost):
 
 
 def _candidate_neighbours(cost: LowRankCost) -> int:
-    """Nearest neighbours each way per point in the initial candidate graph: 2·d for the
-    factor dimension d, at least 8.
+    """Nearest neighbours each way per point in the initial candidate graph: 2·d, at least 8.
 
-    A k-nearest-neighbour graph in more dimensions needs more neighbours to hold the
-    optimal pairs: at 10⁴ × 10⁴ (benchmarks/bench_plan.py), k = 8 left 407 violating
-    rows after the first solve for the double integrator (d = 6) and 8303 of 10⁴ for the
-    quadcopter (d = 12); k = 12 and 24 leave 67 and 588, and the whole solve takes
-    0.9x and 0.47x the CPU time of k = 8.
+    d is the factor dimension. A k-nearest-neighbour graph in more dimensions needs more
+    neighbours to hold the optimal pairs: at 10⁴ × 10⁴ (benchmarks/bench_plan.py), k = 8
+    left 407 violating rows after the first solve for the double integrator (d = 6) and
+    8303 of 10⁴ for the quadcopter (d = 12); k = 12 and 24 leave 67 and 588, and the whole
+    solve takes 0.9x and 0.47x the CPU time of k = 8.
     """
     dimension = max(block.X.shape[1] for block in cost.blocks)
     return max(8, 2 * dimension)
@@ -792,8 +799,10 @@ def warm_up() -> None:
 
 
 def warm_up_dense() -> None:
-    """Import the dense solvers (POT, scipy) and solve a 2 × 2 problem with each, so that a
-    node's first plan does not pay their imports (about 0.1 s)."""
+    """Import the dense solvers (POT, scipy) and solve a 2 × 2 problem with each.
+
+    A node's first plan then does not pay their imports (about 0.1 s).
+    """
     square = np.array([[0.0, 1.0], [1.0, 0.0]])
     for backend in BACKENDS:
         solve_assignment(square, backend=backend)

@@ -30,9 +30,12 @@ class Mode(enum.StrEnum):
 
 
 class Timing(enum.StrEnum):
-    """How the graph keeps time: step by step with our simulator, each step waiting for
-    every command (``lockstep``, deterministic), or every node on its own clock and timers
-    against any world's states, nobody waiting (``live``)."""
+    """How the graph keeps time: ``lockstep`` with our simulator, or ``live``.
+
+    ``lockstep``: step by step with our simulator, each step waiting for every command
+    (deterministic). ``live``: every node on its own clock and timers against any world's
+    states, nobody waiting.
+    """
 
     LOCKSTEP = 'lockstep'
     LIVE = 'live'
@@ -46,8 +49,11 @@ class Backend(enum.StrEnum):
 
 
 class PlanBackend(enum.StrEnum):
-    """What plans take: a dense :class:`Backend`, the certified sparse solver on the cost's
-    low-rank factors, or ``auto`` (sparse when it applies and the problem is large)."""
+    """What plans take: a dense :class:`Backend`, the certified sparse solver, or ``auto``.
+
+    The sparse solver works on the cost's low-rank factors; ``auto`` takes it when it
+    applies and the problem is large.
+    """
 
     POT = 'pot'
     SCIPY = 'scipy'

@@ -132,8 +132,10 @@ def propagate_agent(model: LinearModel, x: np.ndarray, t0: float, t: float,
 
 def propagate_target(regulator: TargetRegulator, y: np.ndarray, goal: np.ndarray,
                      t0: float, t: float) -> np.ndarray:
-    """The target's state (d,) at ``t`` from ``y`` (d,) at ``t0`` under its regulator to
-    ``goal`` (d,): ``g + e^{A_cl (t − t0)} (y − g)``."""
+    """The target's state (d,) at ``t`` from ``y`` (d,) at ``t0`` under its regulator.
+
+    The regulator drives it to ``goal`` (d,), g: ``g + e^{A_cl (t − t0)} (y − g)``.
+    """
     y, goal = np.asarray(y, dtype=float), np.asarray(goal, dtype=float)
     if t == t0:
         return y.copy()

@@ -1,8 +1,9 @@
 # Copyright 2026 dot_assign_ros developers
 # SPDX-License-Identifier: Apache-2.0
 
-"""The simulator's side of a live run, without ROS: what ``sim_node`` drives when
-``timing`` is ``live`` (the tasking nodes' side is :mod:`core.live`).
+"""The simulator's side of a live run (``timing`` is ``live``), without ROS.
+
+It is what ``sim_node`` drives; the tasking nodes' side is :mod:`core.live`.
 
 In live mode the world does not wait for its controllers. :class:`LiveRun` owns a
 :class:`World` stepped exactly at a fine step h_f = h / ``substeps`` (h the scenario's
@@ -43,8 +44,10 @@ __all__ = ['LiveRun', 'sample_times', 'ideal_live_run']
 
 
 def sample_times(period: float, jitter: float, count: int, rng) -> np.ndarray:
-    """``count`` sample times (s) k·period + J_k, J_k uniform in [−jitter, jitter] (J_0 ≥ 0);
-    strictly increasing since jitter < period / 2 (ValueError otherwise)."""
+    """``count`` sample times (s) k·period + J_k, J_k uniform in [−jitter, jitter] (J_0 ≥ 0).
+
+    Strictly increasing since jitter < period / 2 (ValueError otherwise).
+    """
     if not (math.isfinite(period) and period > 0):
         raise ValueError(f'state period must be finite and > 0 s, got {period}')
     if not (math.isfinite(jitter) and 0 <= jitter < period / 2):
@@ -124,17 +127,21 @@ class LiveRun:
 
     # ---------------------------------------------------------------- inputs
     def check_plan(self, plan) -> None:
-        """PlanError unless ``plan`` is an assignment this world can adopt (the
-        structural rules of :func:`core.planning.check_plan`; in live mode a plan's
-        time is its maker's clock, not on the control grid)."""
+        """PlanError unless ``plan`` is an assignment this world can adopt.
+
+        The structural rules of :func:`core.planning.check_plan`; in live mode a plan's
+        time is its maker's clock, not on the control grid.
+        """
         sc = self.scenario
         check_plan(_at(plan, 0.0), sc.num_agents, sc.num_targets, sc.control_period,
                    active_agents=self.world.active_agents())
 
     def take_plan(self, plan, at: float, payload=None) -> bool:
-        """Keep a checked plan that arrived at run time ``at`` (s); it is in force from
-        the next fine step. The first plan starts the world (``at`` is then 0).
-        Returns whether this plan started the world."""
+        """Keep a checked plan that arrived at run time ``at`` (s).
+
+        It is in force from the next fine step. The first plan starts the world (``at`` is
+        then 0). Returns whether this plan started the world.
+        """
         started = not self.running
         if started:
             self.running, at = True, 0.0
@@ -144,9 +151,11 @@ class LiveRun:
         return started
 
     def take_command(self, agent: int, u, stamp: float, at: float) -> None:
-        """Queue agent's command u (du,) stamped ``stamp`` (run s) that arrived at ``at``:
-        Refused if the agent is not active or the stamp is older than its newest; lost
-        with probability ``command_drop``, else held from ``at + command_latency``."""
+        """Queue agent's command u (du,) stamped ``stamp`` (run s) that arrived at ``at``.
+
+        Refused if the agent is not active or the stamp is older than its newest; lost with
+        probability ``command_drop``, else held from ``at + command_latency``.
+        """
         status = self.world.agent_status[agent]
         if status != EntityStatus.ACTIVE:
             raise Refused('inactive_agent', f'command from agent_{agent} ({status})')
@@ -167,9 +176,11 @@ class LiveRun:
 
     # ---------------------------------------------------------------- stepping
     def advance_to(self, t: float):
-        """Step the world to the last fine step at or before run time ``t``. Returns
-        (events, adopted): the RunEvents of the steps, and the newest (plan, payload)
-        that came into force (None if none did)."""
+        """Step the world to the last fine step at or before run time ``t``.
+
+        Returns (events, adopted): the RunEvents of the steps, and the newest (plan,
+        payload) that came into force (None if none did).
+        """
         world, events, adopted = self.world, [], None
         if not self.running:
             return events, adopted
@@ -211,8 +222,10 @@ class LiveRun:
         return adopted
 
     def due_sample(self, t: float) -> float | None:
-        """The newest sample time (s) at or before run time ``t`` not yet taken, or None;
-        older ones not taken are missed (counted in ``skipped_samples``)."""
+        """The newest sample time (s) at or before run time ``t`` not yet taken, or None.
+
+        Older ones not taken are missed (counted in ``skipped_samples``).
+        """
         due = int(np.searchsorted(self.samples, t, side='right')) - 1
         if due < self.sample_index:
             return None
@@ -221,8 +234,10 @@ class LiveRun:
         return float(self.samples[due])
 
     def states_at(self, t: float):
-        """Exact states at run time ``t`` in [world.time, world.time + step]: agents (n, d)
-        under the commands they hold, targets (m, d) under their regulators."""
+        """Exact states at run time ``t`` in [world.time, world.time + step].
+
+        Agents (n, d) under the commands they hold, targets (m, d) under their regulators.
+        """
         world = self.world
         delta = max(0.0, t - world.time) if self.running else 0.0
         if delta <= time_tolerance(t):

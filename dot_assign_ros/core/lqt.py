@@ -58,9 +58,11 @@ from .models import _format_eigenvalue, _uncontrollable_mode, LinearModel, Model
 
 
 def _control():
-    """python-control, imported when a Riccati equation is first solved: it pulls in
-    matplotlib and scipy.signal (2 s; 10 s on a loaded machine), which scenario checks and
-    a command line that refuses its input should not wait for."""
+    """python-control, imported when a Riccati equation is first solved.
+
+    It pulls in matplotlib and scipy.signal (2 s; 10 s on a loaded machine), which
+    scenario checks and a command line that refuses its input should not wait for.
+    """
     import control
     return control
 
@@ -184,8 +186,10 @@ class _LQTBase:
         self._check_trackable()
 
     def _check_shared_rest_states(self):
-        """State tracking shifts the agent by g: every target rest state must be one of
-        the agent's too (A_a g = 0), or the affine term would be lost."""
+        """Every target rest state g must be a rest state of the agent too (A_a g = 0).
+
+        State tracking shifts the agent by g; otherwise the affine term would be lost.
+        """
         a, t = self.agent_model, self.target_model
         goals = null_space(t.A)
         residual = a.A @ goals
@@ -351,8 +355,10 @@ class _LQTBase:
         return C
 
     def closed_loop_poles(self) -> np.ndarray:
-        """Continuous poles of the tracking closed loop F − G K, free rest directions
-        (one pole 0 each, which the cost does not see) left out."""
+        """Continuous poles of the tracking closed loop F − G K, free rest directions left out.
+
+        Each free rest direction has one pole 0, which the cost does not see.
+        """
         return np.linalg.eigvals(self._reduced(self.F - self.G @ self.K))
 
 

@@ -265,7 +265,9 @@ def positive_seconds_problem(name: str, value) -> str | None:
 
 @dataclass
 class LossRule:
-    """An active agent whose command for a step has not arrived ``command_timeout`` wall
+    """The rule that loses an active agent whose command for a step is overdue.
+
+    An active agent whose command for a step has not arrived ``command_timeout`` wall
     seconds after the step became commandable (``startup_timeout`` for step 0) is lost:
     it leaves the world, its target is freed, and the planner re-plans.
 
@@ -298,9 +300,11 @@ class LossRule:
 
 def optimal_plan(pricing: Pricing, inputs: dict, time_s: float = 0.0,
                  backend: str = 'pot') -> Plan:
-    """The optimal (``dyn``) plan over ``inputs`` (:meth:`World.plan_inputs`: the active
-    agents and targets, their models and states, the goals): its ``predicted_cost`` is
-    the predicted optimum Σ C[i, σ*(i)]."""
+    """The optimal (``dyn``) plan over ``inputs`` (:meth:`World.plan_inputs`).
+
+    ``inputs``: the active agents and targets, their models and states, the goals. Its
+    ``predicted_cost`` is the predicted optimum Σ C[i, σ*(i)].
+    """
     return make_plan(pricing, Policy.DYN, time_s, options=PlanOptions(backend=backend),
                      **inputs)
 
