@@ -219,7 +219,8 @@ class GraphRun:
         runs, by name (``sim``, ``assignment``, ``controllers_0`` …) or ``controllers``
         for every controller process. Processes not named (recorder, markers) run on the
         sim's host, and so does the runner's listener. DDS then goes over UDPv4 on the
-        subnet (:data:`virtual_hosts.HOST_ENVIRONMENT`).
+        subnet (:data:`virtual_hosts.HOST_ENVIRONMENT`). The listener must be the first DDS
+        participant of this process (Fast DDS keeps process-wide state from the first).
     discovery_server : bool
         With ``hosts``: discover through a Fast DDS discovery server
         (``fast-discovery-server``, a process ``discovery`` on the sim's host, port

@@ -68,9 +68,6 @@ class NewestStates:
         newest = self.states.get(key)
         return float('inf') if newest is None else now - newest[0]
 
-    def forget(self, key) -> None:
-        self.states.pop(key, None)
-
 
 class CommandHistory:
     """The commands one agent held, by the time each took effect (zero-order hold).

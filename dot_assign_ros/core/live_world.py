@@ -36,8 +36,8 @@ from .kinds import EntityStatus, EventKind, Mode, Timing
 from .lockstep import Refused
 from .lqt import zoh_discretize
 from .planning import check_plan, Pricing
-from .run import (LossRule, optimal_plan, PlanLedger, predicted_optimum, RunEvent, RunSummary,
-                  time_tolerance)
+from .run import (apply_scheduled_events, LossRule, optimal_plan, PlanLedger, predicted_optimum,
+                  RunEvent, RunSummary, time_tolerance)
 from .world import World
 
 __all__ = ['LiveRun', 'sample_times', 'ideal_live_run']
@@ -185,22 +185,12 @@ class LiveRun:
         if not self.running:
             return events, adopted
         while not self.finished and world.time + self.step <= t + time_tolerance(t):
-            events += self._scheduled_events()
+            events += apply_scheduled_events(world, self.removed)
             adopted = self._apply_inputs() or adopted
             events += [RunEvent(EventKind.CAPTURED, c.time, c.agent, c.target)
                        for c in world.step(self.held)]
             self.finished = world.done
         return events, adopted
-
-    def _scheduled_events(self) -> list:
-        world, events = self.world, []
-        for event in world.apply_due_events():
-            if event.type == 'agent_removed':
-                self.removed.append(event.index)
-                events.append(RunEvent(EventKind.REMOVED, world.time, agent=event.index))
-            else:
-                events.append(RunEvent(EventKind.APPEARED, world.time, target=event.index))
-        return events
 
     def _apply_inputs(self):
         """Apply the plans and commands due by the current fine step."""
