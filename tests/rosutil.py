@@ -16,6 +16,18 @@ def close(a, b, rel=1e-6):
     return abs(a - b) <= rel * max(abs(a), abs(b), 1e-300)
 
 
+def diagnostic_counter(messages, node: str, key: str) -> int:
+    """The largest value of ``key`` that ``node`` reported on /diagnostics in ``messages``."""
+    best = 0
+    for msg in list(messages.get('/diagnostics', [])):
+        for status in msg.status:
+            if status.name == node:
+                for kv in status.values:
+                    if kv.key == key:
+                        best = max(best, int(kv.value))
+    return best
+
+
 class Observer(BackgroundNode):
     """Subscribes to topics on ``domain_id`` and keeps every message, by topic.
 

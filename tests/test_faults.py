@@ -45,7 +45,7 @@ import numpy as np
 import pytest
 from rosgraph_msgs.msg import Clock
 
-from .rosutil import close, Observer
+from .rosutil import close, diagnostic_counter, Observer
 
 DIAGNOSTICS_QOS = 10
 
@@ -69,18 +69,6 @@ def _assert_equals_reference(result, scenario, policy='dyn'):
 def _clock(messages) -> float:
     clocks = messages.get('/clock') or []
     return conv.stamp_to_seconds(clocks[-1].clock) if clocks else -1.0
-
-
-def _counter(messages, node: str, key: str) -> int:
-    """The largest value of ``key`` that ``node`` reported on /diagnostics."""
-    best = 0
-    for msg in messages.get('/diagnostics', []):
-        for status in msg.status:
-            if status.name == node:
-                for kv in status.values:
-                    if kv.key == key:
-                        best = max(best, int(kv.value))
-    return best
 
 
 def _finish(run: GraphRun, timeout: float = 120.0):
@@ -255,11 +243,11 @@ def test_bad_message_is_dropped_counted_and_changes_nothing(domain_id, bad):
             assert _wait_until(lambda: publisher.get_subscription_count() > 0, 10.0)
             publisher.publish(bad.make(scenario, _clock(observer.messages)))
             key = f'dropped_{bad.reason}'
-            assert observer.wait_for(lambda m: _counter(m, bad.node, key) > 0, 30.0), \
+            assert observer.wait_for(lambda m: diagnostic_counter(m, bad.node, key) > 0, 30.0), \
                 _logs(run)
             # One bad message, counted once, in the node's total too.
-            assert _counter(observer.messages, bad.node, key) == 1
-            assert _counter(observer.messages, bad.node, 'dropped_total') >= 1
+            assert diagnostic_counter(observer.messages, bad.node, key) == 1
+            assert diagnostic_counter(observer.messages, bad.node, 'dropped_total') >= 1
         finally:
             result = _finish(run)
     finally:

@@ -47,7 +47,7 @@ from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 import yaml
 
-from .rosutil import Observer
+from .rosutil import diagnostic_counter, Observer
 
 PERIOD = 0.02                      # control period (s) of the fleet
 STATE_RATE = 37.0                  # Hz the world publishes states at
@@ -461,14 +461,7 @@ class OdometryWorld(Observer):
         return [conv.msg_to_plan(m)[0] for m in list(self.messages.get('/plan', []))]
 
     def counter(self, node: str, key: str) -> int:
-        best = 0
-        for msg in list(self.messages.get('/diagnostics', [])):
-            for status in msg.status:
-                if status.name == node:
-                    for kv in status.values:
-                        if kv.key == key:
-                            best = max(best, int(kv.value))
-        return best
+        return diagnostic_counter(self.messages, node, key)
 
     def cost_since(self, t0: float, assignment: dict, agents, targets) -> tuple:
         """(accrued, remaining), from the world's own record.
