@@ -35,9 +35,9 @@ import pytest
 from rosgraph_msgs.msg import Clock
 import yaml
 
-from .rosutil import Observer
+from .rosutil import diagnostic_counter, Observer
 # The bad-input run of test_faults, under a name pytest does not collect twice.
-from .test_faults import (_assert_equals_reference, _clock, _counter, _finish, _logs, _wait_until,
+from .test_faults import (_assert_equals_reference, _clock, _finish, _logs, _wait_until,
                           BadInput)
 from .test_faults import test_bad_message_is_dropped_counted_and_changes_nothing as _bad_input_run
 
@@ -398,7 +398,7 @@ def test_commands_from_a_stranger_are_dropped_and_flagged(domain_id, value):
             assert observer.wait_for(lambda m: _diagnostic_status(m, flagged), 30.0), \
                 _logs(run)
             assert observer.wait_for(
-                lambda m: _counter(m, '/sim', 'dropped_foreign_publisher') >= 1, 30.0), \
+                lambda m: diagnostic_counter(m, '/sim', 'dropped_foreign_publisher') >= 1, 30.0), \
                 _logs(run)
         finally:
             result = _finish(run)
