@@ -41,9 +41,10 @@ from .core.kinds import Mode, PlanBackend, Policy, Timing, values
 from .core.live import CommandHistory, NewestStates, propagate_agent, propagate_target
 from .core.planning import check_plan, make_plan, PlanError, PlanOptions, PlanSide, Pricing
 from .core.run import LiveRoster, positive_seconds_problem, ReplanSchedule
-from .node_common import (declare_fleet, declare_scenario, declare_timing, diagnostics_msg,
-                          DropCounter, offer_live_state, read_only, resolve_topic, run_nodes,
-                          RunEnd, StateChannel, StepBuffer)
+from .node_common import (declare_command_delay, declare_fleet, declare_scenario,
+                          declare_timing, diagnostics_msg, DropCounter, offer_live_state,
+                          read_only, resolve_topic, run_nodes, RunEnd, StateChannel,
+                          StepBuffer)
 
 __all__ = ['AssignmentNode', 'main']
 
@@ -312,6 +313,7 @@ class AssignmentNode(Node):
         self.agent_timeout = timeouts['agent_timeout']
         self.plan_deadline = timeouts['plan_deadline']
         self.period = fleet.control_period
+        self.command_delay = declare_command_delay(self, self.period)
         self.pricing = Pricing(fleet.models, Mode.DIGITAL, self.period)
         self.pricing.prepare(fleet.agent_models, fleet.target_models,
                              sparse=True if self.backend == PlanBackend.SPARSE else None)
@@ -355,7 +357,8 @@ class AssignmentNode(Node):
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
         self.get_logger().info(f'live: policy {self.policy} ({self.backend}) over fleet '
                                f'{fleet.name!r}: {fleet.num_agents} agents, '
-                               f'{fleet.num_targets} targets')
+                               f'{fleet.num_targets} targets; command_delay '
+                               f'{self.command_delay:g} s')
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -377,7 +380,8 @@ class AssignmentNode(Node):
         except conv.ConversionError as err:
             self.drops.drop('bad_command', f'{name}: {err}')
             return
-        self.histories[agent].hold(t, u)
+        # Held from when it acts, as the controller that sent it assumes.
+        self.histories[agent].hold(t + self.command_delay, u)
 
     def _on_live_goal(self, target, name, channel, msg):
         try:

@@ -71,11 +71,16 @@ def _interrupt(signum, frame):
 
 def _live_sim_parameters(args) -> dict:
     """The sim's live-mode parameters the run's options set."""
-    chosen = {'state_rate': args.state_rate, 'command_latency': args.command_latency}
-    chosen = {name: float(value) for name, value in chosen.items() if value is not None}
-    if chosen and args.timing != Timing.LIVE:
-        raise ValueError(f'--{next(iter(chosen)).replace("_", "-")} needs --timing live')
-    return chosen
+    chosen = {name: _live_option(args, name) for name in ('state_rate', 'command_latency')}
+    return {name: float(value) for name, value in chosen.items() if value is not None}
+
+
+def _live_option(args, name: str):
+    """The value of the live-timing option ``name`` (None if not given)."""
+    value = getattr(args, name)
+    if value is not None and args.timing != Timing.LIVE:
+        raise ValueError(f'--{name.replace("_", "-")} needs --timing live')
+    return value
 
 
 def _parse_hosts(items) -> dict:
@@ -103,7 +108,8 @@ def _cmd_run(args) -> int:
                    executor=args.executor, command_timeout=args.command_timeout,
                    log_dir=args.log_dir, namespace=args.namespace, timing=args.timing,
                    markers=args.markers, sim_parameters=_live_sim_parameters(args),
-                   hosts=_parse_hosts(args.hosts), discovery_server=args.discovery_server)
+                   hosts=_parse_hosts(args.hosts), discovery_server=args.discovery_server,
+                   command_delay=_live_option(args, 'command_delay'))
     # Progress on stderr: with --json, stdout is the JSON alone.
     print(f'running {scenario.name}: {scenario.num_agents} agents, {scenario.num_targets} '
           f'targets, policy {args.policy}, {scenario.num_steps} steps at '
@@ -260,6 +266,9 @@ def main(argv=None) -> int:
                      'publishes (default: the control rate)')
     run.add_argument('--command-latency', type=float, help='live: delay (s) the sim '
                      'injects between a command arriving and its effect')
+    run.add_argument('--command-delay', type=float, help='live: the delay (s) the '
+                     'controllers compensate and the assignment assumes, from a tick to the '
+                     'world holding its command (default: one control period)')
     run.add_argument('--hosts', nargs='+', metavar='HOST:PROCS',
                      help='spread the graph over virtual hosts (network namespaces made for '
                           'the run; root): e.g. ground:sim,assignment robots:controllers')

@@ -45,10 +45,10 @@ from .core.kinds import Executor, Mode, Timing, values
 from .core.live import LiveController, NewestStates
 from .core.planning import check_plan, PlanError, Pricing
 from .core.run import plan_holds, positive_seconds_problem
-from .node_common import (command_frame, declare_fleet, declare_scenario, declare_timing,
-                          diagnostics_msg, DropCounter, offer_live_state, PublisherGate,
-                          read_only, resolve_topic, run_nodes, RunEnd, StateChannel, StepBuffer,
-                          subscribe_attributed)
+from .node_common import (command_frame, declare_command_delay, declare_fleet,
+                          declare_scenario, declare_timing, diagnostics_msg, DropCounter,
+                          offer_live_state, PublisherGate, read_only, resolve_topic, run_nodes,
+                          RunEnd, StateChannel, StepBuffer, subscribe_attributed)
 
 __all__ = ['ControllerNode', 'main', 'main_many']
 
@@ -294,14 +294,7 @@ class ControllerNode(Node):
         if problem:
             raise ValueError(problem)
         self.period = fleet.control_period
-        command_delay = self.declare_parameter(
-            'command_delay', -1.0,
-            read_only(description='s: expected time from a tick to the world holding its '
-                                  'command, compensated (core.live.LiveController); '
-                                  '< 0: one control period')).value
-        if not math.isfinite(command_delay):
-            raise ValueError(f'parameter command_delay must be finite, got {command_delay}')
-        self.command_delay = self.period if command_delay < 0 else command_delay
+        self.command_delay = declare_command_delay(self, self.period)
         self.drops = DropCounter(self.get_logger())
         self.newest = NewestStates()          # 'own' → (stamp, state)
         self.policy = LiveController(self.model, self.command_delay,

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import faulthandler
 import functools
+import math
 import os
 import signal
 import sys
@@ -81,6 +82,24 @@ def declare_timing(node) -> Timing:
     if timing not in values(Timing):
         raise ValueError(f'parameter timing must be one of {values(Timing)}, got {timing!r}')
     return Timing(timing)
+
+
+def declare_command_delay(node, period: float) -> float:
+    """Declare ``command_delay`` (read only, s); < 0 (the default) means one ``period``.
+
+    The time from a controller's tick to the world holding its command: the controllers
+    compensate it (:class:`core.live.LiveController`), and the assignment node carries
+    each agent's state under the commands it heard, each held from its stamp + this delay.
+    Give both nodes the same value.
+    """
+    command_delay = node.declare_parameter(
+        'command_delay', -1.0,
+        read_only(description='s: expected time from a tick to the world holding its '
+                              'command, compensated (core.live.LiveController); '
+                              '< 0: one control period')).value
+    if not math.isfinite(command_delay):
+        raise ValueError(f'parameter command_delay must be finite, got {command_delay}')
+    return period if command_delay < 0 else float(command_delay)
 
 
 def declare_fleet(node):

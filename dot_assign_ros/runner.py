@@ -199,6 +199,9 @@ class GraphRun:
         Also start ``markers_node`` (a MarkerArray on ``markers`` for RViz/Foxglove).
     sim_parameters : dict, optional
         Further ``-p name:=value`` parameters of the sim.
+    command_delay : float, optional
+        Live: the ``command_delay`` (s) of the controllers and of the assignment node,
+        both (default: theirs, one control period).
     bag : str or Path, optional
         Record every topic into this rosbag2 directory (a recorder process).
     bag_storage : {'mcap', 'sqlite3'}
@@ -236,7 +239,8 @@ class GraphRun:
                  command_timeout: float = 5.0, log_dir=None, extra_processes=None,
                  deferred=None, namespace: str = '', timing: str = Timing.LOCKSTEP,
                  markers: bool = False, sim_parameters: dict | None = None,
-                 hosts: dict | None = None, discovery_server: bool = False):
+                 hosts: dict | None = None, discovery_server: bool = False,
+                 command_delay: float | None = None):
         for name, value, kind in (('policy', policy, Policy), ('backend', backend, PlanBackend),
                                   ('timing', timing, Timing),
                                   ('executor', executor, Executor),
@@ -263,6 +267,13 @@ class GraphRun:
         self.timing = Timing(timing)
         self.markers = bool(markers)
         self.sim_parameters = dict(sim_parameters or {})
+        if command_delay is not None:
+            if self.timing != Timing.LIVE:
+                raise ValueError('command_delay is an option of live timing (timing=live)')
+            if not 0 <= command_delay < float('inf'):
+                raise ValueError(f'command_delay must be a finite number >= 0 s, got '
+                                 f'{command_delay}')
+        self.command_delay = command_delay
         self.bag = None if bag is None else Path(bag)
         self.bag_storage = Storage(bag_storage)
         self.backend = PlanBackend(backend)
@@ -347,6 +358,9 @@ class GraphRun:
         # Live: every node keeps the wall clock (the sim's states are stamped on it).
         sim_time = {} if self.timing == Timing.LIVE else {'use_sim_time': 'true'}
         timing, stay = {'timing': self.timing}, {'exit_when_done': 'false'}
+        tasking = dict(timing)                    # the assignment's and the controllers'
+        if self.command_delay is not None:
+            tasking['command_delay'] = float(self.command_delay)
 
         def node(module, *args, params, ros=ros):
             return py + [f'dot_assign_ros.{module}', *args] + ros + _ros_params(params)
@@ -356,14 +370,14 @@ class GraphRun:
                 'real_time': str(self.real_time).lower(),
                 'command_timeout': float(self.command_timeout), **self.sim_parameters}),
             'assignment': node('assignment_node', params={
-                **sim_time, **timing, 'policy': self.policy, 'backend': self.backend, **stay}),
+                **sim_time, **tasking, 'policy': self.policy, 'backend': self.backend, **stay}),
         }
         n, k = self.scenario.num_agents, self.controller_processes
         for p in range(k):
             commands[f'controllers_{p}'] = node(
                 'controller_node', '--agents', *[str(i) for i in range(p, n, k)],
                 '--executor', self.executor, '--namespace', self.namespace,
-                ros=['--ros-args', '--params-file', params], params={**stay, **timing})
+                ros=['--ros-args', '--params-file', params], params={**stay, **tasking})
         if self.markers:
             commands['markers'] = node('markers_node', params=stay)
         if self.bag is not None:

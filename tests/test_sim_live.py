@@ -11,6 +11,7 @@ world's cost to round-off, however finely the live world is integrated.
 
 from __future__ import annotations
 
+import math
 import os
 import subprocess
 import sys
@@ -379,7 +380,35 @@ def test_runner_starts_the_graph_live_with_markers(tmp_path):
     assert 'markers' not in lockstep and 'timing:=lockstep' in lockstep['sim']
 
 
-def test_cli_live_options_need_timing_live():
+def test_runner_runs_the_graph_live_with_one_command_delay(tmp_path, domain_id):
+    """A whole live run through the runner: the sim free-running, the tasking nodes on timers.
+
+    ``command_delay`` reaches the controllers and the assignment node alike (it is how
+    the assignment carries an agent's state under the commands it heard).
+    """
+    from dot_assign_ros.runner import GraphRun, RunStatus
+    sc = _scenario(n=3, duration=3.0)
+    with pytest.raises(ValueError, match='command_delay'):
+        GraphRun(sc, command_delay=0.02, log_dir=tmp_path)            # lockstep
+    with pytest.raises(ValueError, match='command_delay'):
+        GraphRun(sc, timing='live', command_delay=-0.1, log_dir=tmp_path)
+    run = GraphRun(sc, timing='live', command_delay=0.02, domain_id=domain_id,
+                   command_timeout=30.0, log_dir=tmp_path)
+    commands = run.commands()
+    for name in ('assignment', 'controllers_0'):
+        assert 'command_delay:=0.02' in commands[name], name
+    assert not any('command_delay' in arg for arg in commands['sim'])
+    result = run.run(timeout=300)
+    logs = {name: run.log_tail(name, 200) for name in run.processes}
+    assert result.status == RunStatus.SUCCEEDED, (result.message, logs)
+    assert set(result.exit_codes.values()) == {0}, (result.exit_codes, logs)
+    assert 'command_delay 0.02 s' in logs['assignment'], logs['assignment']
+    assert result.summary.plans >= 1 and math.isfinite(result.total_cost), result.summary
+    assert 'Traceback' not in ''.join(logs.values()), logs
+
+
+@pytest.mark.parametrize('option', ['--state-rate', '--command-delay'])
+def test_cli_live_options_need_timing_live(option):
     proc = subprocess.run([sys.executable, '-m', 'dot_assign_ros.cli', 'run', '--agents', '2',
-                           '--state-rate', '25'], capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 2 and '--state-rate needs --timing live' in proc.stderr, proc
+                           option, '0.05'], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and f'{option} needs --timing live' in proc.stderr, proc
