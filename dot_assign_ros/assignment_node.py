@@ -26,6 +26,7 @@ first heard appears, a returning agent rejoins; the service ``~/replan``
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 
@@ -328,6 +329,7 @@ class AssignmentNode(Node):
         self.plans_made = 0
         self.next_plan_id = 0
         self.missing_logged = False
+        self.quiet_until = -math.inf           # time.monotonic() of the next "no plan" warning
         self._create_outputs(fleet.agent_names)
         namespace = self.get_namespace()
         for kind, members in (('agent', fleet.agents), ('target', fleet.targets)):
@@ -423,6 +425,8 @@ class AssignmentNode(Node):
         if self.current is None and not forced:
             ready = roster.ready(now)
             if not ready:
+                if now >= roster.deadline:
+                    self._warn_nothing_to_plan(now)
                 return None
             # The first plan also waits (up to plan_deadline) for every agent's controller:
             # a world that starts at its first plan would otherwise run its agents
@@ -444,6 +448,20 @@ class AssignmentNode(Node):
         if not agents or not targets:
             return None
         return self._live_plan(now, agents, targets, reason)
+
+    def _warn_nothing_to_plan(self, now: float):
+        """Past plan_deadline with no agent or no target fresh: say why, every 5 s."""
+        if time.monotonic() < self.quiet_until:
+            return
+        self.quiet_until = time.monotonic() + 5.0
+        roster, fleet = self.roster, self.fleet
+        stamps = [stamp for stamp, _ in self.newest.states.values()]
+        newest = (f'the newest state is {now - max(stamps):.3f} s old' if stamps
+                  else 'no state heard at all')
+        self.get_logger().warning(
+            f'no plan past plan_deadline: {len(roster.active("agent"))}/{fleet.num_agents} '
+            f'agents and {len(roster.active("target"))}/{fleet.num_targets} targets heard '
+            f'within agent_timeout {self.agent_timeout} s ({newest})')
 
     def _missing_names(self) -> list:
         fleet, roster = self.fleet, self.roster

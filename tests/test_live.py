@@ -23,6 +23,7 @@ import signal
 import subprocess
 import sys
 import threading
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from dot_assign_ros import msg_conversions as conv
@@ -571,6 +572,23 @@ def _separation(world, plan, agents, targets):
         return {agents[i]: float(np.linalg.norm(world.x[agents[i]][:3]
                                                 - world.y[targets[j]][:3]))
                 for i, j in plan.assignment.items()}
+
+
+def test_no_plan_past_the_deadline_says_why(domain_id, tmp_path):
+    """A fleet nobody publishes: the assignment node keeps saying why it does not plan."""
+    agents, targets, goals = _world_setup()
+    fleet = _fleet_file(tmp_path, list(agents), goals)
+    procs = _start(domain_id, tmp_path, fleet, list(agents), '-p', 'plan_deadline:=1.0')
+    try:
+        said = 'no plan past plan_deadline: 0/3 agents and 0/3 targets heard within ' \
+               'agent_timeout 1.0 s (no state heard at all)'
+        deadline = time.monotonic() + 180          # imports take minutes at load 20
+        while said not in procs['assignment'].log.read_text():
+            assert time.monotonic() < deadline and procs['assignment'].poll() is None, \
+                _output(procs)
+            time.sleep(0.2)
+    finally:
+        _stop(procs)
 
 
 @pytest.mark.parametrize('flavour', ['default_qos', 'best_effort', 'sim_time'])
