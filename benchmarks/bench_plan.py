@@ -45,6 +45,7 @@ States follow the paper's distributions: an n-agent swarm is stacked from
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 from pathlib import Path
@@ -59,6 +60,8 @@ HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
+
+from dot_assign_ros.core.assignment import SPARSE_STARTS  # noqa: E402 (needs REPO on the path)
 
 MODELS = ('double_integrator', 'quadcopter')
 BACKENDS = ('pot', 'scipy')
@@ -113,7 +116,8 @@ def case_plan(model: str, n: int, backend: str, mode: str, repeats: int):
                peak_rss_mb=_rss_mb(), loadavg=os.getloadavg()))
 
 
-def case_sparse(model: str, n: int, mode: str, check: bool):
+def case_sparse(model: str, n: int, mode: str, check: bool, sparse_start: str = 'auto',
+                pricing_threads: int = 1):
     """Factors + certified sparse solve of the n×n plan; ``check``: the dense optimum too."""
     import numpy as np
     from dot_assign_ros.core.assignment import solve_assignment
@@ -127,7 +131,8 @@ def case_sparse(model: str, n: int, mode: str, check: bool):
     start, cpu = time.perf_counter(), time.process_time()
     cost = pricing.cost_factors([model] * n, x, [model] * n, y, g)
     factors = time.perf_counter() - start
-    result = solve_assignment(cost, backend='sparse')
+    result = solve_assignment(cost, backend='sparse', sparse_start=sparse_start,
+                              pricing_threads=pricing_threads)
     total = time.perf_counter() - start
     cert = result.certificate
     record = dict(plan_s=total, plan_cpu_s=time.process_time() - cpu, factors_s=factors,
@@ -140,7 +145,10 @@ def case_sparse(model: str, n: int, mode: str, check: bool):
                       worst_reduced_cost=cert.worst_reduced_cost, rounds=cert.rounds,
                       candidate_edges=cert.candidate_edges,
                       priced_share=cert.priced_pairs / (n * n), phases_s=cert.timings,
-                      violating_rows=[h['violating_rows'] for h in cert.history])
+                      violating_rows=[h['violating_rows'] for h in cert.history],
+                      start=cert.start, pricing_threads=pricing_threads,
+                      first_free_rows=cert.history[0]['free_rows_after_reduction'],
+                      first_solve_s=cert.history[0]['solve_s'])
     if check:
         dense = solve_assignment(cost.dense(), backend='scipy')
         record.update(scipy_objective=dense.objective,
@@ -410,35 +418,39 @@ SPARSE_TARGETS = {('double_integrator', 10000): (3.0, 512),
                   ('double_integrator', 100000): (120.0, 4096)}
 
 
-def bench_sparse(sizes, models, mode, timeout, log):
+def bench_sparse(sizes, models, mode, timeout, log, starts=('auto',), pricing_threads=1):
     rows = []
-    for model in models:
-        for n in sizes:
-            if model == 'quadcopter' and n > 10000:
-                continue
-            result = subprocess_case(dict(kind='sparse', model=model, n=n, mode=mode,
-                                          check=n <= 2000), timeout * max(1, n // 10000))
-            row = dict(model=model, n=n, backend='sparse', status=result['status'])
-            if result['records']:
-                row.update(result['records'][-1])
-            if result['status'] != 'ok':
-                row['detail'] = result.get('stderr') or 'timeout'
-            target = SPARSE_TARGETS.get((model, n))
-            if target is not None and 'plan_s' in row:
-                row['target_s'], row['target_rss_mb'] = target
-                row['meets_time_target'] = row['plan_s'] < target[0]
-                row['meets_memory_target'] = row['peak_rss_mb'] < target[1]
-            rows.append(row)
-            log(f'sparse {model} n={n}: {row["status"]} {_fmt(row.get("plan_s"))} s '
-                f'(CPU {_fmt(row.get("plan_cpu_s"))} s), gap {_fmt(row.get("gap_bound"))}')
+    for model, n, start in itertools.product(models, sizes, starts):
+        if model == 'quadcopter' and n > 10000:
+            continue
+        result = subprocess_case(dict(kind='sparse', model=model, n=n, mode=mode,
+                                      check=n <= 2000, sparse_start=start,
+                                      pricing_threads=pricing_threads),
+                                 timeout * max(1, n // 10000))
+        row = dict(model=model, n=n, backend='sparse', status=result['status'],
+                   requested_start=start)
+        if result['records']:
+            row.update(result['records'][-1])
+        if result['status'] != 'ok':
+            row['detail'] = result.get('stderr') or 'timeout'
+        target = SPARSE_TARGETS.get((model, n))
+        if target is not None and 'plan_s' in row:
+            row['target_s'], row['target_rss_mb'] = target
+            row['meets_time_target'] = row['plan_s'] < target[0]
+            row['meets_memory_target'] = row['peak_rss_mb'] < target[1]
+        rows.append(row)
+        log(f'sparse {model} n={n} start {start}: {row["status"]} '
+            f'{_fmt(row.get("plan_s"))} s '
+            f'(CPU {_fmt(row.get("plan_cpu_s"))} s), gap {_fmt(row.get("gap_bound"))}')
     return rows
 
 
 def table_sparse(rows) -> str:
-    lines = ['| model | n = m | status | factors (s) | solve (s) | plan (s) | plan CPU (s) | '
-             'peak RSS (MB) | rounds | violating rows per round | reduced costs computed | '
-             'gap bound (relative) | = scipy | target |',
-             '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|']
+    lines = ['| model | n = m | start | threads | status | factors (s) | solve (s) | plan (s) | '
+             'plan CPU (s) | peak RSS (MB) | first solve: free rows, s | rounds | '
+             'violating rows per round | reduced costs computed | gap bound (relative) | '
+             '= scipy | target | load |',
+             '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|']
     for r in rows:
         target = ''
         if 'target_s' in r:
@@ -449,11 +461,16 @@ def table_sparse(rows) -> str:
                 f'objective rel. diff {r["objective_rel_diff"]:.1g}')
         violating = ' → '.join(str(v) for v in r.get('violating_rows', []))
         share = f'{100 * r["priced_share"]:.1f} %' if 'priced_share' in r else '–'
-        lines.append(f'| {r["model"]} | {r["n"]} | {r["status"]} | {_fmt(r.get("factors_s"))} '
+        first = (f'{r["first_free_rows"]}, {_fmt(r["first_solve_s"])}'
+                 if 'first_free_rows' in r else '–')
+        load = _fmt(r['loadavg'][0], 2) if 'loadavg' in r else '–'
+        lines.append(f'| {r["model"]} | {r["n"]} | {r.get("start", r.get("requested_start"))} '
+                     f'| {r.get("pricing_threads", "–")} | {r["status"]} '
+                     f'| {_fmt(r.get("factors_s"))} '
                      f'| {_fmt(r.get("solve_s"))} | {_fmt(r.get("plan_s"))} | '
                      f'{_fmt(r.get("plan_cpu_s"))} | {_fmt(r.get("peak_rss_mb"), 4)} | '
-                     f'{r.get("rounds", "–")} | {violating} | {share} | '
-                     f'{_fmt(r.get("relative_gap_bound"), 2)} | {same} | {target} |')
+                     f'{first} | {r.get("rounds", "–")} | {violating} | {share} | '
+                     f'{_fmt(r.get("relative_gap_bound"), 2)} | {same} | {target} | {load} |')
     return '\n'.join(lines)
 
 
@@ -673,6 +690,10 @@ def main(argv=None) -> int:
     parser.add_argument('--timeout', type=float, default=300.0, help='per plan case (s)')
     parser.add_argument('--sparse-sizes', type=int, nargs='+', default=None,
                         help='n = m for the sparse section (default 100 1000 10000 100000)')
+    parser.add_argument('--sparse-start', nargs='+', choices=SPARSE_STARTS, default=['auto'],
+                        help="the sparse solver's first column duals (one case per start)")
+    parser.add_argument('--pricing-threads', type=int, default=1,
+                        help="threads of the sparse solver's pricing pass")
     parser.add_argument('--sections', nargs='+',
                         choices=('plan', 'write', 'naive', 'threads', 'numitermax',
                                  'reduce', 'sparse'),
@@ -740,7 +761,8 @@ def main(argv=None) -> int:
     if 'sparse' in args.sections:
         sparse_sizes = args.sparse_sizes or ([100, 1000] if args.quick
                                              else [100, 1000, 10000, 100000])
-        report['sparse'] = bench_sparse(sparse_sizes, args.models, args.mode, timeout, log)
+        report['sparse'] = bench_sparse(sparse_sizes, args.models, args.mode, timeout, log,
+                                        args.sparse_start, args.pricing_threads)
         tables.append(('Certified sparse plan (factors + solve)',
                        table_sparse(report['sparse'])))
         save()

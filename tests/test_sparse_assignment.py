@@ -94,8 +94,9 @@ def test_mixed_swarm_blocks_match_the_dense_matrix_and_scipy():
     check_certificate(result, C)
 
 
+@pytest.mark.parametrize('start', ['multiscale', 'column_term'])
 @pytest.mark.parametrize('case', ['integer ties', 'duplicated agents', 'all identical'])
-def test_ties_and_duplicates(case):
+def test_ties_and_duplicates(case, start):
     rng = np.random.default_rng(5)
     n = 150
     if case == 'integer ties':
@@ -112,18 +113,21 @@ def test_ties_and_duplicates(case):
         a, b = np.zeros(n), np.zeros(n)
     cost = LowRankCost.single(a, b, X, W)
     C = cost.dense()
-    result = solve_assignment(cost, backend='sparse')
+    result = solve_assignment(cost, backend='sparse', sparse_start=start)
+    assert result.certificate.start == start
     assert result.objective == pytest.approx(scipy_objective(C), rel=1e-12, abs=1e-9)
     check_certificate(result, C)
 
 
-@pytest.mark.parametrize('fallback', ['pot', 'scipy'])
-def test_round_limit_falls_back_to_a_dense_solver(fallback):
+@pytest.mark.parametrize('fallback, start', [('pot', 'column_term'), ('scipy', 'column_term'),
+                                             ('pot', 'multiscale')])
+def test_round_limit_falls_back_to_a_dense_solver(fallback, start):
     cost = random_cost(300, 300, seed=600)
     C = cost.dense()
-    first = solve_assignment(cost, backend='sparse')
+    first = solve_assignment(cost, backend='sparse', sparse_start=start)
     assert first.certificate.rounds > 1          # so one round cannot certify it
-    result = solve_assignment(cost, backend='sparse', max_rounds=1, fallback=fallback)
+    result = solve_assignment(cost, backend='sparse', max_rounds=1, fallback=fallback,
+                              sparse_start=start)
     assert result.backend == f'sparse→{fallback}' and result.certificate is None
     assert result.objective == pytest.approx(scipy_objective(C), rel=1e-12)
 
@@ -172,6 +176,10 @@ def test_bad_inputs_are_named():
         LowRankCost((3, 4), [block])
     with pytest.raises(AssignmentError, match='fallback must be one of'):
         solve_assignment(random_cost(3, 3), backend='sparse', fallback='gurobi')
+    with pytest.raises(AssignmentError, match="sparse_start must be one of .*, got 'coarse'"):
+        solve_assignment(random_cost(3, 3), backend='sparse', sparse_start='coarse')
+    with pytest.raises(AssignmentError, match=r'pricing_threads must be an integer ≥ 1, got 0'):
+        solve_assignment(random_cost(3, 3), backend='sparse', pricing_threads=0)
 
 
 def test_distance_factors_are_the_squared_distance_matrix():
@@ -309,3 +317,61 @@ def test_candidate_graph_grows_with_the_factor_dimension():
         check_certificate(result, C)
         first_round[neighbours] = result.certificate.history[0]['violating_rows']
     assert first_round[None] < first_round[8] / 2, first_round
+
+
+def quadcopter_factors(n, seed):
+    sc = builtin_scenario('quadcopter', n, seed=seed)
+    pricing = Pricing(sc.models, 'digital', sc.control_period)
+    return pricing.cost_factors(sc.agent_models, sc.agent_states, sc.target_models,
+                                sc.target_states, sc.target_goals)
+
+
+def test_multiscale_start_is_used_and_reaches_the_plain_starts_optimum(monkeypatch):
+    """'auto' starts a 12-dimensional square block multi-scale: same certified optimum.
+
+    With MULTISCALE_SMALLEST lowered, the coarse level is itself solved multi-scale (two
+    levels). The start only changes the route: the objective equals scipy's either way.
+    """
+    cost = quadcopter_factors(600, seed=9)
+    C = cost.dense()
+    optimum = scipy_objective(C)
+    plain = solve_assignment(cost, backend='sparse', sparse_start='column_term')
+    assert plain.certificate.start == 'column_term'
+    results = {'auto': solve_assignment(cost, backend='sparse')}
+    monkeypatch.setattr(assignment, 'MULTISCALE_SMALLEST', 16)
+    results['two levels'] = solve_assignment(cost, backend='sparse', sparse_start='multiscale')
+    for result in [plain, *results.values()]:
+        assert result.objective == pytest.approx(optimum, rel=1e-12)
+        check_certificate(result, C)
+    for result in results.values():
+        assert result.certificate.start == 'multiscale'
+        assert result.certificate.timings['start'] > 0.0
+        np.testing.assert_array_equal(result.agent_to_target, plain.agent_to_target)
+    # whether it pays is measured in benchmarks/bench_plan.py (--sparse-start)
+
+
+def test_multiscale_falls_back_to_the_column_term_where_it_does_not_apply():
+    """n ≠ m, several blocks, or a 6-dimensional block under 'auto': the column-term start."""
+    for cost, start in [(random_cost(300, 300, d=6), 'auto'),
+                        (random_cost(300, 300, d=12), 'auto'),
+                        (random_cost(200, 300, d=12), 'multiscale'),
+                        (random_cost(400, 150, d=12), 'multiscale')]:
+        result = solve_assignment(cost, backend='sparse', sparse_start=start)
+        expected = ('zero' if cost.shape[0] < cost.shape[1] else
+                    'multiscale' if cost.blocks[0].X.shape[1] == 12 and cost.shape[0]
+                    == cost.shape[1] else 'column_term')
+        assert result.certificate.start == expected, (cost.shape, start)
+        assert result.objective == pytest.approx(scipy_objective(cost.dense()), rel=1e-12)
+
+
+def test_pricing_on_two_threads_gives_the_one_thread_result():
+    """Row blocks priced on two threads: the same rounds, pairs, duals and optimum."""
+    cost = quadcopter_factors(600, seed=10)
+    one = solve_assignment(cost, backend='sparse')
+    two = solve_assignment(cost, backend='sparse', pricing_threads=2)
+    assert one.objective == two.objective
+    np.testing.assert_array_equal(one.agent_to_target, two.agent_to_target)
+    np.testing.assert_array_equal(one.certificate.column_duals, two.certificate.column_duals)
+    assert ([h['priced_pairs'] for h in one.certificate.history]
+            == [h['priced_pairs'] for h in two.certificate.history])
+    check_certificate(two, cost.dense())

@@ -13,9 +13,10 @@
   computed from the factors row by column cluster (the n × m matrix is never
   stored), skipping the clusters that a distance bound proves non-negative.
 
-All kernels run on one thread: a node shares the cores with the rest of the graph, and
-with the machine busy, OpenMP's spinning threads cost the pricing 4x its CPU time
-(DI 10⁴: 9.2 s of CPU with two threads against 2.1 s with one, at load 15).
+All kernels run on the calling thread; :func:`price_rows` releases the GIL, so the
+solver may price row blocks on several Python threads (``pricing_threads``). No numba
+threading layer is used: with the machine busy, OpenMP's spinning threads cost the pricing
+4x its CPU time (DI 10⁴: 9.2 s of CPU with two threads against 2.1 s with one, at load 15).
 All kernels are compiled on first use and cached on disk (``cache=True``);
 :func:`warm_up` compiles or loads them on tiny inputs.
 """
@@ -221,7 +222,7 @@ def shortest_augmenting_paths(indptr, indices, costs, u, v, col4row, row4col):
     return -1
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=True, nogil=True)
 def price_rows(X, alpha, W, beta, P, A, col_starts, centres, radii, slopes, offsets,
                margin, kept_cols, kept_vals, rest, shift):
     """Reduced costs r_ij = α_i + β_j + x_i·w_j of every pair, by column clusters.

@@ -119,12 +119,16 @@ class Certificate:
     certified : bool
         gap_bound ≤ 1e-9 · max(1, Σ |c_iσ(i)|).
     timings : dict of str → float
-        Wall time (s) per phase: candidates, solve, pricing.
+        Wall time (s) per phase: candidates, start (the multi-scale coarse solve), solve,
+        pricing.
     row_duals, column_duals : arrays (n,), (m,)
         u and v (v ≤ 0 when n < m), for an independent check.
     history : list of dict
         Per round: violating_rows, priced_rows, priced_pairs, candidate_edges,
-        worst_reduced_cost.
+        worst_reduced_cost, solve_s (that round's augmenting-path time); round 1 also
+        free_rows_after_reduction.
+    start : str
+        The first solve's column duals: 'multiscale', 'column_term' or 'zero' (n < m).
     """
 
     dual_objective: float
@@ -139,6 +143,7 @@ class Certificate:
     row_duals: np.ndarray
     column_duals: np.ndarray
     history: tuple = ()
+    start: str = 'column_term'
 
 
 @dataclass(frozen=True)
@@ -361,7 +366,8 @@ def _dense_solve(C: np.ndarray, backend: str, num_iter_max: int | None):
 
 
 def solve_assignment(C, backend: str = 'pot', num_iter_max: int | None = None,
-                     max_rounds: int = 30, fallback: str = 'pot') -> Assignment:
+                     max_rounds: int = 30, fallback: str = 'pot',
+                     sparse_start: str = 'auto', pricing_threads: int = 1) -> Assignment:
     """Optimal assignment for an n × m cost (agents × targets).
 
     Parameters
@@ -383,6 +389,12 @@ def solve_assignment(C, backend: str = 'pot', num_iter_max: int | None = None,
         Sparse solver: pricing rounds before the dense fallback.
     fallback : {'pot', 'scipy'}
         Sparse solver: the dense solver used when no certificate is reached.
+    sparse_start : {'auto', 'multiscale', 'column_term'}
+        Sparse solver: the first solve's column duals (speed only; the optimum and its
+        certificate do not depend on it); see SPARSE_STARTS.
+    pricing_threads : int
+        Sparse solver: Python threads pricing row blocks (the kernel releases the GIL);
+        1 by default, as a node shares the cores with the rest of the graph.
     """
     if backend not in PLAN_BACKENDS:
         raise AssignmentError(f'backend must be one of {PLAN_BACKENDS}, got {backend!r}')
@@ -396,7 +408,8 @@ def solve_assignment(C, backend: str = 'pot', num_iter_max: int | None = None,
         if not factored:
             raise AssignmentError('backend sparse needs the cost as a LowRankCost '
                                   '(factors), got a dense array')
-        return _solve_sparse(C, max_rounds, fallback, num_iter_max)
+        return _solve_sparse(C, max_rounds, fallback, num_iter_max, start=sparse_start,
+                             threads=pricing_threads)
     if factored:
         C = _dense_of(C)
     agent_to_target, elapsed = _dense_solve(C, backend, num_iter_max)
@@ -501,7 +514,7 @@ class _BlockPricer:
     def __init__(self, block: CostBlock):
         self.block = block
         self.p, self.q, f, g = _matching_coordinates(block.X, block.W)
-        self.row_order, _ = _clusters(self.p, self.ROW_LEAF)   # locality of W tiles
+        self.row_order, self.row_starts = _clusters(self.p, self.ROW_LEAF)  # W tile locality
         self.col_order, self.col_starts = _clusters(self.q, self.COL_LEAF)
         self.rows = block.rows[self.row_order]
         self.cols = block.cols[self.col_order]
@@ -538,19 +551,36 @@ class _BlockPricer:
         self.kept_vals = np.full((k, per_row), np.inf)
         self.rest = np.full(k, -np.inf)
 
-    def price(self, u, v, tolerance, shift):
+    def price(self, u, v, tolerance, shift, threads=1):
         """Row minima (n_block,), violating edges, pairs computed and rows priced in full.
 
         The minima are in block row order; ``shift`` (n,) is each row's rise of u since its
-        last pricing (v only fell meanwhile).
+        last pricing (v only fell meanwhile). ``threads`` > 1 prices that many contiguous
+        row blocks on Python threads (the kernel releases the GIL).
         """
         from . import _lap_kernels as kernels
         ur, vc = u[self.rows], v[self.cols]
         slopes, offsets = self._bounds(self.B - vc)
-        row_min, computed, full = kernels.price_rows(
-            self.X, self.a - ur, self.W, self.b - vc, self.P, self.A - ur, self.col_starts,
-            self.centres, self.radii, slopes, offsets, 10 * tolerance, self.kept_cols,
-            self.kept_vals, self.rest, shift[self.rows])
+        alpha, A, beta, row_shift = self.a - ur, self.A - ur, self.b - vc, shift[self.rows]
+
+        def rows_between(lo, hi):
+            return kernels.price_rows(
+                self.X[lo:hi], alpha[lo:hi], self.W, beta, self.P[lo:hi], A[lo:hi],
+                self.col_starts, self.centres, self.radii, slopes, offsets, 10 * tolerance,
+                self.kept_cols[lo:hi], self.kept_vals[lo:hi], self.rest[lo:hi],
+                row_shift[lo:hi])
+
+        k = len(self.rows)
+        if threads <= 1 or k < 2 * threads:
+            row_min, computed, full = rows_between(0, k)
+        else:
+            from concurrent.futures import ThreadPoolExecutor
+            edges = np.linspace(0, k, threads + 1).astype(int)
+            with ThreadPoolExecutor(threads) as pool:
+                parts = list(pool.map(rows_between, edges[:-1], edges[1:]))
+            row_min = np.concatenate([part[0] for part in parts])
+            computed = sum(part[1] for part in parts)
+            full = sum(part[2] for part in parts)
         here, slot = np.nonzero(self.kept_vals < -tolerance)
         return (row_min, self.rows[here], self.cols[self.kept_cols[here, slot]], int(computed),
                 int(full))
@@ -591,7 +621,7 @@ def _graph(cost: LowRankCost, rows, cols):
     return indptr, c.astype(np.int64), cost.entries(r, c)
 
 
-def _price(pricers, u, v, tolerance, shift):
+def _price(pricers, u, v, tolerance, shift, threads):
     """Row bounds (n,), the violating edges, pairs computed and rows priced in full.
 
     The bounds are lower bounds of min_j c_ij − u_i − v_j.
@@ -599,7 +629,7 @@ def _price(pricers, u, v, tolerance, shift):
     row_low = np.full(len(u), np.inf)
     add_rows, add_cols, computed, full = [], [], 0, 0
     for pricer in pricers:
-        low, r, c, count, rows_full = pricer.price(u, v, tolerance, shift)
+        low, r, c, count, rows_full = pricer.price(u, v, tolerance, shift, threads)
         np.minimum.at(row_low, pricer.rows, low)
         add_rows.append(r)
         add_cols.append(c)
@@ -642,6 +672,73 @@ def _start_column_duals(cost: LowRankCost, pricers) -> np.ndarray:
     return v
 
 
+#: Points per cell from one level of the multi-scale start to the next coarser one, and
+#: the size below which a level starts from its column term instead of a coarser level
+#: (quadcopter 10⁴, CPU: leaf 8 left 604 free rows after the row reduction and took 0.6 s
+#: + 1.5 s of augmenting paths, leaf 4 318 rows and 1.3 s + 1.1 s; the column term 1630
+#: rows and 4.8 s of augmenting paths).
+MULTISCALE_LEAF, MULTISCALE_SMALLEST = 8, 1000
+
+
+def _multiscale_column_duals(pricer: '_BlockPricer', neighbours: int) -> np.ndarray:
+    """Start column duals (m,) of one n = m block, in the block's column order.
+
+    The rows' and the columns' matching points are split into k-d cells of ≤ 8 points (the
+    same number of cells on both sides); the cells' centres p̄_I, q̄_J are matched as an
+    assignment with cost ½‖p̄_I − q̄_J‖² (cell sizes differ by at most one: a start
+    needs no exact masses), solved by this sparse solver on its candidate graph only (no
+    pricing: the coarse duals need not be optimal), itself multi-scale down to
+    MULTISCALE_SMALLEST cells. A dual of ½‖p − q‖² has gradient q − p*(q) (p* the matched agent
+    point), so column j of cell J starts at v_j = B_j + V_J + (q̄_J − p̄_σ⁻¹(J))·(q_j − q̄_J)
+    (after Schmitzer, arXiv:1510.05466). Only the starting point of the fine solve, never
+    its answer.
+    """
+    row_order, row_starts = _clusters(pricer.p, MULTISCALE_LEAF)
+    col_order, col_starts = _clusters(pricer.q, MULTISCALE_LEAF)
+    row_centres, _ = _centres(pricer.p[row_order], row_starts)
+    col_centres, _ = _centres(pricer.q[col_order], col_starts)
+    coarse = LowRankCost.single(0.5 * np.einsum('ke,ke->k', row_centres, row_centres),
+                                0.5 * np.einsum('ke,ke->k', col_centres, col_centres),
+                                row_centres, -col_centres)
+    level = 'multiscale' if len(col_centres) >= MULTISCALE_SMALLEST else 'column_term'
+    solve = _sparse_core(coarse, 1, neighbours, 8, level, price=False)
+    sources = np.empty_like(col_centres)
+    sources[solve.col4row] = row_centres
+    sizes = np.diff(col_starts)
+    owner = np.repeat(np.arange(len(sizes)), sizes)
+    offsets = pricer.q[col_order] - col_centres[owner]
+    potential = np.empty(len(col_order))
+    potential[col_order] = solve.v[owner] + np.einsum(
+        'je,je->j', (col_centres - sources)[owner], offsets)
+    start = np.empty(len(col_order))
+    start[pricer.col_order] = pricer.B
+    return start + potential
+
+
+#: The first fine solve's column duals: 'multiscale' (:func:`_multiscale_column_duals`;
+#: one square block, else 'column_term'), 'column_term' (B_j) or 'auto': multi-scale when
+#: the factors have ≥ MULTISCALE_DIMENSION dimensions. Measured at 10⁴ (CPU, first solve):
+#: quadcopter (d = 12) 1630 → 604 free rows after the row reduction and 4.8 s → 0.6 s +
+#: 1.5 s; double integrator (d = 6) 198 → 718 rows and 1.1 s → 0.45 s + 1.6 s (there the
+#: column term alone is the better start).
+SPARSE_STARTS = ('auto', 'multiscale', 'column_term')
+MULTISCALE_DIMENSION = 12
+
+
+def _first_column_duals(cost: LowRankCost, pricers, start: str, neighbours: int):
+    """The start's column duals (m,) and the start actually used."""
+    n, m = cost.shape
+    if start == 'auto':
+        start = ('multiscale' if cost.blocks[0].X.shape[1] >= MULTISCALE_DIMENSION
+                 else 'column_term')
+    if (start == 'multiscale' and len(pricers) == 1 and n == m
+            and n >= MULTISCALE_LEAF * MULTISCALE_LEAF):
+        v = np.empty(m)
+        v[pricers[0].block.cols] = _multiscale_column_duals(pricers[0], neighbours)
+        return v, 'multiscale'
+    return _start_column_duals(cost, pricers), 'column_term'
+
+
 @dataclass
 class _SparseSolve:
     col4row: np.ndarray
@@ -655,18 +752,22 @@ class _SparseSolve:
     timings: dict
     converged: bool
     history: list
+    start: str
 
 
 def _sparse_core(cost: LowRankCost, max_rounds: int, neighbours: int,
-                 per_row: int) -> _SparseSolve:
+                 per_row: int, start: str, price: bool = True,
+                 threads: int = 1) -> _SparseSolve:
+    """The sparse solve; ``price=False``: the first solve only (no pricing, no certificate)."""
     from . import _lap_kernels as kernels
     n, m = cost.shape
     square = n == m
-    timings = {'candidates': 0.0, 'solve': 0.0, 'pricing': 0.0}
-    start = time.perf_counter()
+    timings = {'candidates': 0.0, 'start': 0.0, 'solve': 0.0, 'pricing': 0.0}
+    tick = time.perf_counter()
     pricers = [_BlockPricer(block) for block in cost.blocks]
     rows, cols = _initial_candidates(cost, pricers, neighbours)
-    timings['candidates'] = time.perf_counter() - start
+    timings['candidates'] = time.perf_counter() - tick
+    used = 'zero'
     tolerance = 1e-12 * cost.scale()
     u = v = col4row = row4col = priced_u = None
     priced_pairs = 0
@@ -676,8 +777,15 @@ def _sparse_core(cost: LowRankCost, max_rounds: int, neighbours: int,
         tick = time.perf_counter()
         indptr, indices, costs = _graph(cost, rows, cols)
         if u is None or not square:          # n < m: a cold start keeps v = 0 on free columns
-            start_v = _start_column_duals(cost, pricers) if square else np.zeros(m)
+            start_v = np.zeros(m)
+            if square:
+                coarse = time.perf_counter()
+                start_v, used = _first_column_duals(cost, pricers, start, neighbours)
+                timings['start'] = time.perf_counter() - coarse
+                tick += timings['start']
             u, v, col4row, row4col = _greedy_start(indptr, indices, costs, n, start_v)
+            if rounds == 1:
+                history_first = {'free_rows_after_reduction': int((col4row < 0).sum())}
         else:
             kernels.augmenting_row_reduction(indptr, indices, costs, u, v, col4row, row4col,
                                              ROW_REDUCTION_STEPS * n)
@@ -688,18 +796,24 @@ def _sparse_core(cost: LowRankCost, max_rounds: int, neighbours: int,
                                   'in the candidate graph')
         tock = time.perf_counter()
         timings['solve'] += tock - tick
+        if not price:
+            worst = -np.inf
+            break
         if priced_u is None:                 # n < m: the cold start may raise v
             for pricer in pricers:
                 pricer.reset(per_row)
             shift = np.zeros(n)
         else:
             shift = u - priced_u
-        row_low, add_rows, add_cols, computed, full = _price(pricers, u, v, tolerance, shift)
+        row_low, add_rows, add_cols, computed, full = _price(pricers, u, v, tolerance, shift,
+                                                             threads)
         priced_u = u.copy() if square else None
         worst = float(row_low.min())
         priced_pairs += computed
         timings['pricing'] += time.perf_counter() - tock
-        history.append({'violating_rows': int(len(np.unique(add_rows))),
+        history.append({**(history_first if rounds == 1 else {}),
+                        'solve_s': tock - tick,
+                        'violating_rows': int(len(np.unique(add_rows))),
                         'priced_rows': full, 'priced_pairs': computed,
                         'candidate_edges': int(len(indices)), 'worst_reduced_cost': worst})
         if worst >= -tolerance:
@@ -713,7 +827,7 @@ def _sparse_core(cost: LowRankCost, max_rounds: int, neighbours: int,
     return _SparseSolve(col4row=col4row, u=u, v=v, worst=worst, rounds=rounds,
                         candidate_edges=int(len(indices)), priced_pairs=priced_pairs,
                         tolerance=tolerance, timings=timings, converged=converged,
-                        history=history)
+                        history=history, start=used)
 
 
 def balanced_square(cost: LowRankCost):
@@ -759,20 +873,24 @@ def _candidate_neighbours(cost: LowRankCost) -> int:
 
 def _solve_sparse(cost: LowRankCost, max_rounds: int, fallback: str,
                   num_iter_max: int | None, neighbours: int | None = None,
-                  per_row: int = 8) -> Assignment:
+                  per_row: int = 8, start: str = 'auto', threads: int = 1) -> Assignment:
     if fallback not in BACKENDS:
         raise AssignmentError(f'fallback must be one of {BACKENDS}, got {fallback!r}')
+    if start not in SPARSE_STARTS:
+        raise AssignmentError(f'sparse_start must be one of {SPARSE_STARTS}, got {start!r}')
     n, m = cost.shape
     if neighbours is None:
         neighbours = _candidate_neighbours(cost)
-    start = time.perf_counter()
+    began = time.perf_counter()
     square, columns = (cost, np.arange(m)) if n <= m else balanced_square(cost)
-    solve = _sparse_core(square, max_rounds, neighbours, per_row)
+    if int(threads) != threads or threads < 1:
+        raise AssignmentError(f'pricing_threads must be an integer ≥ 1, got {threads!r}')
+    solve = _sparse_core(square, max_rounds, neighbours, per_row, start, threads=int(threads))
     if not solve.converged:
         agent_to_target, dense_time = _dense_solve(_dense_of(cost), fallback, num_iter_max)
         return _result(agent_to_target, m,
                        float(cost.entries(np.arange(n), agent_to_target).sum()),
-                       f'sparse→{fallback}', time.perf_counter() - start)
+                       f'sparse→{fallback}', time.perf_counter() - began)
     u, v, worst = solve.u, solve.v, solve.worst
     rows = len(u)
     matched = square.entries(np.arange(rows), solve.col4row)
@@ -787,8 +905,9 @@ def _solve_sparse(cost: LowRankCost, max_rounds: int, fallback: str,
         candidate_edges=solve.candidate_edges, priced_pairs=solve.priced_pairs,
         tolerance=solve.tolerance,
         certified=bool(gap <= 1e-9 * max(1.0, float(np.abs(matched).sum()))),
-        timings=solve.timings, row_duals=u, column_duals=v, history=tuple(solve.history))
-    return _result(agent_to_target, m, objective, 'sparse', time.perf_counter() - start,
+        timings=solve.timings, row_duals=u, column_duals=v, history=tuple(solve.history),
+        start=solve.start)
+    return _result(agent_to_target, m, objective, 'sparse', time.perf_counter() - began,
                    certificate)
 
 
