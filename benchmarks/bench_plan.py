@@ -769,7 +769,8 @@ def main(argv=None) -> int:
         drawn = report
         if 'plan' not in report and args.dense_rows:
             drawn = dict(report, plan=json.loads(Path(args.dense_rows).read_text())['plan'])
-        figure_scaling(drawn, out.parent / 'plan_scaling.png')
+        if len(sparse_sizes) > 1:        # a single-size comparison leaves the figure alone
+            figure_scaling(drawn, out.parent / 'plan_scaling.png')
     if 'reduce' in args.sections:
         report['reduce'] = bench_reduce([1000] if args.quick else [1000, 5000], args.models,
                                         args.backends, timeout, log)
