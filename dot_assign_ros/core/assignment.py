@@ -514,7 +514,7 @@ class _BlockPricer:
     def __init__(self, block: CostBlock):
         self.block = block
         self.p, self.q, f, g = _matching_coordinates(block.X, block.W)
-        self.row_order, self.row_starts = _clusters(self.p, self.ROW_LEAF)  # W tile locality
+        self.row_order, _ = _clusters(self.p, self.ROW_LEAF)   # locality of W tiles
         self.col_order, self.col_starts = _clusters(self.q, self.COL_LEAF)
         self.rows = block.rows[self.row_order]
         self.cols = block.cols[self.col_order]
