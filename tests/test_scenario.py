@@ -128,8 +128,7 @@ def _states(shape, where=None, value=np.nan):
                   'di_heavy': {'base': 'double_integrator', 'R': [[0.0] * 3] * 3}}),
      r'models: di_heavy\.R must be positive definite'),
     (dict(models={'double_integrator': 'double_integrator', 'di_heavy': 'quadcopter'}),
-     r'different state and input dimensions \[\(6, 3\), \(12, 4\)\] are not yet supported '
-     r'in the simulator and node graph'),
+     r"agent_states\[1\] has 6 values; model 'di_heavy' has 12 states"),
     (dict(colour='red'), r"unknown scenario fields \['colour'\]"),
     (dict(agent_states=_states((4, 6)), target_goals=[[0.0, 0, 0, 1.0, 0, 0]] * 3),
      r'target_goals\[0\].*not a rest state'),

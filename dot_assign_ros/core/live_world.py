@@ -243,10 +243,12 @@ class LiveRun:
         x, y = world.x.copy(), world.y.copy()
         for name, (Phi, Gamma) in maps[0].items():
             rows = [i for i, m in enumerate(world.agent_models) if m == name]
-            x[rows] = world.x[rows] @ Phi.T + self.held[rows] @ Gamma.T
+            d, du = Gamma.shape
+            x[rows, :d] = world.x[rows, :d] @ Phi.T + self.held[rows, :du] @ Gamma.T
         for name, E in maps[1].items():
             cols = [j for j, m in enumerate(world.target_models) if m == name]
-            y[cols] = world.goals[cols] + (world.y[cols] - world.goals[cols]) @ E.T
+            d = len(E)
+            y[cols, :d] = world.goals[cols, :d] + (world.y[cols, :d] - world.goals[cols, :d]) @ E.T
         return x, y
 
     def published(self, entities) -> list:
@@ -281,8 +283,9 @@ class LiveRun:
             if j >= 0 and world.target_status[j] == EntityStatus.ACTIVE:
                 # The cost-to-go of the controllers' own (control-period) design.
                 lqt = self.control_pricing.pair(world.agent_models[i], world.target_models[j])
-                remaining += float(lqt.pair_costs(world.x[[i]], world.y[[j]],
-                                                  world.goals[[j]]).sum())
+                da, dt = lqt.agent_model.state_dim, lqt.target_model.state_dim
+                remaining += float(lqt.pair_costs(world.x[[i], :da], world.y[[j], :dt],
+                                                  world.goals[[j], :dt]).sum())
         steps = int(round(world.time / sc.control_period))
         return RunSummary.of_world(
             sc, world, ledger, self.optimum, self.lost, self.removed,

@@ -126,9 +126,10 @@ class Pricing:
         ----------
         agent_models : sequence of str (n,)
         agent_states : array (n, d) or dict of str → array (n_a, d_a)
-            One array when every agent model has the same state dimension; or one
-            array per model class, whose rows are that class's agents in the order
-            they appear in ``agent_models``.
+            One array (for models of different state dimensions, rows zero-padded to
+            the largest, as :class:`Scenario` holds them); or one array per model
+            class, whose rows are that class's agents in the order they appear in
+            ``agent_models``.
         target_models : sequence of str (m,)
         target_states, goals : array (m, d) or dict of str → array (m_t, d_t)
             Likewise, per target model class.
@@ -195,15 +196,36 @@ class Pricing:
                 arrays = {c: self._rows(f'{field_name}[{c!r}]', c, value[c], len(rows[c]))
                           for c in classes}
             else:
-                dims = {self.models[c].state_dim for c in classes}
-                if len(dims) > 1:
-                    raise ModelError(f'{field_name}: models of state dimensions {sorted(dims)}'
-                                     ' need one array per model (a dict of model → states)')
-                whole = self._rows(field_name, classes[0], value, len(names))
-                arrays = {c: whole[rows[c]] if len(classes) > 1 else whole for c in classes}
+                dims = {c: self.models[c].state_dim for c in classes}
+                width = np.shape(value)[-1] if np.ndim(value) == 2 else 0
+                if len(set(dims.values())) > 1 or width > max(dims.values()):
+                    arrays = self._padded(field_name, value, rows, dims)
+                else:
+                    whole = self._rows(field_name, classes[0], value, len(names))
+                    arrays = {c: whole[rows[c]] if len(classes) > 1 else whole
+                              for c in classes}
             for c in classes:
                 out[c].append(arrays[c])
         return {c: tuple(v) for c, v in out.items()}
+
+    def _padded(self, field_name: str, value, rows: dict, dims: dict) -> dict:
+        """Per-class arrays cut out of one array of zero-padded rows (a mixed swarm's).
+
+        The array may be wider than every class present (the active part of a swarm).
+        """
+        whole = np.asarray(value, dtype=float)
+        count = sum(len(r) for r in rows.values())
+        if whole.ndim != 2 or len(whole) != count or whole.shape[1] < max(dims.values()):
+            raise ModelError(f'{field_name}: models of state dimensions '
+                             f'{sorted(set(dims.values()))} need one array per model (a dict '
+                             f'of model → states) or {count} zero-padded rows, got '
+                             f'{whole.shape}')
+        for c, r in rows.items():
+            if np.any(whole[r, dims[c]:]):
+                raise ModelError(f'{field_name}: rows of model {c!r} ({dims[c]} states) have '
+                                 f'nonzero values beyond column {dims[c] - 1}')
+        return {c: self._rows(f'{field_name}[{c!r}]', c, whole[r, :dims[c]], len(r))
+                for c, r in rows.items()}
 
     def _rows(self, field_name: str, model_name: str, value, count: int) -> np.ndarray:
         model = self.models[model_name]
@@ -214,13 +236,17 @@ class Pricing:
         return array
 
     def pair_costs(self, agent_models, agent_states, target_models, target_states, goals):
-        """Cost-to-go (k,) of paired rows (agent k tracks target k; +inf if refused)."""
+        """Cost-to-go (k,) of paired rows (agent k tracks target k; +inf if refused).
+
+        States may be zero-padded rows (a mixed swarm): each pair reads its models' own.
+        """
         out = np.empty(len(agent_models))
         keys = list(zip(agent_models, target_models))
         for key in set(keys):
             rows = np.array([i for i, k in enumerate(keys) if k == key])
-            out[rows] = (self.pair(*key).pair_costs(agent_states[rows], target_states[rows],
-                                                    goals[rows])
+            da, dt = self.models[key[0]].state_dim, self.models[key[1]].state_dim
+            out[rows] = (self.pair(*key).pair_costs(agent_states[rows, :da],
+                                                    target_states[rows, :dt], goals[rows, :dt])
                          if self.trackable(*key) else np.inf)
         return out
 

@@ -13,19 +13,21 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import functools
+import json
 import math
 from pathlib import Path
 
 import numpy as np
 import yaml
 
-from .lqt import check_goals, recommended_control_period
+from .lqt import check_goals, ContinuousLQT, recommended_control_period, TrackingError
 from .models import get_model, LinearModel, model_from_dict, model_to_dict, ModelError
 
 __all__ = ['ScenarioError', 'Scenario', 'Event', 'EVENT_TYPES', 'MAX_ENTITIES',
            'MAX_PLAN_ENTITIES', 'MAX_FILE_BYTES', 'MAX_YAML_DEPTH', 'safe_yaml', 'read_yaml_file',
            'paper_double_integrator', 'paper_quadcopter', 'builtin_scenario', 'paper_swarm',
-           'BUILTIN_SCENARIOS', 'load_scenario', 'agent_name', 'target_name']
+           'BUILTIN_SCENARIOS', 'load_scenario', 'agent_name', 'target_name', 'own_states',
+           'mixed_swarm']
 
 #: Largest swarm a scenario may hold (agents + targets); the graph runs one
 #: controller node per agent, so this bounds processes' memory and discovery.
@@ -51,6 +53,11 @@ MAX_FILE_BYTES = 2 * 1024 * 1024
 MAX_YAML_DEPTH = 16
 
 _YAML_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
+
+
+#: Output-tracking pairs checked so far (both models' specs as JSON → refusal or None):
+#: a scenario is validated wherever it is built, a design costs ~0.1 s.
+_PAIR_REFUSALS: dict = {}
 
 
 class ScenarioError(ValueError):
@@ -115,9 +122,12 @@ class Scenario:
     target_models : list of str (m,)
     agent_states : array (n, d)
     target_states : array (m, d)
-        Initial states (m, m/s, rad, rad/s per the model's state names).
+        Initial states (m, m/s, rad, rad/s per the model's state names). In a mixed
+        swarm d is the side's largest state dimension and each row is its model's
+        state followed by zeros (:func:`own_states` cuts it back); YAML holds each
+        row at its model's length.
     target_goals : array (m, d)
-        Terminal rest state each target regulates to.
+        Terminal rest state each target regulates to (rows as ``target_states``).
     duration : float
         Run length (s of sim time).
     control_period : float
@@ -184,30 +194,34 @@ class Scenario:
                 if model_name not in self.models:
                     raise ScenarioError(f'{field_name}[{i}] = {model_name!r} is not in models '
                                         f'{sorted(self.models)}')
-        dims = {(mod.state_dim, mod.input_dim) for mod in self.models.values()}
-        if len(dims) != 1:
-            # core.lqt prices such pairs (output tracking); World, sim and graph hold
-            # one (n, d) array per side so far.
-            raise ScenarioError(f'models of different state and input dimensions '
-                                f'{sorted(dims)} are not yet supported in the simulator and '
-                                'node graph (the pricing handles them: core.lqt output '
-                                'tracking); all models must share state and input dimensions')
-        d = next(iter(dims))[0]
-        for field_name, rows in (('agent_states', n), ('target_states', m),
-                                 ('target_goals', m)):
+        widths = {'agent': self._width(self.agent_models),
+                  'target': self._width(self.target_models)}
+        for field_name, names in (('agent_states', self.agent_models),
+                                  ('target_states', self.target_models),
+                                  ('target_goals', self.target_models)):
+            width = widths[field_name.split('_')[0]]
             array = np.asarray(getattr(self, field_name), dtype=float)
-            if array.shape != (rows, d):
-                raise ScenarioError(f'{field_name} must have shape ({rows}, {d}), got '
+            if array.shape != (len(names), width):
+                raise ScenarioError(f'{field_name} must have shape ({len(names)}, {width}), got '
                                     f'{array.shape}')
             bad = ~np.isfinite(array)
             if bad.any():
                 i, k = np.argwhere(bad)[0]
                 raise ScenarioError(f'{field_name}[{i}][{k}] is {array[i, k]}: states must be '
                                     'finite')
+            for i, model_name in enumerate(names):
+                d = self.models[model_name].state_dim
+                if d < width and np.any(array[i, d:]):
+                    k = d + int(np.flatnonzero(array[i, d:])[0])
+                    raise ScenarioError(
+                        f'{field_name}[{i}][{k}] is {array[i, k]}: model {model_name!r} has '
+                        f'{d} states; a mixed swarm pads shorter rows with zeros')
             setattr(self, field_name, array)
+        self._check_pairs()
         for j, model_name in enumerate(self.target_models):
             try:
-                check_goals(self.models[model_name], self.target_goals[j:j + 1],
+                check_goals(self.models[model_name],
+                            self.target_goals[j:j + 1, :self.models[model_name].state_dim],
                             f'target_goals[{j}]')
             except ModelError as err:
                 raise ScenarioError(str(err)) from None
@@ -232,6 +246,31 @@ class Scenario:
         for i, event in enumerate(self.events):
             events.append(self._event(i, event, n, m))
         self.events = sorted(events, key=lambda e: e.time)
+
+    def _width(self, names) -> int:
+        """Columns of one side's state arrays: the largest state dimension among ``names``."""
+        return max(self.models[name].state_dim for name in names)
+
+    def _check_pairs(self):
+        """Refuse an agent model that cannot track a target model (output tracking).
+
+        Pairs of models with the same states are state tracking, priced as before; the
+        others need one continuous design each to know (TrackingError names the pair).
+        """
+        for a_name in dict.fromkeys(self.agent_models):
+            for t_name in dict.fromkeys(self.target_models):
+                a, t = self.models[a_name], self.models[t_name]
+                if a.state_names == t.state_names:
+                    continue
+                key = json.dumps([model_to_dict(a), model_to_dict(t)], sort_keys=True)
+                if key not in _PAIR_REFUSALS:
+                    try:
+                        ContinuousLQT(a, t)
+                        _PAIR_REFUSALS[key] = None
+                    except TrackingError as err:
+                        _PAIR_REFUSALS[key] = str(err)
+                if _PAIR_REFUSALS[key]:
+                    raise ScenarioError(f'agent_models / target_models: {_PAIR_REFUSALS[key]}')
 
     def _check_multiple(self, field_name: str, value: float):
         steps = value / self.control_period
@@ -301,9 +340,9 @@ class Scenario:
             'models': {k: model_to_dict(v) for k, v in self.models.items()},
             'agent_models': list(self.agent_models),
             'target_models': list(self.target_models),
-            'agent_states': self.agent_states.tolist(),
-            'target_states': self.target_states.tolist(),
-            'target_goals': self.target_goals.tolist(),
+            'agent_states': self._rows_out(self.agent_states, self.agent_models),
+            'target_states': self._rows_out(self.target_states, self.target_models),
+            'target_goals': self._rows_out(self.target_goals, self.target_models),
             'duration': self.duration,
             'control_period': self.control_period,
             'capture_radius': self.capture_radius,
@@ -312,6 +351,10 @@ class Scenario:
             'seed': self.seed,
             'events': [e.to_dict() for e in self.events],
         }
+
+    def _rows_out(self, array: np.ndarray, names) -> list:
+        """State rows as lists, each at its model's length (as YAML holds them)."""
+        return [row[:self.models[name].state_dim].tolist() for row, name in zip(array, names)]
 
     @classmethod
     def from_dict(cls, data) -> 'Scenario':
@@ -340,12 +383,15 @@ class Scenario:
             raise ScenarioError(f'models: {err}') from None
         fields = dict(data)
         fields['models'] = built
-        for key in ('agent_states', 'target_states', 'target_goals'):
+        for key, names_key in (('agent_states', 'agent_models'),
+                               ('target_states', 'target_models'),
+                               ('target_goals', 'target_models')):
+            rows = _padded_rows(key, data[key], data[names_key], built)
             try:
-                fields[key] = np.array(data[key], dtype=float)
+                fields[key] = np.array(rows, dtype=float)
             except (TypeError, ValueError):
                 raise ScenarioError(f'{key} must be a list of equal-length number lists'
-                                    f'{_first_bad_row(data[key])}') from None
+                                    f'{_first_bad_row(rows)}') from None
         fields.setdefault('events', [])
         return cls(**fields)
 
@@ -443,6 +489,36 @@ def _first_bad_row(rows) -> str:
     return ''
 
 
+def own_states(model: LinearModel, states: np.ndarray) -> np.ndarray:
+    """The model's own states (..., d_model) of rows (..., d) padded for a mixed swarm."""
+    return states[..., :model.state_dim]
+
+
+def _padded_rows(field_name: str, rows, names, models: dict):
+    """YAML state rows of a mixed swarm (each at its model's length) padded with zeros.
+
+    Rows of a side whose models share a state dimension are returned as they are (the
+    validator checks their shape); otherwise each row must have its own model's length
+    (or the full padded width).
+    """
+    if not isinstance(rows, (list, tuple)) or not isinstance(names, (list, tuple)):
+        return rows
+    dims = {models[name].state_dim for name in names if isinstance(name, str) and name in models}
+    if len(dims) < 2 or len(rows) != len(names):
+        return rows
+    width = max(dims)
+    out = []
+    for i, (row, name) in enumerate(zip(rows, names)):
+        model = models.get(name) if isinstance(name, str) else None
+        if not isinstance(row, (list, tuple)) or model is None:
+            return rows                      # the validator names what is wrong
+        if len(row) not in (model.state_dim, width):
+            raise ScenarioError(f'{field_name}[{i}] has {len(row)} values; model {name!r} '
+                                f'has {model.state_dim} states')
+        out.append(list(row) + [0.0] * (width - len(row)))
+    return out
+
+
 def _sample(rng, low_high, shape):
     low, high = low_high
     return rng.uniform(low, high, shape)
@@ -500,9 +576,51 @@ def paper_quadcopter(num_agents: int = 5, num_targets: int | None = None,
     return Scenario(**fields)
 
 
+def mixed_swarm(num_agents: int = 6, num_targets: int | None = None, seed: int = 0,
+                **overrides) -> Scenario:
+    """A mixed swarm: quadcopters and double integrators on both sides, in one arena.
+
+    The first ⌈n/2⌉ agents and ⌈m/2⌉ targets are linearized quadcopters, the others
+    double integrators. Every entity is drawn from the paper's quadcopter ranges
+    (the smaller arena of the two experiments): positions U(−100, 100) m, agent
+    velocities U(−500, 500) m/s, target velocities U(−50, 50) m/s; quadcopters also
+    attitudes U(−2π, 2π) rad and body rates U(−25, 25) rad/s; goals at U(−100, 100) m
+    at rest (level, hovering). Control period: the quadcopter's 0.01 s (the faster
+    of the two recommended rates). States are padded rows (see :class:`Scenario`).
+    """
+    m = num_agents if num_targets is None else num_targets
+    rng = np.random.default_rng(seed)
+    quad, di = get_model('quadcopter'), get_model('double_integrator')
+
+    def draw(count, speed):
+        quads, dis = -(-count // 2), count // 2
+        rows = np.zeros((count, quad.state_dim))
+        rows[:quads] = np.hstack([_sample(rng, (-100, 100), (quads, 3)),
+                                  _sample(rng, (-2 * np.pi, 2 * np.pi), (quads, 3)),
+                                  _sample(rng, (-speed, speed), (quads, 3)),
+                                  _sample(rng, (-25, 25), (quads, 3))])
+        rows[quads:, :di.state_dim] = np.hstack([_sample(rng, (-100, 100), (dis, 3)),
+                                                 _sample(rng, (-speed, speed), (dis, 3))])
+        return rows, [quad.name] * quads + [di.name] * dis
+
+    agents, agent_models = draw(num_agents, 500)
+    targets, target_models = draw(m, 50)
+    goals = np.zeros((m, quad.state_dim))
+    goals[:, :3] = _sample(rng, (-100, 100), (m, 3))
+    fields = dict(name=f'mixed_{num_agents}v{m}', models={quad.name: quad, di.name: di},
+                  agent_models=agent_models, target_models=target_models,
+                  agent_states=agents, target_states=targets, target_goals=goals,
+                  duration=5.0, control_period=min(recommended_control_period(quad),
+                                                   recommended_control_period(di)),
+                  seed=seed)
+    fields.update(overrides)
+    return Scenario(**fields)
+
+
 BUILTIN_SCENARIOS = {
     'double_integrator': paper_double_integrator,
     'quadcopter': paper_quadcopter,
+    'mixed': mixed_swarm,
 }
 
 
@@ -550,9 +668,12 @@ def paper_swarm(model: str, agents: int, targets: int | None = None, seed: int =
     parts = [builtin_scenario(model, max(n, 1), max(m, 1), seed + k)
              for k, (n, m) in enumerate(sizes)]
     first = parts[0]
-    return dict(models=first.models, agent_models=[first.agent_models[0]] * agents,
+    return dict(models=first.models,
+                agent_models=[name for p, (n, _) in zip(parts, sizes)
+                              for name in p.agent_models[:n]],
                 agent_states=np.vstack([p.agent_states[:n] for p, (n, _) in zip(parts, sizes)]),
-                target_models=[first.target_models[0]] * targets,
+                target_models=[name for p, (_, m) in zip(parts, sizes)
+                               for name in p.target_models[:m]],
                 target_states=np.vstack([p.target_states[:m]
                                          for p, (_, m) in zip(parts, sizes)]),
                 goals=np.vstack([p.target_goals[:m] for p, (_, m) in zip(parts, sizes)]),

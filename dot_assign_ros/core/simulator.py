@@ -38,7 +38,8 @@ class RunResult:
         Each agent's cost accrued up to each time.
     agent_trajectories : array (K + 1, n, d)
     target_trajectories : array (K + 1, m, d)
-        States; NaN while an entity is inactive.
+        States; NaN while an entity is inactive (rows zero-padded as the scenario's
+        in a mixed swarm).
     total_cost : float
     predicted_optimum : float
         Σ C[i, σ(i)] of the optimal (dyn) plan at t = 0.
@@ -113,11 +114,11 @@ def simulate(scenario, policy: str = 'dyn', mode: str = 'digital', backend: str 
     schedule = ReplanSchedule(policy, scenario.step_of(scenario.replan_period))
     ledger = PlanLedger()
     K = scenario.num_steps
-    n, m, d = scenario.num_agents, scenario.num_targets, scenario.agent_states.shape[1]
+    n = scenario.num_agents
     times = np.arange(K + 1) * scenario.control_period
     cumulative = np.zeros((K + 1, n))
-    agent_traj = np.full((K + 1, n, d), np.nan)
-    target_traj = np.full((K + 1, m, d), np.nan)
+    agent_traj = np.full((K + 1,) + scenario.agent_states.shape, np.nan)
+    target_traj = np.full((K + 1,) + scenario.target_states.shape, np.nan)
 
     removed = []
     apply_scheduled_events(world, removed)

@@ -74,6 +74,7 @@ def interval_costs(pricing: Pricing, pairs, agent_states, target_states, goals,
     Row r is an agent of model ``pairs[r][0]`` at ``agent_states[r]`` (d,) tracking a
     target of model ``pairs[r][1]`` at ``target_states[r]`` with goal ``goals[r]``,
     holding ``commands[r]`` (du,): [z̃; u]ᵀ W [z̃; u] of the pair's digital design.
+    Rows may be zero-padded (a mixed swarm): each pair reads its models' own columns.
     """
     costs = np.zeros(len(pairs))
     rows_of: dict = {}
@@ -81,13 +82,23 @@ def interval_costs(pricing: Pricing, pairs, agent_states, target_states, goals,
         rows_of.setdefault(tuple(pair), []).append(row)
     for pair, rows in rows_of.items():
         lqt = pricing.pair(*pair)
-        z = lqt.shifted(agent_states[rows], target_states[rows], goals[rows])
-        costs[rows] = lqt.interval_cost(z, commands[rows])
+        da, dt, du = _dims(lqt)
+        z = lqt.shifted(agent_states[rows, :da], target_states[rows, :dt], goals[rows, :dt])
+        costs[rows] = lqt.interval_cost(z, commands[rows, :du])
     return costs
+
+
+def _dims(lqt) -> tuple:
+    """(agent states, target states, agent inputs) of a pair's design."""
+    return lqt.agent_model.state_dim, lqt.target_model.state_dim, lqt.agent_model.input_dim
 
 
 class World:
     """States and activity of every agent and target, stepped exactly.
+
+    ``x`` (n, d_a), ``y`` and ``goals`` (m, d_t) and commands (n, du) hold one row per
+    entity; in a mixed swarm rows are zero-padded to the side's largest model, and
+    each model class is stepped on its own columns with its own discretization.
 
     Parameters
     ----------
@@ -124,7 +135,7 @@ class World:
         self._target_transition = {name: pricing.regulator(name).transition(self.period)
                                    for name in set(self.target_models)}
         self._events = list(scenario.events)
-        self.input_dim = scenario.models[self.agent_models[0]].input_dim
+        self.input_dim = max(scenario.models[name].input_dim for name in self._agent_zoh)
 
     # ---------------------------------------------------------------- queries
     @property
@@ -156,7 +167,7 @@ class World:
                                         self.goals))
 
     def _assigned_groups(self):
-        """(pair, agent rows, target rows) for active agents with an active target."""
+        """(pair design, agent rows, target rows) for active agents with an active target."""
         groups = {}
         for i in self.active_agents():
             j = self.assigned[i]
@@ -170,14 +181,19 @@ class World:
         """The LQT command u_k (n, du) of every agent under the current assignment."""
         u = np.zeros((len(self.agent_status), self.input_dim))
         for lqt, rows, cols in self._assigned_groups():
-            u[rows] = lqt.control(self.x[rows], self.y[cols], self.goals[cols])
+            u[rows, :_dims(lqt)[2]] = lqt.control(*self._own(lqt, rows, cols))
         return u
+
+    def _own(self, lqt, rows, cols) -> tuple:
+        """Agent states, target states and goals of paired rows, in their models' columns."""
+        da, dt, _ = _dims(lqt)
+        return self.x[rows, :da], self.y[cols, :dt], self.goals[cols, :dt]
 
     def remaining_cost(self) -> float:
         """Σ cost-to-go z̃ᵀPz̃ of the assigned active agents from now on."""
         total = 0.0
         for lqt, rows, cols in self._assigned_groups():
-            total += float(lqt.pair_costs(self.x[rows], self.y[cols], self.goals[cols]).sum())
+            total += float(lqt.pair_costs(*self._own(lqt, rows, cols)).sum())
         return total
 
     # ---------------------------------------------------------------- changes
@@ -223,7 +239,8 @@ class World:
         for name, (Phi, Gamma) in self._agent_zoh.items():
             rows = [i for i in self.active_agents() if self.agent_models[i] == name]
             if rows:
-                self.x[rows] = self.x[rows] @ Phi.T + u[rows] @ Gamma.T
+                d, du = Gamma.shape
+                self.x[rows, :d] = self.x[rows, :d] @ Phi.T + u[rows, :du] @ Gamma.T
         self._step_targets(self._target_transition)
         self.step_index += 1
         return self.check_captures()
@@ -241,7 +258,8 @@ class World:
         for name in limited:
             rows = [i for i in self.active_agents() if self.agent_models[i] == name]
             if rows:
-                u[rows], clamped = models[name].limit_inputs(u[rows])
+                du = models[name].input_dim
+                u[rows, :du], clamped = models[name].limit_inputs(u[rows, :du])
                 self.clamped_commands += clamped
         return u
 
@@ -249,7 +267,9 @@ class World:
         for name, E in transitions.items():
             cols = [j for j in self.active_targets() if self.target_models[j] == name]
             if cols:
-                self.y[cols] = self.goals[cols] + (self.y[cols] - self.goals[cols]) @ E.T
+                d = len(E)
+                g = self.goals[cols, :d]
+                self.y[cols, :d] = g + (self.y[cols, :d] - g) @ E.T
 
     def advance_continuous(self, rtol: float = 1e-10) -> list:
         """Advance one period under the continuous LQT policy, integrated by RK45.
@@ -262,52 +282,58 @@ class World:
         free = [i for i in self.active_agents() if self.assigned[i] < 0
                 or self.target_status[self.assigned[i]] != ACTIVE]
         targets = self.active_targets()
-        d = self.x.shape[1]
-        na_rows = [rows for _, rows, _ in groups]
-        tracked = np.concatenate(na_rows) if na_rows else np.array([], dtype=int)
-        tracked_cols = np.concatenate([c for _, _, c in groups]) if groups else tracked
-        k = len(tracked)
         models = self.scenario.models
+        # One flat state: each group's shifted pairs (k_g, d_a + d_t), the k tracked
+        # agents' accrued costs, then each free agent's and each target's own state.
+        spans, offset = [], 0
+        for lqt, rows, _ in groups:
+            width = len(lqt.F)
+            spans.append((offset, offset + len(rows) * width, width))
+            offset += len(rows) * width
+        k = sum(len(rows) for _, rows, _ in groups)
+        cost_at = offset
+        free_dims = [models[self.agent_models[i]].state_dim for i in free]
+        target_dims = [models[self.target_models[j]].state_dim for j in targets]
+        free_at = np.cumsum([cost_at + k] + free_dims)
+        target_at = np.cumsum([free_at[-1]] + target_dims)
+        regulators = [self.pricing.regulator(self.target_models[j]) for j in targets]
 
         def rhs(_t, s):
-            z = s[:2 * d * k].reshape(k, 2 * d)
             out = np.zeros_like(s)
-            dz = out[:2 * d * k].reshape(k, 2 * d)
             start = 0
-            for lqt, rows, _ in groups:
-                zz = z[start:start + len(rows)]
+            for (lqt, rows, _), (lo, hi, width) in zip(groups, spans):
+                zz = s[lo:hi].reshape(len(rows), width)
                 uu = -zz @ lqt.K.T
-                dz[start:start + len(rows)] = zz @ lqt.F.T + uu @ lqt.G.T
-                out[2 * d * k + start:2 * d * k + start + len(rows)] = lqt.stage_cost(zz, uu)
+                out[lo:hi] = (zz @ lqt.F.T + uu @ lqt.G.T).ravel()
+                out[cost_at + start:cost_at + start + len(rows)] = lqt.stage_cost(zz, uu)
                 start += len(rows)
-            offset = 2 * d * k + k
             for idx, i in enumerate(free):
-                xi = s[offset + idx * d: offset + (idx + 1) * d]
-                out[offset + idx * d: offset + (idx + 1) * d] = models[self.agent_models[i]].A @ xi
-            offset += len(free) * d
+                lo, hi = free_at[idx], free_at[idx + 1]
+                out[lo:hi] = models[self.agent_models[i]].A @ s[lo:hi]
             for idx, j in enumerate(targets):
-                yj = s[offset + idx * d: offset + (idx + 1) * d]
-                A_cl = self.pricing.regulator(self.target_models[j]).A_cl
-                out[offset + idx * d: offset + (idx + 1) * d] = A_cl @ (yj - self.goals[j])
+                lo, hi = target_at[idx], target_at[idx + 1]
+                out[lo:hi] = regulators[idx].A_cl @ (s[lo:hi] - self.goals[j, :hi - lo])
             return out
 
-        z0 = [lqt.shifted(self.x[rows], self.y[cols], self.goals[cols]).ravel()
-              for lqt, rows, cols in groups]
-        s0 = np.concatenate(z0 + [np.zeros(k), self.x[free].ravel(), self.y[targets].ravel()])
+        z0 = [lqt.shifted(*self._own(lqt, rows, cols)).ravel() for lqt, rows, cols in groups]
+        s0 = np.concatenate(z0 + [np.zeros(k)]
+                            + [self.x[i, :d] for i, d in zip(free, free_dims)]
+                            + [self.y[j, :d] for j, d in zip(targets, target_dims)])
         scale = max(1.0, float(np.abs(s0).max()))
         sol = solve_ivp(rhs, (self.time, self.time + self.period), s0, method='RK45',
                         rtol=rtol, atol=rtol * scale)
         s = sol.y[:, -1]
-        z = s[:2 * d * k].reshape(k, 2 * d)
-        if k:
-            self.x[tracked] = z[:, :d] + self.goals[tracked_cols]
-            self.cumulative_cost[tracked] += s[2 * d * k:2 * d * k + k]
-        offset = 2 * d * k + k
-        if free:
-            self.x[free] = s[offset:offset + len(free) * d].reshape(len(free), d)
-        offset += len(free) * d
-        if targets:
-            self.y[targets] = s[offset:offset + len(targets) * d].reshape(len(targets), d)
+        start = 0
+        for (lqt, rows, cols), (lo, hi, width) in zip(groups, spans):
+            da = lqt.agent_model.state_dim
+            z = s[lo:hi].reshape(len(rows), width)
+            self.x[rows, :da] = z[:, :da] + lqt.rest_states(self.goals[cols, :width - da])
+            self.cumulative_cost[rows] += s[cost_at + start:cost_at + start + len(rows)]
+            start += len(rows)
+        for idx, i in enumerate(free):
+            self.x[i, :free_dims[idx]] = s[free_at[idx]:free_at[idx + 1]]
+        for idx, j in enumerate(targets):
+            self.y[j, :target_dims[idx]] = s[target_at[idx]:target_at[idx + 1]]
         self.step_index += 1
         return self.check_captures()
 
