@@ -70,7 +70,8 @@ from .core.lqt import zoh_discretize
 from .core.models import BUILTIN_MODELS, get_model
 from .core.planning import PlanSide, Pricing
 from .core.run import optimal_plan, PlanLedger
-from .core.scenario import agent_name, safe_yaml, Scenario, ScenarioError, target_name
+from .core.scenario import (agent_name, safe_yaml, Scenario, ScenarioError, stack_padded,
+                            target_name)
 from .core.world import interval_costs
 
 __all__ = ['AnalysisError', 'BagAnalysis', 'analyze_bag', 'analyze_bags', 'comparison_table',
@@ -455,7 +456,9 @@ def _analyze(path: Path, storage: str, setup: _Setup, rec: _Recorded) -> BagAnal
     sc_models = setup.models
     n, m = len(setup.agent_models), len(setup.target_models)
     K, h = setup.num_steps, setup.period
-    d = next(iter(sc_models.values())).state_dim
+    # Rows zero-padded to each side's widest model (a mixed swarm), as the simulator's.
+    d_agent = max(sc_models[name].state_dim for name in setup.agent_models)
+    d_target = max(sc_models[name].state_dim for name in setup.target_models)
     pricing = Pricing(sc_models, Mode.DIGITAL, h)
     agent_stop, target_start, target_stop = _activity(setup, rec.events)
     plan_at, adopted = _plan_schedule(rec, h)
@@ -476,13 +479,14 @@ def _analyze(path: Path, storage: str, setup: _Setup, rec: _Recorded) -> BagAnal
             goals[j] = setup.goals[j]
 
     times = np.arange(K + 1) * h
-    agent_traj = np.full((K + 1, n, d), np.nan)
-    target_traj = np.full((K + 1, m, d), np.nan)
+    agent_traj = np.full((K + 1, n, d_agent), np.nan)
+    target_traj = np.full((K + 1, m, d_target), np.nan)
     for trajectory, table in ((agent_traj, agent_states), (target_traj, target_states)):
         for index, states in enumerate(table):
             for step, state in states.items():
                 if 0 <= step <= K:
-                    trajectory[step, index] = state
+                    trajectory[step, index] = 0.0
+                    trajectory[step, index, :len(state)] = state
 
     commands = {i: dict(rec.commands.get(i, {})) for i in range(n)}
     zoh = {name: zoh_discretize(sc_models[name], h) for name in set(setup.agent_models)}
@@ -537,9 +541,10 @@ def _analyze(path: Path, storage: str, setup: _Setup, rec: _Recorded) -> BagAnal
             cost[rows] = interval_costs(
                 pricing, [(setup.agent_models[i], setup.target_models[j])
                           for i, j in zip(rows, cols)],
-                np.array([agent_states[i][k] for i in rows]),
-                np.array([target_states[j][k] for j in cols]),
-                np.array([goals[j] for j in cols]), np.array([commands[i][k] for i in rows]))
+                stack_padded([agent_states[i][k] for i in rows]),
+                stack_padded([target_states[j][k] for j in cols]),
+                stack_padded([goals[j] for j in cols]),
+                stack_padded([commands[i][k] for i in rows]))
         cumulative[k + 1] = cumulative[k] + cost
 
     # Switches and compute time: the adoptions replayed through the core's ledger.
@@ -556,10 +561,10 @@ def _analyze(path: Path, storage: str, setup: _Setup, rec: _Recorded) -> BagAnal
     if agents0 and targets0:
         optimum = optimal_plan(pricing, dict(
             agents=PlanSide(agents0, [setup.agent_models[i] for i in agents0],
-                            [agent_states[i][0] for i in agents0]),
+                            stack_padded([agent_states[i][0] for i in agents0])),
             targets=PlanSide(targets0, [setup.target_models[j] for j in targets0],
-                             [target_states[j][0] for j in targets0],
-                             [goals[j] for j in targets0]))).predicted_cost
+                             stack_padded([target_states[j][0] for j in targets0]),
+                             stack_padded([goals[j] for j in targets0])))).predicted_cost
     if reconstructed:
         notes.append(f'{reconstructed} command(s) missing from the bag were solved from '
                      'consecutive states (x_{k+1} = Φ x_k + Γ u_k; exact to rounding)')

@@ -41,6 +41,7 @@ from .core.kinds import Mode, PlanBackend, Policy, Timing, values
 from .core.live import CommandHistory, NewestStates, propagate_agent, propagate_target
 from .core.planning import check_plan, make_plan, PlanError, PlanOptions, PlanSide, Pricing
 from .core.run import LiveRoster, positive_seconds_problem, ReplanSchedule
+from .core.scenario import stack_padded
 from .node_common import (declare_fleet, declare_scenario, declare_timing, diagnostics_msg,
                           DropCounter, offer_live_state, read_only, resolve_topic, run_nodes,
                           RunEnd, StateChannel, StepBuffer)
@@ -262,10 +263,10 @@ class AssignmentNode(Node):
 
     def _stack(self, table, indices):
         step = self.status.step
-        return np.array([table[k].get(step) for k in indices])
+        return stack_padded([table[k].get(step) for k in indices])
 
     def _stack_goals(self, targets):
-        return np.array([self.goals[j] for j in targets])
+        return stack_padded([self.goals[j] for j in targets])
 
     def _adopt(self, plan, recovered: bool):
         self.current = plan

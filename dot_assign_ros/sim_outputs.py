@@ -48,8 +48,8 @@ class SimOutputs:
             channel = channels[scenario.num_agents + j]
             self.goal_pubs.append(node.create_publisher(
                 channel.msg_type, topics.GOAL.relative(target=name), topics.GOAL.profile))
-            self.goal_pubs[j].publish(channel.to_msg(scenario.target_goals[j], 0.0,
-                                                     world_frame, f'{name}/goal'))
+            goal = scenario.target_goals[j, :channel.model.state_dim]
+            self.goal_pubs[j].publish(channel.to_msg(goal, 0.0, world_frame, f'{name}/goal'))
 
     def _state_publisher(self, name, channel, frame):
         """publish(state, t) for an entity's state topics (odom, and state if needed)."""
@@ -62,6 +62,7 @@ class SimOutputs:
         odometry, joint_state = Odometry(), JointState()
 
         def publish(state, t):
+            state = state[:model.state_dim]          # a mixed swarm's rows are padded
             odom_pub.publish(conv.state_to_odometry(state, model, t, frame, body,
                                                     out=odometry))
             if state_pub is not None:

@@ -70,7 +70,9 @@ __all__ = ['RunSpec', 'StudyTask', 'run_task', 'run_batch', 'batches', 'run_stud
            'write_figures', 'parse_grid', 'main', 'CSV_FIELDS', 'TIMING_FIELDS', 'GRID_FIELDS',
            'FIGURES', 'QUAD_SIZE']
 
-DI, QUAD = 'double_integrator', 'quadcopter'
+DI, QUAD, MIXED = 'double_integrator', 'quadcopter', 'mixed'
+#: Default size of the mixed-swarm Monte Carlo (issue 12: 10 vs 10).
+MIXED_SIZE = 10
 #: Size of the quadcopter engagement (the paper's 5 vs 5).
 QUAD_SIZE = 5
 #: Preferred size of the double-integrator trajectory example (the paper's 5 vs 5).
@@ -94,6 +96,8 @@ FIGURES = {
     'quad_cumulative_cost': 'quad_{q}v{q}_cumulative_cost.png',
     'quad_trajectories_3d': 'quad_{q}v{q}_trajectories_3d.png',
     'quad_trajectories_xy': 'quad_{q}v{q}_trajectories_xy.png',
+    'mixed_excess_histogram': 'mixed_{x}v{x}_excess_histogram.png',
+    'mixed_cumulative_cost': 'mixed_{x}v{x}_cumulative_cost.png',
 }
 LABEL = {'dyn': 'Dyn', 'emd': 'EMD'}
 
@@ -356,11 +360,17 @@ def _single(pair) -> dict:
     return out
 
 
-def _point_summary(rows, sizes, big: int, quad_realizations: int) -> dict:
+def _point_summary(rows, sizes, big: int, quad_realizations: int, mixed_size: int = 0) -> dict:
     def group(name):
         return [r for r in rows if r['_group'] == name]
 
     summary = {'double_integrator': {}, 'big': None, 'quadcopter': None}
+    if mixed_size:
+        # The mixed swarm and, on the same seeds and arena, the all-quadcopter swarm.
+        summary['mixed'] = dict(n=mixed_size, **_group_summary(
+            _pairs(group('mixed'), MIXED, mixed_size)))
+        summary['mixed_reference'] = dict(n=mixed_size, model=QUAD, **_group_summary(
+            _pairs(group('mixed_ref'), QUAD, mixed_size)))
     for n in sizes:
         summary['double_integrator'][str(n)] = _group_summary(_pairs(group('mc'), DI, n))
     pairs = _pairs(group('big'), DI, big) if big else []
@@ -373,21 +383,23 @@ def _point_summary(rows, sizes, big: int, quad_realizations: int) -> dict:
     return summary
 
 
-def summarize(rows, sizes, big: int, quad_realizations: int, points=((),)) -> dict:
+def summarize(rows, sizes, big: int, quad_realizations: int, points=((),),
+              mixed_size: int = 0) -> dict:
     """Per-size statistics of the Monte Carlo, the big run and the quadcopter runs.
 
     ``rows`` are result rows (with timings) with a ``_group`` key (``'mc'``,
     ``'big'`` or ``'quad'``) and a ``_point`` key (the grid point, ``()`` without a
     grid). Without a grid the statistics are the summary's top level; with one they
-    are listed per point under ``grid.points``, each with its ``values``.
+    are listed per point under ``grid.points``, each with its ``values``. With
+    ``mixed_size``, the ``'mixed'`` and ``'mixed_ref'`` groups are summarized too.
     """
     points = [tuple(p) for p in points]
     if points == [()]:
-        return _point_summary(rows, sizes, big, quad_realizations)
+        return _point_summary(rows, sizes, big, quad_realizations, mixed_size)
     fields = [name for name, _ in points[0]]
     return {'grid': {'fields': fields, 'points': [
         dict(values=dict(point), **_point_summary([r for r in rows if r['_point'] == point],
-                                                  sizes, big, quad_realizations))
+                                                  sizes, big, quad_realizations, mixed_size))
         for point in points]}}
 
 
@@ -445,7 +457,8 @@ def write_figures(out_dir: Path, kept: dict, summary: dict, sizes, dpi: int = 10
     """Render the study's PNG figures; returns figure key → file name.
 
     ``kept`` is grid point → group → policy → series (see :func:`_collect`),
-    ``pairs`` grid point → n → (dyn row, emd row) pairs of the Monte Carlo. With a
+    ``pairs`` grid point → n → (dyn row, emd row) pairs of the Monte Carlo (and
+    (grid point, ``'mixed'`` or ``'mixed_ref'``) → pairs of the mixed study). With a
     grid, the excess histogram and the switches figure show every point side by
     side, and the single-run figures are drawn per point (key ``name[point]``, the
     point appended to the file name).
@@ -495,6 +508,27 @@ def write_figures(out_dir: Path, kept: dict, summary: dict, sizes, dpi: int = 10
             switches, spread = switches[''], spread['']
         save('switches', figures.switches_figure(sizes, switches, spread,
                                                  title='EMD assignment switches'))
+    for point in points:
+        mixed = by_point[point].get('mixed')
+        if mixed and mixed['runs']:
+            x = mixed['n']
+            excess = {f'mixed {x}v{x}': [100 * _comparison(*p)['excess']
+                                         for p in pairs.get((point, 'mixed'), [])],
+                      f'quad {x}v{x} (same arena)': [
+                          100 * _comparison(*p)['excess']
+                          for p in pairs.get((point, 'mixed_ref'), [])]}
+            if x in sizes:
+                excess[f'DI {x}v{x}'] = [100 * _comparison(*p)['excess']
+                                         for p in pairs.get(point, {}).get(x, [])]
+            save('mixed_excess_histogram', figures.excess_histogram_figure(
+                excess, title=titled(f'EMD excess cost, {mixed["runs"]} realizations', point)),
+                point, x=x)
+            series = kept.get(point, {}).get('mixed')
+            if series:
+                seed = next(iter(series.values()))['seed']
+                save('mixed_cumulative_cost', cumulative(series, titled(
+                    f'Mixed swarm (quadcopters + double integrators), {x} vs {x} '
+                    f'(seed {seed})', point)), point, x=x)
     for point in points:
         groups = kept.get(point, {})
         if 'big' in groups and by_point[point]['big']:
@@ -591,10 +625,20 @@ def _check_point(point, models) -> None:
 
 # ------------------------------------------------------------------ the study
 def study_specs(sizes, realizations: int, big: int, quad_realizations: int, mode: str,
-                seed: int = 0, points=((),)) -> list:
-    """The study's runs (before the trajectory examples), largest first, per grid point."""
+                seed: int = 0, points=((),), mixed_realizations: int = 0,
+                mixed_size: int = MIXED_SIZE) -> list:
+    """The study's runs (before the trajectory examples), largest first, per grid point.
+
+    ``mixed_realizations`` mixed ``mixed_size``-vs-``mixed_size`` swarms (seeds ``seed + r``)
+    come with the all-quadcopter swarm of the same size and seeds (group ``mixed_ref``):
+    the mixed swarm's arena is the quadcopter experiment's.
+    """
     specs = []
     for point in points:
+        for model, group in ((MIXED, 'mixed'), (QUAD, 'mixed_ref')):
+            specs += [RunSpec(model, mixed_size, seed + r, p, mode, group,
+                              r == 0 and model == MIXED, point)
+                      for r in range(mixed_realizations) for p in POLICIES]
         for policy in POLICIES:
             if big:
                 specs.append(RunSpec(DI, big, seed, policy, mode, 'big', True, point))
@@ -616,7 +660,8 @@ def run_study(sizes=(5, 10, 20), realizations: int = 100, big: int = 100,
               quad_realizations: int = 1, mode: str = 'continuous', workers: int | None = None,
               out_dir='results/study', seed: int = 0, progress: bool = True,
               dpi: int = 100, scheduler: str | None = None, grid=None,
-              figures: bool = True) -> dict:
+              figures: bool = True, mixed_realizations: int = 0,
+              mixed_size: int = MIXED_SIZE) -> dict:
     """Run the Monte Carlo study and write ``results.csv``, ``summary.json`` and figures.
 
     Parameters
@@ -648,6 +693,11 @@ def run_study(sizes=(5, 10, 20), realizations: int = 100, big: int = 100,
         combination of values, with the same seeds.
     figures : bool
         Render the figures (False: no figures, no trajectory-example runs).
+    mixed_realizations : int
+        Seeded mixed swarms (``builtin_scenario('mixed')``: quadcopters and double
+        integrators on both sides) of ``mixed_size`` vs ``mixed_size``, each with the
+        all-quadcopter swarm of the same seed as reference; 0 skips them.
+    mixed_size : int
 
     Returns
     -------
@@ -660,10 +710,13 @@ def run_study(sizes=(5, 10, 20), realizations: int = 100, big: int = 100,
     if any(n < 1 for n in sizes) or realizations < (1 if sizes else 0):
         raise ValueError(f'sizes must be ≥ 1 and realizations ≥ 1, got {sizes}, '
                          f'{realizations}')
-    if big < 0 or quad_realizations < 0:
-        raise ValueError('big and quad_realizations must be ≥ 0')
+    if big < 0 or quad_realizations < 0 or mixed_realizations < 0 or mixed_size < 1:
+        raise ValueError('big, quad_realizations and mixed_realizations must be ≥ 0, '
+                         'mixed_size ≥ 1')
+    mixed_size = int(mixed_size) if mixed_realizations else 0
     points = _grid_points(grid)
-    models = ([DI] if sizes or big else []) + ([QUAD] if quad_realizations else [])
+    models = (([DI] if sizes or big else []) + ([QUAD] if quad_realizations else [])
+              + ([MIXED] if mixed_realizations else []))
     for point in points:
         _check_point(point, models)
     workers = int(workers or os.cpu_count() or 1)
@@ -671,7 +724,8 @@ def run_study(sizes=(5, 10, 20), realizations: int = 100, big: int = 100,
     out_dir.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
 
-    specs = study_specs(sizes, realizations, big, quad_realizations, mode, seed, points)
+    specs = study_specs(sizes, realizations, big, quad_realizations, mode, seed, points,
+                        mixed_realizations, mixed_size or MIXED_SIZE)
     with StudyCluster(workers, scheduler) as cluster:
         cluster_workers = cluster.worker_count()
         outputs = cluster.run([StudyTask(s, s.scenario()) for s in specs], progress,
@@ -681,6 +735,11 @@ def run_study(sizes=(5, 10, 20), realizations: int = 100, big: int = 100,
         pairs = {point: {n: _pairs([r for r in rows if r['_group'] == 'mc'
                                     and r['_point'] == point], DI, n) for n in sizes}
                  for point in points}
+        for point in points:
+            for group, model in (('mixed', MIXED), ('mixed_ref', QUAD)):
+                pairs[(point, group)] = _pairs(
+                    [r for r in rows if r['_group'] == group and r['_point'] == point],
+                    model, mixed_size)
         # A typical double-integrator example for the trajectory figures: the
         # median-excess realization of the paper's 5 vs 5 (or of the smallest size run).
         examples = {}
@@ -707,10 +766,11 @@ def run_study(sizes=(5, 10, 20), realizations: int = 100, big: int = 100,
         writer.writeheader()
         writer.writerows(rows)
 
-    summary = summarize(rows, sizes, big, quad_realizations, points)
+    summary = summarize(rows, sizes, big, quad_realizations, points, mixed_size)
     summary['config'] = {
         'sizes': sizes, 'realizations': realizations, 'big': big,
         'quad_realizations': quad_realizations, 'quad_size': QUAD_SIZE, 'mode': mode,
+        'mixed_realizations': mixed_realizations, 'mixed_size': mixed_size,
         'seed': seed, 'policies': list(POLICIES),
         'grid': {name: sorted({v for p in points for n, v in p if n == name})
                  for name in fields},
@@ -746,7 +806,7 @@ def run_study(sizes=(5, 10, 20), realizations: int = 100, big: int = 100,
 
 def _scenario_settings(mode: str) -> dict:
     settings = {}
-    for model in (DI, QUAD):
+    for model in (DI, QUAD, MIXED):
         scenario = builtin_scenario(model, 1, seed=0)
         settings[model] = {'duration_s': scenario.duration,
                            'control_period_s': scenario.control_period,
@@ -787,6 +847,12 @@ def format_table(summary: dict) -> str:
         quad = point.get('quadcopter')
         if quad:
             line(f'quad {quad["n"]}v{quad["n"]}', quad)
+        mixed, reference = point.get('mixed'), point.get('mixed_reference')
+        if mixed and mixed['runs']:
+            line(f'mixed {mixed["n"]}v{mixed["n"]}', mixed)
+        if reference and reference['runs']:
+            line(f'quad {reference["n"]}v{reference["n"]} (mixed arena, same seeds)',
+                 reference)
     return '\n'.join(lines)
 
 
@@ -819,6 +885,12 @@ def build_parser() -> argparse.ArgumentParser:
                         help='size of the single large DI run, 0 to skip (default: 100)')
     parser.add_argument('--quad', type=_nonnegative, default=1,
                         help=f'number of {QUAD_SIZE}v{QUAD_SIZE} quadcopter runs (default: 1)')
+    parser.add_argument('--mixed', type=_nonnegative, default=0,
+                        help='seeded mixed swarms (quadcopters + double integrators on both '
+                             'sides), each with the all-quadcopter swarm of its seed; '
+                             '0 to skip (default: 0)')
+    parser.add_argument('--mixed-size', type=_positive, default=MIXED_SIZE,
+                        help=f'size n of the mixed swarms, n vs n (default: {MIXED_SIZE})')
     parser.add_argument('--mode', choices=MODES, default='continuous',
                         help='continuous: RK45 (the paper); digital: ZOH at the control '
                              'period (default: continuous)')
@@ -853,7 +925,8 @@ def main(argv=None) -> int:
                             quad_realizations=args.quad, mode=args.mode,
                             workers=args.workers, out_dir=args.out, seed=args.seed,
                             progress=not args.no_progress, dpi=args.dpi,
-                            scheduler=scheduler, grid=grid, figures=not args.no_figures)
+                            scheduler=scheduler, grid=grid, figures=not args.no_figures,
+                            mixed_realizations=args.mixed, mixed_size=args.mixed_size)
     except (ValueError, StudyError) as err:
         print(f'{parser.prog}: error: {err}', file=sys.stderr)
         return 2

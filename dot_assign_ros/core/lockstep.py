@@ -164,8 +164,8 @@ class LockstepRun:
         if self.first_step_wall is None:
             self.first_step_wall = self.clock()
         u = np.zeros((len(world.agent_status), world.input_dim))
-        for i, (_, command) in self.commands.items():
-            u[i] = command
+        for i, (_, command) in self.commands.items():   # a mixed swarm's rows are padded
+            u[i, :len(command)] = command
         captures = world.step(u)
         self.finished = world.done
         return [RunEvent(EventKind.CAPTURED, c.time, c.agent, c.target) for c in captures]

@@ -27,7 +27,7 @@ __all__ = ['ScenarioError', 'Scenario', 'Event', 'EVENT_TYPES', 'MAX_ENTITIES',
            'MAX_PLAN_ENTITIES', 'MAX_FILE_BYTES', 'MAX_YAML_DEPTH', 'safe_yaml', 'read_yaml_file',
            'paper_double_integrator', 'paper_quadcopter', 'builtin_scenario', 'paper_swarm',
            'BUILTIN_SCENARIOS', 'load_scenario', 'agent_name', 'target_name', 'own_states',
-           'mixed_swarm']
+           'mixed_swarm', 'stack_padded']
 
 #: Largest swarm a scenario may hold (agents + targets); the graph runs one
 #: controller node per agent, so this bounds processes' memory and discovery.
@@ -492,6 +492,19 @@ def _first_bad_row(rows) -> str:
 def own_states(model: LinearModel, states: np.ndarray) -> np.ndarray:
     """The model's own states (..., d_model) of rows (..., d) padded for a mixed swarm."""
     return states[..., :model.state_dim]
+
+
+def stack_padded(rows, width: int | None = None) -> np.ndarray:
+    """State rows of different lengths as one (k, width) array, zero-padded on the right.
+
+    ``width`` defaults to the longest row; rows of one length stack as ``np.array`` would.
+    """
+    rows = [np.asarray(row, dtype=float) for row in rows]
+    width = max((len(row) for row in rows), default=0) if width is None else width
+    out = np.zeros((len(rows), width))
+    for k, row in enumerate(rows):
+        out[k, :len(row)] = row
+    return out
 
 
 def _padded_rows(field_name: str, rows, names, models: dict):
