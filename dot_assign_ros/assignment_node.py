@@ -26,6 +26,7 @@ first heard appears, a returning agent rejoins; the service ``~/replan``
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 
@@ -42,9 +43,10 @@ from .core.live import CommandHistory, NewestStates, propagate_agent, propagate_
 from .core.planning import check_plan, make_plan, PlanError, PlanOptions, PlanSide, Pricing
 from .core.run import LiveRoster, positive_seconds_problem, ReplanSchedule
 from .core.scenario import stack_padded
-from .node_common import (declare_fleet, declare_scenario, declare_timing, diagnostics_msg,
-                          DropCounter, offer_live_state, read_only, resolve_topic, run_nodes,
-                          RunEnd, StateChannel, StepBuffer)
+from .node_common import (declare_command_delay, declare_fleet, declare_scenario,
+                          declare_timing, diagnostics_msg, DropCounter, offer_live_state,
+                          read_only, resolve_topic, run_nodes, RunEnd, StateChannel,
+                          StepBuffer)
 
 __all__ = ['AssignmentNode', 'main']
 
@@ -313,6 +315,7 @@ class AssignmentNode(Node):
         self.agent_timeout = timeouts['agent_timeout']
         self.plan_deadline = timeouts['plan_deadline']
         self.period = fleet.control_period
+        self.command_delay = declare_command_delay(self, self.period)
         self.pricing = Pricing(fleet.models, Mode.DIGITAL, self.period)
         self.pricing.prepare(fleet.agent_models, fleet.target_models,
                              sparse=True if self.backend == PlanBackend.SPARSE else None)
@@ -327,6 +330,7 @@ class AssignmentNode(Node):
         self.plans_made = 0
         self.next_plan_id = 0
         self.missing_logged = False
+        self.quiet_until = -math.inf           # time.monotonic() of the next "no plan" warning
         self._create_outputs(fleet.agent_names)
         namespace = self.get_namespace()
         for kind, members in (('agent', fleet.agents), ('target', fleet.targets)):
@@ -356,7 +360,8 @@ class AssignmentNode(Node):
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
         self.get_logger().info(f'live: policy {self.policy} ({self.backend}) over fleet '
                                f'{fleet.name!r}: {fleet.num_agents} agents, '
-                               f'{fleet.num_targets} targets')
+                               f'{fleet.num_targets} targets; command_delay '
+                               f'{self.command_delay:g} s')
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -378,7 +383,8 @@ class AssignmentNode(Node):
         except conv.ConversionError as err:
             self.drops.drop('bad_command', f'{name}: {err}')
             return
-        self.histories[agent].hold(t, u)
+        # Held from when it acts, as the controller that sent it assumes.
+        self.histories[agent].hold(t + self.command_delay, u)
 
     def _on_live_goal(self, target, name, channel, msg):
         try:
@@ -420,6 +426,8 @@ class AssignmentNode(Node):
         if self.current is None and not forced:
             ready = roster.ready(now)
             if not ready:
+                if now >= roster.deadline:
+                    self._warn_nothing_to_plan(now)
                 return None
             # The first plan also waits (up to plan_deadline) for every agent's controller:
             # a world that starts at its first plan would otherwise run its agents
@@ -441,6 +449,20 @@ class AssignmentNode(Node):
         if not agents or not targets:
             return None
         return self._live_plan(now, agents, targets, reason)
+
+    def _warn_nothing_to_plan(self, now: float):
+        """Past plan_deadline with no agent or no target fresh: say why, every 5 s."""
+        if time.monotonic() < self.quiet_until:
+            return
+        self.quiet_until = time.monotonic() + 5.0
+        roster, fleet = self.roster, self.fleet
+        stamps = [stamp for stamp, _ in self.newest.states.values()]
+        newest = (f'the newest state is {now - max(stamps):.3f} s old' if stamps
+                  else 'no state heard at all')
+        self.get_logger().warning(
+            f'no plan past plan_deadline: {len(roster.active("agent"))}/{fleet.num_agents} '
+            f'agents and {len(roster.active("target"))}/{fleet.num_targets} targets heard '
+            f'within agent_timeout {self.agent_timeout} s ({newest})')
 
     def _missing_names(self) -> list:
         fleet, roster = self.fleet, self.roster
