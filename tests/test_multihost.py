@@ -11,11 +11,13 @@ stack (the eth0 counters show it). Needs root; skipped, with the reason, without
 """
 
 import json
+import math
 import os
 from pathlib import Path
 import subprocess
 import sys
 
+from dot_assign_ros import analysis, bag_io
 from dot_assign_ros.core.scenario import builtin_scenario
 from dot_assign_ros.core.simulator import simulate
 from dot_assign_ros.runner import GraphRun
@@ -24,7 +26,7 @@ import numpy as np
 import pytest
 
 from .multihost_run import scenario_of
-from .rosutil import close
+from .rosutil import close, diagnostic_counter
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -142,3 +144,78 @@ def test_a_run_discovering_through_a_discovery_server_equals_the_reference(domai
     _check_equals_reference(out, 'discovery_server')
     assert 'discovery' in out['exit_codes']
     assert out['discovery_server'] == '10.231.0.1:11811'
+
+
+def _check_lost_host_replanned(out: dict, case: str):
+    """robots_b (controllers_1: agents 1 and 3) lost, the rest re-planned, all exited 0."""
+    scenario = scenario_of(case)
+    assert not out['ended_before_outage'] and not out['ended_during_outage'], out
+    assert out['outage_s'] >= 2.0
+    assert out['status'] == 'succeeded', out['message']
+    assert set(out['exit_codes'].values()) == {0}, out['exit_codes']
+    assert out['all_exited']
+    robots_b = list(range(1, scenario.num_agents, 2))
+    assert sorted(out['lost_agents']) == robots_b, out['lost_agents']
+    lost_events = sorted(agent for kind, agent in out['events'] if kind == 'lost')
+    assert lost_events == robots_b, out['events']
+    # The first plan and at least one re-plan at the loss, over the agents left.
+    assert out['plans'] >= 2, out['plans']
+    assert set(map(int, out['final_assignment'])) == set(range(0, scenario.num_agents, 2))
+    assert math.isfinite(out['total_cost']) and out['total_cost'] > 0, out['total_cost']
+    assert all(math.isfinite(c) for c in out['agent_costs'])
+
+
+@needs_hosts
+def test_a_long_link_outage_loses_that_hosts_agents_and_replans_the_rest(domain_id):
+    # robots_b's cable is pulled mid-run (sim time ≥ 0.5 s, paced at real time) for 3 s,
+    # longer than command_timeout (1.5 s): the sim loses its agents, the assignment
+    # re-plans the rest, the run completes, every process exits 0, the bag is whole.
+    out = _run_in_a_fresh_process('long_outage', domain_id)
+    assert out['cut_at_sim_time'] >= 0.5
+    _check_lost_host_replanned(out, 'long_outage')
+    assert out['steps'] == scenario_of('long_outage').num_steps
+    found = analysis.analyze_bag(out['bag'])
+    assert found.complete and not found.recovered_from
+    assert found.steps_analyzed == out['steps']
+    # The bag, re-priced offline, says what the sim summed live.
+    assert close(found.total_cost, out['total_cost'], 1e-6), (found.total_cost,
+                                                              out['total_cost'])
+    assert found.plans == out['plans']
+
+
+@needs_hosts
+def test_a_link_outage_in_live_mode_gives_safe_commands_then_loses_and_replans(domain_id):
+    # Live timing, robots_b unplugged 2 s, 0.5 s after the world started: its controllers'
+    # states go stale (> state_timeout, 0.5 s) and they command the safe input; the sim,
+    # not hearing them for command_timeout (1 s), loses their agents and stops publishing
+    # their states, and the assignment re-plans the rest (agent_timeout). With the link
+    # back the lost stay lost (the sim's loss is final; no state of theirs comes back).
+    out = _run_in_a_fresh_process('live_outage', domain_id)
+    _check_lost_host_replanned(out, 'live_outage')
+    assert bag_io.bag_is_complete(out['bag'])
+    recorded = _bag_messages(out['bag'], {'/diagnostics', '/sim/summary'})
+    assert recorded['/sim/summary'], 'no summary in the bag'
+    # Until the world ended (its summary): once it has, every controller goes stale.
+    end = recorded['/sim/summary'][0][0]
+    messages = {'/diagnostics': [m for t, m in recorded['/diagnostics'] if t < end]}
+    controllers = {status.name for msg in messages['/diagnostics'] for status in msg.status}
+    n = scenario_of('live_outage').num_agents
+    robots_b = [f'/agent_{i}/controller' for i in range(1, n, 2)]
+    robots_a = [f'/agent_{i}/controller' for i in range(0, n, 2)]
+    assert set(robots_a + robots_b) <= controllers, controllers
+    for node in robots_b:
+        # Its own state older than state_timeout: the safe command, counted.
+        assert diagnostic_counter(messages, node, 'safe_stale_state') > 0, node
+    for node in robots_a:
+        assert diagnostic_counter(messages, node, 'safe_stale_state') == 0, node
+
+
+def _bag_messages(bag, wanted: set) -> dict:
+    """``(bag time ns, message)`` of the ``wanted`` topics in ``bag``, in time order, by topic."""
+    from rosbags.highlevel import AnyReader
+    found = {topic: [] for topic in wanted}
+    with AnyReader([Path(bag)]) as reader:
+        connections = [c for c in reader.connections if c.topic in wanted]
+        for connection, stamp, raw in reader.messages(connections=connections):
+            found[connection.topic].append((stamp, reader.deserialize(raw, connection.msgtype)))
+    return found
