@@ -118,10 +118,10 @@ def main(case_name: str, domain_id: int) -> dict:
             out['ended_before_outage'] = not _wait_until_under_way(run, case, sim_time)
             out['cut_at_sim_time'] = sim_time()
             network.set_link('robots_b', up=False)
-            began = time.monotonic()
+            began, out['cut_wall'] = time.monotonic(), time.time()
             out['ended_during_outage'] = run._listener.summary_event.wait(case.outage)
             network.set_link('robots_b', up=True)
-            out['outage_s'] = time.monotonic() - began
+            out['outage_s'], out['restored_wall'] = time.monotonic() - began, time.time()
         finished = run.wait(timeout=240)
         out['counters'] = {h: network.link_counters(h) for h in THREE_HOSTS}
     finally:

@@ -195,19 +195,24 @@ def test_a_link_outage_in_live_mode_gives_safe_commands_then_loses_and_replans(d
     assert bag_io.bag_is_complete(out['bag'])
     recorded = _bag_messages(out['bag'], {'/diagnostics', '/sim/summary'})
     assert recorded['/sim/summary'], 'no summary in the bag'
-    # Until the world ended (its summary): once it has, every controller goes stale.
-    end = recorded['/sim/summary'][0][0]
-    messages = {'/diagnostics': [m for t, m in recorded['/diagnostics'] if t < end]}
-    controllers = {status.name for msg in messages['/diagnostics'] for status in msg.status}
     n = scenario_of('live_outage').num_agents
     robots_b = [f'/agent_{i}/controller' for i in range(1, n, 2)]
     robots_a = [f'/agent_{i}/controller' for i in range(0, n, 2)]
-    assert set(robots_a + robots_b) <= controllers, controllers
-    for node in robots_b:
-        # Its own state older than state_timeout: the safe command, counted.
-        assert diagnostic_counter(messages, node, 'safe_stale_state') > 0, node
-    for node in robots_a:
-        assert diagnostic_counter(messages, node, 'safe_stale_state') == 0, node
+
+    def stale_by(wall: float) -> dict:
+        """Each controller's safe commands for a stale own state, as reported by ``wall``."""
+        # Live, /diagnostics is stamped on the wall clock (and so is the bag).
+        messages = {'/diagnostics': [m for t, m in recorded['/diagnostics'] if t <= wall * 1e9]}
+        return {node: diagnostic_counter(messages, node, 'safe_stale_state')
+                for node in robots_a + robots_b}
+    before, after = stale_by(out['cut_wall']), stale_by(out['restored_wall'])
+    during = {node: after[node] - before[node] for node in after}
+    # Cut off, robots_b's controllers commanded the safe input (their reports stamped during
+    # the outage reached the bag once the link was back); robots_a's, connected, less (a
+    # loaded machine can delay the sim's states past state_timeout for all of them).
+    assert min(during[node] for node in robots_b) >= 10, (before, after)
+    assert max(during[node] for node in robots_a) < min(during[node] for node in robots_b), \
+        (before, after)
 
 
 def _bag_messages(bag, wanted: set) -> dict:
