@@ -192,8 +192,9 @@ def fleet_from_dict(data) -> Fleet:
     dims = {(model.state_dim, model.input_dim) for model in used.values()}
     if len(dims) != 1:
         raise FleetError(f'models of different state and input dimensions {sorted(dims)} '
-                         'are not yet supported in the node graph; all models must share '
-                         'state and input dimensions')
+                         'are not yet supported in a fleet (live timing): all its models '
+                         'must share state and input dimensions (a mixed scenario runs in '
+                         'lockstep)')
     if 'control_period' in data:
         period = _seconds('control_period', data['control_period'])
     else:
