@@ -207,7 +207,10 @@ def _wall_to_advance(observer, start: float, stop: float, timeout: float) -> flo
 def test_run_time_parameters_take_effect_and_bad_values_are_refused(domain_id):
     """What ``ros2 param set /sim …`` does, from a separate rclpy process."""
     from rcl_interfaces.srv import SetParameters
-    scenario = builtin_scenario('double_integrator', 2, seed=3, duration=4.0)
+    # 20 Hz: at twice real time the lockstep graph needs 40 steps/s, well inside what it
+    # runs unpaced here (at 50 Hz, 100 steps/s, a busy CI machine held it to 0.84 s per s).
+    scenario = builtin_scenario('double_integrator', 2, seed=3, duration=4.0,
+                                control_period=0.05)
     observer = Observer(domain_id)
     try:
         observer.subscribe(Clock, '/clock', qos.CLOCK)
