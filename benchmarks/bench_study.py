@@ -19,8 +19,9 @@ one thread and one BLAS thread:
   as ``dot-assign study --scheduler`` does.
 
 *engine wall* counts from starting the pool / cluster (the scheduler's own start is
-reported apart: an existing cluster is already up) to the last result; *runs wall*
-from the first submit to the last result. The rows of all engines are checked to be
+reported apart: an existing cluster is already up) to the last result, building the
+runs' scenarios (as ``dot-assign study`` does, while the first runs go) included;
+*runs wall* from the first submit to the last result. The rows of all engines are checked to be
 identical. Prints a markdown table and writes ``benchmarks/results/study.json``.
 """
 
@@ -62,24 +63,25 @@ def _same_rows(a, b) -> bool:
     return [[r[f] for f in fields] for r in a] == [[r[f] for f in fields] for r in b]
 
 
-def run_pool(tasks, workers: int) -> dict:
+def run_pool(specs, workers: int) -> dict:
     start = time.perf_counter()
     with ProcessPoolExecutor(max_workers=workers,
                              mp_context=multiprocessing.get_context('spawn'),
                              initializer=_one_blas_thread) as pool:
         submitted = time.perf_counter()
-        outputs = [f.result() for f in as_completed([pool.submit(studies.run_task, t)
-                                                     for t in tasks])]
+        futures = [pool.submit(studies.run_task, studies.StudyTask(s, s.scenario()))
+                   for s in specs]
+        outputs = [f.result() for f in as_completed(futures)]
         done = time.perf_counter()
     return {'engine_wall_s': done - start, 'runs_wall_s': done - submitted,
             'startup_s': submitted - start, 'rows': _rows(outputs)}
 
 
-def run_cluster(tasks, workers: int, scheduler: str | None = None) -> dict:
+def run_cluster(specs, workers: int, scheduler: str | None = None) -> dict:
     start = time.perf_counter()
     with studies.StudyCluster(workers, scheduler) as cluster:
         submitted = time.perf_counter()
-        outputs = cluster.run(tasks)
+        outputs = cluster.run(specs)
         done = time.perf_counter()
         count = cluster.worker_count()
     return {'engine_wall_s': done - start, 'runs_wall_s': done - submitted,
@@ -153,19 +155,18 @@ def main(argv=None) -> int:
     else:
         study = dict(sizes=[5, 10, 20], realizations=100, big=100, quad_realizations=1)
     specs = studies.study_specs(mode=args.mode, **study)
-    tasks = [studies.StudyTask(s, s.scenario()) for s in specs]
     trials = {engine: [] for engine in args.engines}
     for trial in range(args.repeat):
         for engine in args.engines:
             load = os.getloadavg()
             if engine == 'pool':
-                result = run_pool(tasks, args.workers)
+                result = run_pool(specs, args.workers)
             elif engine == 'local':
-                result = run_cluster(tasks, args.workers)
+                result = run_cluster(specs, args.workers)
             else:
                 with tempfile.TemporaryDirectory() as root, \
                         DaskProcesses(args.workers, Path(root)) as cluster:
-                    result = run_cluster(tasks, args.workers, cluster.address)
+                    result = run_cluster(specs, args.workers, cluster.address)
                     result['scheduler_startup_s'] = cluster.startup_s
             result['load_average_before'] = load
             result['load_average_after'] = os.getloadavg()
@@ -183,7 +184,7 @@ def main(argv=None) -> int:
 
     names = {'pool': 'ProcessPoolExecutor (before Dask)', 'local': 'LocalCluster',
              'scheduler': f'dask scheduler + {args.workers} dask workers'}
-    print(f'\n{len(tasks)} runs, {args.mode} mode, {args.workers} worker processes; '
+    print(f'\n{len(specs)} runs, {args.mode} mode, {args.workers} worker processes; '
           f'rows identical across engines: {identical}; median of {args.repeat} '
           f'interleaved trial(s)\n')
     print('| engine | engine wall (s) | runs wall (s) | startup (s) | load avg before / after |')
@@ -196,7 +197,7 @@ def main(argv=None) -> int:
               f'{startup} | {r["load_average_before"][0]:.1f} / '
               f'{r["load_average_after"][0]:.1f} |')
     report = {'meta': {'python': platform.python_version(), 'cpu_count': os.cpu_count(),
-                       'mode': args.mode, 'workers': args.workers, 'runs': len(tasks),
+                       'mode': args.mode, 'workers': args.workers, 'runs': len(specs),
                        'study': study, 'quick': args.quick, 'repeat': args.repeat,
                        'command': 'python benchmarks/bench_study.py ' + ' '.join(
                            sys.argv[1:] if argv is None else argv),

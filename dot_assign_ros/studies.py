@@ -15,7 +15,7 @@ through ``dask.distributed``: by default on a ``LocalCluster`` of worker
 processes on this machine (loopback only), or on an existing cluster given by
 its scheduler address. The client builds the scenarios and ships them with the
 tasks (workers need the package installed, no files); each worker process uses
-one BLAS thread. A worker that dies has its tasks re-run by Dask. Results do
+one BLAS thread and runs no statistical profiler (:class:`StudyWorkerSetup`). A worker that dies has its tasks re-run by Dask. Results do
 not depend on where a task ran: the same seeds give the same ``results.csv``,
 bit for bit, sorted by grid point, model, group, n, seed and policy.
 
@@ -195,17 +195,34 @@ def batches(tasks, workers: int, max_size: int = 8) -> list:
     return out
 
 
-class OneBlasThread(WorkerPlugin):
-    """One BLAS thread in every worker process of the cluster, present and future.
+class StudyWorkerSetup(WorkerPlugin):
+    """Every worker process of the cluster, present and future, set up to compute.
 
-    Small linear algebra is ~10x slower with 2 BLAS threads when every core is busy.
+    * One BLAS thread: small linear algebra is ~10x slower with 2 BLAS threads when
+      every core is busy.
+    * No statistical profiler, and the event loop's health tick, system monitor and
+      memory monitor every 1–2 s instead of 20, 500 and 100 ms: the profiler walks the
+      task thread's stack every 10 ms, and each of these wake-ups takes the GIL from the
+      task. With Dask's defaults the study's runs took 1.2–1.4x as long in a worker as
+      in a plain process. They feed the dashboard's profile and plots, the
+      blocked-loop warnings and the memory limits (a study sets none).
+
     The scheduler keeps the plugin and sets it up on workers that join (or restart) later.
     """
 
-    name = 'dot-assign-one-blas-thread'
+    name = 'dot-assign-study-worker'
+    #: The worker's periodic callbacks slowed down (ms; Dask's defaults 20, 500 and 100).
+    PERIODS_MS = {'tick': 1000.0, 'monitor': 2000.0, 'memory_monitor': 1000.0}
 
     def setup(self, worker):
         threadpool_limits(1)
+        callbacks = getattr(worker, 'periodic_callbacks', {})
+        for name in ('profile', 'profile-cycle'):
+            if name in callbacks:
+                callbacks[name].stop()
+        for name, period in self.PERIODS_MS.items():
+            if name in callbacks:
+                callbacks[name].callback_time = period
 
 
 class StudyCluster:
@@ -217,10 +234,11 @@ class StudyCluster:
     """
 
     def __init__(self, workers: int = 1, scheduler: str | None = None,
-                 connect_timeout: float = 30.0):
+                 connect_timeout: float = 30.0, start_timeout: float = 120.0):
         self.workers = workers
         self.scheduler = scheduler
         self.connect_timeout = connect_timeout
+        self.start_timeout = start_timeout
         self.client = None
         self._cluster = None
         self._limits = None
@@ -240,14 +258,18 @@ class StudyCluster:
             in_process = self.workers == 1
             if in_process:
                 self._limits = threadpool_limits(1)
+            # Started without workers and scaled up at once: the worker processes start
+            # (about 3 s for two) while this process builds the study's tasks;
+            # run() waits for the first of them.
             self._cluster = LocalCluster(
-                n_workers=self.workers, threads_per_worker=1, processes=not in_process,
+                n_workers=0, threads_per_worker=1, processes=not in_process,
                 host='127.0.0.1', protocol='tcp://', dashboard_address=None,
                 scheduler_kwargs={'dashboard_address': '127.0.0.1:0'},
                 silence_logs=logging.ERROR)
+            self._cluster.scale(self.workers)
             self.client = Client(self._cluster)
         if self._limits is None:
-            self.client.register_plugin(OneBlasThread(), name=OneBlasThread.name)
+            self.client.register_plugin(StudyWorkerSetup(), name=StudyWorkerSetup.name)
         return self
 
     def __exit__(self, *exc):
@@ -266,19 +288,41 @@ class StudyCluster:
         return f'LocalCluster of {self.workers} worker{"s" * (self.workers > 1)}'
 
     def worker_count(self) -> int:
+        """Workers connected now."""
         return len(self.client.scheduler_info(n_workers=-1)['workers'])
 
-    def run(self, tasks, progress: bool = False, desc: str = 'study') -> list:
-        """Outputs of :func:`run_task` for every task, in completion order."""
+    def _wait_for_a_worker(self) -> None:
+        """A LocalCluster's workers may still be starting: wait for one.
+
+        A worker that cannot start is an error here, not a study that never ends; an
+        existing cluster may get its workers later (adaptive), so it is not waited on.
+        """
+        if self._cluster is None:
+            return
+        try:
+            self.client.wait_for_workers(1, timeout=self.start_timeout)
+        except TimeoutError:
+            raise StudyError(f'no worker of the LocalCluster started in '
+                             f'{self.start_timeout:g} s') from None
+
+    def run(self, specs, progress: bool = False, desc: str = 'study') -> list:
+        """Outputs of :func:`run_task` for every :class:`RunSpec`, in completion order.
+
+        Each batch's scenarios are built here and shipped with it, batch by batch, so
+        that the workers start on the first while the rest are built.
+        """
         from distributed import as_completed
         prefix = f'dot-assign-study-{uuid.uuid4().hex[:8]}'
-        tasks = list(tasks)
+        specs = list(specs)
+        workers = self.workers if self._cluster is not None else max(1, self.worker_count())
         # Submitted in order; the scheduler runs earlier submissions first.
-        futures = [self.client.submit(run_batch, batch, key=f'{prefix}-{index}', pure=False)
-                   for index, batch in enumerate(batches(tasks, self.worker_count()))]
+        futures = [self.client.submit(run_batch, [StudyTask(s, s.scenario()) for s in batch],
+                                      key=f'{prefix}-{index}', pure=False)
+                   for index, batch in enumerate(batches(specs, workers))]
+        self._wait_for_a_worker()
         outputs = []
         try:
-            with tqdm(total=len(tasks), desc=desc, unit='run', disable=not progress,
+            with tqdm(total=len(specs), desc=desc, unit='run', disable=not progress,
                       dynamic_ncols=True) as bar:
                 for future in as_completed(futures):
                     done = future.result()
@@ -727,9 +771,8 @@ def run_study(sizes=(5, 10, 20), realizations: int = 100, big: int = 100,
     specs = study_specs(sizes, realizations, big, quad_realizations, mode, seed, points,
                         mixed_realizations, mixed_size or MIXED_SIZE)
     with StudyCluster(workers, scheduler) as cluster:
+        outputs = cluster.run(specs, progress, f'study ({mode})')
         cluster_workers = cluster.worker_count()
-        outputs = cluster.run([StudyTask(s, s.scenario()) for s in specs], progress,
-                              f'study ({mode})')
         rows, kept = _collect(outputs)
         rows.sort(key=_row_order)
         pairs = {point: {n: _pairs([r for r in rows if r['_group'] == 'mc'
@@ -748,7 +791,7 @@ def run_study(sizes=(5, 10, 20), realizations: int = 100, big: int = 100,
             examples = {point: _median_seed(pairs[point][traj_n]) for point in points}
             traj_specs = [RunSpec(DI, traj_n, examples[point], p, mode, 'di_traj', True,
                                   point) for point in points for p in POLICIES]
-            _, traj = _collect(cluster.run([StudyTask(s, s.scenario()) for s in traj_specs]))
+            _, traj = _collect(cluster.run(traj_specs))
             for point, groups in traj.items():
                 kept.setdefault(point, {}).update(groups)
     run_time = time.perf_counter() - start
