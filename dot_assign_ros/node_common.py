@@ -30,7 +30,7 @@ from . import msg_conversions as conv
 from . import topics
 from .core.kinds import Executor, Timing, values
 from .core.scenario import builtin_scenario, BUILTIN_SCENARIOS, load_scenario
-from .supervisor import TEARDOWN_MARKER
+from .supervisor import SUPERVISOR_PID_VARIABLE, TEARDOWN_MARKER
 
 __all__ = ['read_only', 'declare_scenario', 'declare_timing', 'declare_fleet', 'resolve_topic',
            'StateChannel', 'StepBuffer', 'command_frame', 'decode_command',
@@ -332,13 +332,21 @@ class StopRequest:
     for a callback (``RuntimeError: Unable to convert call argument '0' to Python
     object`` out of ``EventsExecutor.spin_once``). This handler only sets a flag; the
     spin loop sees it after the callback in progress, and the node shuts down in order.
+
+    A process started by a :class:`supervisor.ProcessSupervisor` (its pid in
+    :data:`SUPERVISOR_PID_VARIABLE`) is also asked to stop when that parent is gone —
+    a runner killed by ``kill -9`` or by a signal it does not handle cannot stop the
+    graph's processes (each in its own session), and they would fly on unsupervised.
     """
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
     def __init__(self):
         self.signal = None
+        self.orphaned = False
         self._previous = {}
+        parent = os.environ.get(SUPERVISOR_PID_VARIABLE, '')
+        self.supervisor_pid = int(parent) if parent.isdigit() else None
 
     def install(self):
         self._previous = {signum: signal.signal(signum, self._handle)
@@ -354,7 +362,13 @@ class StopRequest:
         self.signal = signum
 
     def __bool__(self) -> bool:
-        return self.signal is not None
+        if self.signal is None and self.supervisor_pid is not None and not self.orphaned \
+                and os.getppid() != self.supervisor_pid:
+            # Re-parented: the supervising runner has exited without stopping us.
+            self.orphaned = True
+            print(f'stopping: the supervising process (pid {self.supervisor_pid}) is gone',
+                  file=sys.stderr, flush=True)
+        return self.signal is not None or self.orphaned
 
 
 # s a node's DDS teardown may take (ExitWatchdog); the faulthandler backstop 3 s later

@@ -27,11 +27,13 @@ import time
 
 from . import _fastdds_shm
 
-__all__ = ['ProcessSupervisor', 'TEARDOWN_MARKER', 'ended_by_watchdog']
+__all__ = ['ProcessSupervisor', 'SUPERVISOR_PID_VARIABLE', 'TEARDOWN_MARKER', 'ended_by_watchdog']
 
 # What a node's exit watchdog (node_common.ExitWatchdog) prints when it ends a stuck
 # DDS teardown.
 TEARDOWN_MARKER = '[exit watchdog] DDS teardown did not finish'
+# The environment variable holding the supervisor's pid in every process it starts.
+SUPERVISOR_PID_VARIABLE = 'DOT_ASSIGN_SUPERVISOR_PID'
 # What the exit watchdog's backstop (faulthandler.dump_traceback_later) prints: its header,
 # e.g. 'Timeout (0:00:09)!', then every thread's stack, the main one in run_nodes' teardown.
 _FAULTHANDLER_TIMEOUT = re.compile(
@@ -57,7 +59,8 @@ class ProcessSupervisor:
 
     def __init__(self, env: dict, log_dir: Path, first_to_stop: str | None = None,
                  survivable=lambda name: False):
-        self.env = env
+        # A supervised node stops by itself if this process goes (node_common.StopRequest).
+        self.env = dict(env, **{SUPERVISOR_PID_VARIABLE: str(os.getpid())})
         self.log_dir = Path(log_dir)
         self.first_to_stop = first_to_stop
         self.survivable = survivable

@@ -527,6 +527,44 @@ def test_sigint_stops_everything(tmp_path, domain_id, cli_processes, moment):
         assert 'sim=0' in out and 'assignment=0' in out and 'controllers_0=0' in out, out
 
 
+def test_a_runner_killed_from_outside_leaves_no_graph_running(
+        tmp_path, domain_id, cli_processes):
+    """kill -9 of ``dot-assign run`` itself: its nodes see it gone and stop on their own."""
+    from dot_assign_ros import bag_io
+    from rosbags.highlevel import AnyReader
+    bag = tmp_path / 'bag'
+    log_dir = tmp_path / 'logs'
+    proc = subprocess.Popen(
+        _cli_argv(log_dir, domain_id, '--agents', '2', '--seed', '3', '--duration', '60.0',
+                  '--real-time', '--bag', str(bag)),
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
+    cli_processes.append((proc, log_dir))
+    observer = Observer(domain_id)
+    try:
+        observer.subscribe(Clock, '/clock', qos.CLOCK)
+        assert observer.wait_for(lambda m: _clock(m) >= 0.3, 180.0), proc.poll()
+    finally:
+        observer.close()
+    graph = _processes_mentioning(str(log_dir))
+    assert len(graph) >= 4, graph            # sim, assignment, controllers, recorder
+    os.kill(proc.pid, signal.SIGKILL)        # the runner: nothing of ours can stop them now
+    proc.communicate(timeout=30)
+    deadline = time.monotonic() + 30.0
+    while _processes_mentioning(str(log_dir)) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    left = _processes_mentioning(str(log_dir))
+    assert left == [], left
+    for name in ('sim', 'assignment', 'controllers_0', 'recorder'):
+        log = (log_dir / f'{name}.log').read_text()
+        assert f'the supervising process (pid {proc.pid}) is gone' in log, (name, log[-2000:])
+    assert bag_io.bag_is_complete(bag)
+    with AnyReader([bag]) as reader:
+        topics = {c.topic for c in reader.connections}
+        clocks = sum(1 for c, _, _ in reader.messages() if c.topic == '/clock')
+    assert {'/clock', '/plan', '/agent_0/odom'} <= topics, topics
+    assert clocks > 0
+
+
 # ------------------------------------------------------------------------- leaks
 def test_consecutive_runs_leak_no_processes_and_little_memory(domain_id):
     scenario = builtin_scenario('double_integrator', 2, seed=15, duration=0.2)
