@@ -13,7 +13,8 @@ target commands zero.
 In ``live`` timing (parameter ``timing``) it tasks any world instead: the agent is the
 fleet member named by the namespace's last token (``<graph>/cf3``); states come at any
 stamp from any usual publisher (:data:`qos.STATE_LIVE`), and a timer at the control
-period takes the newest own and target states, carries both exactly to the time its
+period (one for all the controllers of a process: :func:`tick_together`) takes the
+newest own and target states, carries both exactly to the time its
 command will act, the tick + ``command_delay`` (:class:`core.live.LiveController`: the
 agent under the commands it sent, the target under its regulator), and publishes the
 digital LQT command on the fleet's command topic.
@@ -42,7 +43,7 @@ from . import msg_conversions as conv
 from . import qos, topics
 from .core.fleet import FleetError
 from .core.kinds import Executor, Mode, Timing, values
-from .core.live import LiveController, NewestStates
+from .core.live import Exponentials, LiveController, NewestStates
 from .core.planning import check_plan, PlanError, Pricing
 from .core.run import plan_holds, positive_seconds_problem
 from .node_common import (command_frame, declare_command_delay, declare_fleet,
@@ -50,7 +51,7 @@ from .node_common import (command_frame, declare_command_delay, declare_fleet,
                           offer_live_state, PublisherGate, read_only, resolve_topic, run_nodes,
                           RunEnd, StateChannel, StepBuffer, subscribe_attributed)
 
-__all__ = ['ControllerNode', 'main', 'main_many']
+__all__ = ['ControllerNode', 'main', 'main_many', 'tick_together']
 
 
 class ControllerNode(Node):
@@ -64,13 +65,17 @@ class ControllerNode(Node):
     targets : LiveTargets, optional
         Live timing: the targets' states as another controller of this process hears
         them (one subscription per target a process).
+    exponentials : core.live.Exponentials, optional
+        Live timing: the propagation's exponentials, shared by the controllers of a
+        process (they tick together: :func:`tick_together`).
     """
 
-    def __init__(self, pricing: Pricing | None = None, targets=None, **kwargs):
+    def __init__(self, pricing: Pricing | None = None, targets=None, exponentials=None,
+                 **kwargs):
         super().__init__('controller', **kwargs)
         self.timing = declare_timing(self)
         if self.timing == Timing.LIVE:
-            self._init_live(pricing, targets)
+            self._init_live(pricing, targets, exponentials)
             return
         self.fleet = None
         self.scenario = sc = declare_scenario(self)
@@ -267,7 +272,7 @@ class ControllerNode(Node):
         return (self.get_fully_qualified_name(), f'{self.commands_sent} commands', counts)
 
     # ------------------------------------------------------------- live timing
-    def _init_live(self, pricing, targets):
+    def _init_live(self, pricing, targets, exponentials):
         self.scenario = None
         self.fleet = fleet = declare_fleet(self)
         self.name = self.get_namespace().rstrip('/').rpartition('/')[2]
@@ -298,7 +303,8 @@ class ControllerNode(Node):
         self.drops = DropCounter(self.get_logger())
         self.newest = NewestStates()          # 'own' → (stamp, state)
         self.policy = LiveController(self.model, self.command_delay,
-                                     keep=max(10.0, 4 * self.state_timeout))
+                                     keep=max(10.0, 4 * self.state_timeout),
+                                     exponentials=exponentials)
         self.last_warning: dict = {}           # reason → time.monotonic() of its last log
         self.plan = None
         self.held_plan = None
@@ -318,8 +324,7 @@ class ControllerNode(Node):
         subscribe_attributed(self, DiagnosticArray, assigned, self._on_plan,
                              topics.ASSIGNED_TARGET.profile, decoder='rclpy')
         self.plan_gate = PublisherGate(self, assigned, f'{self.graph_namespace}/assignment')
-        # On the node's clock: with use_sim_time the ticks follow the world's /clock.
-        self.create_timer(self.period, self._live_tick)
+        # No timer of its own: the process's controllers tick together (tick_together).
 
     def _live_subscribe(self, store, key, member, model):
         channel = StateChannel(model, member.state_type)
@@ -342,10 +347,8 @@ class ControllerNode(Node):
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
-    def _live_tick(self):
-        t = self._now()
-        if t <= 0:                          # use_sim_time, and no /clock yet
-            return
+    def _live_tick(self, t: float):
+        """Command for tick ``t`` (s on the node's clock)."""
         u = self._live_command(t)
         try:
             self.cmd_msg = conv.command_to_msg(u, self.model, t, self._command_frame(),
@@ -419,6 +422,29 @@ class LiveTargets:
                     topics.GOAL.profile)
 
 
+def tick_together(nodes):
+    """Live timing: one timer, at the control period, ticks every controller of ``nodes``.
+
+    On the first node's clock (with ``use_sim_time``, the world's ``/clock``). Every
+    controller commands for the same tick time, so the intervals its states are carried
+    over are common and their exponentials computed once (:class:`core.live.Exponentials`);
+    a hundred timers of their own cost a hundred wake-ups a period, and
+    ``EventsExecutor`` served them late behind the state messages (commands went out
+    at ~1 Hz instead of 20 Hz at 100 agents).
+    """
+    live = [n for n in nodes if n.fleet is not None]
+    if not live:
+        return None
+
+    def tick():
+        t = live[0]._now()
+        if t <= 0:                          # use_sim_time, and no /clock yet
+            return
+        for node in live:
+            node._live_tick(t)
+    return live[0].create_timer(live[0].period, tick)
+
+
 def _publish_diagnostics(publisher, nodes):
     # Stamped in sim time like the graph's other messages: the time of the newest step
     # commanded (the controllers keep no /clock subscription, one per node, for it).
@@ -435,6 +461,7 @@ def main(args=None):
     def build(nodes):
         node = ControllerNode()
         nodes.append(node)
+        tick_together(nodes)
         _publish_diagnostics_every_second(nodes)
         run_end.append(RunEnd(node, node.graph_namespace))
         node.get_logger().info(f'controller of {node.name} ({node.model.name}, '
@@ -459,16 +486,18 @@ def main_many(args=None):
     def build(nodes):
         pricing = None       # one Pricing (one Riccati solve per model pair) for all
         targets = None       # live: one subscription per target for all
+        exponentials = Exponentials()       # live: the tick's intervals, common to all
         for i in options.agents:
             # Parameter services and /rosout on every one of many nodes would multiply
             # start-up time (about 5x); the process's nodes share one set of parameters.
-            node = ControllerNode(pricing=pricing, targets=targets,
+            node = ControllerNode(pricing=pricing, targets=targets, exponentials=exponentials,
                                   namespace=f'{topics.graph_namespace(options.namespace)}'
                                             f'/{i}',
                                   start_parameter_services=False, enable_rosout=False)
             pricing = node.pricing
             targets = getattr(node, 'targets', None)
             nodes.append(node)
+        tick_together(nodes)
         _publish_diagnostics_every_second(nodes)
         run_end.append(RunEnd(nodes[0], nodes[0].graph_namespace))
         nodes[0].get_logger().info(f'hosting {len(nodes)} controllers: agents '

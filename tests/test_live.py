@@ -30,9 +30,8 @@ from dot_assign_ros import msg_conversions as conv
 from dot_assign_ros import qos
 from dot_assign_ros.core.fleet import fleet_of, FleetError, load_fleet
 from dot_assign_ros.core.kinds import Mode
-from dot_assign_ros.core.live import (CommandHistory, LiveController, NewestStates,
-                                      propagate_agent,
-                                      propagate_target)
+from dot_assign_ros.core.live import (CommandHistory, Exponentials, LiveController,
+                                      NewestStates, propagate_agent, propagate_target)
 from dot_assign_ros.core.lqt import van_loan, zoh_discretize
 from dot_assign_ros.core.models import get_model, model_from_dict
 from dot_assign_ros.core.planning import Pricing
@@ -144,6 +143,48 @@ def test_live_controller_commands_for_the_state_when_its_command_acts():
                     goal[None])[0], rtol=1e-9)
     with pytest.raises(ValueError, match='command_delay'):
         LiveController(model, command_delay=-0.01)
+
+
+def test_shared_exponentials_are_the_exact_ones_computed_once_per_interval():
+    """Controllers ticking together on states of one stamp reuse each interval's exponentials.
+
+    The memo returns what zoh_discretize and the regulator compute (bit for bit), so a
+    controller sharing it commands exactly as one that does not; it keeps ``size`` entries.
+    """
+    model = get_model('double_integrator')
+    pricing = Pricing({model.name: model}, Mode.DIGITAL, PERIOD)
+    lqt, regulator = pricing.pair(model.name, model.name), pricing.regulator(model.name)
+    shared = Exponentials()
+    computed = []
+    original = shared._get
+
+    def counting(kind, obj, tau, compute):
+        return original(kind, obj, tau, lambda o, h: computed.append((kind, h)) or compute(o, h))
+    shared._get = counting
+    rng = np.random.default_rng(9)
+    alone = [LiveController(model, 0.03) for _ in range(5)]
+    together = [LiveController(model, 0.03, exponentials=shared) for _ in range(5)]
+    goal = np.array([1.0, 2, 3, 0, 0, 0])
+    for k in range(4):
+        tick, stamp = 0.1 + k * PERIOD, 0.09 + k * PERIOD   # one stamp for every entity
+        for a, b in zip(alone, together):
+            own, target = (stamp, rng.normal(size=6)), (stamp, rng.normal(size=6))
+            u = a.command(tick, lqt, regulator, own, target, goal)
+            np.testing.assert_array_equal(b.command(tick, lqt, regulator, own, target, goal), u)
+            a.sent(tick, u)
+            b.sent(tick, u)
+    # Per tick at most: the own state's two intervals and the target's one, for all five.
+    assert 0 < len(computed) <= 3 * 4, computed
+    Phi, Gamma = shared.zoh(model, 0.0123)
+    expected = zoh_discretize(model, 0.0123)
+    np.testing.assert_array_equal(Phi, expected[0])
+    np.testing.assert_array_equal(Gamma, expected[1])
+    np.testing.assert_array_equal(shared.transition(regulator, -0.02),
+                                  regulator.transition(-0.02))
+    small = Exponentials(size=2)
+    for tau in (0.1, 0.2, 0.3):
+        small.zoh(model, tau)
+    assert len(small._memo) == 2
 
 
 def test_propagate_target_follows_its_regulator():

@@ -26,6 +26,7 @@ for the states at the start of the interval it holds over.
 from __future__ import annotations
 
 import bisect
+from collections import OrderedDict
 import math
 
 import numpy as np
@@ -33,8 +34,8 @@ import numpy as np
 from .lqt import TargetRegulator, zoh_discretize
 from .models import LinearModel
 
-__all__ = ['NewestStates', 'CommandHistory', 'LiveController', 'propagate_agent',
-           'propagate_target']
+__all__ = ['NewestStates', 'CommandHistory', 'Exponentials', 'LiveController',
+           'propagate_agent', 'propagate_target']
 
 
 class NewestStates:
@@ -107,12 +108,53 @@ class CommandHistory:
         return self.times[lo:hi]
 
 
+class Exponentials:
+    """The exact exponentials of the propagation, memoized by interval length.
+
+    ``zoh(model, τ)`` is :func:`~dot_assign_ros.core.lqt.zoh_discretize` and
+    ``transition(regulator, τ)`` :meth:`TargetRegulator.transition`, each computed once
+    per (object, τ) among the ``size`` most recent. Controllers that share one instance
+    and tick together reuse them: the states a simulator publishes carry one stamp per
+    sample, and the ticks and command switches of one process are common, so the
+    intervals of a tick are the same few for every agent (a 6×6 ``expm`` costs about
+    100 µs; 100 agents at 20 Hz needed 3 a tick each). Intervals that differ (a world
+    stamping each entity on its own) are computed each, exactly as without the memo.
+    """
+
+    def __init__(self, size: int = 256):
+        self.size = int(size)
+        self._memo: OrderedDict = OrderedDict()     # (kind, id(obj), τ) → (obj, value)
+
+    def zoh(self, model: LinearModel, tau: float):
+        """(Φ (d, d), Γ (d, du)) of ``model``'s ZOH step over ``tau`` s."""
+        return self._get('zoh', model, tau, zoh_discretize)
+
+    def transition(self, regulator: TargetRegulator, tau: float) -> np.ndarray:
+        """e^{A_cl τ} (d, d) of ``regulator``'s closed loop."""
+        return self._get('transition', regulator, tau, lambda r, h: r.transition(h))
+
+    def _get(self, kind, obj, tau, compute):
+        # Keyed by identity, with the object kept in the entry so that its id is not reused.
+        key = (kind, id(obj), float(tau))
+        found = self._memo.get(key)
+        if found is not None:
+            self._memo.move_to_end(key)
+            return found[1]
+        value = compute(obj, float(tau))
+        self._memo[key] = (obj, value)
+        if len(self._memo) > self.size:
+            self._memo.popitem(last=False)
+        return value
+
+
 def propagate_agent(model: LinearModel, x: np.ndarray, t0: float, t: float,
-                    history: CommandHistory) -> np.ndarray:
+                    history: CommandHistory,
+                    exponentials: Exponentials | None = None) -> np.ndarray:
     """The agent's state (d,) at ``t`` from ``x`` (d,) at ``t0``, under ``history``.
 
     Exact for the linear model with the commands piecewise constant as ``history``
     says: one ZOH step ``x ← Φ(τ) x + Γ(τ) u`` per held interval (τ < 0 when t < t0).
+    ``exponentials`` memoizes the steps (:class:`Exponentials`).
     """
     x = np.asarray(x, dtype=float)
     if t == t0:
@@ -122,13 +164,15 @@ def propagate_agent(model: LinearModel, x: np.ndarray, t0: float, t: float,
     if t < t0:
         edges.reverse()
     for a, b in zip(edges[:-1], edges[1:]):
-        Phi, Gamma = zoh_discretize(model, b - a)
+        Phi, Gamma = (zoh_discretize(model, b - a) if exponentials is None
+                      else exponentials.zoh(model, b - a))
         x = Phi @ x + Gamma @ history.at(min(a, b))
     return x
 
 
 def propagate_target(regulator: TargetRegulator, y: np.ndarray, goal: np.ndarray,
-                     t0: float, t: float) -> np.ndarray:
+                     t0: float, t: float,
+                     exponentials: Exponentials | None = None) -> np.ndarray:
     """The target's state (d,) at ``t`` from ``y`` (d,) at ``t0`` under its regulator.
 
     The regulator drives it to ``goal`` (d,), g: ``g + e^{A_cl (t − t0)} (y − g)``.
@@ -136,7 +180,9 @@ def propagate_target(regulator: TargetRegulator, y: np.ndarray, goal: np.ndarray
     y, goal = np.asarray(y, dtype=float), np.asarray(goal, dtype=float)
     if t == t0:
         return y.copy()
-    return goal + regulator.transition(t - t0) @ (y - goal)
+    E = (regulator.transition(t - t0) if exponentials is None
+         else exponentials.transition(regulator, t - t0))
+    return goal + E @ (y - goal)
 
 
 class LiveController:
@@ -157,14 +203,18 @@ class LiveController:
         Expected command delay (s).
     keep : float
         Seconds of command history kept (≥ the oldest state age that is still used).
+    exponentials : Exponentials, optional
+        Shared with the other controllers that tick at the same times (default: its own).
     """
 
-    def __init__(self, model: LinearModel, command_delay: float = 0.0, keep: float = 10.0):
+    def __init__(self, model: LinearModel, command_delay: float = 0.0, keep: float = 10.0,
+                 exponentials: Exponentials | None = None):
         if not (math.isfinite(command_delay) and command_delay >= 0):
             raise ValueError(f'command_delay must be finite and >= 0 s, got {command_delay}')
         self.model = model
         self.command_delay = float(command_delay)
         self.history = CommandHistory(model.safe_input(), keep=keep)
+        self.exponentials = Exponentials() if exponentials is None else exponentials
 
     def command(self, t: float, lqt, regulator: TargetRegulator, own, target,
                 goal: np.ndarray) -> np.ndarray:
@@ -174,8 +224,8 @@ class LiveController:
         ``lqt``: the pair's digital design; ``regulator``: the target's; ``goal`` (d,).
         """
         acts = t + self.command_delay
-        x = propagate_agent(self.model, own[1], own[0], acts, self.history)
-        y = propagate_target(regulator, target[1], goal, target[0], acts)
+        x = propagate_agent(self.model, own[1], own[0], acts, self.history, self.exponentials)
+        y = propagate_target(regulator, target[1], goal, target[0], acts, self.exponentials)
         return lqt.control(x[None], y[None], np.asarray(goal, dtype=float)[None])[0]
 
     def sent(self, t: float, u: np.ndarray) -> None:

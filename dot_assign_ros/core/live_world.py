@@ -323,12 +323,14 @@ def ideal_live_run(scenario, latency: float = 0.0, substeps: int = 4,
     the predicted optimum, to round-off); with them it is the cost that the delays alone
     cost, a floor for the live graph, and a deterministic reproduction of it.
     """
-    from .live import LiveController
+    from .live import Exponentials, LiveController
     run = LiveRun(scenario, LossRule(1e9, 1e9), substeps=substeps, state_period=state_period)
     plan = optimal_plan(run.control_pricing, run.world.plan_inputs())
     run.take_plan(plan, 0.0)
     h, world, models = scenario.control_period, run.world, scenario.models
-    controllers = [LiveController(models[name], command_delay, keep=1.0 + state_delay)
+    exponentials = Exponentials()      # the agents' intervals are common: computed once
+    controllers = [LiveController(models[name], command_delay, keep=1.0 + state_delay,
+                                  exponentials=exponentials)
                    for name in world.agent_models]
     samples: list = []                     # (stamp, agents (n, d), targets (m, d))
     for k in range(scenario.num_steps):
