@@ -15,9 +15,10 @@ through ``dask.distributed``: by default on a ``LocalCluster`` of worker
 processes on this machine (loopback only), or on an existing cluster given by
 its scheduler address. The client builds the scenarios and ships them with the
 tasks (workers need the package installed, no files); each worker process uses
-one BLAS thread and runs no statistical profiler (:class:`StudyWorkerSetup`). A worker that dies has its tasks re-run by Dask. Results do
-not depend on where a task ran: the same seeds give the same ``results.csv``,
-bit for bit, sorted by grid point, model, group, n, seed and policy.
+one BLAS thread and runs no statistical profiler (:class:`StudyWorkerSetup`). A
+worker that dies has its tasks re-run by Dask. Results do not depend on where a
+task ran: the same seeds give the same ``results.csv``, bit for bit, sorted by
+grid point, model, group, n, seed and policy.
 
 How the policies are compared
 -----------------------------
