@@ -79,6 +79,9 @@ class GraphResult:
     log_dir: str = ''
     namespace: str = ''
     message: str = ''
+    #: Nodes whose DDS teardown hung after their work had ended cleanly and whose exit
+    #: watchdog ended it (exit 1 under faulthandler's header: not a failure; see FAULTS).
+    teardown_ended: list = field(default_factory=list)
 
     def _get(self, name, default):
         return getattr(self.summary, name) if self.summary is not None else default
@@ -546,7 +549,8 @@ class GraphRun:
             died=dict(self.died),
             listener_dropped=dict(listener.dropped) if listener else {},
             wall_time=time.monotonic() - (self._started or time.monotonic()),
-            log_dir=str(self.log_dir), namespace=self.namespace, message=message)
+            log_dir=str(self.log_dir), namespace=self.namespace, message=message,
+            teardown_ended=[name for name in stuck if name not in failed])
 
     def log_tail(self, name: str, lines: int = 30) -> str:
         return self.supervisor.log_tail(name, lines)

@@ -63,3 +63,14 @@ class Observer(BackgroundNode):
                     return False
                 self._condition.wait(min(remaining, 0.1))
             return True
+
+
+def unclean_exits(result) -> dict:
+    """Non-zero exit codes of a GraphResult's processes that count as unclean.
+
+    Not those of nodes whose exit watchdog ended a DDS teardown hang after their work
+    (``result.teardown_ended``; README: rclpy/Fast DDS, about one run in a hundred, the
+    run succeeds with a note).
+    """
+    return {name: code for name, code in result.exit_codes.items()
+            if code != 0 and name not in result.teardown_ended}

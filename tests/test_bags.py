@@ -33,7 +33,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import Reader, Writer
 import yaml
 
-from .rosutil import close
+from .rosutil import close, unclean_exits
 
 ROOT = Path(__file__).resolve().parents[1]
 # Domains 150..231, spread by process id, one per graph run of this module.
@@ -308,7 +308,7 @@ def recorded(tmp_path_factory):
             bag_storage=storage, log_dir=root / f'{policy}_logs')
         result = run.run(timeout=120)
         assert result.status.value == 'succeeded', (result.message, run.log_tail('recorder'))
-        assert set(result.exit_codes.values()) == {0}, result.exit_codes
+        assert not unclean_exits(result), result.exit_codes
         runs[policy] = (bag, storage, result)
     return runs
 

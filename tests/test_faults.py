@@ -45,7 +45,7 @@ import numpy as np
 import pytest
 from rosgraph_msgs.msg import Clock
 
-from .rosutil import close, diagnostic_counter, Observer
+from .rosutil import close, diagnostic_counter, Observer, unclean_exits
 
 DIAGNOSTICS_QOS = 10
 
@@ -253,7 +253,7 @@ def test_bad_message_is_dropped_counted_and_changes_nothing(domain_id, bad):
     finally:
         observer.close()
     assert result.status == RunStatus.SUCCEEDED, result.message + _logs(run)
-    assert set(result.exit_codes.values()) == {0}, result.exit_codes
+    assert not unclean_exits(result), result.exit_codes
     _assert_equals_reference(result, scenario, bad.policy)
     log = (run.log_dir / f'{bad.log}.log').read_text()
     assert f'dropped message ({bad.reason}, #1)' in log, log[-3000:]
@@ -336,7 +336,7 @@ def test_restarted_assignment_node_recovers_the_plan(domain_id):
         observer.close()
     assert result.status == RunStatus.SUCCEEDED, result.message + _logs(run)
     assert run.restarted == {'assignment': [-signal.SIGKILL]}
-    assert set(result.exit_codes.values()) == {0}, result.exit_codes
+    assert not unclean_exits(result), result.exit_codes
     # Nobody re-assigned: every /plan message is plan 0, with the same assignment.
     assert {p.plan_id for p in plans} == {0} and len(plans) >= 2
     assert all(p.assignment == plans[0].assignment for p in plans)
@@ -368,7 +368,7 @@ def test_late_joining_controller_gets_its_target(domain_id):
     finally:
         observer.close()
     assert result.status == RunStatus.SUCCEEDED, result.message + _logs(run)
-    assert set(result.exit_codes.values()) == {0}, result.exit_codes
+    assert not unclean_exits(result), result.exit_codes
     assert len(result.plans) == 1
     _assert_equals_reference(result, scenario)
 

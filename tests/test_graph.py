@@ -23,13 +23,13 @@ import pytest
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from .rosutil import close, Observer
+from .rosutil import close, Observer, unclean_exits
 
 
 def _check_against_reference(result, scenario, policy):
     reference = simulate(scenario, policy, 'digital')
     assert result.status == RunStatus.SUCCEEDED, result.message
-    assert set(result.exit_codes.values()) == {0}, result.exit_codes
+    assert not unclean_exits(result), result.exit_codes
     assert result.final_assignment == reference.final_assignment
     # The graph flies the reference's arithmetic: equal to 1e-12 (bit-equal so far).
     assert close(result.total_cost, reference.total_cost, 1e-12), \

@@ -16,7 +16,7 @@ from dot_assign_ros.core.simulator import simulate
 from dot_assign_ros.runner import GraphRun, RunStatus
 import numpy as np
 
-from .rosutil import close
+from .rosutil import close, unclean_exits
 
 
 def test_mixed_6v6_graph_equals_reference_and_its_bag_analysis_equals_live(domain_id,
@@ -30,7 +30,7 @@ def test_mixed_6v6_graph_equals_reference_and_its_bag_analysis_equals_live(domai
                    log_dir=tmp_path / 'logs')
     result = run.run(timeout=240)
     assert result.status == RunStatus.SUCCEEDED, (result.message, run.log_tail('sim'))
-    assert set(result.exit_codes.values()) == {0}, result.exit_codes
+    assert not unclean_exits(result), result.exit_codes
     assert result.final_assignment == reference.final_assignment
     assert close(result.total_cost, reference.total_cost, 1e-6), \
         (result.total_cost, reference.total_cost)

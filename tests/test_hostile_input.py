@@ -35,7 +35,7 @@ import pytest
 from rosgraph_msgs.msg import Clock
 import yaml
 
-from .rosutil import diagnostic_counter, Observer
+from .rosutil import diagnostic_counter, Observer, unclean_exits
 # The bad-input run of test_faults, under a name pytest does not collect twice.
 from .test_faults import (_assert_equals_reference, _clock, _finish, _logs, _wait_until,
                           BadInput)
@@ -261,7 +261,7 @@ def test_run_time_parameters_take_effect_and_bad_values_are_refused(domain_id):
     finally:
         observer.close()
     assert result.status == RunStatus.SUCCEEDED, result.message + _logs(run)
-    assert set(result.exit_codes.values()) == {0}, result.exit_codes
+    assert not unclean_exits(result), result.exit_codes
     assert sorted(result.lost_agents) == [0, 1]
     log = (run.log_dir / 'sim.log').read_text()
     assert 'refused parameter change: parameter command_timeout must be finite and > 0, ' \
@@ -408,7 +408,7 @@ def test_commands_from_a_stranger_are_dropped_and_flagged(domain_id, value):
     finally:
         observer.close()
     assert result.status == RunStatus.SUCCEEDED, result.message + _logs(run)
-    assert set(result.exit_codes.values()) == {0}, result.exit_codes
+    assert not unclean_exits(result), result.exit_codes
     _assert_equals_reference(result, scenario)
     status = _diagnostic_status(observer.messages, flagged)[-1]
     assert status.message == "foreign publishers ['/intruder']", status.message

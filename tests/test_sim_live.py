@@ -26,6 +26,8 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from .rosutil import unclean_exits
+
 
 def _scenario(n=2, duration=1.0, **overrides):
     return builtin_scenario('double_integrator', n, seed=3, duration=duration,
@@ -401,7 +403,7 @@ def test_runner_runs_the_graph_live_with_one_command_delay(tmp_path, domain_id):
     result = run.run(timeout=300)
     logs = {name: run.log_tail(name, 200) for name in run.processes}
     assert result.status == RunStatus.SUCCEEDED, (result.message, logs)
-    assert set(result.exit_codes.values()) == {0}, (result.exit_codes, logs)
+    assert not unclean_exits(result), (result.exit_codes, logs)
     assert 'command_delay 0.02 s' in logs['assignment'], logs['assignment']
     assert result.summary.plans >= 1 and math.isfinite(result.total_cost), result.summary
     assert 'Traceback' not in ''.join(logs.values()), logs

@@ -12,6 +12,8 @@ from dot_assign_ros.core.scenario import builtin_scenario
 import numpy as np
 import pytest
 
+from .rosutil import unclean_exits
+
 
 def random_cost(n, m, d=6, seed=0, spread=1e3):
     rng = np.random.default_rng(seed)
@@ -275,7 +277,7 @@ def test_graph_with_the_sparse_backend_publishes_the_certified_optimum(domain_id
     reference = simulate(scenario, 'dyn', 'digital', backend='scipy')
     result = GraphRun(scenario, 'dyn', domain_id=domain_id, backend='sparse').run(timeout=180)
     assert result.status == RunStatus.SUCCEEDED, result.message
-    assert set(result.exit_codes.values()) == {0}, result.exit_codes
+    assert not unclean_exits(result), result.exit_codes
     plan = result.plans[0]
     assert plan.solver == 'sparse'
     assert set(plan.certificate) == {'dual_objective', 'worst_reduced_cost', 'gap_bound',
