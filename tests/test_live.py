@@ -38,6 +38,7 @@ from dot_assign_ros.core.planning import Pricing
 from dot_assign_ros.core.run import LiveRoster, ReplanSchedule
 from dot_assign_ros.core.scenario import builtin_scenario
 from dot_assign_ros.runner import ros_environment
+from dot_assign_ros.supervisor import ended_by_watchdog
 from geometry_msgs.msg import AccelStamped
 from nav_msgs.msg import Odometry
 import numpy as np
@@ -575,7 +576,7 @@ def _output(procs) -> dict:
 
 
 def _stop(procs) -> dict:
-    """SIGINT every process; their outputs (each must exit 0 within 30 s)."""
+    """SIGINT every process; their outputs (each must exit cleanly within 30 s)."""
     for proc in procs.values():
         if proc.poll() is None:
             proc.send_signal(signal.SIGINT)
@@ -587,7 +588,11 @@ def _stop(procs) -> dict:
             proc.wait()
     outputs = _output(procs)
     codes = {n: p.returncode for n, p in procs.items()}
-    assert codes == {n: 0 for n in procs}, (codes, {n: o[-3000:] for n, o in outputs.items()})
+    # Exit 1 is clean only from the exit watchdog's backstop, after a DDS teardown hang
+    # (README, FAULTS: rclpy/Fast DDS, about one run in a hundred), as for the supervisor.
+    unclean = {n: c for n, c in codes.items()
+               if c != 0 and not (c == 1 and ended_by_watchdog(outputs[n]))}
+    assert not unclean, (codes, {n: o[-3000:] for n, o in outputs.items()})
     return outputs
 
 
