@@ -427,10 +427,9 @@ def tick_together(nodes):
 
     On the first node's clock (with ``use_sim_time``, the world's ``/clock``). Every
     controller commands for the same tick time, so the intervals its states are carried
-    over are common and their exponentials computed once (:class:`core.live.Exponentials`);
-    a hundred timers of their own cost a hundred wake-ups a period, and
-    ``EventsExecutor`` served them late behind the state messages (commands went out
-    at ~1 Hz instead of 20 Hz at 100 agents).
+    over are common and their exponentials computed once (:class:`core.live.Exponentials`)
+    instead of three 6×6 ``expm`` an agent a tick; one wake-up a period instead of one
+    per controller.
     """
     live = [n for n in nodes if n.fleet is not None]
     if not live:
