@@ -27,7 +27,8 @@ import time
 
 from . import _fastdds_shm
 
-__all__ = ['ProcessSupervisor', 'SUPERVISOR_PID_VARIABLE', 'TEARDOWN_MARKER', 'ended_by_watchdog']
+__all__ = ['ProcessSupervisor', 'SUPERVISOR_PID_VARIABLE', 'TEARDOWN_MARKER', 'backstop_ended',
+           'ended_by_watchdog']
 
 # What a node's exit watchdog (node_common.ExitWatchdog) prints when it ends a stuck
 # DDS teardown.
@@ -169,8 +170,7 @@ class ProcessSupervisor:
         """
         return {n: c for n, c in codes.items()
                 if c != 0 and n not in self.killed and n not in self.died
-                and not (c == 1 and n in self.teardown_stuck
-                         and _FAULTHANDLER_TIMEOUT.search(self._read_log(n)))}
+                and not (n in self.teardown_stuck and backstop_ended(c, self._read_log(n)))}
 
     # ------------------------------------------------------------- dead processes
     def _note_shared_memory(self, name: str):
@@ -289,6 +289,15 @@ class ProcessSupervisor:
 
     def log_tail(self, name: str, lines: int = 30) -> str:
         return '\n'.join(self._read_log(name).splitlines()[-lines:])
+
+
+def backstop_ended(code: int, log: str) -> bool:
+    """Whether exit ``code`` with ``log`` is a clean end cut short by the watchdog's backstop.
+
+    Exit 1 under faulthandler's ``Timeout`` header: armed for a clean end (code 0) only
+    (``node_common.ExitWatchdog``), so the node's work had ended cleanly.
+    """
+    return code == 1 and _FAULTHANDLER_TIMEOUT.search(log) is not None
 
 
 def ended_by_watchdog(log: str) -> bool:

@@ -534,17 +534,8 @@ def test_a_runner_killed_from_outside_leaves_no_graph_running(
     from rosbags.highlevel import AnyReader
     bag = tmp_path / 'bag'
     log_dir = tmp_path / 'logs'
-    proc = subprocess.Popen(
-        _cli_argv(log_dir, domain_id, '--agents', '2', '--seed', '3', '--duration', '60.0',
-                  '--real-time', '--bag', str(bag)),
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
-    cli_processes.append((proc, log_dir))
-    observer = Observer(domain_id)
-    try:
-        observer.subscribe(Clock, '/clock', qos.CLOCK)
-        assert observer.wait_for(lambda m: _clock(m) >= 0.3, 180.0), proc.poll()
-    finally:
-        observer.close()
+    proc = _start_cli_until(cli_processes, log_dir, domain_id, 0.3, '--agents', '2', '--seed',
+                            '3', '--duration', '60.0', '--real-time', '--bag', str(bag))
     graph = _processes_mentioning(str(log_dir))
     assert len(graph) >= 4, graph            # sim, assignment, controllers, recorder
     os.kill(proc.pid, signal.SIGKILL)        # the runner: nothing of ours can stop them now
@@ -615,6 +606,20 @@ def _cli_argv(log_dir, domain_id, *extra):
             '--log-dir', str(log_dir), '--json', *extra]
 
 
+def _start_cli_until(cli_processes, log_dir, domain_id, sim_time: float, *extra):
+    """``dot-assign run --json *extra``, registered for cleanup, once /clock is at ``sim_time``."""
+    proc = subprocess.Popen(_cli_argv(log_dir, domain_id, *extra), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
+    cli_processes.append((proc, log_dir))
+    observer = Observer(domain_id)
+    try:
+        observer.subscribe(Clock, '/clock', qos.CLOCK)
+        assert observer.wait_for(lambda m: _clock(m) >= sim_time, 180.0), proc.poll()
+    finally:
+        observer.close()
+    return proc
+
+
 def _cli_result(out: str) -> dict:
     """The JSON result of ``dot-assign run --json``: stdout is the JSON alone."""
     return json.loads(out)
@@ -661,20 +666,12 @@ def other_runs_segment():
 def test_controllers_killed_from_outside_are_lost_and_leave_no_shared_memory(
         tmp_path, domain_id, cli_processes, other_runs_segment, processes):
     log_dir = tmp_path / 'logs'
-    proc = subprocess.Popen(
-        _cli_argv(log_dir, domain_id, '--agents', '4', '--seed', '5', '--duration', '2.0',
-                  '--real-time', '--processes', str(processes), '--command-timeout', '1.0'),
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
-    cli_processes.append((proc, log_dir))
+    proc = _start_cli_until(cli_processes, log_dir, domain_id, 0.5, '--agents', '4', '--seed',
+                            '5', '--duration', '2.0', '--real-time', '--processes',
+                            str(processes), '--command-timeout', '1.0')
     # Killed: the process hosting agents 1 and 3 (of 2 processes), or all agents (of 1).
     victim, agents = ('controllers_1', ['1', '3']) if processes == 2 else \
         ('controllers_0', ['0', '1', '2', '3'])
-    observer = Observer(domain_id)
-    try:
-        observer.subscribe(Clock, '/clock', qos.CLOCK)
-        assert observer.wait_for(lambda m: _clock(m) >= 0.5, 180.0), proc.poll()
-    finally:
-        observer.close()
     pid = _pid_of(log_dir, 'dot_assign_ros.controller_node', '--agents', *agents,
                   '--executor')
     own = _own_shm_files(pid)

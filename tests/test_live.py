@@ -38,7 +38,7 @@ from dot_assign_ros.core.planning import Pricing
 from dot_assign_ros.core.run import LiveRoster, ReplanSchedule
 from dot_assign_ros.core.scenario import builtin_scenario
 from dot_assign_ros.runner import ros_environment
-from dot_assign_ros.supervisor import ended_by_watchdog
+from dot_assign_ros.supervisor import backstop_ended
 from geometry_msgs.msg import AccelStamped
 from nav_msgs.msg import Odometry
 import numpy as np
@@ -591,7 +591,7 @@ def _stop(procs) -> dict:
     # Exit 1 is clean only from the exit watchdog's backstop, after a DDS teardown hang
     # (README, FAULTS: rclpy/Fast DDS, about one run in a hundred), as for the supervisor.
     unclean = {n: c for n, c in codes.items()
-               if c != 0 and not (c == 1 and ended_by_watchdog(outputs[n]))}
+               if c != 0 and not backstop_ended(c, outputs[n])}
     assert not unclean, (codes, {n: o[-3000:] for n, o in outputs.items()})
     return outputs
 
