@@ -43,6 +43,9 @@ from .sim_outputs import SimOutputs
 
 __all__ = ['SimNode', 'main']
 
+DEADLINE_CHECK_PERIOD = 0.05     # s between the loss rule's looks at the clock
+STALL_LOOKS = 5                  # a gap this many looks long is the sim's own stall
+
 
 class SimNode(Node):
     """The world simulator node (see module docstring)."""
@@ -75,7 +78,10 @@ class SimNode(Node):
         problem = positive_seconds_problem('real_time_factor', self.real_time_factor)
         if problem:
             raise ValueError(problem)
-        loss_rule = LossRule(command_timeout, startup_timeout)
+        # The deadline check looks every DEADLINE_CHECK_PERIOD; a gap of several looks is
+        # the sim's own stall, which must not lose the agents whose commands wait queued.
+        loss_rule = LossRule(command_timeout, startup_timeout,
+                             max_check_gap=STALL_LOOKS * DEADLINE_CHECK_PERIOD)
         self.mode = (LiveTiming if self.timing == Timing.LIVE else LockstepTiming)(
             self, loss_rule)
         self.run, self.world = self.mode.run, self.mode.run.world
@@ -103,8 +109,9 @@ class SimNode(Node):
         self.create_subscription(String, topics.READY.name, self._on_ready,
                                  topics.READY.profile)
         self.started = False
+        self.stalls_logged = 0.0          # s of the sim's own stalls already logged
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.create_timer(0.05, self._check_deadline)
+        self.create_timer(DEADLINE_CHECK_PERIOD, self._check_deadline)
         self.create_timer(1.0, self._publish_diagnostics)
         self.mode.create_timers()
         self.get_logger().info(
@@ -200,6 +207,13 @@ class SimNode(Node):
             intake.release(self._take_held_command)
         self.plan_intake.release(lambda item: self.mode.take_plan(*item))
         lost = self.mode.overdue()
+        unobserved = self.run.loss_rule.unobserved
+        if unobserved > self.stalls_logged:
+            self.get_logger().warning(
+                f'the sim itself did not run for {unobserved - self.stalls_logged:.3f} s '
+                f'(its process or the machine stalled); that time does not count against '
+                f'any agent')
+            self.stalls_logged = unobserved
         if lost:
             self.get_logger().error(
                 f'no command for step {self.world.step_index} from '

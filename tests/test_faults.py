@@ -268,13 +268,16 @@ def test_killed_controller_is_lost_and_the_rest_replanned_once(domain_id):
     try:
         observer.subscribe(Clock, '/clock', qos.CLOCK)
         observer.subscribe(DiagnosticArray, '/plan', qos.PLANS)
+        # command_timeout longer than Fast DDS's heartbeat period (3 s): a kill -9 may cost
+        # a sample the surviving controllers send or get, which its repair brings late (the
+        # CI once lost all three agents with 1 s).
         run = GraphRun(scenario, 'dyn', domain_id=domain_id, real_time=True,
-                       controller_processes=scenario.num_agents, command_timeout=1.0)
+                       controller_processes=scenario.num_agents, command_timeout=5.0)
         run.start()
         try:
             assert observer.wait_for(lambda m: _clock(m) >= 0.5, 90.0), _logs(run)
             # The sim time before the kill: kill_process also cleans Fast DDS's shared
-            # memory, which may take longer than command_timeout.
+            # memory, which may take a while.
             killed_at = _clock(observer.messages)
             assert run.kill_process('controllers_1', signal.SIGKILL) == -signal.SIGKILL
             finished = run.wait(60.0)
@@ -304,7 +307,47 @@ def test_killed_controller_is_lost_and_the_rest_replanned_once(domain_id):
     assert result.summary.plans == 2
     assert 1 not in result.final_assignment
     sim_log = (run.log_dir / 'sim.log').read_text()
-    assert "from ['agent_1'] within 1.0 s: marking them lost" in sim_log
+    assert "from ['agent_1'] within 5.0 s: marking them lost" in sim_log
+
+
+@pytest.mark.parametrize('stopped', ['sim', 'every node'])
+def test_a_stall_stopped_from_outside_loses_no_agent_and_the_run_equals_the_reference(
+        domain_id, stopped):
+    """kill -STOP for longer than command_timeout, then kill -CONT: a stall loses nobody.
+
+    'every node' is a stalled machine: on kill -CONT the sim's deadline check may come
+    before the controllers have sent the step's commands. The stall must not count against
+    them. command_timeout is 6 s because a stopped process may cost a sample that Fast DDS
+    repairs only at its next heartbeat (period 3 s); 1 s lost agents that way.
+    """
+    scenario = builtin_scenario('double_integrator', 3, seed=8, duration=2.0)
+    observer = Observer(domain_id)
+    try:
+        observer.subscribe(Clock, '/clock', qos.CLOCK)
+        run = GraphRun(scenario, 'dyn', domain_id=domain_id, real_time=True,
+                       controller_processes=scenario.num_agents, command_timeout=6.0)
+        run.start()
+        try:
+            assert observer.wait_for(lambda m: _clock(m) >= 0.5, 90.0), _logs(run)
+            names = ['sim'] if stopped == 'sim' else [
+                name for name in run.processes if name != 'recorder']
+            pids = [str(run.supervisor.processes[name].pid) for name in names]
+            subprocess.run(['kill', '-STOP', *pids], check=True)
+            try:
+                time.sleep(7.0)            # the fault itself: 7 s > command_timeout
+            finally:
+                subprocess.run(['kill', '-CONT', *pids], check=True)
+            result = _finish(run)
+        finally:
+            run.stop()
+    finally:
+        observer.close()
+    assert result.status == RunStatus.SUCCEEDED, result.message + _logs(run)
+    assert not unclean_exits(result), result.exit_codes
+    _assert_equals_reference(result, scenario)
+    sim_log = (run.log_dir / 'sim.log').read_text()
+    assert 'the sim itself did not run for' in sim_log, sim_log[-3000:]
+    assert 'marking them lost' not in sim_log
 
 
 def test_restarted_assignment_node_recovers_the_plan(domain_id):

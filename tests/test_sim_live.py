@@ -190,6 +190,24 @@ def test_silent_agent_is_lost_and_stale_commands_refused():
         run.take_command(0, [0, 0, 0], stamp=0.6, at=0.6)
 
 
+def test_live_stall_of_the_sim_itself_loses_no_agent_whose_command_waits_queued():
+    sc = _scenario(duration=4.0)
+    run = LiveRun(sc, LossRule(0.3, 0.5, max_check_gap=0.25))
+    run.take_plan(optimal_plan(run.control_pricing, run.world.plan_inputs()), 0.0)
+    for t in np.arange(0.05, 0.45, 0.05):
+        run.take_command(0, [0, 0, 0], stamp=t, at=t)
+        run.take_command(1, [0, 0, 0], stamp=t, at=t)
+        assert run.overdue(t) == []
+    # The sim stalls 2 s; its first look after it comes before the queued commands.
+    assert run.overdue(2.4) == []
+    for t in (2.4, 2.45, 2.5, 2.55, 2.6, 2.65):    # agent_1 stays silent
+        run.take_command(0, [0, 0, 0], stamp=t, at=t)
+        assert run.overdue(t) == [], t
+    run.take_command(0, [0, 0, 0], stamp=2.7, at=2.7)
+    assert [e.agent for e in run.overdue(2.7)] == [1]    # 0.3 s of running time
+    assert run.lost == [1]
+
+
 def test_due_samples_are_taken_once_and_missed_ones_counted():
     run = LiveRun(_scenario(), LossRule(), state_period=0.05)
     assert run.due_sample(0.0) == 0.0 and run.due_sample(0.04) is None

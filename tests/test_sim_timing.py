@@ -135,3 +135,38 @@ def test_lockstep_wants_only_current_commands_of_active_agents():
     assert run.wants_command(0, 0) and not run.wants_command(0, 1)
     run.world.mark_lost([1])
     assert not run.wants_command(1, 0)
+
+
+def test_loss_rule_clock_leaves_out_gaps_between_looks_longer_than_max_check_gap():
+    rule = LossRule(1.0, 5.0, max_check_gap=0.25)
+    assert [rule.observe(t) for t in (10.0, 10.05, 10.30)] == [10.0, 10.05, 10.30]
+    assert rule.observe(13.30) == 10.30            # a 3 s stall of the checker itself
+    assert rule.observe(13.35) == pytest.approx(10.35)
+    assert rule.observe(0.0) == pytest.approx(-3.0)     # a clock stepped back: no gap
+    assert rule.unobserved == 3.0
+    assert LossRule().observe(1e6) == 1e6 and LossRule().max_check_gap == float('inf')
+    with pytest.raises(ValueError, match='max_check_gap'):
+        LossRule(max_check_gap=0.0)
+
+
+def test_lockstep_stall_of_the_sim_itself_loses_no_agent_whose_command_waits_queued():
+    wall = FakeClock(20.0)
+    sc = builtin_scenario('double_integrator', 2, seed=1, duration=1.0, capture_radius=0.0)
+    run = LockstepRun(sc, LossRule(1.0, 1.0, max_check_gap=0.25), clock=wall)
+    run.begin_step()
+    assert run.take_plan(optimal_plan(run.pricing, run.world.plan_inputs())) is not None
+    _step(run)                                      # step 1 commandable at wall 20.0
+    wall.t = 20.2
+    assert run.overdue() == []
+    wall.t = 23.2                                   # the sim did not run for 3 s ...
+    assert run.overdue() == []
+    # ... while both commands waited in its queue: taken now, the step goes on.
+    _step(run)
+    # A silent agent is still lost once command_timeout of the sim's running time passed.
+    run.take_command(0, run.world.step_index, np.zeros(run.world.input_dim))
+    for t in np.arange(23.25, 24.2, 0.05):
+        wall.t = float(t)
+        assert run.overdue() == [], t
+    wall.t = 24.25
+    assert [e.agent for e in run.overdue()] == [1]
+    assert run.lost == [1]

@@ -115,7 +115,7 @@ class LiveRun:
         self._inputs: list = []                # heap of (due τ, seq, kind, payload)
         self._sequence = itertools.count()
         self.newest_stamp: dict = {}          # agent → newest command stamp taken (τ)
-        self.last_command: dict = {}          # agent → τ its newest command arrived
+        self.last_command: dict = {}          # agent → observed τ its newest command arrived
         self.command_ages: list = []          # τ applied − τ stamped, per applied command
         self.lags: list = []                  # run s a sample went out after its time
         self.dropped = {'command': 0, 'state': 0}
@@ -164,7 +164,7 @@ class LiveRun:
             raise Refused('stale_or_future_stamp', f'agent_{agent} command stamped '
                                                    f'{stamp:.6f} s, older than {newest:.6f} s')
         self.newest_stamp[agent] = stamp
-        self.last_command[agent] = at
+        self.last_command[agent] = self.loss_rule.observe(at)
         if self.command_drop and self.rng.random() < self.command_drop:
             self.dropped['command'] += 1
             return
@@ -261,9 +261,12 @@ class LiveRun:
 
     def overdue(self, t: float) -> list:
         """Apply the loss rule at run time ``t``: the agents it marks lost, as RunEvents."""
-        if not self.running or self.finished:
+        if self.finished:
             return []
         world, rule = self.world, self.loss_rule
+        t = rule.observe(t)
+        if not self.running:
+            return []
         missing = [i for i in world.active_agents()
                    if t - self.last_command.get(i, 0.0)
                    >= rule.limit(1 if i in self.last_command else 0)]

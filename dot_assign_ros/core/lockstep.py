@@ -64,7 +64,7 @@ class LockstepRun:
         self.lost: list = []
         self.removed: list = []
         self.finished = False
-        self.commandable_since = None        # wall s the step got its plan
+        self.commandable_since = None        # observed wall s the step got its plan
         self.wall_start = None               # wall s of the first published step
         self.first_step_wall = None          # wall s step 0's commands were all in
 
@@ -121,7 +121,7 @@ class LockstepRun:
             return None
         plan, payload, new = found
         if self.commandable_since is None:
-            self.commandable_since = self.clock()
+            self.commandable_since = self.loss_rule.observe(self.clock())
         if not new:
             return None
         self.world.set_assignment(self.ledger.assignment(self.world.agent_status))
@@ -172,10 +172,13 @@ class LockstepRun:
 
     def overdue(self) -> list:
         """Apply the loss rule now: the agents it marks lost, as RunEvents."""
-        if self.finished or self.commandable_since is None:
+        if self.finished:
+            return []
+        now = self.loss_rule.observe(self.clock())
+        if self.commandable_since is None:
             return []
         world = self.world
-        missing = self.loss_rule.lost(world.step_index, self.clock() - self.commandable_since,
+        missing = self.loss_rule.lost(world.step_index, now - self.commandable_since,
                                       world.active_agents(), self.commands)
         world.mark_lost(missing)
         self.lost.extend(missing)

@@ -272,14 +272,35 @@ class LossRule:
     it leaves the world, its target is freed, and the planner re-plans.
 
     ``command_timeout`` may change during a run (:meth:`set`).
+
+    Waits are measured on :meth:`observe`'s clock, which leaves out the checker's own
+    stalls: a look at the clock more than ``max_check_gap`` s after the previous one means
+    the checker itself was not running (its process or the machine stalled), so commands
+    that arrived meanwhile are still queued, untaken; that gap counts against no agent. A
+    node that looks every 50 ms sets it to a few looks; the default (inf) counts every gap.
     """
 
     command_timeout: float = 5.0
     startup_timeout: float = 120.0
+    max_check_gap: float = math.inf
+    unobserved: float = field(default=0.0, init=False)   # s of stalls left out so far
+    _last_look: float | None = field(default=None, init=False, repr=False)
 
     def __post_init__(self):
         for name in ('command_timeout', 'startup_timeout'):
             self.set(name, getattr(self, name))
+        if not self.max_check_gap > 0:
+            raise ValueError(f'max_check_gap must be > 0, got {self.max_check_gap}')
+
+    def observe(self, now: float) -> float:
+        """``now`` (s) less every gap between looks longer than ``max_check_gap`` so far.
+
+        Every call is a look; a clock that steps back (a reset sim time) is not a gap.
+        """
+        if self._last_look is not None and now - self._last_look > self.max_check_gap:
+            self.unobserved += now - self._last_look
+        self._last_look = now
+        return now - self.unobserved
 
     def set(self, name: str, value) -> None:
         """Set a timeout (s); ValueError naming it unless finite and > 0."""
