@@ -5,11 +5,18 @@
 
 import itertools
 import os
+import signal
 
 import pytest
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+
+# The tests interrupt the processes they start (SIGINT, as Ctrl-C would). A pytest run as a
+# background job of a non-interactive shell starts with SIGINT ignored, and its children
+# would inherit that; a handler, unlike SIG_IGN, is reset to the default across exec.
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 # Graph tests take domains 10..99, spread by process id so that two test runs on one
 # machine are unlikely to share one; every test gets its own.
