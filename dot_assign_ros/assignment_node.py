@@ -45,8 +45,8 @@ from .core.run import LiveRoster, positive_seconds_problem, ReplanSchedule
 from .core.scenario import stack_padded
 from .node_common import (declare_command_delay, declare_fleet, declare_scenario,
                           declare_timing, diagnostics_msg, DropCounter, offer_live_state,
-                          read_only, resolve_topic, run_nodes, RunEnd, StateChannel,
-                          StepBuffer)
+                          read_only, resolve_topic, run_nodes, RunEnd, STALL_LOOKS,
+                          StateChannel, StepBuffer)
 
 __all__ = ['AssignmentNode', 'main']
 
@@ -356,7 +356,8 @@ class AssignmentNode(Node):
         # Steady timers (see the lockstep note above); the times they use are the node
         # clock's, so use_sim_time with the world's /clock works.
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(min(0.05, self.period), self._live_tick, clock=steady)
+        self.tick_period = min(0.05, self.period)
+        self.create_timer(self.tick_period, self._live_tick, clock=steady)
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
         self.get_logger().info(f'live: policy {self.policy} ({self.backend}) over fleet '
                                f'{fleet.name!r}: {fleet.num_agents} agents, '
@@ -411,11 +412,12 @@ class AssignmentNode(Node):
             return None
         if self.roster is None:
             self.roster = LiveRoster(self.fleet.num_agents, self.fleet.num_targets,
-                                     self.agent_timeout, self.plan_deadline, now)
+                                     self.agent_timeout, self.plan_deadline, now,
+                                     max_check_gap=STALL_LOOKS * self.tick_period)
             for (kind, index), (stamp, _) in self.newest.states.items():
                 if kind == 'agent' or index in self.goals:
                     self.roster.heard(kind, index, stamp)
-        for event in self.roster.update(now):
+        for event in self.roster.update(now, time.monotonic()):
             kind = 'agent' if event.agent is not None else 'target'
             index = event.agent if event.agent is not None else event.target
             names = self.fleet.agent_names if kind == 'agent' else self.fleet.target_names

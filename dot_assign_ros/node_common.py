@@ -38,7 +38,11 @@ __all__ = ['read_only', 'declare_scenario', 'declare_timing', 'declare_fleet', '
            'subscribe_decoded', 'subscribe_attributed', 'destroy_attributed', 'PublisherGate',
            'GatedIntake',
            'limit_blas_threads', 'DropCounter', 'offer_live_state', 'StopRequest',
-           'ExitWatchdog', 'RunEnd']
+           'ExitWatchdog', 'RunEnd', 'STALL_LOOKS']
+
+# A gap between a node's periodic checks this many periods long is the node's own stall
+# (core.run.StallWatch): what arrived meanwhile is still queued, and no one is lost for it.
+STALL_LOOKS = 5
 
 
 def read_only(description: str) -> ParameterDescriptor:

@@ -14,7 +14,12 @@
   a depth-1 queue before the callback has taken it (the step would then wait for
   ``command_timeout`` and lose the agent).
 * ``STATE_LIVE``: what the nodes subscribe to states with in ``live`` timing: BEST_EFFORT
-  + VOLATILE, depth 10. QoS matching takes the reader's policy as a minimum the writer must
+  + VOLATILE, depth 1. A live node uses only each entity's newest state, so a node that
+  falls behind (a controllers process hearing 200 entities at 20 Hz on 2 cores) must
+  not work through a queue of superseded ones: with depth 10 it took each state up to
+  half a second late, and its agents flew on safe commands. With depth 1 DDS keeps the
+  newest sample only, and a sample superseded before the node took it is never read
+  (nor counted, if it was bad). QoS matching takes the reader's policy as a minimum the writer must
   offer: a best-effort reader matches reliable and best-effort writers, a volatile reader
   volatile and transient-local ones. So every usual odometry publisher is heard: the
   default (reliable, volatile), sensor data (best effort, PX4's bridge), our sim's
@@ -45,7 +50,7 @@ STATE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 STATE_IN = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=4,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
-STATE_LIVE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+STATE_LIVE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                         reliability=ReliabilityPolicy.BEST_EFFORT,
                         durability=DurabilityPolicy.VOLATILE)
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,

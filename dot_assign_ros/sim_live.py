@@ -50,7 +50,7 @@ class LiveTiming:
         self.clock = RunClock(lambda: node.get_clock().now().nanoseconds * 1e-9,
                               node.get_parameter('use_sim_time').value,
                               node.real_time_factor)
-        loss_rule.max_check_gap *= self.clock.rate      # looks on the node's clock, gaps in τ
+        loss_rule.scale_check_gap(self.clock.rate)      # looks on the node's clock, gaps in τ
         self.description = f'live, states at {1 / self.run.state_period:g} Hz'
 
     def create_timers(self):

@@ -35,8 +35,8 @@ from .core.planning import PlanError
 from .core.run import LossRule, positive_seconds_problem
 from .core.sim_timing import parameter_change_problem, RUN_TIME_PARAMETERS, StartBarrier
 from .node_common import (declare_scenario, decode_command, diagnostics_msg, DropCounter,
-                          GatedIntake, PublisherGate, read_only, run_nodes, StateChannel,
-                          subscribe_attributed)
+                          GatedIntake, PublisherGate, read_only, run_nodes, STALL_LOOKS,
+                          StateChannel, subscribe_attributed)
 from .sim_live import LiveTiming
 from .sim_lockstep import LockstepTiming
 from .sim_outputs import SimOutputs
@@ -44,7 +44,6 @@ from .sim_outputs import SimOutputs
 __all__ = ['SimNode', 'main']
 
 DEADLINE_CHECK_PERIOD = 0.05     # s between the loss rule's looks at the clock
-STALL_LOOKS = 5                  # a gap this many looks long is the sim's own stall
 
 
 class SimNode(Node):

@@ -246,6 +246,22 @@ def test_live_roster_events_and_first_plan():
         LiveRoster(1, 1, timeout=0.0, plan_deadline=1.0, start=0.0)
 
 
+def test_live_roster_loses_no_one_at_the_look_that_ends_its_own_stall():
+    roster = LiveRoster(2, 1, timeout=1.0, plan_deadline=5.0, start=0.0, max_check_gap=0.25)
+    for k in (0, 1):
+        roster.heard('agent', k, 0.1)
+    roster.heard('target', 0, 0.1)
+    assert len(roster.update(0.2, wall=100.0)) == 3
+    # The node did not run for 3 s: its first look after that judges no silence ...
+    assert roster.update(3.2, wall=103.0) == []
+    # ... and the states that waited queued meanwhile come in before the next look.
+    roster.heard('agent', 0, 3.15)
+    roster.heard('target', 0, 3.15)
+    lost = roster.update(3.25, wall=103.05)
+    assert [(e.kind, e.agent) for e in lost] == [('lost', 1)]
+    assert roster.stalls.unobserved == 3.0
+
+
 def test_live_reason_replans_at_live_events_only():
     from dot_assign_ros.core.planning import Plan
     active, lost, pending = 'active', 'lost', 'pending'
@@ -716,15 +732,28 @@ def test_live_events_replan_once_each_and_bad_input_is_dropped(domain_id, tmp_pa
         wrong_frame = conv.state_to_odometry(x, MODEL, t, 'odom')
         stale = conv.state_to_odometry(x + 5.0, MODEL, t - 30.0, 'map')
         assert hostile.wait_for(lambda m: bad_odom.get_subscription_count() >= 2, 30)
-        for msg in (nan, wrong_frame, stale):
-            bad_odom.publish(msg)
 
         def dropped(node, key):
             return world.counter(node, f'dropped_{key}')
-        assert world.wait_for(lambda m: dropped('/assignment', 'bad_state') >= 2
-                              and dropped('/assignment', 'stale_stamp') >= 1
-                              and dropped('/cf1/controller', 'bad_state') >= 2
-                              and dropped('/cf1/controller', 'stale_stamp') >= 1, 30)
+
+        def dropped_by_both(msg, key, deadline=30.0):
+            """Publish ``msg`` until both nodes have counted one more ``key`` drop.
+
+            The nodes read states newest-only (qos.STATE_LIVE, depth 1): the world's next
+            state may supersede a bad one before a node has taken it, unread.
+            """
+            nodes = ('/assignment', '/cf1/controller')
+            before = {n: dropped(n, key) for n in nodes}
+            end = time.monotonic() + deadline
+            while time.monotonic() < end:
+                bad_odom.publish(msg)
+                if world.wait_for(lambda m: all(dropped(n, key) > before[n] for n in nodes),
+                                  2.5):
+                    return True
+            return False
+        for msg, key in ((nan, 'bad_state'), (wrong_frame, 'bad_state'),
+                         (stale, 'stale_stamp')):
+            assert dropped_by_both(msg, key), key
         # Nothing else re-plans (dyn plans at events only) ...
         quiet_until = world.now() + timeout + 1.0
         world.wait_for(lambda m: world.now() > quiet_until, 30)

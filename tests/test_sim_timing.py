@@ -142,6 +142,8 @@ def test_loss_rule_clock_leaves_out_gaps_between_looks_longer_than_max_check_gap
     assert [rule.observe(t) for t in (10.0, 10.05, 10.30)] == [10.0, 10.05, 10.30]
     assert rule.observe(13.30) == 10.30            # a 3 s stall of the checker itself
     assert rule.observe(13.35) == pytest.approx(10.35)
+    rule.scale_check_gap(2.0)                          # looks on a clock half as fast
+    assert rule.observe(13.75) == pytest.approx(10.75)   # a 0.4 s gap is no stall now
     assert rule.observe(0.0) == pytest.approx(-3.0)     # a clock stepped back: no gap
     assert rule.unobserved == 3.0
     assert LossRule().observe(1e6) == 1e6 and LossRule().max_check_gap == float('inf')

@@ -29,7 +29,7 @@ from .kinds import EntityStatus, EventKind, Mode, Policy
 from .planning import count_switches, make_plan, Plan, PlanOptions, Pricing
 
 __all__ = ['time_tolerance', 'plan_holds', 'PlanLedger', 'ReplanSchedule', 'LossRule',
-           'LiveRoster', 'positive_seconds_problem',
+           'StallWatch', 'LiveRoster', 'positive_seconds_problem',
            'optimal_plan', 'predicted_optimum', 'RunEvent', 'apply_scheduled_events',
            'RunSummary']
 
@@ -186,6 +186,34 @@ class ReplanSchedule:
         return ''
 
 
+class StallWatch:
+    """A checker's own stalls, from the gaps between its looks at a clock.
+
+    A look more than ``max_gap`` s after the previous one means the checker itself was not
+    running (its process or the machine stalled): what arrived meanwhile waits in its
+    queues, unread, so the gap must not count as anyone's silence.
+    """
+
+    def __init__(self, max_gap: float = math.inf):
+        if not max_gap > 0:
+            raise ValueError(f'max_check_gap must be > 0, got {max_gap}')
+        self.max_gap = float(max_gap)
+        self.unobserved = 0.0           # s of stalls seen so far
+        self.last = None                # the previous look (s)
+
+    def look(self, now: float) -> float:
+        """A look at ``now`` (s); the stall it ends (s), 0 if none.
+
+        A clock that steps back (a reset sim time) is no stall.
+        """
+        gap = 0.0 if self.last is None else now - self.last
+        self.last = now
+        if gap <= self.max_gap:
+            return 0.0
+        self.unobserved += gap
+        return gap
+
+
 class LiveRoster:
     """Who is in a live world, from when each entity was last heard (its newest stamp).
 
@@ -197,10 +225,14 @@ class LiveRoster:
 
     The first plan waits for every entity (:meth:`ready`) or for ``plan_deadline`` s
     after ``start``, then plans over those heard (at least one agent and one target).
+
+    An update whose wall-clock look comes more than ``max_check_gap`` s after the previous
+    one follows the node's own stall (:class:`StallWatch`): the states that arrived
+    meanwhile are still queued, so it loses no one; the next update judges.
     """
 
     def __init__(self, num_agents: int, num_targets: int, timeout: float,
-                 plan_deadline: float, start: float):
+                 plan_deadline: float, start: float, max_check_gap: float = math.inf):
         for name, value in (('agent_timeout', timeout), ('plan_deadline', plan_deadline)):
             problem = positive_seconds_problem(name, value)
             if problem:
@@ -211,21 +243,26 @@ class LiveRoster:
         self.target_status = [EntityStatus.PENDING] * num_targets
         self.agent_heard = [-math.inf] * num_agents
         self.target_heard = [-math.inf] * num_targets
+        self.stalls = StallWatch(max_check_gap)
 
     def heard(self, kind: str, index: int, stamp: float) -> None:
         """``kind`` ('agent' or 'target') ``index`` sent a state stamped ``stamp`` s."""
         heard = self.agent_heard if kind == 'agent' else self.target_heard
         heard[index] = max(heard[index], float(stamp))
 
-    def update(self, now: float) -> list:
-        """Apply silences and returns at ``now``; the events, in index order."""
+    def update(self, now: float, wall: float | None = None) -> list:
+        """Apply silences and returns at ``now``; the events, in index order.
+
+        ``wall``: the wall clock (s, monotonic) at this look, for the stall rule.
+        """
+        stalled = wall is not None and self.stalls.look(wall) > 0
         events = []
         for kind, status, heard in (('agent', self.agent_status, self.agent_heard),
                                     ('target', self.target_status, self.target_heard)):
             for k, last in enumerate(heard):
                 fresh = now - last <= self.timeout
                 entity = {kind: k}
-                if status[k] == EntityStatus.ACTIVE and not fresh:
+                if status[k] == EntityStatus.ACTIVE and not fresh and not stalled:
                     status[k] = EntityStatus.LOST
                     events.append(RunEvent(EventKind.LOST, now, **entity))
                 elif status[k] != EntityStatus.ACTIVE and fresh:
@@ -274,33 +311,35 @@ class LossRule:
     ``command_timeout`` may change during a run (:meth:`set`).
 
     Waits are measured on :meth:`observe`'s clock, which leaves out the checker's own
-    stalls: a look at the clock more than ``max_check_gap`` s after the previous one means
-    the checker itself was not running (its process or the machine stalled), so commands
-    that arrived meanwhile are still queued, untaken; that gap counts against no agent. A
-    node that looks every 50 ms sets it to a few looks; the default (inf) counts every gap.
+    stalls (:class:`StallWatch`, gaps between looks longer than ``max_check_gap``): commands
+    that arrived during one are still queued, untaken, and count against no agent. A node
+    that looks every 50 ms sets it to a few looks; the default (inf) counts every gap.
     """
 
     command_timeout: float = 5.0
     startup_timeout: float = 120.0
     max_check_gap: float = math.inf
-    unobserved: float = field(default=0.0, init=False)   # s of stalls left out so far
-    _last_look: float | None = field(default=None, init=False, repr=False)
+    stalls: StallWatch = field(init=False, repr=False)
 
     def __post_init__(self):
         for name in ('command_timeout', 'startup_timeout'):
             self.set(name, getattr(self, name))
-        if not self.max_check_gap > 0:
-            raise ValueError(f'max_check_gap must be > 0, got {self.max_check_gap}')
+        self.stalls = StallWatch(self.max_check_gap)
+
+    @property
+    def unobserved(self) -> float:
+        """Seconds of the checker's stalls left out so far."""
+        return self.stalls.unobserved
 
     def observe(self, now: float) -> float:
-        """``now`` (s) less every gap between looks longer than ``max_check_gap`` so far.
+        """``now`` (s) less every stall of the checker so far (a look, :meth:`StallWatch.look`)."""
+        self.stalls.look(now)
+        return now - self.stalls.unobserved
 
-        Every call is a look; a clock that steps back (a reset sim time) is not a gap.
-        """
-        if self._last_look is not None and now - self._last_look > self.max_check_gap:
-            self.unobserved += now - self._last_look
-        self._last_look = now
-        return now - self.unobserved
+    def scale_check_gap(self, factor: float) -> None:
+        """Looks come on a clock ``factor`` times slower than the one observed (run time)."""
+        self.max_check_gap *= factor
+        self.stalls.max_gap = self.max_check_gap
 
     def set(self, name: str, value) -> None:
         """Set a timeout (s); ValueError naming it unless finite and > 0."""
