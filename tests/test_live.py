@@ -736,14 +736,31 @@ def test_live_events_replan_once_each_and_bad_input_is_dropped(domain_id, tmp_pa
         def dropped(node, key):
             return world.counter(node, f'dropped_{key}')
 
+        nodes = ('/assignment', '/cf1/controller')
+
+        def settled(key, quiet=2.5, deadline=30.0):
+            """Both nodes' ``key`` counts once unchanged for ``quiet`` s (diagnostics: 1 Hz).
+
+            So no count of an earlier message, still on its way, is taken for this one's.
+            """
+            counts, since = None, time.monotonic()
+            end = since + deadline
+            while time.monotonic() < end:
+                now = tuple(dropped(n, key) for n in nodes)
+                if now != counts:
+                    counts, since = now, time.monotonic()
+                elif time.monotonic() - since >= quiet:
+                    return dict(zip(nodes, counts))
+                world.wait_for(lambda m: tuple(dropped(n, key) for n in nodes) != now, 0.2)
+            pytest.fail(f'{key} counts still changing after {deadline} s: {counts}')
+
         def dropped_by_both(msg, key, deadline=30.0):
             """Publish ``msg`` until both nodes have counted one more ``key`` drop.
 
             The nodes read states newest-only (qos.STATE_LIVE, depth 1): the world's next
             state may supersede a bad one before a node has taken it, unread.
             """
-            nodes = ('/assignment', '/cf1/controller')
-            before = {n: dropped(n, key) for n in nodes}
+            before = settled(key)
             end = time.monotonic() + deadline
             while time.monotonic() < end:
                 bad_odom.publish(msg)
