@@ -456,3 +456,38 @@ def test_cost_matrix_rejects_bad_inputs_naming_them():
     bad[1] = np.vstack([sc.agent_states, sc.agent_states[:1] + np.inf])
     with pytest.raises(ModelError, match=r'agent_states\[3, 0\] is inf'):
         pricing.cost_matrix(*bad)
+
+
+@pytest.mark.parametrize('name, period, duration', [('double_integrator', 0.05, 30.0),
+                                                    ('quadcopter', 0.01, 5.0)])
+def test_delay_margin_is_where_the_world_run_with_late_commands_starts_to_diverge(
+        name, period, duration):
+    """The oracle: the world (exact ZOH at fine steps) with every command late by δ.
+
+    ideal_live_run holds each command from the first fine step at or after its tick + δ,
+    uncompensated: below the margin the run converges, above it the cost explodes.
+    """
+    from dot_assign_ros.core.live_world import ideal_live_run
+    from dot_assign_ros.core.scenario import builtin_scenario
+    substeps = 20
+    step = period / substeps
+    margin = DigitalLQT(model(name), model(name), period).delay_margin()
+    below = np.floor(0.95 * margin / step) * step
+    above = np.ceil(1.1 * margin / step) * step
+    assert 0 < below < margin < above
+    sc = builtin_scenario(name, 2, seed=0, duration=duration, control_period=period)
+    assert ideal_live_run(sc, latency=below, substeps=substeps).total_over_optimum < 10
+    assert ideal_live_run(sc, latency=above, substeps=substeps).total_over_optimum > 1e6
+
+
+def test_delay_margin_of_the_paper_designs():
+    """The quadcopter's 100 Hz design tolerates a few ms; the DI's a few periods."""
+    quad, di = model('quadcopter'), model('double_integrator')
+    assert 0.002 < DigitalLQT(quad, quad, 0.01).delay_margin() < 0.003
+    assert 0.1 < DigitalLQT(di, di, 0.02).delay_margin() < 0.14
+    lqt = DigitalLQT(di, di, 0.02)
+    assert lqt.delayed_spectral_radius(0.0) == pytest.approx(lqt.spectral_radius, rel=1e-9)
+    with pytest.raises(ValueError, match='delay must be finite and >= 0 s, got -0.1'):
+        lqt.delayed_spectral_radius(-0.1)
+    # A margin past the search limit is reported as none found.
+    assert lqt.delay_margin(limit=0.05) == float('inf')

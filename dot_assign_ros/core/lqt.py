@@ -53,6 +53,7 @@ import math
 
 import numpy as np
 from scipy.linalg import expm, null_space
+from scipy.optimize import brentq
 
 from .models import _format_eigenvalue, _uncontrollable_mode, LinearModel, ModelError
 
@@ -421,11 +422,76 @@ class DigitalLQT(_LQTBase):
             raise ModelError(f'the digital LQT of {self.pair_name} at control_period '
                              f'{period} s is unstable (spectral radius {radius:.4f})')
         self.spectral_radius = float(radius)
+        self._delay_margin = None
 
     def interval_cost(self, z: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Exact ∫ over one period of e'Qe + u'Ru (k,), from z̃ (k, d_a + d_t) held u (k, du)."""
         w = np.hstack([z, u])
         return np.einsum('ki,ij,kj->k', w, self.W, w)
+
+    def delayed_spectral_radius(self, delay: float) -> float:
+        """Spectral radius of the closed loop when each command acts ``delay`` s late.
+
+        The policy computes u_k from z̃ at t_k = k h, but the plant holds it over
+        [t_k + δ, t_{k+1} + δ). With δ = m h + f (0 ≤ f < h) the exact sampled loop is
+        z̃_{k+1} = Φ z̃_k + e^{F (h − f)} Γ(f) u_{k−m−1} + Γ(h − f) u_{k−m}, a linear
+        recurrence in [z̃_k; u_{k−1} … u_{k−m−1}]; it is stable iff this is < 1.
+        Free rest directions (eigenvalue 1, unseen by the cost) are left out.
+        """
+        if not (math.isfinite(delay) and delay >= 0):
+            raise ValueError(f'delay must be finite and >= 0 s, got {delay}')
+        F, G = self._reduced(self.F), self._reduced(self.G, 'left')
+        K = self.K if self.T_z is None else self.K @ self.T_z
+        h = self.period
+        m = int(delay // h)
+        f = delay - m * h
+        Phi, _ = _zoh(F, G, h)
+        Phi_late, Gamma_late = _zoh(F, G, h - f)      # u_{k−m} over [t_k + f, t_{k+1})
+        _, Gamma_early = _zoh(F, G, f)                # u_{k−m−1} over [t_k, t_k + f)
+        n, du = G.shape
+        lags = m + 1
+        A = np.zeros((n + lags * du, n + lags * du))
+
+        def held(j):                                   # the slot of u_{k−j}, j = 1 … m + 1
+            return slice(n + (j - 1) * du, n + j * du)
+        A[:n, :n] = Phi
+        if m == 0:
+            A[:n, :n] -= Gamma_late @ K
+        else:
+            A[:n, held(m)] += Gamma_late
+        A[:n, held(m + 1)] += Phi_late @ Gamma_early
+        A[held(1), :n] = -K
+        for j in range(1, lags):
+            A[held(j + 1), held(j)] = np.eye(du)
+        return float(np.abs(np.linalg.eigvals(A)).max())
+
+    def delay_margin(self, limit: float | None = None) -> float:
+        """The smallest unmodeled command delay (s) that makes the closed loop unstable.
+
+        The delay by which a command may act later than the policy assumes (its own
+        tick, or the tick + a compensated ``command_delay``) before the sampled loop
+        diverges (:meth:`delayed_spectral_radius` reaches 1): a timing budget for
+        transport, scheduling jitter and a world's own step. Searched up to ``limit``
+        (default 20 periods) on a grid of h/20, then refined to h/10⁴ (Brent); inf if
+        the loop is stable all the way.
+        """
+        if limit is None and self._delay_margin is not None:
+            return self._delay_margin
+        h = self.period
+        margin = self._search_delay_margin(20 * h if limit is None else float(limit))
+        if limit is None:
+            self._delay_margin = margin
+        return margin
+
+    def _search_delay_margin(self, limit: float) -> float:
+        h = self.period
+        excess = (lambda delay: self.delayed_spectral_radius(delay) - 1.0)
+        lower = 0.0
+        for upper in np.arange(1, int(math.ceil(limit / (h / 20))) + 1) * (h / 20):
+            if excess(upper) >= 0:
+                return float(brentq(excess, lower, upper, xtol=h * 1e-4))
+            lower = upper
+        return math.inf
 
 
 def van_loan(F: np.ndarray, G: np.ndarray, Q: np.ndarray, R: np.ndarray, period: float):
@@ -452,9 +518,14 @@ def van_loan(F: np.ndarray, G: np.ndarray, Q: np.ndarray, R: np.ndarray, period:
 
 def zoh_discretize(model: LinearModel, period: float):
     """Exact ZOH step of one model: x⁺ = Φ x + Γ u. Returns Φ (d, d), Γ (d, du)."""
-    d, du = model.state_dim, model.input_dim
+    return _zoh(model.A, model.B, period)
+
+
+def _zoh(A: np.ndarray, B: np.ndarray, period: float):
+    """Exact ZOH step of ẋ = A x + B u over ``period`` s: Φ (d, d), Γ (d, du)."""
+    d, du = B.shape
     M = np.zeros((d + du, d + du))
-    M[:d, :d] = model.A
-    M[:d, d:] = model.B
+    M[:d, :d] = A
+    M[:d, d:] = B
     E = expm(M * period)
     return E[:d, :d], E[:d, d:]
