@@ -228,7 +228,8 @@ class SimNode(Node):
 
     def _publish_diagnostics(self):
         counts = {'step': self.world.step_index, 'lost_agents': len(self.run.lost),
-                  'clamped_commands': self.world.clamped_commands}
+                  'clamped_commands': self.world.clamped_commands,
+                  'unpublishable_states': self.out.unpublishable_states}
         counts.update(self.drops.as_values())
         counts.update(self.mode.diagnostic_counts())
         name = self.get_fully_qualified_name()

@@ -32,6 +32,7 @@ class SimOutputs:
 
     def __init__(self, node, scenario, world, channels, world_frame: str):
         self.node, self.scenario, self.world = node, scenario, world
+        self.unpublishable_states = 0
         self.pub = {t: node.create_publisher(msg_type, t.name, t.profile) for t, msg_type in (
             (topics.CLOCK, Clock), (topics.SIM_STATUS, DiagnosticArray),
             (topics.ACTIVE_PLAN, DiagnosticArray), (topics.EVENTS, DiagnosticArray),
@@ -71,11 +72,26 @@ class SimOutputs:
         return publish
 
     def states(self, x, y, stamp: float, agents, targets):
-        """Agents' states x[i] and targets' y[j] (of the given indices), stamped s."""
-        for i in agents:
-            self.state_pubs[i](x[i], stamp)
-        for j in targets:
-            self.state_pubs[self.scenario.num_agents + j](y[j], stamp)
+        """Agents' states x[i] and targets' y[j] (of the given indices), stamped s.
+
+        A state that no message can hold (the world diverged to inf or nan) is not
+        published, and is logged and counted (``unpublishable_states``): the run goes on
+        to its end and its summary reports the diverged cost.
+        """
+        sc = self.scenario
+        for k, state in [(i, x[i]) for i in agents] + [(sc.num_agents + j, y[j])
+                                                       for j in targets]:
+            try:
+                self.state_pubs[k](state, stamp)
+            except conv.ConversionError as err:
+                self.unpublishable_states += 1
+                name = (sc.agent_names + sc.target_names)[k]
+                text = (f'state of {name} not published (#{self.unpublishable_states}): '
+                        f'{err}; the world diverged')
+                if self.unpublishable_states == 1:
+                    self.node.get_logger().error(text)
+                else:
+                    self.node.get_logger().error(text, throttle_duration_sec=1.0)
 
     def clock(self, t: float):
         clock = Clock()

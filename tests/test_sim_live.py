@@ -372,6 +372,20 @@ def test_live_states_at_state_rate_drops_and_zero_command_cost(live_world):
     assert abs(stamps[-1] - time.time()) < 30.0, 'stamps are on the wall clock'
 
 
+def test_a_world_that_diverges_reports_its_cost_instead_of_crashing(live_world):
+    """A state past float range is logged and not published; the run ends with its summary.
+
+    The command is finite, so the world accepts it, and drives the velocity to inf.
+    """
+    sc = _scenario(duration=2.0)
+    world = live_world(sc)
+    world.plan()
+    _first_motion(world, 1e308)          # v = a·t passes 1.8e308 about a second later
+    summary = world.summary()
+    assert not math.isfinite(summary.total_cost), summary
+    assert 'not published' in world.tail() and 'the world diverged' in world.tail()
+
+
 def test_live_command_latency_delays_the_effect(live_world):
     sc = _scenario(duration=2.0)
     world = live_world(sc, command_latency=0.4)
