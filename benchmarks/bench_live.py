@@ -6,13 +6,16 @@
 ``cost``: the graph (sim, assignment, controllers) on the same scenario in lockstep and
 live, total cost / predicted optimum, for DI 10v10 at 50 Hz and the quadcopter 5v5 at
 100 Hz, states at the control rate and at half of it, 0 / 10 / 50 ms of command latency
-injected by the sim. ``model``: the same cases with ideal controllers in the core's live
-loop (no ROS), the floor that the injected latency alone sets.
+injected by the sim, commands held from their arrival, and 10 / 50 ms held from their
+stamp (timed commands, sim_node ``command_timing:=stamp``). ``model``: the same cases
+with ideal controllers in the core's live loop (no ROS), the floor that the injected
+latency alone sets.
 
 ``lag``: DI 100v100 live at 20 Hz: how far the sim's published states lag their sample
 times (median, worst; the summary's ``sim_lag_*``), the sim's CPU share, and, with the
 graph, the controllers' command age when each command took effect
-(``command_age_*``). ``--sim-only`` runs the sim alone (a plan from this process, no
+(``command_age_*``), with commands held from their arrival and, timed, 0.25 s after
+their stamp. ``--sim-only`` runs the sim alone (a plan from this process, no
 controllers: every agent holds u = 0), which needs nothing but this branch.
 
     python benchmarks/bench_live.py cost                # table + docs/figures/live_cost.png
@@ -27,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 from pathlib import Path
 import subprocess
@@ -45,6 +49,8 @@ COST_CASES = [  # (model, agents, rate Hz, sim seconds)
     ('quadcopter', 5, 100.0, 3.0),
 ]
 LATENCIES = (0.0, 0.01, 0.05)
+TIMED_LATENCIES = (0.01, 0.05)
+LAG_TIMED_LATENCY = 0.25     # s: DI 100v100's commands took 94-191 ms median, 1.3 s worst
 
 
 def _load() -> str:
@@ -57,15 +63,24 @@ def _scenario(model, agents, rate, duration):
 
 
 def graph_case(model, agents, rate, duration, timing, domain_id, state_rate=None,
-               latency=0.0):
+               latency=0.0, command_timing='arrival', command_delay=None):
+    """One graph run, and its row of the table.
+
+    Live: the sim's state rate, latency and command timing, and the controllers'
+    command_delay (None: their default, one control period).
+    """
     sc = _scenario(model, agents, rate, duration)
     sim = ({} if timing == 'lockstep'
-           else {'state_rate': state_rate or rate, 'command_latency': latency})
+           else {'state_rate': state_rate or rate, 'command_latency': latency,
+                 'command_timing': command_timing})
     started = time.monotonic()
     result = GraphRun(sc, 'dyn', domain_id=domain_id, command_timeout=30.0, timing=timing,
-                      sim_parameters=sim).run(timeout=600)
+                      sim_parameters=sim, command_delay=command_delay).run(timeout=600)
     row = {'model': model, 'agents': agents, 'rate': rate, 'timing': timing,
+           'command_timing': sim.get('command_timing', ''),
            'state_rate': sim.get('state_rate', rate), 'latency': latency,
+           'command_delay': (command_delay if command_delay is not None
+                             else (1.0 / rate if timing == 'live' else math.nan)),
            'status': str(result.status), 'load': _load(),
            'wall': time.monotonic() - started}
     if result.status != RunStatus.SUCCEEDED:
@@ -73,22 +88,34 @@ def graph_case(model, agents, rate, duration, timing, domain_id, state_rate=None
         return row
     s = result.summary
     row.update(total_over_optimum=result.total_cost / result.predicted_optimum,
-               lost=len(s.lost_agents), sim_lag_median=s.sim_lag_median,
+               lost=len(s.lost_agents), late_commands=s.late_commands,
+               sim_lag_median=s.sim_lag_median,
                sim_lag_max=s.sim_lag_max, command_age_median=s.command_age_median,
                command_age_max=s.command_age_max)
     return row
 
 
 def cost(domain_id):
+    """Lockstep, then live with commands held from their arrival and from their stamp.
+
+    Arrival: the controllers compensate the injected latency plus one control period
+    (transport, the sim's step). Stamp (timed commands, held from stamp + latency): they
+    compensate exactly the latency; with none every command would come late, so only
+    TIMED_LATENCIES.
+    """
     rows = []
     for model, agents, rate, duration in COST_CASES:
         rows.append(graph_case(model, agents, rate, duration, 'lockstep', domain_id))
         print(rows[-1], flush=True)
         for state_rate in (rate, rate / 2):
-            for latency in LATENCIES:
-                rows.append(graph_case(model, agents, rate, duration, 'live', domain_id,
-                                       state_rate, latency))
-                print(rows[-1], flush=True)
+            for command_timing, latencies in (('arrival', LATENCIES),
+                                              ('stamp', TIMED_LATENCIES)):
+                for latency in latencies:
+                    delay = latency + (1.0 / rate if command_timing == 'arrival' else 0.0)
+                    rows.append(graph_case(model, agents, rate, duration, 'live',
+                                           domain_id, state_rate, latency, command_timing,
+                                           delay))
+                    print(rows[-1], flush=True)
     return rows
 
 
@@ -167,7 +194,14 @@ def lag_sim_only(agents, rate, duration, domain_id):
 def lag(domain_id, sim_only):
     if sim_only:
         return [lag_sim_only(100, 20.0, 10.0, domain_id)]
-    return [graph_case('double_integrator', 100, 20.0, 10.0, 'live', domain_id)]
+    rows = []
+    for command_timing, latency, delay in (('arrival', 0.0, None),
+                                           ('stamp', LAG_TIMED_LATENCY, LAG_TIMED_LATENCY)):
+        rows.append(graph_case('double_integrator', 100, 20.0, 10.0, 'live', domain_id,
+                               latency=latency, command_timing=command_timing,
+                               command_delay=delay))
+        print(rows[-1], flush=True)
+    return rows
 
 
 def table(rows) -> str:
@@ -202,10 +236,15 @@ def figure(rows, path: Path, ideal=()):
                         [r['total_over_optimum'] for r in floor], style, marker='^',
                         label='ideal, delay compensated' if compensated else
                         'ideal, uncompensated (no ROS)')
-        for state_rate, marker in ((rate, 'o'), (rate / 2, 's')):
-            live = [r for r in case if r['timing'] == 'live' and r['state_rate'] == state_rate]
-            ax.plot([1e3 * r['latency'] for r in live], [r['total_over_optimum'] for r in live],
-                    marker=marker, label=f'live, states at {state_rate:g} Hz')
+        for command_timing, style in (('arrival', '-'), ('stamp', '--')):
+            for state_rate, marker in ((rate, 'o'), (rate / 2, 's')):
+                live = [r for r in case if r['timing'] == 'live' and r['state_rate'] ==
+                        state_rate and r.get('command_timing', 'arrival') == command_timing]
+                if live:
+                    ax.plot([1e3 * r['latency'] for r in live],
+                            [r['total_over_optimum'] for r in live], ls=style, marker=marker,
+                            label=f'live, states at {state_rate:g} Hz, commands held '
+                                  f'from {command_timing}')
         ax.set(title=f'{model} {agents}v{agents} at {rate:g} Hz',
                xlabel='injected command latency (ms)', ylabel='total cost / predicted optimum')
         ax.set_yscale('log')

@@ -13,7 +13,8 @@ target commands zero.
 In ``live`` timing (parameter ``timing``) it tasks any world instead: the agent is the
 fleet member named by the namespace's last token (``<graph>/cf3``); states come at any
 stamp from any usual publisher (:data:`qos.STATE_LIVE`), and a timer at the control
-period (one for all the controllers of a process: :func:`tick_together`) takes the
+period (one for all the controllers of a process: :func:`tick_together`; its ticks
+and the commands' stamps are on the timer's schedule, exactly a period apart) takes the
 newest own and target states, carries both exactly to the time its
 command will act, the tick + ``command_delay`` (:class:`core.live.LiveController`: the
 agent under the commands it sent, the target under its regulator), and publishes the
@@ -51,7 +52,7 @@ from .node_common import (command_frame, declare_command_delay, declare_fleet,
                           offer_live_state, PublisherGate, read_only, resolve_topic, run_nodes,
                           RunEnd, StateChannel, StepBuffer, subscribe_attributed)
 
-__all__ = ['ControllerNode', 'main', 'main_many', 'tick_together']
+__all__ = ['ControllerNode', 'main', 'main_many', 'tick_together', 'log_delay_margins']
 
 
 class ControllerNode(Node):
@@ -425,23 +426,84 @@ class LiveTargets:
 def tick_together(nodes):
     """Live timing: one timer, at the control period, ticks every controller of ``nodes``.
 
-    On the first node's clock (with ``use_sim_time``, the world's ``/clock``). Every
-    controller commands for the same tick time, so the intervals its states are carried
-    over are common and their exponentials computed once (:class:`core.live.Exponentials`)
-    instead of three 6×6 ``expm`` an agent a tick; one wake-up a period instead of one
-    per controller.
+    On the first node's clock (with ``use_sim_time``, the world's ``/clock``). The ticks
+    are the multiples k·h of the control period h on that clock: the timer starts on one
+    (its callbacks then come just after each), and each tick's time is its scheduled
+    multiple, not when the executor got to it. So the commands are stamped, and held
+    (:class:`core.live.CommandHistory`), exactly a period apart and on the same grid in
+    every process: a world that holds timed commands (sim_node ``command_timing:=stamp``)
+    holds each over the interval it was designed for. Every controller commands for the
+    same tick time, so the intervals its states are carried over are common and their
+    exponentials computed once (:class:`core.live.Exponentials`) instead of three 6×6
+    ``expm`` an agent a tick; one wake-up a period instead of one per controller.
     """
     live = [n for n in nodes if n.fleet is not None]
     if not live:
-        return None
+        return
+    node, period = live[0], live[0].period
+    last = [-math.inf]                      # the newest tick commanded, k of t = k·h
+    timer = []
 
     def tick():
-        t = live[0]._now()
-        if t <= 0:                          # use_sim_time, and no /clock yet
+        now = node._now()
+        if now <= 0:                        # use_sim_time, and no /clock yet
             return
-        for node in live:
-            node._live_tick(t)
-    return live[0].create_timer(live[0].period, tick)
+        until = timer[0].time_until_next_call()
+        scheduled = now if until is None else now + until * 1e-9 - period
+        k = round(scheduled / period)
+        if k * period > now:
+            k -= 1
+        # Ticks the executor missed (it ran the timer more than a period late) are
+        # commanded now if their commands can still act on time (tick + command_delay
+        # ahead); a world holding timed commands then holds each over its own period.
+        first = k if last[0] == -math.inf else last[0] + 1
+        while first < k and first * period + node.command_delay <= now:
+            first += 1
+        for tick_index in range(first, k + 1):
+            for each in live:
+                each._live_tick(tick_index * period)
+        last[0] = max(last[0], k)
+
+    def start():
+        if timer:                           # the periodic timer has started
+            return
+        starter.cancel()
+        node.destroy_timer(starter)
+        timer.append(node.create_timer(period, tick))
+
+    now = node._now()
+    # A timer's first call comes one period after it is made: made on a multiple of h,
+    # it calls just after each (no clock yet under use_sim_time: made now).
+    starter = node.create_timer(period - now % period if now > 0 else 1e-9, start)
+
+
+def log_delay_margins(nodes):
+    """Live timing: log each of the process's LQT designs' delay margin, once a design.
+
+    :meth:`core.lqt.DigitalLQT.delay_margin`: how much later than assumed (the tick +
+    ``command_delay``) a command may act before the loop diverges. A warning when that
+    is under one control period: the world must then hold commands on time to within it
+    (a timed-command world, or latency that steady).
+    """
+    seen = set()
+    for node in nodes:
+        if node.fleet is None:
+            continue
+        for target_model in sorted(set(node.fleet.target_models)):
+            key = (node.member.model, target_model)
+            if key in seen:
+                continue
+            seen.add(key)
+            lqt = node.pricing.pair(*key)
+            margin = lqt.delay_margin()
+            text = (f'LQT of {lqt.pair_name} at {node.period:g} s: a command may act up to '
+                    f'{margin * 1e3:.3g} ms later than its tick + command_delay '
+                    f'({node.command_delay * 1e3:g} ms) before the loop diverges')
+            if margin < node.period:
+                node.get_logger().warning(text + ': the world must hold commands on time '
+                                                 'to within that')
+            else:
+                node.get_logger().info(text)
 
 
 def _publish_diagnostics(publisher, nodes):
@@ -461,6 +523,7 @@ def main(args=None):
         node = ControllerNode()
         nodes.append(node)
         tick_together(nodes)
+        log_delay_margins(nodes)
         _publish_diagnostics_every_second(nodes)
         run_end.append(RunEnd(node, node.graph_namespace))
         node.get_logger().info(f'controller of {node.name} ({node.model.name}, '
@@ -497,6 +560,7 @@ def main_many(args=None):
             targets = getattr(node, 'targets', None)
             nodes.append(node)
         tick_together(nodes)
+        log_delay_margins(nodes)
         _publish_diagnostics_every_second(nodes)
         run_end.append(RunEnd(nodes[0], nodes[0].graph_namespace))
         nodes[0].get_logger().info(f'hosting {len(nodes)} controllers: agents '

@@ -779,6 +779,7 @@ def summary_to_msg(summary: RunSummary) -> DiagnosticArray:
     head = DiagnosticStatus(level=DiagnosticStatus.OK, name=SUMMARY_STATUS, message='done')
     values = {key: getattr(summary, key) for key in
               _SUMMARY_TEXT + _SUMMARY_INTS + _SUMMARY_FLOATS}
+    values['late_commands'] = summary.late_commands
     values['captures'] = len(summary.captures)
     values['lost_agents'] = [agent_name(i) for i in summary.lost_agents]
     values['removed_agents'] = [agent_name(i) for i in summary.removed_agents]
@@ -810,6 +811,9 @@ def msg_to_summary(msg: DiagnosticArray) -> RunSummary:
     fields.update({key: _int(values, key, where) for key in _SUMMARY_INTS})
     fields.update({key: _float(values, key, where, allow_inf=True, allow_nan=True)
                    for key in _SUMMARY_FLOATS})
+    # Absent from the summaries of runs recorded before it was counted.
+    fields['late_commands'] = (_int(values, 'late_commands', where)
+                               if 'late_commands' in values else 0)
     fields['lost_agents'] = _indices(values, 'lost_agents', where, 'agent')
     fields['removed_agents'] = _indices(values, 'removed_agents', where, 'agent')
     assignment = {}

@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 
 from . import msg_conversions as conv
+from .core.kinds import CommandTiming, values
 from .core.live_world import LiveRun
 from .core.lockstep import Refused
 from .core.sim_timing import RunClock
@@ -37,7 +38,12 @@ class LiveTiming:
             substeps=node.parameter('substeps', 4, 'live: fine steps per control period '
                                     'the world is integrated at (commands act at them)'),
             command_latency=node.parameter('command_latency', 0.0, 'live: injected delay '
-                                           '(s) from a command arriving to its effect'),
+                                           '(s) from a command arriving (command_timing '
+                                           'stamp: from its stamp) to its effect'),
+            command_timing=_choice('command_timing', node.parameter(
+                'command_timing', str(CommandTiming.ARRIVAL), 'live: a command is held '
+                'from its arrival (arrival) or from its stamp (stamp, a timed command; '
+                'from its arrival if it comes later) + command_latency'), CommandTiming),
             command_drop=node.parameter('command_drop', 0.0, 'live: probability that a '
                                         'command is lost'),
             state_period=1.0 / state_rate if state_rate > 0 else None,
@@ -51,7 +57,8 @@ class LiveTiming:
                               node.get_parameter('use_sim_time').value,
                               node.real_time_factor)
         loss_rule.scale_check_gap(self.clock.rate)      # looks on the node's clock, gaps in τ
-        self.description = f'live, states at {1 / self.run.state_period:g} Hz'
+        self.description = (f'live, states at {1 / self.run.state_period:g} Hz, commands '
+                            f'held from their {self.run.command_timing}')
 
     def create_timers(self):
         self.node.create_timer(self.clock.tick_period(self.run.state_period,
@@ -81,7 +88,7 @@ class LiveTiming:
 
     def take_plan(self, plan, msg):
         if self.run.take_plan(plan, self.clock.now(), msg):     # the world starts now
-            self.clock.start()
+            self.clock.start(grid=self.run.step)
 
     # ---------------------------------------------------------------- stepping
     def _tick(self):
@@ -133,4 +140,14 @@ class LiveTiming:
     def diagnostic_counts(self) -> dict:
         return {'injected_command_drops': self.run.dropped['command'],
                 'injected_state_drops': self.run.dropped['state'],
-                'skipped_state_samples': self.run.skipped_samples}
+                'skipped_state_samples': self.run.skipped_samples,
+                'late_commands': self.run.late_commands}
+
+
+def _choice(name: str, value: str, kind):
+    """``value`` as a member of the StrEnum ``kind``, else ValueError naming the choices."""
+    try:
+        return kind(value)
+    except ValueError:
+        raise ValueError(f'parameter {name} must be one of {values(kind)}, '
+                         f'got {value!r}') from None

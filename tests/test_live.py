@@ -386,6 +386,7 @@ class OdometryWorld(Observer):
         self.target_log = {t: [] for t in targets}   # (t, y)
         self.commands = {a: 0 for a in agents}
         self.latencies = []                          # s, command receipt − stamp
+        self.stamps = []                             # s, of every command
         self.t_command = {a: -math.inf for a in agents}
         self.newest_stamp = {a: -math.inf for a in agents}
         self.tick_gap = 0.0                          # s, longest between an agent's commands
@@ -462,7 +463,9 @@ class OdometryWorld(Observer):
             u = conv.msg_to_command(msg, MODEL)
             stamp = conv.stamp_to_seconds(msg.header.stamp)
             self.latencies.append(t - stamp)
-            self.tick_gap = max(self.tick_gap, stamp - self.newest_stamp[agent])
+            self.stamps.append(stamp)
+            if self.newest_stamp[agent] > -math.inf:
+                self.tick_gap = max(self.tick_gap, stamp - self.newest_stamp[agent])
             self.newest_stamp[agent] = max(self.newest_stamp[agent], stamp)
             segments = self.segments[agent]
             start = min(max(stamp, self.t_command[agent], segments[0][0] if segments else t), t)
@@ -697,6 +700,10 @@ def test_live_nodes_fly_a_plain_odometry_world(domain_id, tmp_path, flavour):
     bound = 5.0
     assert 0.98 < ratio < bound, (ratio, accrued, remaining, plan.predicted_cost)
     assert min(world.commands.values()) > 100, world.commands
+    # The ticks are the multiples of the control period on the nodes' clock (to 2 µs:
+    # float seconds of the epoch are exact to 0.24 µs).
+    ticks = np.array(world.stamps) / PERIOD
+    assert np.abs(ticks - np.round(ticks)).max() < 1e-4, world.stamps[:10]
     assert 'Traceback' not in ''.join(outputs.values()), outputs
 
 

@@ -1037,7 +1037,7 @@ def run_summary(costs=(0.1 + 0.2, 5e-324, math.inf)):
         lost_agents=[1], removed_agents=[], final_assignment={0: 1, 2: 0},
         agent_costs=list(costs), assignment_time=0.0123, wall_time=2.5,
         real_time_factor=math.inf, stepping_wall_time=math.nan, steps_per_second=1e300,
-        dropped_messages=7)
+        dropped_messages=7, late_commands=4)
 
 
 def test_summary_round_trip_is_exact():
@@ -1057,6 +1057,10 @@ def test_summary_round_trip_is_exact():
         setattr(summary, name, None)
     assert back == summary
     assert type(back.steps) is int and type(back.total_cost) is float
+    # A summary recorded before late commands were counted still reads (as 0).
+    old = summary_to_msg(run_summary())
+    old.status[0].values = [kv for kv in old.status[0].values if kv.key != 'late_commands']
+    assert msg_to_summary(old).late_commands == 0
 
 
 def test_summary_formats_numpy_scalars_as_plain_numbers():

@@ -155,6 +155,26 @@ def test_latency_and_drop_have_their_effect():
             assert run.command_ages == [pytest.approx(latency, abs=1e-12)]
 
 
+def test_stamp_timing_holds_a_command_from_its_stamp_and_a_late_one_from_arrival():
+    """command_timing stamp: held from stamp + latency; one that comes later, on arrival."""
+    sc = _scenario(duration=1.0)
+    accel = np.array([1.0, 0.0, 0.0])
+    run, _ = _started(sc, command_latency=0.05, command_timing='stamp')
+    run.take_command(0, accel, stamp=0.1, at=0.12)          # on time: held from 0.15
+    run.take_command(1, accel, stamp=0.1, at=0.2)           # late: held from 0.2
+    run.advance_to(0.3)
+    vx = run.world.x[:, 3] - sc.agent_states[:, 3]
+    np.testing.assert_allclose(vx, [0.15, 0.1], rtol=1e-9)
+    assert run.late_commands == 1
+    assert run.command_ages == [pytest.approx(0.05), pytest.approx(0.1)]
+    arrival, _ = _started(sc, command_latency=0.05)          # the default: from arrival
+    arrival.take_command(0, accel, stamp=0.1, at=0.12)
+    arrival.advance_to(0.3)
+    assert arrival.world.x[0, 3] - sc.agent_states[0, 3] == pytest.approx(0.13, rel=1e-9)
+    with pytest.raises(ValueError, match='soon'):
+        LiveRun(sc, LossRule(), command_timing='soon')
+
+
 def test_states_between_fine_steps_are_exact():
     sc = _scenario()
     command = [0.5, -0.2, 0.1]
@@ -169,6 +189,20 @@ def test_states_between_fine_steps_are_exact():
     assert fine.world.time == pytest.approx(0.137)
     np.testing.assert_allclose(x, fine.world.x, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(y, fine.world.y, rtol=1e-9, atol=1e-12)
+
+
+def test_states_between_fine_steps_hold_the_command_due_at_the_step_before():
+    """A command due on the fine step just before a sample time acts in the sample."""
+    sc = _scenario()
+    run, _ = _started(sc, substeps=2)         # fine step 0.01 s
+    run.take_command(1, [0.5, -0.2, 0.1], stamp=0.13, at=0.13)
+    run.advance_to(0.137)
+    x, _ = run.states_at(0.137)
+    fine, _ = _started(sc, substeps=20)
+    fine.take_command(1, [0.5, -0.2, 0.1], stamp=0.13, at=0.13)
+    fine.advance_to(0.137)
+    np.testing.assert_allclose(x, fine.world.x, rtol=1e-9, atol=1e-12)
+    assert x[1, 3] != sc.agent_states[1, 3]
 
 
 def test_silent_agent_is_lost_and_stale_commands_refused():
@@ -439,6 +473,41 @@ def test_runner_runs_the_graph_live_with_one_command_delay(tmp_path, domain_id):
     assert 'command_delay 0.02 s' in logs['assignment'], logs['assignment']
     assert result.summary.plans >= 1 and math.isfinite(result.total_cost), result.summary
     assert 'Traceback' not in ''.join(logs.values()), logs
+
+
+def test_timed_commands_fly_the_quadcopter_live_as_the_ideal_loop_does(tmp_path, domain_id):
+    """With timed commands the live graph flies the quadcopter as the ideal loop does.
+
+    Its 100 Hz design tolerates 2.54 ms of unmodeled command delay
+    (DigitalLQT.delay_margin): on this machine's scheduling only a world that holds
+    timed commands keeps it (command_timing stamp, 0.1 s after each tick, compensated).
+
+    The controllers tick on the multiples of 10 ms and the sim steps on the multiples of
+    2.5 ms, so each command is held exactly over its own period: the graph costs what
+    the ideal loop with the same delay costs (core.live_world.ideal_live_run: 1.43x).
+    """
+    from dot_assign_ros.core.live_world import ideal_live_run
+    from dot_assign_ros.runner import GraphRun, RunStatus
+    sc = builtin_scenario('quadcopter', 2, seed=0, duration=2.0, control_period=0.01)
+    ideal = ideal_live_run(sc, 0.1, command_delay=0.1).total_over_optimum
+    run = GraphRun(sc, timing='live', command_delay=0.1, domain_id=domain_id,
+                   command_timeout=30.0, log_dir=tmp_path,
+                   sim_parameters={'command_timing': 'stamp', 'command_latency': 0.1})
+    result = run.run(timeout=300)
+    logs = {name: run.log_tail(name, 200) for name in run.processes}
+    assert result.status == RunStatus.SUCCEEDED, (result.message, logs)
+    s = result.summary
+    print(f'late {s.late_commands} of {2 * sc.num_steps}; cost / ideal '
+          f'{result.total_cost / result.predicted_optimum / ideal:.4f}')
+    assert s.command_age_median == pytest.approx(0.1, abs=1e-5), s
+    commands = 2 * sc.num_steps
+    assert s.late_commands < 0.1 * commands, (s.late_commands, logs)
+    # Each late command is held from when it came, not its period: a kick to the loop
+    # (measured here, three runs: 0, 6 and 22 of 400 late, cost 0.83 to 0.94 x the
+    # ideal's, whose first 0.1 s has no command; held from their arrival instead, the
+    # same run cost 1.6e50 x the optimum).
+    assert result.total_cost / result.predicted_optimum < 3 * ideal, (ideal, s)
+    assert '2.54 ms later than its tick' in logs['controllers_0'], logs['controllers_0']
 
 
 @pytest.mark.parametrize('option', ['--state-rate', '--command-delay'])

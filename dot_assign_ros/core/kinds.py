@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import enum
 
-__all__ = ['Policy', 'Mode', 'Timing', 'Backend', 'PlanBackend', 'Executor', 'Storage',
+__all__ = ['Policy', 'Mode', 'Timing', 'CommandTiming', 'Backend',
+           'PlanBackend', 'Executor', 'Storage',
            'EntityStatus', 'EventKind', 'RunStatus', 'values']
 
 
@@ -39,6 +40,19 @@ class Timing(enum.StrEnum):
 
     LOCKSTEP = 'lockstep'
     LIVE = 'live'
+
+
+class CommandTiming(enum.StrEnum):
+    """When a live world holds a command: from its ``arrival``, or from its ``stamp``.
+
+    ``arrival``: as most worlds and robots do, from when it arrives (+ the injected
+    latency). ``stamp``: a timed command, held from its stamp + the latency, or from its
+    arrival if it comes later than that; the world then holds each command exactly over
+    the interval its controller designed it for.
+    """
+
+    ARRIVAL = 'arrival'
+    STAMP = 'stamp'
 
 
 class Backend(enum.StrEnum):

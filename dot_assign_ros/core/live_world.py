@@ -14,7 +14,8 @@ asks for the states at the sample times it publishes; the run integrates lazily:
 * before the first plan the world holds still at τ = 0 (robots waiting to be tasked),
   so the predicted optimum at t = 0 is the one a live run is measured against;
 * a command arriving at τ is held by its agent (zero-order hold) from the first fine
-  step at or after τ + ``command_latency``; with probability ``command_drop`` it is
+  step at or after τ + ``command_latency`` (``command_timing`` ``stamp``: its stamp +
+  ``command_latency``, or τ if that is later); with probability ``command_drop`` it is
   lost on the way; a plan arriving at τ is in force from the first fine step after τ;
 * :meth:`advance_to` steps the world to τ, adding each assigned agent's exact interval
   cost with the command it held (:func:`core.world.interval_costs`: one implementation);
@@ -32,7 +33,7 @@ import math
 
 import numpy as np
 
-from .kinds import EntityStatus, EventKind, Mode, Timing
+from .kinds import CommandTiming, EntityStatus, EventKind, Mode, Timing
 from .lockstep import Refused
 from .lqt import zoh_discretize
 from .planning import check_plan, Pricing
@@ -40,7 +41,10 @@ from .run import (apply_scheduled_events, LossRule, optimal_plan, PlanLedger, pr
                   RunEvent, RunSummary, time_tolerance)
 from .world import World
 
-__all__ = ['LiveRun', 'sample_times', 'ideal_live_run']
+__all__ = ['LiveRun', 'sample_times', 'ideal_live_run', 'STAMP_TOLERANCE']
+
+#: s: a command due this little after a fine step is held from that step.
+STAMP_TOLERANCE = 1e-6
 
 
 def sample_times(period: float, jitter: float, count: int, rng) -> np.ndarray:
@@ -71,7 +75,10 @@ class LiveRun:
     substeps : int
         Fine steps per control period (≥ 1).
     command_latency : float
-        Injected delay (s, ≥ 0) between a command's arrival and its effect.
+        Injected delay (s, ≥ 0) between a command's arrival (``command_timing``
+        ``stamp``: its stamp) and its effect.
+    command_timing : CommandTiming
+        When a command is held from (:class:`~dot_assign_ros.core.kinds.CommandTiming`).
     command_drop, state_drop : float
         Probability in [0, 1] that a command (a published state) is lost.
     state_period, state_jitter : float
@@ -83,7 +90,8 @@ class LiveRun:
     def __init__(self, scenario, loss_rule: LossRule, substeps: int = 4,
                  command_latency: float = 0.0, command_drop: float = 0.0,
                  state_drop: float = 0.0, seed: int = 0, state_period: float | None = None,
-                 state_jitter: float = 0.0):
+                 state_jitter: float = 0.0,
+                 command_timing: CommandTiming = CommandTiming.ARRIVAL):
         if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
             raise ValueError(f'substeps must be an int >= 1, got {substeps!r}')
         if not (math.isfinite(command_latency) and command_latency >= 0):
@@ -103,6 +111,8 @@ class LiveRun:
         self.ledger = PlanLedger()
         self.loss_rule = loss_rule
         self.command_latency = float(command_latency)
+        self.command_timing = CommandTiming(command_timing)
+        self.late_commands = 0                # stamp timing: arrived after stamp + latency
         self.command_drop = float(command_drop)
         self.state_drop = float(state_drop)
         self.rng = np.random.default_rng(seed)
@@ -154,7 +164,8 @@ class LiveRun:
         """Queue agent's command u (du,) stamped ``stamp`` (run s) that arrived at ``at``.
 
         Refused if the agent is not active or the stamp is older than its newest; lost with
-        probability ``command_drop``, else held from ``at + command_latency``.
+        probability ``command_drop``, else held from ``at + command_latency`` (``stamp``
+        timing: from ``stamp + command_latency``, or from ``at`` if it is late).
         """
         status = self.world.agent_status[agent]
         if status != EntityStatus.ACTIVE:
@@ -168,8 +179,13 @@ class LiveRun:
         if self.command_drop and self.rng.random() < self.command_drop:
             self.dropped['command'] += 1
             return
-        self._push(at + self.command_latency, 'command',
-                   (agent, np.asarray(u, dtype=float), stamp))
+        due = at + self.command_latency
+        if self.command_timing == CommandTiming.STAMP:
+            due = stamp + self.command_latency
+            if due < at:
+                self.late_commands += 1
+                due = at
+        self._push(due, 'command', (agent, np.asarray(u, dtype=float), stamp))
 
     def _push(self, due, kind, payload):
         heapq.heappush(self._inputs, (float(due), next(self._sequence), kind, payload))
@@ -190,13 +206,20 @@ class LiveRun:
             events += [RunEvent(EventKind.CAPTURED, c.time, c.agent, c.target)
                        for c in world.step(self.held)]
             self.finished = world.done
+        if not self.finished:
+            # What is due at the step reached is held from it: states_at(t) carries the
+            # world from there under it.
+            adopted = self._apply_inputs() or adopted
         return events, adopted
 
     def _apply_inputs(self):
         """Apply the plans and commands due by the current fine step."""
         world, adopted = self.world, None
         now = world.time
-        while self._inputs and self._inputs[0][0] <= now + time_tolerance(now):
+        # A timed command due on this step may come out a fraction of a µs after it: its
+        # stamp and the run's origin are floats of the clock's epoch (ulp 0.24 µs).
+        while self._inputs and self._inputs[0][0] <= now + max(time_tolerance(now),
+                                                               STAMP_TOLERANCE):
             _, _, kind, payload = heapq.heappop(self._inputs)
             if kind == 'plan':
                 self.ledger.receive(*payload)
@@ -300,7 +323,8 @@ class LiveRun:
             timing=str(Timing.LIVE),
             sim_lag_median=_quantile(self.lags, 0.5), sim_lag_max=_quantile(self.lags, 1.0),
             command_age_median=_quantile(self.command_ages, 0.5),
-            command_age_max=_quantile(self.command_ages, 1.0))
+            command_age_max=_quantile(self.command_ages, 1.0),
+            late_commands=self.late_commands)
 
 
 def _at(plan, t: float):

@@ -444,8 +444,10 @@ class RunSummary:
     dropped_messages: int = 0
     plan_ids: list = field(default_factory=list)         # the adopted plans, in order
     # Live runs (core.live_world) only: how the sim's published states lagged their sample
-    # times and how old commands were when they took effect (run s).
+    # times and how old commands were when they took effect (run s); with timed commands
+    # (command_timing stamp), how many came after their stamp + latency.
     timing: str = 'lockstep'
+    late_commands: int = 0
     sim_lag_median: float = math.nan
     sim_lag_max: float = math.nan
     command_age_median: float = math.nan

@@ -103,9 +103,16 @@ class RunClock:
     def started(self) -> bool:
         return self.origin is not None
 
-    def start(self) -> None:
-        """τ = 0 is now."""
-        self.origin, self.wall_origin = self.clock(), self.wall()
+    def start(self, grid: float = 0.0) -> None:
+        """τ = 0 is now, or the last multiple of ``grid`` s of the clock before now.
+
+        A world stepped at ``grid`` then has its steps on the multiples of ``grid`` of
+        the clock, where controllers that tick on the multiples of their period stamp
+        their commands.
+        """
+        now, wall = self.clock(), self.wall()
+        behind = now % grid if grid > 0 else 0.0
+        self.origin, self.wall_origin = now - behind, wall - behind / self.rate
 
     def now(self) -> float:
         """Run time τ (s) now: 0 until :meth:`start`."""
