@@ -63,7 +63,7 @@ def _scenario(model, agents, rate, duration):
 
 
 def graph_case(model, agents, rate, duration, timing, domain_id, state_rate=None,
-               latency=0.0, command_timing='arrival', command_delay=None):
+               latency=0.0, command_timing='arrival', command_delay=None, world_lag=0.0):
     """One graph run, and its row of the table.
 
     Live: the sim's state rate, latency and command timing, and the controllers'
@@ -72,13 +72,14 @@ def graph_case(model, agents, rate, duration, timing, domain_id, state_rate=None
     sc = _scenario(model, agents, rate, duration)
     sim = ({} if timing == 'lockstep'
            else {'state_rate': state_rate or rate, 'command_latency': latency,
-                 'command_timing': command_timing})
+                 'command_timing': command_timing, 'world_lag': world_lag})
     started = time.monotonic()
     result = GraphRun(sc, 'dyn', domain_id=domain_id, command_timeout=30.0, timing=timing,
                       sim_parameters=sim, command_delay=command_delay).run(timeout=600)
     row = {'model': model, 'agents': agents, 'rate': rate, 'timing': timing,
            'command_timing': sim.get('command_timing', ''),
            'state_rate': sim.get('state_rate', rate), 'latency': latency,
+           'world_lag': sim.get('world_lag', 0.0),
            'command_delay': (command_delay if command_delay is not None
                              else (1.0 / rate if timing == 'live' else math.nan)),
            'status': str(result.status), 'load': _load(),

@@ -442,6 +442,7 @@ def tick_together(nodes):
         return
     node, period = live[0], live[0].period
     last = [-math.inf]                      # the newest tick commanded, k of t = k·h
+    work = [0.0]                            # wall s the last tick's commands took
     timer = []
 
     def tick():
@@ -454,14 +455,20 @@ def tick_together(nodes):
         if k * period > now:
             k -= 1
         # Ticks the executor missed (it ran the timer more than a period late) are
-        # commanded now if their commands can still act on time (tick + command_delay
-        # ahead); a world holding timed commands then holds each over its own period.
-        first = k if last[0] == -math.inf else last[0] + 1
-        while first < k and first * period + node.command_delay <= now:
-            first += 1
-        for tick_index in range(first, k + 1):
+        # commanded now, the newest first kept, if their commands can still act on time
+        # (tick + command_delay ahead) and there is time for them before the next tick
+        # (a process too loaded to keep up would only fall further behind): a world
+        # holding timed commands then holds each over its own period.
+        missed = [] if last[0] == -math.inf else [
+            i for i in range(last[0] + 1, k) if i * period + node.command_delay > now]
+        if missed and work[0] > 0:
+            room = int(((k + 1) * period - now) / work[0]) - 1
+            missed = missed[len(missed) - max(0, min(room, len(missed))):]
+        for tick_index in [*missed, k]:
+            started = time.monotonic()
             for each in live:
                 each._live_tick(tick_index * period)
+            work[0] = time.monotonic() - started
         last[0] = max(last[0], k)
 
     def start():

@@ -53,6 +53,13 @@ class LiveTiming:
             state_drop=node.parameter('state_drop', 0.0, 'live: probability that a '
                                       'published state sample is lost'),
             seed=node.parameter('drop_seed', 0, 'live: seed of the jitter and drops'))
+        self.world_lag = node.parameter(
+            'world_lag', 0.0, 'live: s the world is stepped behind its clock (its states '
+            'go out that much later): a timed command this sim takes up to that late '
+            '(its executor busy) still acts at its stamp + command_latency')
+        if not (math.isfinite(self.world_lag) and self.world_lag >= 0):
+            raise ValueError(f'parameter world_lag must be finite and >= 0 s, '
+                             f'got {self.world_lag}')
         self.clock = RunClock(lambda: node.get_clock().now().nanoseconds * 1e-9,
                               node.get_parameter('use_sim_time').value,
                               node.real_time_factor)
@@ -102,7 +109,7 @@ class LiveTiming:
             if stamp is not None:
                 self._publish_states(0.0, stamp)
             return
-        tau = clock.now()
+        tau = max(0.0, clock.now() - self.world_lag)
         sample = run.due_sample(tau)
         if sample is not None:
             self._advance(sample)

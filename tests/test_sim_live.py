@@ -156,12 +156,18 @@ def test_latency_and_drop_have_their_effect():
 
 
 def test_stamp_timing_holds_a_command_from_its_stamp_and_a_late_one_from_arrival():
-    """command_timing stamp: held from stamp + latency; one that comes later, on arrival."""
+    """command_timing stamp: held from stamp + latency; one the world is past, on arrival.
+
+    A world stepped behind its clock (sim_node world_lag) takes a command that came
+    after its stamp + latency on time if it has not stepped there yet.
+    """
     sc = _scenario(duration=1.0)
     accel = np.array([1.0, 0.0, 0.0])
     run, _ = _started(sc, command_latency=0.05, command_timing='stamp')
-    run.take_command(0, accel, stamp=0.1, at=0.12)          # on time: held from 0.15
-    run.take_command(1, accel, stamp=0.1, at=0.2)           # late: held from 0.2
+    run.advance_to(0.12)
+    run.take_command(0, accel, stamp=0.1, at=0.16)          # the world at 0.12: from 0.15
+    run.advance_to(0.2)
+    run.take_command(1, accel, stamp=0.1, at=0.2)           # the world at 0.2: late
     run.advance_to(0.3)
     vx = run.world.x[:, 3] - sc.agent_states[:, 3]
     np.testing.assert_allclose(vx, [0.15, 0.1], rtol=1e-9)

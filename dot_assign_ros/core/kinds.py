@@ -46,8 +46,8 @@ class CommandTiming(enum.StrEnum):
     """When a live world holds a command: from its ``arrival``, or from its ``stamp``.
 
     ``arrival``: as most worlds and robots do, from when it arrives (+ the injected
-    latency). ``stamp``: a timed command, held from its stamp + the latency, or from its
-    arrival if it comes later than that; the world then holds each command exactly over
+    latency). ``stamp``: a timed command, held from its stamp + the latency, or from when
+    it comes if the world is past that; the world then holds each command exactly over
     the interval its controller designed it for.
     """
 

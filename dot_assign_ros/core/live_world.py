@@ -15,8 +15,9 @@ asks for the states at the sample times it publishes; the run integrates lazily:
   so the predicted optimum at t = 0 is the one a live run is measured against;
 * a command arriving at τ is held by its agent (zero-order hold) from the first fine
   step at or after τ + ``command_latency`` (``command_timing`` ``stamp``: its stamp +
-  ``command_latency``, or τ if that is later); with probability ``command_drop`` it is
-  lost on the way; a plan arriving at τ is in force from the first fine step after τ;
+  ``command_latency``, or the world's time if it has stepped past that); with
+  probability ``command_drop`` it is lost on the way; a plan arriving at τ is in force
+  from the first fine step after τ;
 * :meth:`advance_to` steps the world to τ, adding each assigned agent's exact interval
   cost with the command it held (:func:`core.world.interval_costs`: one implementation);
 * :meth:`states_at` gives the exact states at any τ between two fine steps (ZOH for
@@ -165,7 +166,8 @@ class LiveRun:
 
         Refused if the agent is not active or the stamp is older than its newest; lost with
         probability ``command_drop``, else held from ``at + command_latency`` (``stamp``
-        timing: from ``stamp + command_latency``, or from ``at`` if it is late).
+        timing: from ``stamp + command_latency``, or from the world's time if it has
+        stepped past that: late).
         """
         status = self.world.agent_status[agent]
         if status != EntityStatus.ACTIVE:
@@ -181,10 +183,12 @@ class LiveRun:
             return
         due = at + self.command_latency
         if self.command_timing == CommandTiming.STAMP:
+            # Late only if the world has stepped past its time (a world run behind its
+            # clock takes commands that came after it on time).
             due = stamp + self.command_latency
-            if due < at:
+            if due < self.world.time - time_tolerance(due):
                 self.late_commands += 1
-                due = at
+                due = self.world.time
         self._push(due, 'command', (agent, np.asarray(u, dtype=float), stamp))
 
     def _push(self, due, kind, payload):
