@@ -477,15 +477,18 @@ class AssignmentNode(Node):
         t = np.floor(now / self.period + 1e-9) * self.period
         agent_models = [fleet.agents[i].model for i in agents]
         target_models = [fleet.targets[j].model for j in targets]
-        x = np.array([propagate_agent(fleet.models[fleet.agents[i].model],
-                                      self.newest.newest(('agent', i))[1],
-                                      self.newest.newest(('agent', i))[0], t,
-                                      self.histories[i]) for i in agents])
-        goals = np.array([self.goals[j] for j in targets])
-        y = np.array([propagate_target(self.pricing.regulator(target_models[k]),
-                                       self.newest.newest(('target', j))[1], goals[k],
-                                       self.newest.newest(('target', j))[0], t)
-                      for k, j in enumerate(targets)])
+        # A mixed fleet's rows have their own models' lengths: padded with zeros, as the
+        # world's are (core.scenario.stack_padded).
+        x = stack_padded([propagate_agent(fleet.models[fleet.agents[i].model],
+                                          self.newest.newest(('agent', i))[1],
+                                          self.newest.newest(('agent', i))[0], t,
+                                          self.histories[i]) for i in agents])
+        y = stack_padded([propagate_target(self.pricing.regulator(target_models[k]),
+                                           self.newest.newest(('target', j))[1],
+                                           self.goals[j], self.newest.newest(('target', j))[0],
+                                           t)
+                          for k, j in enumerate(targets)])
+        goals = stack_padded([self.goals[j] for j in targets], y.shape[1])
         plan = make_plan(self.pricing, self.policy, float(t),
                          agents=PlanSide(agents, agent_models, x),
                          targets=PlanSide(targets, target_models, y, goals),

@@ -50,3 +50,31 @@ def test_mixed_6v6_graph_equals_reference_and_its_bag_analysis_equals_live(domai
     assert found.switches == result.switches
     differences = found.live_differences()
     assert differences['total_cost'] <= 1e-6 and differences['agent_costs'] <= 1e-6
+
+
+def test_mixed_swarm_flies_live_with_timed_commands(domain_id, tmp_path):
+    """Live timing over a mixed fleet flies it as the ideal loop does.
+
+    Quadcopters (12 states, 4 inputs) and double integrators (6, 3) on both sides, each
+    state on its own model's message. The assignment node plans once over padded rows,
+    as the world's; each controller carries its own and its target's states with their
+    own models. Commands are timed (the quadcopter's design tolerates 2.54 ms: see
+    test_sim_live), so the graph costs what the ideal loop with the same delay does.
+    """
+    from dot_assign_ros.core.live_world import ideal_live_run
+    scenario = builtin_scenario('mixed', 4, seed=1, duration=2.0)
+    assert len({scenario.models[m].state_dim for m in scenario.agent_models}) == 2
+    ideal = ideal_live_run(scenario, 0.1, command_delay=0.1).total_over_optimum
+    run = GraphRun(scenario, timing='live', command_delay=0.1, domain_id=domain_id,
+                   command_timeout=30.0, log_dir=tmp_path,
+                   sim_parameters={'command_timing': 'stamp', 'command_latency': 0.1,
+                                   'world_lag': 0.03})
+    result = run.run(timeout=300)
+    logs = {name: run.log_tail(name, 200) for name in run.processes}
+    assert result.status == RunStatus.SUCCEEDED, (result.message, logs)
+    s = result.summary
+    print(f'mixed live: {s.late_commands} late; cost / ideal '
+          f'{result.total_cost / result.predicted_optimum / ideal:.4f}')
+    assert s.plans == 1 and s.switches == 0 and not s.lost_agents, s
+    assert result.total_cost / result.predicted_optimum < 3 * ideal, (ideal, s)
+    assert 'Traceback' not in ''.join(logs.values()), logs

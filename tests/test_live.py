@@ -298,6 +298,11 @@ def test_a_scenario_implies_its_fleet():
     np.testing.assert_array_equal(fleet.targets[2].goal, scenario.target_goals[2])
     assert fleet_of(builtin_scenario('double_integrator', 1)).agents[0].state_topic == \
         'agent_0/odom'
+    mixed = builtin_scenario('mixed', 4, seed=1)
+    fleet = fleet_of(mixed)
+    for member, row in zip(fleet.targets, mixed.target_goals):
+        d = mixed.models[member.model].state_dim
+        np.testing.assert_array_equal(member.goal, row[:d])     # not the padded row
 
 
 def test_fleet_file_round_trip(tmp_path):
@@ -324,8 +329,6 @@ def test_fleet_file_round_trip(tmp_path):
     (lambda f: f.update(control_period=-0.02), 'control_period must be'),
     (lambda f: f.update(replan_period=0.03), 'replan_period = 0.03'),
     (lambda f: f.update(agents=[]), 'agents must be a non-empty list'),
-    (lambda f: f.update(models={'q': 'quadcopter'}) or f['agents'][0].update(
-        model='q', state_type='nav_msgs/Odometry') or None, None),
     (lambda f: f.update(models={'m': {'base': 'quadcopter', 'state_names': list('abcdefghijkl')}})
      or f['agents'][0].update(model='m', state_type='nav_msgs/msg/Odometry'),
      'cannot hold the state'),
@@ -338,13 +341,22 @@ def test_bad_fleet_files_name_the_field_and_value(tmp_path, change, message):
     change(data)
     path = tmp_path / 'fleet.yaml'
     path.write_text(yaml.safe_dump(data))
-    if message is None:                 # the quadcopter mixed with double integrators
-        with pytest.raises(FleetError, match='different state and input dimensions'):
-            load_fleet(path)
-        return
     with pytest.raises(FleetError) as err:
         load_fleet(path)
     assert message in str(err.value), str(err.value)
+
+
+def test_a_fleet_may_mix_models_of_different_dimensions(tmp_path):
+    """A quadcopter (12 states, Odometry on the principal branch) tracking a DI target."""
+    data = {'name': 'lab', 'control_period': 0.01, 'models': {'q': 'quadcopter'},
+            'agents': [{'name': 'cf1', 'model': 'q', 'state_type': 'nav_msgs/Odometry'}],
+            'targets': [{'name': 't1', 'model': 'double_integrator',
+                         'goal': [0, 0, 1, 0, 0, 0]}]}
+    path = tmp_path / 'fleet.yaml'
+    path.write_text(yaml.safe_dump(data))
+    fleet = load_fleet(path)
+    assert [fleet.models[m].state_dim for m in (*fleet.agent_models, *fleet.target_models)] \
+        == [12, 6]
 
 
 def test_hostile_fleet_files_are_refused(tmp_path):

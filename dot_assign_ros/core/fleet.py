@@ -137,7 +137,9 @@ def fleet_of(scenario) -> Fleet:
                       state_topic=f'{name}/{_default_channel(model)[0]}',
                       state_type=_default_channel(model)[1],
                       command_topic=f'{name}/cmd' if agent else '',
-                      goal=None if goal is None else np.array(goal, dtype=float),
+                      # A mixed swarm's goal rows are padded to the widest model.
+                      goal=None if goal is None else np.array(goal[:model.state_dim],
+                                                              dtype=float),
                       goal_topic='')
     return Fleet(name=scenario.name, models=dict(scenario.models),
                  agents=tuple(member(n, m, agent=True)
@@ -189,12 +191,6 @@ def fleet_from_dict(data) -> Fleet:
                                  'names must be unique')
             seen[m.name] = f'{kind}[{i}]'
     used = {m.model: models[m.model] for m in (*agents, *targets)}
-    dims = {(model.state_dim, model.input_dim) for model in used.values()}
-    if len(dims) != 1:
-        raise FleetError(f'models of different state and input dimensions {sorted(dims)} '
-                         'are not yet supported in a fleet (live timing): all its models '
-                         'must share state and input dimensions (a mixed scenario runs in '
-                         'lockstep)')
     if 'control_period' in data:
         period = _seconds('control_period', data['control_period'])
     else:

@@ -230,7 +230,8 @@ class LiveRun:
             else:
                 agent, u, stamp = payload
                 if world.agent_status[agent] == EntityStatus.ACTIVE:
-                    self.held[agent] = u
+                    self.held[agent] = 0.0                 # a mixed swarm's rows are padded
+                    self.held[agent, :len(u)] = u
                     self.command_ages.append(now - stamp)
         found = self.ledger.adopt_in_force(now, world.active_agents())
         if found is not None and found[2]:
@@ -383,8 +384,9 @@ def ideal_live_run(scenario, latency: float = 0.0, substeps: int = 4,
                 continue
             lqt = run.control_pricing.pair(world.agent_models[i], world.target_models[j])
             regulator = run.control_pricing.regulator(world.target_models[j])
-            u = controllers[i].command(t, lqt, regulator, (stamp, x[i]), (stamp, y[j]),
-                                       world.goals[j])
+            da, dt = lqt.agent_model.state_dim, lqt.target_model.state_dim
+            u = controllers[i].command(t, lqt, regulator, (stamp, x[i, :da]),
+                                       (stamp, y[j, :dt]), world.goals[j, :dt])
             controllers[i].sent(t, u)
             run.take_command(i, u, stamp=t, at=t + latency)
     run.advance_to(scenario.duration)
