@@ -15,8 +15,8 @@ latency alone sets.
 times (median, worst; the summary's ``sim_lag_*``), the sim's CPU share, and, with the
 graph, the controllers' command age when each command took effect
 (``command_age_*``), with commands held from their arrival and, timed, 0.25 s after
-their stamp. ``--sim-only`` runs the sim alone (a plan from this process, no
-controllers: every agent holds u = 0), which needs nothing but this branch.
+their stamp (the world stepped 0 and 0.25 s behind its clock). ``--sim-only`` runs
+the sim alone (a plan from this process, no controllers: every agent holds u = 0).
 
     python benchmarks/bench_live.py cost                # table + docs/figures/live_cost.png
     python benchmarks/bench_live.py model               # ideal controllers, no ROS
@@ -50,6 +50,7 @@ COST_CASES = [  # (model, agents, rate Hz, sim seconds)
 ]
 LATENCIES = (0.0, 0.01, 0.05)
 TIMED_LATENCIES = (0.01, 0.05)
+TIMED_WORLD_LAG = 0.03       # s the sim steps behind its clock with timed commands
 LAG_TIMED_LATENCY = 0.25     # s: DI 100v100's commands took 94-191 ms median, 1.3 s worst
 
 
@@ -102,7 +103,7 @@ def cost(domain_id):
     Arrival: the controllers compensate the injected latency plus one control period
     (transport, the sim's step). Stamp (timed commands, held from stamp + latency): they
     compensate exactly the latency; with none every command would come late, so only
-    TIMED_LATENCIES.
+    TIMED_LATENCIES, and the sim steps TIMED_WORLD_LAG behind its clock (world_lag).
     """
     rows = []
     for model, agents, rate, duration in COST_CASES:
@@ -112,10 +113,11 @@ def cost(domain_id):
             for command_timing, latencies in (('arrival', LATENCIES),
                                               ('stamp', TIMED_LATENCIES)):
                 for latency in latencies:
-                    delay = latency + (1.0 / rate if command_timing == 'arrival' else 0.0)
+                    arrival = command_timing == 'arrival'
+                    delay = latency + (1.0 / rate if arrival else 0.0)
                     rows.append(graph_case(model, agents, rate, duration, 'live',
                                            domain_id, state_rate, latency, command_timing,
-                                           delay))
+                                           delay, 0.0 if arrival else TIMED_WORLD_LAG))
                     print(rows[-1], flush=True)
     return rows
 
@@ -196,11 +198,13 @@ def lag(domain_id, sim_only):
     if sim_only:
         return [lag_sim_only(100, 20.0, 10.0, domain_id)]
     rows = []
-    for command_timing, latency, delay in (('arrival', 0.0, None),
-                                           ('stamp', LAG_TIMED_LATENCY, LAG_TIMED_LATENCY)):
+    for command_timing, latency, world_lag in (('arrival', 0.0, 0.0),
+                                               ('stamp', LAG_TIMED_LATENCY, 0.0),
+                                               ('stamp', LAG_TIMED_LATENCY,
+                                                LAG_TIMED_LATENCY)):
         rows.append(graph_case('double_integrator', 100, 20.0, 10.0, 'live', domain_id,
                                latency=latency, command_timing=command_timing,
-                               command_delay=delay))
+                               command_delay=latency or None, world_lag=world_lag))
         print(rows[-1], flush=True)
     return rows
 
