@@ -180,6 +180,8 @@ class ControllerNode(Node):
         self.plan = plan
         target = plan.assignment.get(self.agent)
         if self.fleet is not None:
+            if self.first_plan_at is None:
+                self.first_plan_at = self._now()
             return                  # live: the timer commands
         if target is not None:
             self._subscribe_target(target)
@@ -309,6 +311,8 @@ class ControllerNode(Node):
         self.last_warning: dict = {}           # reason → time.monotonic() of its last log
         self.plan = None
         self.held_plan = None
+        self.first_plan_at = None              # node clock s the first plan came
+        self.flying = False                    # whether a policy command has gone out
         self.last_step = -1
         self.commands_sent = 0
         self.safe_commands: dict = {}          # reason → count
@@ -382,6 +386,15 @@ class ControllerNode(Node):
             if t - stamp > self.state_timeout:
                 return self._safe(reason, f'state of {who} is {t - stamp:.3f} s old '
                                           f'(state_timeout {self.state_timeout} s)')
+        if not self.flying:
+            # The first policy command waits for states measured since the first plan came:
+            # a world that held its robots still until tasked (sim_node's live world) said
+            # so in the states before, and carried forward they would move.
+            if min(own[0], other[0]) < self.first_plan_at:
+                self.safe_commands['awaiting_state_after_plan'] = \
+                    self.safe_commands.get('awaiting_state_after_plan', 0) + 1
+                return self.model.safe_input()
+            self.flying = True
         target_model = self.fleet.target_models[target]
         return self.policy.command(t, self.pricing.pair(self.member.model, target_model),
                                    self.pricing.regulator(target_model), own, other,

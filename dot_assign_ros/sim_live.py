@@ -96,6 +96,11 @@ class LiveTiming:
     def take_plan(self, plan, msg):
         if self.run.take_plan(plan, self.clock.now(), msg):     # the world starts now
             self.clock.start(grid=self.run.step)
+            # The state at the start goes out at once: until a state stamped from the start
+            # on comes, the tasking nodes carry the held-still one forward as if it moved.
+            sample = self.run.due_sample(0.0)
+            if sample is not None:
+                self._publish_states(sample, self.clock.stamp(sample))
 
     # ---------------------------------------------------------------- stepping
     def _tick(self):

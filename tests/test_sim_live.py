@@ -486,7 +486,9 @@ def test_timed_commands_fly_the_quadcopter_live_as_the_ideal_loop_does(tmp_path,
 
     Its 100 Hz design tolerates 2.54 ms of unmodeled command delay
     (DigitalLQT.delay_margin): on this machine's scheduling only a world that holds
-    timed commands keeps it (command_timing stamp, 0.1 s after each tick, compensated).
+    timed commands keeps it (command_timing stamp, 0.1 s after each tick, compensated;
+    the world stepped 30 ms behind its clock, so that a command the sim's busy executor
+    takes late still acts on time).
 
     The controllers tick on the multiples of 10 ms and the sim steps on the multiples of
     2.5 ms, so each command is held exactly over its own period: the graph costs what
@@ -498,7 +500,8 @@ def test_timed_commands_fly_the_quadcopter_live_as_the_ideal_loop_does(tmp_path,
     ideal = ideal_live_run(sc, 0.1, command_delay=0.1).total_over_optimum
     run = GraphRun(sc, timing='live', command_delay=0.1, domain_id=domain_id,
                    command_timeout=30.0, log_dir=tmp_path,
-                   sim_parameters={'command_timing': 'stamp', 'command_latency': 0.1})
+                   sim_parameters={'command_timing': 'stamp', 'command_latency': 0.1,
+                                   'world_lag': 0.03})
     result = run.run(timeout=300)
     logs = {name: run.log_tail(name, 200) for name in run.processes}
     assert result.status == RunStatus.SUCCEEDED, (result.message, logs)
@@ -509,9 +512,10 @@ def test_timed_commands_fly_the_quadcopter_live_as_the_ideal_loop_does(tmp_path,
     commands = 2 * sc.num_steps
     assert s.late_commands < 0.1 * commands, (s.late_commands, logs)
     # Each late command is held from when it came, not its period: a kick to the loop
-    # (measured here, three runs: 0, 6 and 22 of 400 late, cost 0.83 to 0.94 x the
-    # ideal's, whose first 0.1 s has no command; held from their arrival instead, the
-    # same run cost 1.6e50 x the optimum).
+    # (measured here, four runs: none late, cost 0.98 to 1.03 x the ideal's; held from
+    # their arrival instead, the same run cost 1.6e50 x the optimum). Before the
+    # controllers waited for a state measured after the first plan, the held-still
+    # world's last state carried forward made it 1.0 to 34 x.
     assert result.total_cost / result.predicted_optimum < 3 * ideal, (ideal, s)
     assert '2.54 ms later than its tick' in logs['controllers_0'], logs['controllers_0']
 

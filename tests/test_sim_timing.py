@@ -72,16 +72,19 @@ def test_run_clock_on_the_wall_clock_runs_at_the_real_time_factor():
 
 @pytest.mark.parametrize('sim_time, rate', [(False, 1.0), (False, 2.0), (True, 8.0)])
 def test_run_clock_started_on_a_grid_puts_its_steps_on_the_clock_grid(sim_time, rate):
-    """τ = 0 is the last multiple of the grid: the world's fine steps are the clock's k·h/4."""
+    """τ = 0 is the next multiple of the grid: the world's fine steps are the clock's k·h/4.
+
+    Not the last one: the samples stamped before the start said the initial state.
+    """
     node, wall = FakeClock(1797451520.0137), FakeClock(7.0)
     clock = RunClock(node, sim_time=sim_time, real_time_factor=rate, wall=wall)
     clock.start(grid=0.0025)
-    assert clock.origin == pytest.approx(1797451520.0125, abs=1e-6)
-    assert clock.now() == pytest.approx(0.0012, abs=1e-6)      # τ is already that far
-    assert clock.since_start(1797451520.02) == pytest.approx(3 * 0.0025, abs=1e-6)
+    assert clock.origin == pytest.approx(1797451520.015, abs=1e-6)
+    assert clock.now() == pytest.approx(-0.0013, abs=1e-6)     # τ = 0 is 1.3 ms ahead
+    assert clock.since_start(1797451520.02) == pytest.approx(2 * 0.0025, abs=1e-6)
     node.t += 0.5
     wall.t += 0.5 if sim_time else 0.5 / rate
-    assert clock.now() == pytest.approx(0.5012, abs=1e-6)
+    assert clock.now() == pytest.approx(0.4987, abs=1e-6)
     assert clock.stamp(clock.now()) == pytest.approx(node.t, abs=1e-6)
 
 

@@ -104,15 +104,17 @@ class RunClock:
         return self.origin is not None
 
     def start(self, grid: float = 0.0) -> None:
-        """τ = 0 is now, or the last multiple of ``grid`` s of the clock before now.
+        """τ = 0 is now, or the first multiple of ``grid`` s of the clock from now on.
 
         A world stepped at ``grid`` then has its steps on the multiples of ``grid`` of
         the clock, where controllers that tick on the multiples of their period stamp
-        their commands.
+        their commands. τ is negative until then (less than ``grid``): the world, held
+        still until its start, is still at its initial state, which the samples stamped
+        before now said, and which a start before now would contradict.
         """
         now, wall = self.clock(), self.wall()
-        behind = now % grid if grid > 0 else 0.0
-        self.origin, self.wall_origin = now - behind, wall - behind / self.rate
+        ahead = (-now) % grid if grid > 0 else 0.0
+        self.origin, self.wall_origin = now + ahead, wall + ahead / self.rate
 
     def now(self) -> float:
         """Run time τ (s) now: 0 until :meth:`start`."""
