@@ -317,15 +317,16 @@ def test_a_stall_stopped_from_outside_loses_no_agent_and_the_run_equals_the_refe
 
     'every node' is a stalled machine: on kill -CONT the sim's deadline check may come
     before the controllers have sent the step's commands. The stall must not count against
-    them. command_timeout is 6 s because a stopped process may cost a sample that Fast DDS
-    repairs only at its next heartbeat (period 3 s); 1 s lost agents that way.
+    them. command_timeout is 12 s because a stopped process may cost a sample that Fast
+    DDS repairs only at a later heartbeat (period 3 s): 1 s lost agents that way, and 6 s
+    lost two in one CI dry run of 2026-12-16 (no command for 6 s after the resume).
     """
     scenario = builtin_scenario('double_integrator', 3, seed=8, duration=2.0)
     observer = Observer(domain_id)
     try:
         observer.subscribe(Clock, '/clock', qos.CLOCK)
         run = GraphRun(scenario, 'dyn', domain_id=domain_id, real_time=True,
-                       controller_processes=scenario.num_agents, command_timeout=6.0)
+                       controller_processes=scenario.num_agents, command_timeout=12.0)
         run.start()
         try:
             assert observer.wait_for(lambda m: _clock(m) >= 0.5, 90.0), _logs(run)
@@ -334,7 +335,7 @@ def test_a_stall_stopped_from_outside_loses_no_agent_and_the_run_equals_the_refe
             pids = [str(run.supervisor.processes[name].pid) for name in names]
             subprocess.run(['kill', '-STOP', *pids], check=True)
             try:
-                time.sleep(7.0)            # the fault itself: 7 s > command_timeout
+                time.sleep(13.0)           # the fault itself: 13 s > command_timeout
             finally:
                 subprocess.run(['kill', '-CONT', *pids], check=True)
             result = _finish(run)
