@@ -74,3 +74,21 @@ def unclean_exits(result) -> dict:
     """
     return {name: code for name, code in result.exit_codes.items()
             if code != 0 and name not in result.teardown_ended}
+
+
+def timed_live_run(scenario, domain_id, log_dir, delay=0.1, world_lag=0.03):
+    """The live graph on ``scenario`` with timed commands, and its ideal loop.
+
+    sim_node holds each command from its stamp + ``delay`` (s; the controllers compensate
+    it) and steps ``world_lag`` s behind its clock. Returns (GraphResult, the ideal loop's
+    cost / optimum with the same delay (core.live_world.ideal_live_run), the logs).
+    """
+    from dot_assign_ros.core.live_world import ideal_live_run
+    from dot_assign_ros.runner import GraphRun
+    ideal = ideal_live_run(scenario, delay, command_delay=delay).total_over_optimum
+    run = GraphRun(scenario, timing='live', command_delay=delay, domain_id=domain_id,
+                   command_timeout=30.0, log_dir=log_dir,
+                   sim_parameters={'command_timing': 'stamp', 'command_latency': delay,
+                                   'world_lag': world_lag})
+    result = run.run(timeout=300)
+    return result, ideal, {name: run.log_tail(name, 200) for name in run.processes}

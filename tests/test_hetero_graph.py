@@ -16,7 +16,7 @@ from dot_assign_ros.core.simulator import simulate
 from dot_assign_ros.runner import GraphRun, RunStatus
 import numpy as np
 
-from .rosutil import close, unclean_exits
+from .rosutil import close, timed_live_run, unclean_exits
 
 
 def test_mixed_6v6_graph_equals_reference_and_its_bag_analysis_equals_live(domain_id,
@@ -61,16 +61,9 @@ def test_mixed_swarm_flies_live_with_timed_commands(domain_id, tmp_path):
     own models. Commands are timed (the quadcopter's design tolerates 2.54 ms: see
     test_sim_live), so the graph costs what the ideal loop with the same delay does.
     """
-    from dot_assign_ros.core.live_world import ideal_live_run
     scenario = builtin_scenario('mixed', 4, seed=1, duration=2.0)
     assert len({scenario.models[m].state_dim for m in scenario.agent_models}) == 2
-    ideal = ideal_live_run(scenario, 0.1, command_delay=0.1).total_over_optimum
-    run = GraphRun(scenario, timing='live', command_delay=0.1, domain_id=domain_id,
-                   command_timeout=30.0, log_dir=tmp_path,
-                   sim_parameters={'command_timing': 'stamp', 'command_latency': 0.1,
-                                   'world_lag': 0.03})
-    result = run.run(timeout=300)
-    logs = {name: run.log_tail(name, 200) for name in run.processes}
+    result, ideal, logs = timed_live_run(scenario, domain_id, tmp_path)
     assert result.status == RunStatus.SUCCEEDED, (result.message, logs)
     s = result.summary
     print(f'mixed live: {s.late_commands} late; cost / ideal '

@@ -26,7 +26,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from .rosutil import unclean_exits
+from .rosutil import timed_live_run, unclean_exits
 
 
 def _scenario(n=2, duration=1.0, **overrides):
@@ -494,16 +494,9 @@ def test_timed_commands_fly_the_quadcopter_live_as_the_ideal_loop_does(tmp_path,
     2.5 ms, so each command is held exactly over its own period: the graph costs what
     the ideal loop with the same delay costs (core.live_world.ideal_live_run: 1.43x).
     """
-    from dot_assign_ros.core.live_world import ideal_live_run
-    from dot_assign_ros.runner import GraphRun, RunStatus
+    from dot_assign_ros.runner import RunStatus
     sc = builtin_scenario('quadcopter', 2, seed=0, duration=2.0, control_period=0.01)
-    ideal = ideal_live_run(sc, 0.1, command_delay=0.1).total_over_optimum
-    run = GraphRun(sc, timing='live', command_delay=0.1, domain_id=domain_id,
-                   command_timeout=30.0, log_dir=tmp_path,
-                   sim_parameters={'command_timing': 'stamp', 'command_latency': 0.1,
-                                   'world_lag': 0.03})
-    result = run.run(timeout=300)
-    logs = {name: run.log_tail(name, 200) for name in run.processes}
+    result, ideal, logs = timed_live_run(sc, domain_id, tmp_path)
     assert result.status == RunStatus.SUCCEEDED, (result.message, logs)
     s = result.summary
     print(f'late {s.late_commands} of {2 * sc.num_steps}; cost / ideal '
