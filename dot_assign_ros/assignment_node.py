@@ -44,7 +44,8 @@ from .core.planning import check_plan, make_plan, PlanError, PlanOptions, PlanSi
 from .core.run import LiveRoster, positive_seconds_problem, ReplanSchedule
 from .core.scenario import stack_padded
 from .node_common import (declare_command_delay, declare_fleet, declare_scenario,
-                          declare_timing, diagnostics_msg, DropCounter, offer_live_state,
+                          declare_timing, diagnostics_msg, DropCounter, enum_parameter,
+                          offer_live_state,
                           read_only, resolve_topic, run_nodes, RunEnd, STALL_LOOKS,
                           StateChannel, StepBuffer)
 
@@ -71,9 +72,7 @@ class AssignmentNode(Node):
             'recovery_timeout', 2.0,
             read_only(description='wall seconds a late-started instance waits for '
                                   'the plan in force before planning anew')).value
-        if self.policy not in values(Policy):
-            raise ValueError(f'parameter policy must be one of {values(Policy)}, got '
-                             f'{self.policy!r}')
+        self.policy = enum_parameter('policy', self.policy, Policy)
         self.world_frame = self.declare_parameter(
             'world_frame', 'map',
             read_only(description='REP-105 world-fixed frame of all states')).value

@@ -77,15 +77,23 @@ def declare_scenario(node, default: str = 'double_integrator',
     return _load_cached(scenario)
 
 
+def enum_parameter(name: str, value: str, kind):
+    """Parameter ``name``'s ``value`` as a member of the StrEnum ``kind``.
+
+    ValueError naming the parameter, the choices and the value otherwise.
+    """
+    if value not in values(kind):
+        raise ValueError(f'parameter {name} must be one of {values(kind)}, got {value!r}')
+    return kind(value)
+
+
 def declare_timing(node) -> Timing:
     """Declare and validate the ``timing`` parameter (read only): lockstep or live."""
     timing = node.declare_parameter(
         'timing', Timing.LOCKSTEP.value,
         read_only(description=f'{values(Timing)}: lockstep = step by step with sim_node '
                               '(deterministic); live = on timers, against any world')).value
-    if timing not in values(Timing):
-        raise ValueError(f'parameter timing must be one of {values(Timing)}, got {timing!r}')
-    return Timing(timing)
+    return enum_parameter('timing', timing, Timing)
 
 
 def declare_command_delay(node, period: float) -> float:

@@ -15,10 +15,11 @@ from __future__ import annotations
 import math
 
 from . import msg_conversions as conv
-from .core.kinds import CommandTiming, values
+from .core.kinds import CommandTiming
 from .core.live_world import LiveRun
 from .core.lockstep import Refused
 from .core.sim_timing import RunClock
+from .node_common import enum_parameter
 
 __all__ = ['LiveTiming']
 
@@ -40,10 +41,11 @@ class LiveTiming:
             command_latency=node.parameter('command_latency', 0.0, 'live: injected delay '
                                            '(s) from a command arriving (command_timing '
                                            'stamp: from its stamp) to its effect'),
-            command_timing=_choice('command_timing', node.parameter(
+            command_timing=enum_parameter('command_timing', node.parameter(
                 'command_timing', str(CommandTiming.ARRIVAL), 'live: a command is held '
                 'from its arrival (arrival) or from its stamp (stamp, a timed command; '
-                'from its arrival if it comes later) + command_latency'), CommandTiming),
+                'from when it comes if the world has stepped past that) + '
+                'command_latency'), CommandTiming),
             command_drop=node.parameter('command_drop', 0.0, 'live: probability that a '
                                         'command is lost'),
             state_period=1.0 / state_rate if state_rate > 0 else None,
@@ -154,12 +156,3 @@ class LiveTiming:
                 'injected_state_drops': self.run.dropped['state'],
                 'skipped_state_samples': self.run.skipped_samples,
                 'late_commands': self.run.late_commands}
-
-
-def _choice(name: str, value: str, kind):
-    """``value`` as a member of the StrEnum ``kind``, else ValueError naming the choices."""
-    try:
-        return kind(value)
-    except ValueError:
-        raise ValueError(f'parameter {name} must be one of {values(kind)}, '
-                         f'got {value!r}') from None

@@ -35,8 +35,8 @@ from .core.planning import PlanError
 from .core.run import LossRule, positive_seconds_problem
 from .core.sim_timing import parameter_change_problem, RUN_TIME_PARAMETERS, StartBarrier
 from .node_common import (declare_scenario, decode_command, diagnostics_msg, DropCounter,
-                          GatedIntake, PublisherGate, read_only, run_nodes, STALL_LOOKS,
-                          StateChannel, subscribe_attributed)
+                          enum_parameter, GatedIntake, PublisherGate, read_only, run_nodes,
+                          STALL_LOOKS, StateChannel, subscribe_attributed)
 from .sim_live import LiveTiming
 from .sim_lockstep import LockstepTiming
 from .sim_outputs import SimOutputs
@@ -69,11 +69,9 @@ class SimNode(Node):
         self.barrier = StartBarrier(self.parameter(
             'wait_for', [''], 'names that must report on sim/ready before the first step '
             '(a recorder, the runner); bounded by startup_timeout'), startup_timeout)
-        self.timing = self.parameter('timing', 'lockstep', f'{values(Timing)}: wait for '
-                                     "every step's commands, or run on the node's clock")
-        if self.timing not in values(Timing):
-            raise ValueError(f'parameter timing must be one of {values(Timing)}, '
-                             f'got {self.timing!r}')
+        self.timing = enum_parameter('timing', self.parameter(
+            'timing', 'lockstep', f"{values(Timing)}: wait for every step's commands, or "
+            "run on the node's clock"), Timing)
         problem = positive_seconds_problem('real_time_factor', self.real_time_factor)
         if problem:
             raise ValueError(problem)
