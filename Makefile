@@ -5,7 +5,7 @@
 #
 #   make venv    .venv with the ROS 2 Jazzy wheels, requirements.txt and this package
 #   make run     .venv/bin/dot-assign run $(ARGS)
-#   make test    pytest -q tests $(ARGS)   (this is what .ci/run runs)
+#   make test    pytest -q tests $(ARGS), then the numerics tests once more (what .ci/run runs)
 #   make bench   each benchmarks/bench_*.py $(ARGS)
 #   make clean   build artefacts and caches; `make distclean` also removes .venv
 #
@@ -69,10 +69,19 @@ run: venv
 # (exit 5) is a failure. Stale Fast DDS shared-memory segments are cleaned first.
 test: export RMW_IMPLEMENTATION := rmw_fastrtps_cpp
 test: export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+# Then the tests marked `numerics` (floats from two processes compared exactly) run once
+# more with the opposite OpenBLAS thread setting to the machine's default, so that a result
+# depending on BLAS threads cannot hide (the core pins one thread: core/__init__.py).
+# With ARGS (a selection of tests) the second pass is left out.
 test: venv
 	if [ -x $(BIN)/fastdds ]; then $(BIN)/fastdds shm clean; fi
 	rc=0; $(BIN)/python -m pytest -q tests $(ARGS) || rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo 'error: pytest collected no tests' >&2; exit 1; fi; \
+	if [ $$rc -ne 0 ] || [ -n "$(ARGS)" ]; then exit $$rc; fi; \
+	threads=$$(if [ "$$(nproc)" -gt 1 ]; then echo 1; else echo 2; fi); \
+	echo "== numerics tests again with OPENBLAS_NUM_THREADS=$$threads"; \
+	OPENBLAS_NUM_THREADS=$$threads $(BIN)/python -m pytest -q -m numerics tests || rc=$$?; \
+	if [ $$rc -eq 5 ]; then echo 'error: no numerics tests collected' >&2; exit 1; fi; \
 	exit $$rc
 
 bench: venv

@@ -11,6 +11,7 @@ from dot_assign_ros.studies import format_table, main, run_study
 import pytest
 
 
+@pytest.mark.numerics
 def test_mixed_study_rows_and_excess_equal_direct_runs(tmp_path):
     summary = run_study(sizes=[], realizations=0, big=0, quad_realizations=0, mode='digital',
                         workers=1, out_dir=tmp_path, progress=False, figures=True,

@@ -366,6 +366,7 @@ def test_multiscale_falls_back_to_the_column_term_where_it_does_not_apply():
         assert result.objective == pytest.approx(scipy_objective(cost.dense()), rel=1e-12)
 
 
+@pytest.mark.numerics
 def test_pricing_on_two_threads_gives_the_one_thread_result():
     """Row blocks priced on two threads: the same rounds, pairs, duals and optimum."""
     cost = quadcopter_factors(600, seed=10)

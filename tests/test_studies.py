@@ -123,6 +123,7 @@ def test_timings_are_kept_apart_one_per_row(study):
     assert all(float(t['wall_time']) > 0 for t in timings)
 
 
+@pytest.mark.numerics
 def test_local_cluster_processes_give_identical_rows(study, tmp_path):
     # Two LocalCluster worker processes (one BLAS thread each) reproduce the in-process
     # run bit for bit, in the same order.
@@ -311,6 +312,7 @@ def _workers_that_ran(out) -> set:
         return {row['worker'] for row in csv.DictReader(stream)}
 
 
+@pytest.mark.numerics
 def test_study_on_a_dask_scheduler_gives_the_local_rows(study, dask_cluster, tmp_path):
     local, _, _ = study
     address, root = dask_cluster
@@ -338,6 +340,7 @@ KILL_STUDY = ['--sizes', '5', '--realizations', '8', '--big', '0', '--quad', '0'
               '--mode', 'digital', '--no-progress', '--no-figures']
 
 
+@pytest.mark.numerics
 def test_a_worker_killed_mid_study_has_its_tasks_rerun(dask_cluster, tmp_path):
     import distributed
     address, root = dask_cluster
