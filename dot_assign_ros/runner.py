@@ -216,6 +216,10 @@ class GraphRun:
     log_dir : str or Path, optional
         Where each process's output goes (default: a fresh temporary directory).
     extra_processes : list of (name, argv) to start with the graph (tests use it).
+    ready_names : list of str
+        Further names the sim waits for on ``sim/ready`` before its first step (besides
+        the runner's listener and the recorder): a test's observer that must hear every
+        message of the run reports ready once its subscriptions have matched.
     deferred : list of str
         Process names :meth:`start` leaves out, for :meth:`start_process` later
         (a late-joining controller, say).
@@ -243,7 +247,7 @@ class GraphRun:
                  deferred=None, namespace: str = '', timing: str = Timing.LOCKSTEP,
                  markers: bool = False, sim_parameters: dict | None = None,
                  hosts: dict | None = None, discovery_server: bool = False,
-                 command_delay: float | None = None):
+                 command_delay: float | None = None, ready_names=()):
         for name, value, kind in (('policy', policy, Policy), ('backend', backend, PlanBackend),
                                   ('timing', timing, Timing),
                                   ('executor', executor, Executor),
@@ -286,6 +290,7 @@ class GraphRun:
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.extra_processes = list(extra_processes or [])
         self.deferred = set(deferred or [])
+        self.ready_names = [str(name) for name in ready_names]
         self.hosts = _check_hosts(hosts)
         self.network = None               # the VirtualHosts of a run across hosts
         self.discovery_server = bool(discovery_server)
@@ -346,7 +351,8 @@ class GraphRun:
         return params
 
     def _ready_names(self) -> str:
-        names = ['runner'] + (['recorder'] if self.bag is not None else [])
+        names = (['runner'] + (['recorder'] if self.bag is not None else [])
+                 + self.ready_names)
         return '[' + ', '.join(names) + ']'
 
     def commands(self) -> dict:

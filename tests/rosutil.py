@@ -8,7 +8,9 @@ from __future__ import annotations
 import threading
 import time
 
+from dot_assign_ros import topics
 from dot_assign_ros.background_node import BackgroundNode
+from std_msgs.msg import String
 
 
 def close(a, b, rel=1e-6):
@@ -39,7 +41,26 @@ class Observer(BackgroundNode):
         super().__init__(domain_id, name)
         self.messages: dict = {}
         self._condition = threading.Condition()
+        self._ready_name = None
+        self.after_spin = self._report_ready
+        self.ready_pub = self.node.create_publisher(String, topics.READY.name,
+                                                    topics.READY.profile)
         self.start()
+
+    def report_ready(self, name: str = 'observer'):
+        """Report ``name`` on sim/ready once every subscription has a publisher.
+
+        A run started with ``GraphRun(..., ready_names=[name])`` then publishes its first
+        step only after this observer listens, so no message of the run is missed.
+        """
+        self._ready_name = name
+
+    def _report_ready(self):
+        name = self._ready_name
+        if name is not None and all(s.get_publisher_count() > 0
+                                    for s in self.node.subscriptions):
+            self.ready_pub.publish(String(data=name))
+            self._ready_name = None
 
     def subscribe(self, msg_type, topic: str, qos):
         self.messages.setdefault(topic, [])

@@ -94,11 +94,15 @@ def test_topics_carry_what_they_should(domain_id):
             observer.subscribe(Clock, '/clock', qos.CLOCK)
             if sc is quad:
                 observer.subscribe(JointState, '/agent_0/state', qos.STATE)
-            run = GraphRun(sc, 'dyn', domain_id=domain_id)
+            # The sim's first step waits until the observer hears every topic: on a loaded
+            # machine discovery can take longer than the graph's own start.
+            observer.report_ready('observer')
+            run = GraphRun(sc, 'dyn', domain_id=domain_id, ready_names=['observer'])
             result = run.run(timeout=120)
             assert result.status == RunStatus.SUCCEEDED, result.message
             steps = sc.num_steps
-            assert observer.wait_for(lambda m: len(m['/agent_0/cmd']) >= steps, 10.0)
+            assert observer.wait_for(lambda m: len(m['/agent_0/cmd']) >= steps, 30.0), \
+                len(observer.messages['/agent_0/cmd'])
             model = sc.models[sc.agent_models[0]]
             odoms = observer.messages['/agent_0/odom']
             assert odoms and all(o.header.frame_id == 'map' for o in odoms)
@@ -122,7 +126,7 @@ def test_topics_carry_what_they_should(domain_id):
             target = observer.messages['/agent_0/assigned_target'][-1]
             assert target.status[1].message == f'target_{reference.final_assignment[0]}'
             assert observer.wait_for(lambda m: m['/clock'] and conv.stamp_to_seconds(
-                m['/clock'][-1].clock) == pytest.approx(sc.duration), 10.0), \
+                m['/clock'][-1].clock) == pytest.approx(sc.duration), 30.0), \
                 conv.stamp_to_seconds(observer.messages['/clock'][-1].clock)
             if sc is quad:
                 states = observer.messages['/agent_0/state']
