@@ -139,6 +139,27 @@ def test_mixed_emd_run_and_captures_and_events(mixed):
     assert np.isnan(dyn.target_trajectories[0, 1]).all()
     assert len(emd.plans) > len(dyn.plans) >= 2
     assert emd.total_cost > 0 and dyn.total_cost > 0
+    for result in (dyn, emd):
+        assert len(result.captures) == 3, result.captures
+        assert len({c.agent for c in result.captures}) == 3
+        for capture in result.captures:
+            k = scenario.step_of(capture.time)
+            in_force = [p for p in result.plans if p.time <= capture.time + 1e-9][-1]
+            assert in_force.assignment[capture.agent] == capture.target, (capture, in_force)
+            # Not within the radius earlier under that plan (positions: columns 0-2 of both
+            # models; a pair passing close while not assigned is no capture) ...
+            since = slice(scenario.step_of(in_force.time), k)
+            gap = np.linalg.norm(result.agent_trajectories[since, capture.agent, :3]
+                                 - result.target_trajectories[since, capture.target, :3],
+                                 axis=1)
+            assert gap.min() > scenario.capture_radius, (capture, gap.min())
+            # ... and from the capture on the pair is out of the world and accrues no cost.
+            assert np.isnan(result.agent_trajectories[k:, capture.agent]).all()
+            assert np.isnan(result.target_trajectories[k:, capture.target]).all()
+            assert result.cumulative_cost[k, capture.agent] > \
+                result.cumulative_cost[k - 1, capture.agent]
+            np.testing.assert_array_equal(result.cumulative_cost[k:, capture.agent],
+                                          result.cumulative_cost[k, capture.agent])
 
 
 def test_mixed_plan_swarm_for_the_plan_command():

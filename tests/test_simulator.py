@@ -74,7 +74,6 @@ def test_emd_baseline_never_beats_dyn(seed):
     assert len(dyn.plans) == 1 and dyn.switches == 0
     # emd re-plans every 0.1 s: at t = 0, 0.1, ..., 0.9.
     assert [round(p.time, 9) for p in emd.plans] == [round(0.1 * k, 9) for k in range(10)]
-    assert emd.switches >= 0
     expected = sum(count_switches(a.assignment, b.assignment)
                    for a, b in zip(emd.plans, emd.plans[1:]))
     assert emd.switches == expected
@@ -88,15 +87,30 @@ def test_emd_baseline_never_beats_dyn(seed):
         assert emd.total_cost + emd.remaining_cost > 1.1 * dyn.predicted_optimum
 
 
+def _emd_oracle(scenario, exponent):
+    """The EMD plan at t = 0 by brute force over every permutation: {agent: target}."""
+    from itertools import permutations
+    p, q = scenario.agent_states[:, :3], scenario.target_states[:, :3]
+    distance = np.linalg.norm(p[:, None, :] - q[None, :, :], axis=2) ** exponent
+    rows = np.arange(len(p))
+    best = min(permutations(range(len(q))), key=lambda s: distance[rows, list(s)].sum())
+    return dict(enumerate(best))
+
+
 def test_emd_exponent_is_used():
-    base = paper_double_integrator(8, seed=2, duration=0.2)
+    """α = 1 and α = 2 plan the brute-force optimum of their own distance cost."""
+    base = paper_double_integrator(7, seed=2, duration=0.2)
     one = simulate(base, 'emd')
-    two = simulate(paper_double_integrator(8, seed=2, duration=0.2, emd_exponent=2), 'emd')
-    assert one.plans[0].policy == 'emd'
+    two = simulate(paper_double_integrator(7, seed=2, duration=0.2, emd_exponent=2), 'emd')
+    assert one.plans[0].policy == two.plans[0].policy == 'emd'
+    assert one.plans[0].assignment == _emd_oracle(base, 1)
+    assert two.plans[0].assignment == _emd_oracle(base, 2)
+    # Not vacuous: on this draw the two exponents pick different pairs.
+    assert one.plans[0].assignment != two.plans[0].assignment
     # Both are valid plans; their LQT prices are those of their own assignments.
     for result in (one, two):
         plan = result.plans[0]
-        assert sorted(plan.assignment.values()) == list(range(8))
+        assert sorted(plan.assignment.values()) == list(range(7))
         assert plan.predicted_cost >= result.predicted_optimum * (1 - 1e-12)
 
 
@@ -148,14 +162,36 @@ def test_captures_deactivate_the_pair_and_stop_its_cost(name, radius):
 
 
 def test_capture_of_a_shared_target_replans_for_the_orphan():
-    """4 agents on 3 targets: when a shared target is captured its other agent re-plans."""
+    """4 agents on 3 targets: when a shared target is captured its other agent re-plans.
+
+    (A capture that orphans nobody needs no plan; one that takes the last target leaves
+    the orphan unassigned.)
+    """
     scenario = paper_double_integrator(4, 3, seed=0, duration=3.0, capture_radius=5.0)
     result = simulate(scenario, 'dyn')
     assert len(result.plans) >= 2
-    capture_times = {round(c.time, 9) for c in result.captures}
+    first = result.plans[0]
+    shared = {t for t in first.assignment.values()
+              if list(first.assignment.values()).count(t) > 1}
+    assert len(shared) == 1, first.assignment
     for plan in result.plans[1:]:
-        assert round(plan.time, 9) in capture_times
-        assert all(result.plans[0].assignment.get(a) is not None for a in plan.agents)
+        captured = {c.target for c in result.captures if c.time <= plan.time + 1e-9}
+        before = [c for c in result.captures if abs(c.time - plan.time) < 1e-9]
+        assert before, f'plan at {plan.time} s follows no capture'
+        # Each re-plan leaves out the captured targets and their capturing agents ...
+        assert not captured & set(plan.targets)
+        assert not {c.agent for c in result.captures if c.time <= plan.time + 1e-9} \
+            & set(plan.agents)
+        # ... and gives every agent it plans for (the orphan) a target still flying, while
+        # any is left.
+        assert set(plan.assignment) == (set(plan.agents) if plan.targets else set())
+        assert set(plan.assignment.values()) <= set(plan.targets)
+    orphans = [a for a, t in first.assignment.items() if t in shared
+               and a not in {c.agent for c in result.captures}]
+    assert orphans, 'the shared target should leave an agent without its target'
+    for agent in orphans:
+        later = [p for p in result.plans[1:] if agent in p.agents]
+        assert later and later[0].assignment[agent] != first.assignment[agent]
 
 
 def test_agent_removed_triggers_exactly_one_replan_at_the_event():
