@@ -16,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import resource
 import signal
 import subprocess
 import sys
@@ -41,18 +42,21 @@ from .test_faults import (_assert_equals_reference, _clock, _finish, _logs, _wai
                           BadInput)
 from .test_faults import test_bad_message_is_dropped_counted_and_changes_nothing as _bad_input_run
 
-#: The command's whole life: the interpreter and package imports take 2 s on an idle
-#: 2-core machine and up to 19 s at load average 30; the refusal itself is timed in
-#: process against LOAD_LIMIT (the files took 21 s and 37 s to load before).
-FAST = 30.0
+#: CPU seconds, not wall seconds, so that a loaded machine does not move them: the
+#: command's whole life (the interpreter and package imports take about 2 s of CPU), and
+#: the refusal itself in this thread (the files took 21 s and 37 s to load before the
+#: hardening). A hang is caught by the subprocess timeout.
+FAST = 15.0
 LOAD_LIMIT = 2.0
 
 
 def _run(argv, timeout=120.0):
-    start = time.monotonic()
+    """``python -m argv``: (the finished process, the CPU seconds it used)."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     proc = subprocess.run([sys.executable, '-m', *argv], capture_output=True, text=True,
                           timeout=timeout, stdin=subprocess.DEVNULL)
-    return proc, time.monotonic() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return proc, (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
 
 
 def _alias_bomb() -> str:
@@ -125,10 +129,10 @@ def test_hostile_scenario_file_exits_2_at_once(tmp_path, name, text, names):
         assert expected in proc.stderr, (expected, proc.stderr)
     assert 'running' not in proc.stdout and not logs.exists(), proc.stdout
     assert took < FAST, took
-    start = time.monotonic()
+    start = time.thread_time()
     with pytest.raises(ScenarioError):
         Scenario.from_yaml(bad)
-    assert time.monotonic() - start < LOAD_LIMIT
+    assert time.thread_time() - start < LOAD_LIMIT
 
 
 @pytest.mark.parametrize('name,text,names', MORE_HOSTILE_FILES,
@@ -136,10 +140,10 @@ def test_hostile_scenario_file_exits_2_at_once(tmp_path, name, text, names):
 def test_hostile_scenario_file_is_refused_naming_the_problem(tmp_path, name, text, names):
     bad = tmp_path / 'bad.yaml'
     bad.write_text(text)
-    start = time.monotonic()
+    start = time.thread_time()
     with pytest.raises(ScenarioError) as error:
         Scenario.from_yaml(bad)
-    assert time.monotonic() - start < LOAD_LIMIT
+    assert time.thread_time() - start < LOAD_LIMIT
     for expected in names:
         assert expected in str(error.value), (expected, str(error.value))
 
@@ -242,10 +246,14 @@ def test_run_time_parameters_take_effect_and_bad_values_are_refused(domain_id):
                     assert result.successful, result.reason
                 paced[factor] = _wall_to_advance(observer, start, stop, 30.0) / (stop - start)
             # Wall seconds per sim second: 1, 4, 0.5 nominally (measured 1.58, 3.99, 0.54
-            # at load average 31: pacing can fall behind, never run ahead).
-            assert 0.8 < paced[1.0] < 3.0, paced
-            assert 3.5 < paced[0.25] < 8.0, paced
-            assert paced[2.0] < 0.8, paced
+            # at load average 31). Pacing can fall behind, never run ahead: the lower
+            # bounds hold on any machine (a step's granularity aside) ...
+            assert paced[1.0] > 0.9 and paced[0.25] > 3.6 and paced[2.0] > 0.45, paced
+            # ... and each factor is in force: at 1/4 slower than the 1x window fell
+            # behind to, and at 2x faster than pacing at 1x can ever go (lockstep alone
+            # runs several times real time here).
+            assert paced[0.25] > 1.5 * paced[1.0], paced
+            assert paced[2.0] < 0.9, paced
             # A stopped controllers process: lost after the new timeout, not the old 5 s.
             controllers = run.processes['controllers_0']
             os.kill(controllers.pid, signal.SIGSTOP)
@@ -255,7 +263,8 @@ def test_run_time_parameters_take_effect_and_bad_values_are_refused(domain_id):
                 lost_after = time.monotonic() - stopped
             finally:
                 os.kill(controllers.pid, signal.SIGCONT)
-            assert 0.9 < lost_after < 4.0, lost_after
+            # Lost after the new 1 s (never before it), not the old 5 s.
+            assert 0.9 < lost_after < 4.5, lost_after
         finally:
             result = _finish(run)
     finally:

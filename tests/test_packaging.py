@@ -15,7 +15,6 @@ from pathlib import Path
 import shutil
 import subprocess
 import sys
-import time
 
 import pytest
 
@@ -24,7 +23,8 @@ PACKAGE = 'dot_assign_ros'
 NODE_EXECUTABLES = ('sim_node', 'assignment_node', 'controller_node', 'controllers', 'recorder',
                     'markers_node')
 EXECUTABLES = NODE_EXECUTABLES + ('dot-assign',)
-COLCON_BUILD_BUDGET_S = 60.0
+#: A hang guard for colcon build (s; it takes about 20 s here): speed is no test's business.
+COLCON_BUILD_TIMEOUT_S = 600.0
 
 
 def _colcon():
@@ -71,21 +71,15 @@ def _ros2_run_lookup(package, executable):
 
 @pytest.fixture(scope='module')
 def colcon_build(tmp_path_factory):
-    """``colcon build`` of the repository into a temporary workspace: install base, time."""
+    """``colcon build`` of the repository into a temporary workspace: its install base."""
     colcon = _colcon()
     tmp = tmp_path_factory.mktemp('colcon')
-    start = time.monotonic()
     _run([colcon, '--log-base', tmp / 'log', 'build',
           '--base-paths', REPO,
           '--build-base', tmp / 'build',
           '--install-base', tmp / 'install'],
-         cwd=tmp, env=_colcon_env(tmp), timeout=10 * COLCON_BUILD_BUDGET_S)
-    return {'install': tmp / 'install', 'seconds': time.monotonic() - start}
-
-
-def test_colcon_build_is_quick(colcon_build):
-    assert colcon_build['seconds'] < COLCON_BUILD_BUDGET_S, (
-        f"colcon build took {colcon_build['seconds']:.1f} s")
+         cwd=tmp, env=_colcon_env(tmp), timeout=COLCON_BUILD_TIMEOUT_S)
+    return {'install': tmp / 'install'}
 
 
 def test_colcon_lists_an_ament_python_package(tmp_path):

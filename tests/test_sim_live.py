@@ -432,8 +432,14 @@ def test_live_command_latency_delays_the_effect(live_world):
     world.plan()
     sent, moving = _first_motion(world, 1.0)
     assert len(moving), world.tail()
+    # The world holds the command from its arrival + 0.4 s; its age when applied (the
+    # summary's, one command) includes the transport, which a loaded machine stretches.
+    age = world.summary().command_age_median
+    assert age >= 0.4, age
+    # The first state that shows it is the first sample at or after it was applied.
     delay = moving[0] - sent
-    assert 0.4 <= delay < 0.4 + 0.3, delay
+    period = sc.control_period
+    assert age - 1e-6 <= delay <= age + period + 1e-6, (delay, age)
 
 
 def test_runner_starts_the_graph_live_with_markers(tmp_path):
@@ -482,7 +488,7 @@ def test_runner_runs_the_graph_live_with_one_command_delay(tmp_path, domain_id):
 
 
 def test_timed_commands_fly_the_quadcopter_live_as_the_ideal_loop_does(tmp_path, domain_id):
-    """With timed commands the live graph flies the quadcopter as the ideal loop does.
+    """With timed commands on time the live graph flies the quadcopter as the ideal loop does.
 
     Its 100 Hz design tolerates 2.54 ms of unmodeled command delay
     (DigitalLQT.delay_margin): on this machine's scheduling only a world that holds
@@ -492,7 +498,9 @@ def test_timed_commands_fly_the_quadcopter_live_as_the_ideal_loop_does(tmp_path,
 
     The controllers tick on the multiples of 10 ms and the sim steps on the multiples of
     2.5 ms, so each command is held exactly over its own period: the graph costs what
-    the ideal loop with the same delay costs (core.live_world.ideal_live_run: 1.43x).
+    the ideal loop with the same delay costs (core.live_world.ideal_live_run: 1.43x), to
+    within 10 % when no command came late (measured 0.98-1.03x in four runs). A late
+    command kicks the loop: then the run only stays stable (within 3x).
     """
     from dot_assign_ros.runner import RunStatus
     sc = builtin_scenario('quadcopter', 2, seed=0, duration=2.0, control_period=0.01)
@@ -509,7 +517,11 @@ def test_timed_commands_fly_the_quadcopter_live_as_the_ideal_loop_does(tmp_path,
     # their arrival instead, the same run cost 1.6e50 x the optimum). Before the
     # controllers waited for a state measured after the first plan, the held-still
     # world's last state carried forward made it 1.0 to 34 x.
-    assert result.total_cost / result.predicted_optimum < 3 * ideal, (ideal, s)
+    over_ideal = result.total_cost / result.predicted_optimum / ideal
+    if s.late_commands == 0:
+        assert 0.9 < over_ideal < 1.1, (over_ideal, ideal, s)
+    else:
+        assert over_ideal < 3, (over_ideal, ideal, s)
     assert '2.54 ms later than its tick' in logs['controllers_0'], logs['controllers_0']
 
 
