@@ -53,13 +53,14 @@ def test_mixed_6v6_graph_equals_reference_and_its_bag_analysis_equals_live(domai
 
 
 def test_mixed_swarm_flies_live_with_timed_commands(domain_id, tmp_path):
-    """Live timing over a mixed fleet flies it as the ideal loop does.
+    """Live timing over a mixed fleet flies it: one plan, no switch, no loss, stable.
 
     Quadcopters (12 states, 4 inputs) and double integrators (6, 3) on both sides, each
     state on its own model's message. The assignment node plans once over padded rows,
     as the world's; each controller carries its own and its target's states with their
     own models. Commands are timed (the quadcopter's design tolerates 2.54 ms: see
-    test_sim_live), so the graph costs what the ideal loop with the same delay does.
+    test_sim_live). The cost stays within 3x of the ideal loop with the same delay
+    (measured 0.79x, 0.93x and 1.67x in three runs); bench_live.py measures it.
     """
     scenario = builtin_scenario('mixed', 4, seed=1, duration=2.0)
     assert len({scenario.models[m].state_dim for m in scenario.agent_models}) == 2

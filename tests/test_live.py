@@ -708,9 +708,13 @@ def test_live_nodes_fly_a_plain_odometry_world(domain_id, tmp_path, flavour):
     # This world is exact and its states final (final_states), and the controllers carry
     # them exactly to each tick, so transport latency costs nothing; what is left is the
     # controllers' ticks coming late: an agent holds its command until the next tick.
-    # Measured on this shared 2-core machine at load 16 (ticks up to seconds apart): 3.07x.
-    bound = 5.0
-    assert 0.98 < ratio < bound, (ratio, accrued, remaining, plan.predicted_cost)
+    # So the bound follows the ticks: with every tick within 5 periods of the last, the
+    # cost is the optimum's but for start-up (measured 1.05-1.19x, the latter with ticks
+    # 220-280 ms apart at load 6); with ticks seconds apart on a loaded machine it only
+    # stays bounded (3.07x at load 16). benchmarks/bench_live.py measures the rest.
+    bound = 1.3 if world.tick_gap <= 5 * PERIOD else 5.0
+    assert 0.98 < ratio < bound, (ratio, world.tick_gap, accrued, remaining,
+                                  plan.predicted_cost)
     assert min(world.commands.values()) > 100, world.commands
     # The ticks are the multiples of the control period on the nodes' clock (to 2 µs:
     # float seconds of the epoch are exact to 0.24 µs).
