@@ -30,3 +30,18 @@ def domain_id():
     if domain > 99:
         domain = 10 + domain % 90
     return domain
+
+
+def pytest_terminal_summary(terminalreporter):
+    """Say loudly, at the end, which areas were skipped and why (one line per reason)."""
+    reasons: dict = {}
+    for report in terminalreporter.stats.get('skipped', []):
+        if isinstance(report.longrepr, tuple):
+            reason = report.longrepr[2].removeprefix('Skipped: ')
+        else:
+            reason = str(report.longrepr)
+        reasons[reason] = reasons.get(reason, 0) + 1
+    if reasons:
+        terminalreporter.write_sep('!', f'{sum(reasons.values())} tests SKIPPED', red=True)
+        for reason, count in sorted(reasons.items()):
+            terminalreporter.write_line(f'{count:5d} skipped: {reason}', yellow=True)

@@ -31,7 +31,20 @@ from .rosutil import close, diagnostic_counter
 ROOT = Path(__file__).resolve().parents[1]
 
 REASON = unavailable()
-needs_hosts = pytest.mark.skipif(bool(REASON), reason=f'no virtual hosts here: {REASON}')
+#: Set by .ci/run: where virtual hosts are expected, their absence fails these tests.
+REQUIRE = 'DOT_ASSIGN_REQUIRE_VIRTUAL_HOSTS'
+
+
+@pytest.fixture
+def virtual_hosts_available():
+    """Skip (or, with ``DOT_ASSIGN_REQUIRE_VIRTUAL_HOSTS=1``, fail) without virtual hosts."""
+    if REASON:
+        if os.environ.get(REQUIRE) == '1':
+            pytest.fail(f'{REQUIRE}=1 but no virtual hosts here: {REASON}')
+        pytest.skip(f'no virtual hosts here: {REASON}')
+
+
+needs_hosts = pytest.mark.usefixtures('virtual_hosts_available')
 
 
 def _namespaces() -> set:
