@@ -112,7 +112,7 @@ def _qos_text(profile) -> str:
 
 
 def markdown_table() -> str:
-    """README's topic table, from :data:`TABLE`."""
+    """The topic table of docs/TOPICS.md, from :data:`TABLE`."""
     rows = ['| topic (in the graph namespace) | type | publisher → subscribers | QoS |',
             '|---|---|---|---|']
     for topic in TABLE:

@@ -1,7 +1,7 @@
 # Copyright 2026 dot_assign_ros developers
 # SPDX-License-Identifier: Apache-2.0
 
-"""The topic table: README shows it, and a namespace moves a whole graph.
+"""The topic table: docs/TOPICS.md shows it, and a namespace moves a whole graph.
 
 Two graphs run at once in one ROS domain under two namespaces; each must equal its own
 reference run exactly and nothing may cross (no dropped messages, every graph topic
@@ -21,15 +21,36 @@ from .rosutil import close, Observer
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_readme_topic_table_is_the_code_table():
-    readme = (ROOT / 'README.md').read_text()
+def documented_topic_table(text: str) -> list:
+    """The lines of the topic table in ``text``: from its header row to the first non-row."""
+    header = topics.markdown_table().splitlines()[0]
+    lines = text.splitlines()
+    starts = [i for i, line in enumerate(lines) if line.strip() == header]
+    assert len(starts) == 1, f'expected one topic table (header {header!r}), found {len(starts)}'
+    rows = []
+    for line in lines[starts[0]:]:
+        if not line.startswith('|'):
+            break
+        rows.append(line.rstrip())
+    return rows
+
+
+def test_documented_topic_table_is_the_code_table():
+    # The table in docs/TOPICS.md has exactly the code's rows, in its order: no row missing,
+    # none stale, none extra.
+    documented = documented_topic_table((ROOT / 'docs' / 'TOPICS.md').read_text())
+    assert documented == topics.markdown_table().splitlines(), (
+        'docs/TOPICS.md: replace the topic table with topics.markdown_table()')
+
+
+def test_a_stale_row_in_the_documented_table_is_caught():
+    text = (ROOT / 'docs' / 'TOPICS.md').read_text()
     table = topics.markdown_table()
-    assert table in readme, 'README.md: paste topics.markdown_table() into The node graph'
-    # Every row of the table is a topic of the code, and every topic has a row.
-    rows = [line for line in readme.splitlines() if line.startswith('| `')
-            and line.split('|')[1].strip().strip('`') in
-            {t.name.replace('{', '<').replace('}', '>') for t in topics.TABLE}]
-    assert len(rows) == len(topics.TABLE)
+    stale = '| `sim/old_topic` | `std_msgs/String` | sim → nobody | reliable, volatile, depth 1 |'
+    assert documented_topic_table(text.replace(table, table + '\n' + stale)) != (
+        table.splitlines())
+    rows = table.splitlines()
+    assert documented_topic_table(text.replace(table, '\n'.join(rows[:-1]))) != rows
 
 
 @pytest.mark.parametrize('namespace, expected', [
