@@ -4,7 +4,7 @@
 """Pure conversions between model states, inputs and sim time and ROS 2 messages.
 
 Nothing here builds a node or needs ``rclpy.init``; it imports only message classes
-(and no rclpy). The topics are laid out in README (*The node graph*). Units are REP-103
+(and no rclpy). The topics are laid out in docs/TOPICS.md. Units are REP-103
 (m, s, rad, N, N·m); states are in the world frame ``map`` (REP-105).
 
 Every float a message field holds round-trips bit-exactly (Python float →

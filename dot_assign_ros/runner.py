@@ -48,7 +48,7 @@ DISCOVERY_PORT = 11811                    # Fast DDS's default discovery server 
 
 
 def default_controller_processes(num_agents: int) -> int:
-    """Controller processes for a 2-core machine (README, *Benchmarks*).
+    """Controller processes for a 2-core machine (docs/BENCHMARKS.md).
 
     One up to 100 agents (the simulator and one controller process keep both cores busy; a second
     one gained nothing at 10v10 or 100v100), two above (unmeasured: it halves the time to create

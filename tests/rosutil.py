@@ -69,7 +69,7 @@ def unclean_exits(result) -> dict:
     """Non-zero exit codes of a GraphResult's processes that count as unclean.
 
     Not those of nodes whose exit watchdog ended a DDS teardown hang after their work
-    (``result.teardown_ended``; README: rclpy/Fast DDS, about one run in a hundred, the
+    (``result.teardown_ended``; docs/FAULTS.md: rclpy/Fast DDS, about one run in a hundred, the
     run succeeds with a note).
     """
     return {name: code for name, code in result.exit_codes.items()

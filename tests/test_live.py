@@ -620,7 +620,7 @@ def _stop(procs) -> dict:
     outputs = _output(procs)
     codes = {n: p.returncode for n, p in procs.items()}
     # Exit 1 is clean only from the exit watchdog's backstop, after a DDS teardown hang
-    # (README, FAULTS: rclpy/Fast DDS, about one run in a hundred), as for the supervisor.
+    # (docs/FAULTS.md: rclpy/Fast DDS, about one run in a hundred), as for the supervisor.
     unclean = {n: c for n, c in codes.items()
                if c != 0 and not backstop_ended(c, outputs[n])}
     assert not unclean, (codes, {n: o[-3000:] for n, o in outputs.items()})

@@ -31,7 +31,7 @@ __all__ = ['ScenarioError', 'Scenario', 'Event', 'EVENT_TYPES', 'MAX_ENTITIES',
 
 #: Largest swarm a scenario may hold (agents + targets); the graph runs one
 #: controller node per agent, so this bounds processes' memory and discovery.
-#: Kept at what the graph was measured to carry (README, "Planning at scale"):
+#: Kept at what the graph was measured to carry (docs/BENCHMARKS.md, "Limits of the graph"):
 #: ``dot-assign run --agents 1000 --duration 1`` (2000 entities, lockstep) completed
 #: but took 17 min of wall time at load 14-22, stepped at 0.43 steps/s and dropped
 #: 150 messages; more would not be honest.
