@@ -25,11 +25,11 @@ maintainer = MANIFEST.find('maintainer')
 console_scripts = {
     'dot-assign': 'dot_assign_ros.cli:main',
     'sim_node': 'dot_assign_ros.sim_node:main',
-    'assignment_node': 'dot_assign_ros.assignment_node:main',
-    'controller_node': 'dot_assign_ros.controller_node:main',
-    'controllers': 'dot_assign_ros.controller_node:main_many',
-    'recorder': 'dot_assign_ros.recorder_node:main',
-    'markers_node': 'dot_assign_ros.markers_node:main',
+    'assignment_node': 'dot_assign_ros.nodes.assignment_node:main',
+    'controller_node': 'dot_assign_ros.nodes.controller_node:main',
+    'controllers': 'dot_assign_ros.nodes.controller_node:main_many',
+    'recorder': 'dot_assign_ros.nodes.recorder_node:main',
+    'markers_node': 'dot_assign_ros.nodes.markers_node:main',
 }
 
 launchers = [os.path.join('scripts', name) for name in console_scripts]

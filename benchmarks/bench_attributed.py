@@ -44,9 +44,9 @@ def main(argv=None) -> int:
     import rclpy
     from rclpy.node import Node
 
-    from dot_assign_ros import qos
-    from dot_assign_ros.node_common import (make_executor, PublisherGate, subscribe_attributed,
-                                            subscribe_decoded)
+    from dot_assign_ros.ros import qos
+    from dot_assign_ros.ros.node_common import (make_executor, PublisherGate, subscribe_attributed,
+                                                subscribe_decoded)
 
     if args.mode == 'both':
         import subprocess

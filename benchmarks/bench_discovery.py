@@ -41,7 +41,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from dot_assign_ros.core.scenario import builtin_scenario  # noqa: E402
-from dot_assign_ros.runner import GraphRun, RunStatus  # noqa: E402
+from dot_assign_ros.tools.runner import GraphRun, RunStatus  # noqa: E402
 
 MODES = ('simple', 'server')
 CONTROL_PERIOD = 0.05                     # s: the scenario is this one step long

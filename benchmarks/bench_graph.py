@@ -27,7 +27,7 @@ import sys
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from dot_assign_ros.core.scenario import builtin_scenario  # noqa: E402
-from dot_assign_ros.runner import GraphRun, RunStatus  # noqa: E402
+from dot_assign_ros.tools.runner import GraphRun, RunStatus  # noqa: E402
 
 CASES = [  # (agents, rate Hz, sim seconds)
     (10, 50.0, 4.0),

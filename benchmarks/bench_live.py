@@ -41,7 +41,7 @@ import time
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from dot_assign_ros.core.scenario import builtin_scenario  # noqa: E402
-from dot_assign_ros.runner import GraphRun, ros_environment, RunStatus  # noqa: E402
+from dot_assign_ros.tools.runner import GraphRun, ros_environment, RunStatus  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 COST_CASES = [  # (model, agents, rate Hz, sim seconds)
@@ -150,11 +150,11 @@ def lag_sim_only(agents, rate, duration, domain_id):
     from diagnostic_msgs.msg import DiagnosticArray
     from nav_msgs.msg import Odometry
     from dot_assign_ros import msg_conversions as conv
-    from dot_assign_ros import qos
-    from dot_assign_ros.background_node import BackgroundNode
     from dot_assign_ros.core.planning import Pricing
     from dot_assign_ros.core.run import optimal_plan
     from dot_assign_ros.core.world import World
+    from dot_assign_ros.ros import qos
+    from dot_assign_ros.ros.background_node import BackgroundNode
     sc = _scenario('double_integrator', agents, rate, duration)
     tmp = Path(tempfile.mkdtemp(prefix='bench-live-'))
     sc.to_yaml(tmp / 'scenario.yaml')

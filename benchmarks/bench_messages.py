@@ -83,7 +83,7 @@ def main(argv=None) -> int:
     os.environ['ROS_DOMAIN_ID'] = str(args.domain_id)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     import rclpy
-    from dot_assign_ros import qos
+    from dot_assign_ros.ros import qos
     rows = []
     cdr = {}
     rclpy.init()

@@ -12,7 +12,7 @@ one thread and one BLAS thread:
 
 * **pool**: ``dot-assign study`` before Dask — a spawn ``ProcessPoolExecutor``
   (initializer ``threadpool_limits(1)``), every run submitted, gathered as completed;
-* **LocalCluster**: :class:`dot_assign_ros.studies.StudyCluster` as ``dot-assign
+* **LocalCluster**: :class:`dot_assign_ros.tools.studies.study.StudyCluster` as ``dot-assign
   study`` starts it (worker processes on 127.0.0.1);
 * **scheduler**: a ``dask scheduler`` and ``--workers`` ``dask worker --nthreads 1``
   processes started here on 127.0.0.1 (free ports), the study's client connected to it
@@ -45,7 +45,7 @@ REPO = HERE.parent
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
-from dot_assign_ros import studies  # noqa: E402
+from dot_assign_ros.tools.studies import study as studies  # noqa: E402
 from threadpoolctl import threadpool_limits  # noqa: E402
 
 

@@ -33,7 +33,7 @@ import sys
 import tempfile
 import time
 
-from dot_assign_ros.supervisor import ended_by_watchdog
+from dot_assign_ros.ros.supervisor import ended_by_watchdog
 
 
 def processes_mentioning(text: str) -> list:

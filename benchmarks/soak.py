@@ -36,7 +36,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from dot_assign_ros.core.scenario import builtin_scenario  # noqa: E402
 from dot_assign_ros.core.simulator import simulate  # noqa: E402
-from dot_assign_ros.runner import GraphRun, RunStatus  # noqa: E402
+from dot_assign_ros.tools.runner import GraphRun, RunStatus  # noqa: E402
 
 
 def _status_kib(pid, key: str) -> int:

@@ -98,7 +98,7 @@ def _parse_hosts(items) -> dict:
 
 
 def _cmd_run(args) -> int:
-    from .runner import GraphRun
+    from .tools.runner import GraphRun
     scenario = scenario_from_args(args)
     if args.timeout is not None and not args.timeout > 0:
         raise ValueError(f'--timeout must be > 0 s, got {args.timeout}')
@@ -232,12 +232,12 @@ def _write_plan(path: str, summary: dict, plan) -> None:
 
 
 def _cmd_study(args, rest) -> int:
-    from . import studies
+    from .tools import studies
     return studies.main(rest)
 
 
 def _cmd_analyze(args, rest) -> int:
-    from . import analysis
+    from .tools import analysis
     return analysis.main(rest)
 
 

@@ -28,18 +28,18 @@ from rclpy.node import Node
 from std_msgs.msg import String
 
 from . import msg_conversions as conv
-from . import topics
 from .core.kinds import Timing, values
 from .core.lockstep import Refused
 from .core.planning import PlanError
 from .core.run import LossRule, positive_seconds_problem
 from .core.sim_timing import parameter_change_problem, RUN_TIME_PARAMETERS, StartBarrier
-from .node_common import (declare_scenario, decode_command, diagnostics_msg, DropCounter,
-                          enum_parameter, GatedIntake, PublisherGate, read_only, run_nodes,
-                          STALL_LOOKS, StateChannel, subscribe_attributed)
-from .sim_live import LiveTiming
-from .sim_lockstep import LockstepTiming
-from .sim_outputs import SimOutputs
+from .nodes.sim_live import LiveTiming
+from .nodes.sim_lockstep import LockstepTiming
+from .nodes.sim_outputs import SimOutputs
+from .ros import topics
+from .ros.node_common import (declare_scenario, decode_command, diagnostics_msg, DropCounter,
+                              enum_parameter, GatedIntake, PublisherGate, read_only, run_nodes,
+                              STALL_LOOKS, StateChannel, subscribe_attributed)
 
 __all__ = ['SimNode', 'main']
 

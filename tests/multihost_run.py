@@ -25,9 +25,9 @@ import sys
 import tempfile
 import time
 
-from dot_assign_ros import topics
 from dot_assign_ros.core.scenario import builtin_scenario
-from dot_assign_ros.runner import GraphRun, RunStatus
+from dot_assign_ros.ros import topics
+from dot_assign_ros.tools.runner import GraphRun, RunStatus
 
 THREE_HOSTS = {'ground': ['sim', 'assignment'], 'robots_a': ['controllers_0'],
                'robots_b': ['controllers_1']}
@@ -71,7 +71,7 @@ def scenario_of(case: str):
 def _sim_time_heard(listener):
     """A callable: the newest ``/clock`` the listener's node heard (s), -inf before any."""
     from rosgraph_msgs.msg import Clock
-    from dot_assign_ros import qos
+    from dot_assign_ros.ros import qos
     newest = [-math.inf]
 
     def on_clock(msg):

@@ -8,7 +8,7 @@ from __future__ import annotations
 import threading
 import time
 
-from dot_assign_ros.background_node import BackgroundNode
+from dot_assign_ros.ros.background_node import BackgroundNode
 
 
 def close(a, b, rel=1e-6):
@@ -84,7 +84,7 @@ def timed_live_run(scenario, domain_id, log_dir, delay=0.1, world_lag=0.03):
     cost / optimum with the same delay (core.live_world.ideal_live_run), the logs).
     """
     from dot_assign_ros.core.live_world import ideal_live_run
-    from dot_assign_ros.runner import GraphRun
+    from dot_assign_ros.tools.runner import GraphRun
     ideal = ideal_live_run(scenario, delay, command_delay=delay).total_over_optimum
     run = GraphRun(scenario, timing='live', command_delay=delay, domain_id=domain_id,
                    command_timeout=30.0, log_dir=log_dir,

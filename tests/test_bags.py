@@ -25,8 +25,9 @@ import subprocess
 import sys
 import tracemalloc
 
-from dot_assign_ros import analysis, bag_io
+from dot_assign_ros import bag_io
 from dot_assign_ros.core.scenario import builtin_scenario
+from dot_assign_ros.tools import analysis
 import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
@@ -84,7 +85,7 @@ def _clock(k: int) -> bytes:
 
 # ------------------------------------------------------------------ the writer, no ROS
 def test_analysis_and_bag_io_import_no_rclpy():
-    code = ('import sys; import dot_assign_ros.analysis, dot_assign_ros.bag_io; '
+    code = ('import sys; import dot_assign_ros.tools.analysis, dot_assign_ros.bag_io; '
             'assert not [m for m in sys.modules if m.split(".")[0] == "rclpy"]')
     done = subprocess.run([sys.executable, '-c', code], cwd=ROOT, capture_output=True,
                           text=True, env=dict(os.environ, PYTHONPATH=str(ROOT)), timeout=120)
@@ -236,8 +237,8 @@ def test_recorder_alone_discovers_topics_and_keeps_the_cdr(tmp_path):
     import time
 
     from dot_assign_ros import msg_conversions as conv
-    from dot_assign_ros import qos
-    from dot_assign_ros.runner import ros_environment
+    from dot_assign_ros.ros import qos
+    from dot_assign_ros.tools.runner import ros_environment
     from geometry_msgs.msg import AccelStamped
     from rclpy.serialization import serialize_message
     from std_msgs.msg import String
@@ -252,8 +253,9 @@ def test_recorder_alone_discovers_topics_and_keeps_the_cdr(tmp_path):
     skipped = observer.publisher(String, '/skip_me', qos.COMMAND)
     latched.publish(String(data='published before the recorder started'))
     recorder = subprocess.Popen(
-        [sys.executable, '-m', 'dot_assign_ros.recorder_node', str(bag), '--exclude', '^/skip',
-         '--ros-args', '-p', 'discovery_period:=0.1', '-p', 'checkpoint_period:=0.1'],
+        [sys.executable, '-m', 'dot_assign_ros.nodes.recorder_node', str(bag),
+         '--exclude', '^/skip', '--ros-args',
+         '-p', 'discovery_period:=0.1', '-p', 'checkpoint_period:=0.1'],
         env=dict(ros_environment(domain), PYTHONPATH=str(ROOT)), cwd=ROOT,
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
     sent = []
@@ -298,7 +300,7 @@ def test_recorder_alone_discovers_topics_and_keeps_the_cdr(tmp_path):
 @pytest.fixture(scope='module')
 def recorded(tmp_path_factory):
     """One dyn run into mcap and one emd run into sqlite3, same scenario."""
-    from dot_assign_ros.runner import GraphRun
+    from dot_assign_ros.tools.runner import GraphRun
     root = tmp_path_factory.mktemp('bags')
     runs = {}
     for offset, (policy, storage) in enumerate((('dyn', 'mcap'), ('emd', 'sqlite3'))):
@@ -463,8 +465,8 @@ def test_killed_and_interrupted_recorders_leave_bags_that_open(tmp_path):
 
     Both bags open as they are and hold the run up to then.
     """
-    from dot_assign_ros import qos
-    from dot_assign_ros.runner import GraphRun
+    from dot_assign_ros.ros import qos
+    from dot_assign_ros.tools.runner import GraphRun
     from rosgraph_msgs.msg import Clock
 
     from .rosutil import Observer
@@ -476,7 +478,7 @@ def test_killed_and_interrupted_recorders_leave_bags_that_open(tmp_path):
     domain = _DOMAIN_BASE + 2
     logs = tmp_path / 'logs'
     killed, interrupted = tmp_path / 'killed', tmp_path / 'interrupted'
-    second = [sys.executable, '-m', 'dot_assign_ros.recorder_node', str(interrupted),
+    second = [sys.executable, '-m', 'dot_assign_ros.nodes.recorder_node', str(interrupted),
               '--storage', 'sqlite3', '--ros-args', '--params-file', str(logs / 'params.yaml'),
               '-p', 'use_sim_time:=true', '-p', 'ready_name:=recorder_b',
               '-p', 'drain_timeout:=0.5']

@@ -186,7 +186,8 @@ def test_node_with_a_bad_parameter_exits_2(tmp_path, domain_id, monkeypatch, nod
                                            names):
     bad = _corrupt(tmp_path / 'bad.yaml', lambda d: _set(d, ['agent_states', 1, 2], math.nan))
     monkeypatch.setenv('ROS_DOMAIN_ID', str(domain_id))
-    argv = [f'dot_assign_ros.{node}', '--ros-args']
+    module = 'dot_assign_ros.sim_node' if node == 'sim_node' else f'dot_assign_ros.nodes.{node}'
+    argv = [module, '--ros-args']
     argv += [p.format(bad=bad) for p in params]
     if node == 'controller_node':
         argv += ['-r', '__ns:=/agent_0']

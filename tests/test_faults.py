@@ -32,13 +32,13 @@ import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from dot_assign_ros import _fastdds_shm
 from dot_assign_ros import msg_conversions as conv
-from dot_assign_ros import qos
 from dot_assign_ros.core.planning import Plan
 from dot_assign_ros.core.scenario import builtin_scenario, Scenario
 from dot_assign_ros.core.simulator import simulate
-from dot_assign_ros.runner import GraphRun, ros_environment, RunStatus
+from dot_assign_ros.ros import _fastdds_shm
+from dot_assign_ros.ros import qos
+from dot_assign_ros.tools.runner import GraphRun, ros_environment, RunStatus
 from geometry_msgs.msg import AccelStamped
 from nav_msgs.msg import Odometry
 import numpy as np
@@ -716,7 +716,7 @@ def test_controllers_killed_from_outside_are_lost_and_leave_no_shared_memory(
     # Killed: the process hosting agents 1 and 3 (of 2 processes), or all agents (of 1).
     victim, agents = ('controllers_1', ['1', '3']) if processes == 2 else \
         ('controllers_0', ['0', '1', '2', '3'])
-    pid = _pid_of(log_dir, 'dot_assign_ros.controller_node', '--agents', *agents,
+    pid = _pid_of(log_dir, 'dot_assign_ros.nodes.controller_node', '--agents', *agents,
                   '--executor')
     own = _own_shm_files(pid)
     assert own, 'Fast DDS made no shared-memory files for the controllers'
@@ -776,8 +776,8 @@ import sys
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.duration import Duration
-from dot_assign_ros import qos
 from dot_assign_ros.core.scenario import builtin_scenario
+from dot_assign_ros.ros import qos
 from tests.test_faults import _plan_naming_target_99
 rclpy.init(domain_id=int(sys.argv[1]))
 node = rclpy.create_node('outsider')
@@ -871,9 +871,9 @@ def test_nodes_started_alone_exit_when_the_run_ends(tmp_path, domain_id):
     scenario.to_yaml(path)
     params = ['--ros-args', '-p', f'scenario:={path}']
     argv = {'sim': ['dot_assign_ros.sim_node', *params],
-            'assignment': ['dot_assign_ros.assignment_node', *params,
+            'assignment': ['dot_assign_ros.nodes.assignment_node', *params,
                            '-p', 'use_sim_time:=true'],
-            'controllers': ['dot_assign_ros.controller_node', '--agents', '0', '1', *params]}
+            'controllers': ['dot_assign_ros.nodes.controller_node', '--agents', '0', '1', *params]}
     env = ros_environment(domain_id)
     procs = {name: subprocess.Popen([sys.executable, '-m', *args], env=env,
                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT,

@@ -12,10 +12,10 @@ import math
 
 from diagnostic_msgs.msg import DiagnosticArray
 from dot_assign_ros import msg_conversions as conv
-from dot_assign_ros import qos
 from dot_assign_ros.core.scenario import builtin_scenario
 from dot_assign_ros.core.simulator import simulate
-from dot_assign_ros.runner import GraphRun, RunStatus
+from dot_assign_ros.ros import qos
+from dot_assign_ros.tools.runner import GraphRun, RunStatus
 from geometry_msgs.msg import AccelStamped, WrenchStamped
 from nav_msgs.msg import Odometry
 import numpy as np

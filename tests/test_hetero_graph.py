@@ -10,10 +10,10 @@ in its model's message. The run equals the ROS-free reference simulator and the 
 analysis equals the live summary.
 """
 
-from dot_assign_ros import analysis
 from dot_assign_ros.core.scenario import builtin_scenario
 from dot_assign_ros.core.simulator import simulate
-from dot_assign_ros.runner import GraphRun, RunStatus
+from dot_assign_ros.tools import analysis
+from dot_assign_ros.tools.runner import GraphRun, RunStatus
 import numpy as np
 
 from .rosutil import close, timed_live_run, unclean_exits

@@ -24,10 +24,10 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from dot_assign_ros import msg_conversions as conv
-from dot_assign_ros import qos
 from dot_assign_ros.core.scenario import (builtin_scenario, MAX_FILE_BYTES, MAX_YAML_DEPTH,
                                           Scenario, ScenarioError)
-from dot_assign_ros.runner import GraphRun, RunStatus
+from dot_assign_ros.ros import qos
+from dot_assign_ros.tools.runner import GraphRun, RunStatus
 from geometry_msgs.msg import AccelStamped
 from nav_msgs.msg import Odometry
 import numpy as np
@@ -37,8 +37,7 @@ import yaml
 
 from .rosutil import diagnostic_counter, Observer, unclean_exits
 # The bad-input run of test_faults, under a name pytest does not collect twice.
-from .test_faults import (_assert_equals_reference, _clock, _finish, _logs, _wait_until,
-                          BadInput)
+from .test_faults import _assert_equals_reference, _clock, _finish, _logs, _wait_until, BadInput
 from .test_faults import test_bad_message_is_dropped_counted_and_changes_nothing as _bad_input_run
 
 #: The command's whole life: the interpreter and package imports take 2 s on an idle
@@ -458,7 +457,7 @@ def test_a_controller_survives_states_that_overflow_its_command(domain_id, monke
     monkeypatch.setenv('ROS_DOMAIN_ID', str(domain_id))
     log = []
     proc = subprocess.Popen(
-        [sys.executable, '-m', 'dot_assign_ros.controller_node', '--ros-args', '-r',
+        [sys.executable, '-m', 'dot_assign_ros.nodes.controller_node', '--ros-args', '-r',
          '__ns:=/agent_0', '-p', 'agents:=1', '-p', 'seed:=2'],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     planner = Observer(domain_id, name='assignment')

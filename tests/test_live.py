@@ -27,18 +27,18 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from dot_assign_ros import msg_conversions as conv
-from dot_assign_ros import qos
 from dot_assign_ros.core.fleet import fleet_of, FleetError, load_fleet
 from dot_assign_ros.core.kinds import Mode
-from dot_assign_ros.core.live import (CommandHistory, Exponentials, LiveController,
-                                      NewestStates, propagate_agent, propagate_target)
+from dot_assign_ros.core.live import (CommandHistory, Exponentials, LiveController, NewestStates,
+                                      propagate_agent, propagate_target)
 from dot_assign_ros.core.lqt import van_loan, zoh_discretize
 from dot_assign_ros.core.models import get_model, model_from_dict
 from dot_assign_ros.core.planning import Pricing
 from dot_assign_ros.core.run import LiveRoster, ReplanSchedule
 from dot_assign_ros.core.scenario import builtin_scenario
-from dot_assign_ros.runner import ros_environment
-from dot_assign_ros.supervisor import backstop_ended
+from dot_assign_ros.ros import qos
+from dot_assign_ros.ros.supervisor import backstop_ended
+from dot_assign_ros.tools.runner import ros_environment
 from geometry_msgs.msg import AccelStamped
 from nav_msgs.msg import Odometry
 import numpy as np
@@ -588,8 +588,8 @@ def _start(domain_id, tmp_path, fleet_path, agents, *extra, sim_time=False):
     params = ['-p', 'timing:=live', '-p', f'fleet:={fleet_path}', *extra]
     if sim_time:
         params += ['-p', 'use_sim_time:=true']
-    argv = {'assignment': ['dot_assign_ros.assignment_node', '--ros-args', *params],
-            'controllers': ['dot_assign_ros.controller_node', '--agents', *agents,
+    argv = {'assignment': ['dot_assign_ros.nodes.assignment_node', '--ros-args', *params],
+            'controllers': ['dot_assign_ros.nodes.controller_node', '--agents', *agents,
                             '--ros-args', *params]}
     env = ros_environment(domain_id)
     procs = {}

@@ -13,12 +13,12 @@ import subprocess
 import sys
 
 from dot_assign_ros import msg_conversions as conv
-from dot_assign_ros import qos
 from dot_assign_ros.core.planning import Pricing
 from dot_assign_ros.core.run import optimal_plan
 from dot_assign_ros.core.scenario import builtin_scenario
 from dot_assign_ros.core.world import World
-from dot_assign_ros.markers_node import markers_msg
+from dot_assign_ros.nodes.markers_node import markers_msg
+from dot_assign_ros.ros import qos
 import numpy as np
 import pytest
 
@@ -62,8 +62,8 @@ def test_markers_node_shows_a_world_of_plain_publishers(domain_id, tmp_path):
     sc.to_yaml(path)
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     log = open(tmp_path / 'markers.log', 'w')
-    proc = subprocess.Popen([sys.executable, '-m', 'dot_assign_ros.markers_node', '--ros-args',
-                             '-p', f'scenario:={path}', '-p', 'marker_rate:=10.0',
+    proc = subprocess.Popen([sys.executable, '-m', 'dot_assign_ros.nodes.markers_node',
+                             '--ros-args', '-p', f'scenario:={path}', '-p', 'marker_rate:=10.0',
                              '-p', 'stale_after:=1.0'],
                             env=env, stdout=log, stderr=subprocess.STDOUT)
     world = Observer(domain_id, 'world')

@@ -17,11 +17,12 @@ from pathlib import Path
 import subprocess
 import sys
 
-from dot_assign_ros import analysis, bag_io
+from dot_assign_ros import bag_io
 from dot_assign_ros.core.scenario import builtin_scenario
 from dot_assign_ros.core.simulator import simulate
-from dot_assign_ros.runner import GraphRun
-from dot_assign_ros.virtual_hosts import unavailable, VirtualHosts
+from dot_assign_ros.ros.virtual_hosts import unavailable, VirtualHosts
+from dot_assign_ros.tools import analysis
+from dot_assign_ros.tools.runner import GraphRun
 import numpy as np
 import pytest
 

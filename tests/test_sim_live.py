@@ -288,7 +288,7 @@ class _World:
         from geometry_msgs.msg import AccelStamped
         from nav_msgs.msg import Odometry
         from diagnostic_msgs.msg import DiagnosticArray
-        from dot_assign_ros import qos
+        from dot_assign_ros.ros import qos
         from .rosutil import Observer
         path = tmp_path / 'scenario.yaml'
         sc.to_yaml(path)
@@ -302,7 +302,7 @@ class _World:
                                      stderr=subprocess.STDOUT)
         self.observer = Observer(domain_id, 'assignment')
         self.planner = self.observer.publisher(DiagnosticArray, '/plan', qos.PLANS)
-        from dot_assign_ros.background_node import BackgroundNode
+        from dot_assign_ros.ros.background_node import BackgroundNode
         self.controller = BackgroundNode(domain_id, 'controller', 'agent_0').start()
         self.command_pub = self.controller.node.create_publisher(
             AccelStamped, '/agent_0/cmd', qos.COMMAND)
@@ -437,7 +437,7 @@ def test_live_command_latency_delays_the_effect(live_world):
 
 
 def test_runner_starts_the_graph_live_with_markers(tmp_path):
-    from dot_assign_ros.runner import GraphRun
+    from dot_assign_ros.tools.runner import GraphRun
     sc = _scenario(n=3)
     run = GraphRun(sc, timing='live', markers=True, log_dir=tmp_path,
                    sim_parameters={'state_rate': 25.0, 'command_latency': 0.01})
@@ -447,7 +447,7 @@ def test_runner_starts_the_graph_live_with_markers(tmp_path):
         assert 'timing:=live' in commands[name], name
         assert 'use_sim_time:=true' not in commands[name], name   # all on the wall clock
     assert {'state_rate:=25.0', 'command_latency:=0.01'} <= set(commands['sim'])
-    assert commands['markers'][2] == 'dot_assign_ros.markers_node'
+    assert commands['markers'][2] == 'dot_assign_ros.nodes.markers_node'
     with pytest.raises(ValueError, match='timing'):
         GraphRun(sc, timing='free', log_dir=tmp_path)
     lockstep = GraphRun(sc, log_dir=tmp_path).commands()
@@ -460,7 +460,7 @@ def test_runner_runs_the_graph_live_with_one_command_delay(tmp_path, domain_id):
     ``command_delay`` reaches the controllers and the assignment node alike (it is how
     the assignment carries an agent's state under the commands it heard).
     """
-    from dot_assign_ros.runner import GraphRun, RunStatus
+    from dot_assign_ros.tools.runner import GraphRun, RunStatus
     sc = _scenario(n=3, duration=3.0)
     with pytest.raises(ValueError, match='command_delay'):
         GraphRun(sc, command_delay=0.02, log_dir=tmp_path)            # lockstep
@@ -494,7 +494,7 @@ def test_timed_commands_fly_the_quadcopter_live_as_the_ideal_loop_does(tmp_path,
     2.5 ms, so each command is held exactly over its own period: the graph costs what
     the ideal loop with the same delay costs (core.live_world.ideal_live_run: 1.43x).
     """
-    from dot_assign_ros.runner import RunStatus
+    from dot_assign_ros.tools.runner import RunStatus
     sc = builtin_scenario('quadcopter', 2, seed=0, duration=2.0, control_period=0.01)
     result, ideal, logs = timed_live_run(sc, domain_id, tmp_path)
     assert result.status == RunStatus.SUCCEEDED, (result.message, logs)

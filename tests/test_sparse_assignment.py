@@ -272,7 +272,7 @@ def test_cli_plan_refuses_bad_arguments(capsys):
 def test_graph_with_the_sparse_backend_publishes_the_certified_optimum(domain_id):
     """Real processes over Fast DDS: the assignment node plans with backend sparse."""
     from dot_assign_ros.core.simulator import simulate
-    from dot_assign_ros.runner import GraphRun, RunStatus
+    from dot_assign_ros.tools.runner import GraphRun, RunStatus
     scenario = builtin_scenario('double_integrator', 5, targets=7, seed=6, duration=0.4)
     reference = simulate(scenario, 'dyn', 'digital', backend='scipy')
     result = GraphRun(scenario, 'dyn', domain_id=domain_id, backend='sparse').run(timeout=180)

@@ -16,9 +16,9 @@ import subprocess
 import sys
 import time
 
-from dot_assign_ros import figures
-from dot_assign_ros.studies import (CSV_FIELDS, FIGURES, main, run_study, StudyCluster,
-                                    StudyError, TIMING_FIELDS)
+from dot_assign_ros.tools import figures
+from dot_assign_ros.tools.studies.study import (CSV_FIELDS, FIGURES, main, run_study, StudyCluster,
+                                                StudyError, TIMING_FIELDS)
 import numpy as np
 import pytest
 
@@ -155,7 +155,7 @@ def test_command_line_rejects_bad_sizes(capsys):
 
 def test_kept_series_are_ordered_dyn_then_emd():
     # Results arrive in completion order; the figures must not depend on it.
-    from dot_assign_ros.studies import _collect, RunSpec
+    from dot_assign_ros.tools.studies.study import _collect, RunSpec
     outputs = [{'spec': RunSpec('double_integrator', 2, 0, policy, 'digital', 'big', True),
                 'row': {'predicted_optimum': 1.0}, 'series': {'policy': policy}}
                for policy in ('emd', 'dyn')]
@@ -165,7 +165,7 @@ def test_kept_series_are_ordered_dyn_then_emd():
 
 @pytest.mark.parametrize('count, workers', [(0, 2), (1, 2), (7, 1), (604, 2), (604, 16)])
 def test_batches_keep_every_task_in_order_and_end_in_single_runs(count, workers):
-    from dot_assign_ros.studies import batches
+    from dot_assign_ros.tools.studies.study import batches
     parts = batches(range(count), workers)
     assert [t for part in parts for t in part] == list(range(count))
     sizes = [len(part) for part in parts]

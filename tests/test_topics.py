@@ -10,10 +10,10 @@ under its namespace).
 
 from pathlib import Path
 
-from dot_assign_ros import topics
 from dot_assign_ros.core.scenario import builtin_scenario
 from dot_assign_ros.core.simulator import simulate
-from dot_assign_ros.runner import GraphRun, RunStatus
+from dot_assign_ros.ros import topics
+from dot_assign_ros.tools.runner import GraphRun, RunStatus
 import pytest
 
 from .rosutil import close, Observer

@@ -55,11 +55,11 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.utilities import remove_ros_args
 from std_msgs.msg import String
 
-from . import bag_io
-from . import topics as topic_table
-from .core.kinds import Storage, values
-from .msg_conversions import ros_type_name
-from .node_common import declare_scenario, read_only, run_nodes
+from .. import bag_io
+from ..core.kinds import Storage, values
+from ..msg_conversions import ros_type_name
+from ..ros import topics as topic_table
+from ..ros.node_common import declare_scenario, read_only, run_nodes
 
 __all__ = ['RecorderNode', 'graph_topics', 'main']
 
@@ -85,8 +85,8 @@ def graph_topics(scenario, namespace: str = '') -> dict:
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import String
 
-    from . import msg_conversions as conv
-    from .node_common import StateChannel
+    from .. import msg_conversions as conv
+    from ..ros.node_common import StateChannel
     types = {topic_table.CLOCK: Clock, topic_table.PLAN: DiagnosticArray,
              topic_table.SIM_STATUS: DiagnosticArray, topic_table.ACTIVE_PLAN: DiagnosticArray,
              topic_table.EVENTS: DiagnosticArray, topic_table.SUMMARY: DiagnosticArray,

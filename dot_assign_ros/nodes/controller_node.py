@@ -40,17 +40,17 @@ import numpy as np
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 
-from . import msg_conversions as conv
-from . import qos, topics
-from .core.fleet import FleetError
-from .core.kinds import Executor, Mode, Timing, values
-from .core.live import Exponentials, LiveController, NewestStates
-from .core.planning import check_plan, PlanError, Pricing
-from .core.run import plan_holds, positive_seconds_problem
-from .node_common import (command_frame, declare_command_delay, declare_fleet,
-                          declare_scenario, declare_timing, diagnostics_msg, DropCounter,
-                          offer_live_state, PublisherGate, read_only, resolve_topic, run_nodes,
-                          RunEnd, StateChannel, StepBuffer, subscribe_attributed)
+from .. import msg_conversions as conv
+from ..core.fleet import FleetError
+from ..core.kinds import Executor, Mode, Timing, values
+from ..core.live import Exponentials, LiveController, NewestStates
+from ..core.planning import check_plan, PlanError, Pricing
+from ..core.run import plan_holds, positive_seconds_problem
+from ..ros import qos, topics
+from ..ros.node_common import (command_frame, declare_command_delay, declare_fleet,
+                               declare_scenario, declare_timing, diagnostics_msg, DropCounter,
+                               offer_live_state, PublisherGate, read_only, resolve_topic,
+                               run_nodes, RunEnd, StateChannel, StepBuffer, subscribe_attributed)
 
 __all__ = ['ControllerNode', 'main', 'main_many', 'tick_together', 'log_delay_margins']
 

@@ -62,17 +62,17 @@ import tempfile
 
 import numpy as np
 
-from . import bag_io
-from . import msg_conversions as conv
-from . import topics
-from .core.kinds import EventKind, Mode
-from .core.lqt import zoh_discretize
-from .core.models import BUILTIN_MODELS, get_model
-from .core.planning import PlanSide, Pricing
-from .core.run import optimal_plan, PlanLedger
-from .core.scenario import (agent_name, safe_yaml, Scenario, ScenarioError, stack_padded,
-                            target_name)
-from .core.world import interval_costs
+from .. import bag_io
+from .. import msg_conversions as conv
+from ..core.kinds import EventKind, Mode
+from ..core.lqt import zoh_discretize
+from ..core.models import BUILTIN_MODELS, get_model
+from ..core.planning import PlanSide, Pricing
+from ..core.run import optimal_plan, PlanLedger
+from ..core.scenario import (agent_name, safe_yaml, Scenario, ScenarioError, stack_padded,
+                             target_name)
+from ..core.world import interval_costs
+from ..ros import topics
 
 __all__ = ['AnalysisError', 'BagAnalysis', 'analyze_bag', 'analyze_bags', 'comparison_table',
            'write_figures', 'main']

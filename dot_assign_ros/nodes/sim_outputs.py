@@ -18,8 +18,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 import yaml
 
-from . import msg_conversions as conv
-from . import topics
+from .. import msg_conversions as conv
+from ..ros import topics
 
 __all__ = ['SimOutputs']
 

@@ -14,12 +14,12 @@ from __future__ import annotations
 
 import math
 
-from . import msg_conversions as conv
-from .core.kinds import CommandTiming
-from .core.live_world import LiveRun
-from .core.lockstep import Refused
-from .core.sim_timing import RunClock
-from .node_common import enum_parameter
+from .. import msg_conversions as conv
+from ..core.kinds import CommandTiming
+from ..core.live_world import LiveRun
+from ..core.lockstep import Refused
+from ..core.sim_timing import RunClock
+from ..ros.node_common import enum_parameter
 
 __all__ = ['LiveTiming']
 

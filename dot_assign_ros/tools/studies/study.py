@@ -63,9 +63,9 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
-from .core.planning import MODES, POLICIES, Pricing
-from .core.scenario import builtin_scenario, Scenario, ScenarioError
-from .core.simulator import simulate
+from ...core.planning import MODES, POLICIES, Pricing
+from ...core.scenario import builtin_scenario, Scenario, ScenarioError
+from ...core.simulator import simulate
 
 __all__ = ['RunSpec', 'StudyTask', 'run_task', 'run_batch', 'batches', 'run_study', 'summarize',
            'write_figures', 'parse_grid', 'main', 'CSV_FIELDS', 'TIMING_FIELDS', 'GRID_FIELDS',
@@ -509,7 +509,7 @@ def write_figures(out_dir: Path, kept: dict, summary: dict, sizes, dpi: int = 10
     point appended to the file name).
     """
     # Imported here so that workers, which only simulate, skip matplotlib.
-    from . import figures
+    from .. import figures
     written = {}
     points = [tuple(p) for p in kept] if kept else [()]
     if 'grid' in summary:
@@ -988,6 +988,6 @@ def main(argv=None) -> int:
 
 if __name__ == '__main__':
     # Call the importable module's main, not this __main__ copy's, so that what the
-    # workers unpickle (run_task, StudyTask) resolves to dot_assign_ros.studies.
-    from dot_assign_ros.studies import main as _main
+    # workers unpickle (run_task, StudyTask) resolves to dot_assign_ros.tools.studies.study.
+    from dot_assign_ros.tools.studies.study import main as _main
     sys.exit(_main())

@@ -14,9 +14,9 @@ import threading
 from diagnostic_msgs.msg import DiagnosticArray
 from std_msgs.msg import String
 
-from . import msg_conversions as conv
 from . import topics
 from .background_node import BackgroundNode
+from .. import msg_conversions as conv
 
 __all__ = ['RunListener', 'READY_NAME']
 

@@ -35,11 +35,11 @@ import time
 
 import yaml
 
-from . import _fastdds_shm
-from . import topics
-from .core.kinds import Executor, PlanBackend, Policy, RunStatus, Storage, Timing, values
-from .core.scenario import Scenario
-from .supervisor import ProcessSupervisor
+from ..core.kinds import Executor, PlanBackend, Policy, RunStatus, Storage, Timing, values
+from ..core.scenario import Scenario
+from ..ros import _fastdds_shm
+from ..ros import topics
+from ..ros.supervisor import ProcessSupervisor
 
 __all__ = ['RunStatus', 'GraphResult', 'GraphRun', 'ros_environment',
            'default_controller_processes', 'DISCOVERY_PORT']
@@ -296,7 +296,7 @@ class GraphRun:
                              'discovers every topic); record without discovery_server')
         env = ros_environment(domain_id)
         if self.hosts:
-            from .virtual_hosts import HOST_ENVIRONMENT
+            from ..ros.virtual_hosts import HOST_ENVIRONMENT
             env.update(HOST_ENVIRONMENT)
         # A dead controller process is a loss the run survives (the sim marks its agents
         # lost after command_timeout); any other process that dies fails the run.
@@ -372,19 +372,19 @@ class GraphRun:
                 **timing, 'wait_for': self._ready_names(), **stay,
                 'real_time': str(self.real_time).lower(),
                 'command_timeout': float(self.command_timeout), **self.sim_parameters}),
-            'assignment': node('assignment_node', params={
+            'assignment': node('nodes.assignment_node', params={
                 **sim_time, **tasking, 'policy': self.policy, 'backend': self.backend, **stay}),
         }
         n, k = self.scenario.num_agents, self.controller_processes
         for p in range(k):
             commands[f'controllers_{p}'] = node(
-                'controller_node', '--agents', *[str(i) for i in range(p, n, k)],
+                'nodes.controller_node', '--agents', *[str(i) for i in range(p, n, k)],
                 '--executor', self.executor, '--namespace', self.namespace,
                 ros=['--ros-args', '--params-file', params], params={**stay, **tasking})
         if self.markers:
-            commands['markers'] = node('markers_node', params=stay)
+            commands['markers'] = node('nodes.markers_node', params=stay)
         if self.bag is not None:
-            commands['recorder'] = node('recorder_node', str(self.bag), '--storage',
+            commands['recorder'] = node('nodes.recorder_node', str(self.bag), '--storage',
                                         self.bag_storage, params=sim_time)
         for name, argv in self.extra_processes:
             commands[name] = list(argv)
@@ -429,13 +429,13 @@ class GraphRun:
     # ----------------------------------------------------------------- the verbs
     def start(self):
         """Start the listener and every process (the recorder first, the sim last)."""
-        from ._listener import RunListener
+        from ..ros._listener import RunListener
         self._started = time.monotonic()
         # The listener in this process must discover like the graph's processes do.
         os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
         held = _fastdds_shm.owned_lock_files(os.getpid())
         if self.hosts:
-            from .virtual_hosts import VirtualHosts
+            from ..ros.virtual_hosts import VirtualHosts
             self.network = VirtualHosts(list(self.hosts))
         self.supervisor.commands = self.commands()
         if self.discovery_server:
@@ -498,7 +498,7 @@ class GraphRun:
 
     def run(self, timeout: float | None = None) -> GraphResult:
         """Start, wait for the end, stop; the result says how it went."""
-        from .core.run import predicted_optimum
+        from ..core.run import predicted_optimum
         self._failure = ''
         status = RunStatus.FAILED
         optimum = math.nan

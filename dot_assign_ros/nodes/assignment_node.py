@@ -35,19 +35,18 @@ import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
-from . import msg_conversions as conv
-from . import qos, topics
-from .core.assignment import PLAN_BACKENDS
-from .core.kinds import Mode, PlanBackend, Policy, Timing, values
-from .core.live import CommandHistory, NewestStates, propagate_agent, propagate_target
-from .core.planning import check_plan, make_plan, PlanError, PlanOptions, PlanSide, Pricing
-from .core.run import LiveRoster, positive_seconds_problem, ReplanSchedule
-from .core.scenario import stack_padded
-from .node_common import (declare_command_delay, declare_fleet, declare_scenario,
-                          declare_timing, diagnostics_msg, DropCounter, enum_parameter,
-                          offer_live_state,
-                          read_only, resolve_topic, run_nodes, RunEnd, STALL_LOOKS,
-                          StateChannel, StepBuffer)
+from .. import msg_conversions as conv
+from ..core.assignment import PLAN_BACKENDS
+from ..core.kinds import Mode, PlanBackend, Policy, Timing, values
+from ..core.live import CommandHistory, NewestStates, propagate_agent, propagate_target
+from ..core.planning import check_plan, make_plan, PlanError, PlanOptions, PlanSide, Pricing
+from ..core.run import LiveRoster, positive_seconds_problem, ReplanSchedule
+from ..core.scenario import stack_padded
+from ..ros import qos, topics
+from ..ros.node_common import (declare_command_delay, declare_fleet, declare_scenario,
+                               declare_timing, diagnostics_msg, DropCounter, enum_parameter,
+                               offer_live_state, read_only, resolve_topic, run_nodes, RunEnd,
+                               STALL_LOOKS, StateChannel, StepBuffer)
 
 __all__ = ['AssignmentNode', 'main']
 

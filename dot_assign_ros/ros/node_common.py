@@ -26,11 +26,11 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.waitable import NumberOfEntities, Waitable
 import threadpoolctl
 
-from . import msg_conversions as conv
 from . import topics
-from .core.kinds import Executor, Timing, values
-from .core.scenario import builtin_scenario, BUILTIN_SCENARIOS, load_scenario
 from .supervisor import SUPERVISOR_PID_VARIABLE, TEARDOWN_MARKER
+from .. import msg_conversions as conv
+from ..core.kinds import Executor, Timing, values
+from ..core.scenario import builtin_scenario, BUILTIN_SCENARIOS, load_scenario
 
 __all__ = ['read_only', 'declare_scenario', 'declare_timing', 'declare_fleet', 'resolve_topic',
            'StateChannel', 'StepBuffer', 'command_frame', 'decode_command',
@@ -119,7 +119,7 @@ def declare_fleet(node):
 
     The fleet file's, else the one the scenario implies (:func:`core.fleet.fleet_of`).
     """
-    from .core.fleet import fleet_of, load_fleet
+    from ..core.fleet import fleet_of, load_fleet
     path = node.declare_parameter(
         'fleet', '', read_only(description='fleet YAML path (live timing); empty: the '
                                            'fleet the scenario implies')).value
@@ -155,7 +155,7 @@ def subscribe_decoded(node, msg_type, topic: str, callback, qos_profile):
     nested message twice (``benchmarks/bench_messages.py``). Bytes that do not decode
     reach ``callback`` as a :class:`conv.ConversionError`, for it to drop and count.
     """
-    from .bag_io import typestore
+    from ..bag_io import typestore
     store = typestore()
     typename = conv.ros_type_name(msg_type)
 
@@ -651,7 +651,7 @@ class _AttributedSubscription(Waitable):
     def _decoder(self, msg_type, decoder):
         typename = conv.ros_type_name(msg_type)
         if decoder == 'rosbags':
-            from .bag_io import typestore
+            from ..bag_io import typestore
             store = typestore()
             return lambda data: store.deserialize_cdr(data, typename)
         if decoder == 'rclpy':

@@ -24,9 +24,10 @@ from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from visualization_msgs.msg import Marker, MarkerArray
 
-from . import msg_conversions as conv
-from . import topics
-from .node_common import declare_scenario, DropCounter, read_only, run_nodes, RunEnd, StateChannel
+from .. import msg_conversions as conv
+from ..ros import topics
+from ..ros.node_common import (declare_scenario, DropCounter, read_only, run_nodes, RunEnd,
+                               StateChannel)
 
 __all__ = ['MarkersNode', 'markers_msg', 'main']
 

@@ -10,8 +10,8 @@ paces the steps to the wall clock at ``real_time_factor``.
 
 from __future__ import annotations
 
-from . import msg_conversions as conv
-from .core.lockstep import LockstepRun
+from .. import msg_conversions as conv
+from ..core.lockstep import LockstepRun
 
 __all__ = ['LockstepTiming']
 
