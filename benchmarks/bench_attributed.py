@@ -45,8 +45,10 @@ def main(argv=None) -> int:
     from rclpy.node import Node
 
     from dot_assign_ros.ros import qos
-    from dot_assign_ros.ros.node_common import (make_executor, PublisherGate, subscribe_attributed,
-                                                subscribe_decoded)
+    from dot_assign_ros.ros.channels import subscribe_decoded
+    from dot_assign_ros.ros.executors import make_executor
+    from dot_assign_ros.ros.gated_intake import PublisherGate
+    from dot_assign_ros.ros.publisher_identity import subscribe_attributed
 
     if args.mode == 'both':
         import subprocess

@@ -11,7 +11,7 @@ a subprocess, on its own ROS_DOMAIN_ID), so the whole stop path is exercised: th
 summary, the runner's SIGINT to every node, each node's exit. A run counts as clean when
 the CLI exits 0, every node's exit code in its JSON result is 0 and no process of the run
 is left. A failed run's log tails are printed. Runs in which a node's DDS teardown hung
-and its exit watchdog ended it (``node_common.ExitWatchdog``: exit code kept, stacks in
+and its exit watchdog ended it (``process.ExitWatchdog``: exit code kept, stacks in
 the log) are counted apart: clean, but not silent.
 
 ``--dump-stuck S``: a node still alive ``S`` s after the summary was logged gets a

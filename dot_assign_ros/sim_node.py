@@ -37,9 +37,13 @@ from .nodes.sim_live import LiveTiming
 from .nodes.sim_lockstep import LockstepTiming
 from .nodes.sim_outputs import SimOutputs
 from .ros import topics
-from .ros.node_common import (declare_scenario, decode_command, diagnostics_msg, DropCounter,
-                              enum_parameter, GatedIntake, PublisherGate, read_only, run_nodes,
-                              STALL_LOOKS, StateChannel, subscribe_attributed)
+from .ros.channels import decode_command, StateChannel
+from .ros.diagnostics import diagnostics_msg, DropCounter
+from .ros.executors import STALL_LOOKS
+from .ros.gated_intake import GatedIntake, PublisherGate
+from .ros.parameters import declare_scenario, enum_parameter, read_only
+from .ros.process import run_nodes
+from .ros.publisher_identity import subscribe_attributed
 
 __all__ = ['SimNode', 'main']
 

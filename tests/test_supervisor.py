@@ -9,7 +9,7 @@ import sys
 import textwrap
 import time
 
-from dot_assign_ros.ros.node_common import ExitWatchdog
+from dot_assign_ros.ros.process import ExitWatchdog
 from dot_assign_ros.ros.supervisor import ProcessSupervisor
 import pytest
 
@@ -59,8 +59,8 @@ def _teardown_stuck(exit_code: int, hold_gil: bool) -> str:
     return textwrap.dedent(f"""
         import ctypes, sys, time
         from rclpy.node import Node
-        from dot_assign_ros.ros import node_common
-        node_common.TEARDOWN_TIMEOUT = 0.5
+        from dot_assign_ros.ros import process
+        process.TEARDOWN_TIMEOUT = 0.5
         class StuckNode(Node):
             def destroy_node(self):
                 stuck_in_teardown()
@@ -70,7 +70,7 @@ def _teardown_stuck(exit_code: int, hold_gil: bool) -> str:
             nodes.append(StuckNode('stuck'))
             if {exit_code} == 2:
                 raise ValueError('a bad parameter')
-        sys.exit(node_common.run_nodes('stuck', build, [], done=lambda nodes: True))
+        sys.exit(process.run_nodes('stuck', build, [], done=lambda nodes: True))
     """)
 
 
@@ -101,7 +101,7 @@ def test_a_teardown_stuck_holding_the_gil_is_ended_by_the_backstop(tmp_path):
 
 def test_a_clean_exit_is_not_taken_for_a_stuck_one(tmp_path):
     supervisor = ProcessSupervisor(dict(os.environ), tmp_path)
-    script = ('from dot_assign_ros.ros.node_common import ExitWatchdog\n'
+    script = ('from dot_assign_ros.ros.process import ExitWatchdog\n'
               'ExitWatchdog(timeout=5.0).arm(0)\nprint("Timeout (0:00:01)!")\n')
     proc = supervisor.start('node', [sys.executable, '-c', script])
     assert proc.wait(30) == 0

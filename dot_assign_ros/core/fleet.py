@@ -208,7 +208,7 @@ def fleet_from_dict(data) -> Fleet:
 
 
 def _default_channel(model: LinearModel):
-    """(topic suffix, type) the sim publishes ``model``'s state on (node_common.StateChannel)."""
+    """(topic suffix, type) the sim publishes ``model``'s state on (channels.StateChannel)."""
     if tuple(model.state_names) == WORLD_POSITION_VELOCITY:
         return 'odom', ODOMETRY
     return 'state', JOINT_STATE

@@ -43,10 +43,13 @@ from ..core.planning import check_plan, make_plan, PlanError, PlanOptions, PlanS
 from ..core.run import LiveRoster, positive_seconds_problem, ReplanSchedule
 from ..core.scenario import stack_padded
 from ..ros import qos, topics
-from ..ros.node_common import (declare_command_delay, declare_fleet, declare_scenario,
-                               declare_timing, diagnostics_msg, DropCounter, enum_parameter,
-                               offer_live_state, read_only, resolve_topic, run_nodes, RunEnd,
-                               STALL_LOOKS, StateChannel, StepBuffer)
+from ..ros.channels import offer_live_state, StateChannel, StepBuffer
+from ..ros.diagnostics import diagnostics_msg, DropCounter
+from ..ros.executors import STALL_LOOKS
+from ..ros.parameters import (declare_command_delay, declare_fleet, declare_scenario,
+                              declare_timing, enum_parameter, read_only)
+from ..ros.process import run_nodes, RunEnd
+from ..ros.topics import resolve_topic
 
 __all__ = ['AssignmentNode', 'main']
 

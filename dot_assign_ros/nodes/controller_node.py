@@ -47,10 +47,14 @@ from ..core.live import Exponentials, LiveController, NewestStates
 from ..core.planning import check_plan, PlanError, Pricing
 from ..core.run import plan_holds, positive_seconds_problem
 from ..ros import qos, topics
-from ..ros.node_common import (command_frame, declare_command_delay, declare_fleet,
-                               declare_scenario, declare_timing, diagnostics_msg, DropCounter,
-                               offer_live_state, PublisherGate, read_only, resolve_topic,
-                               run_nodes, RunEnd, StateChannel, StepBuffer, subscribe_attributed)
+from ..ros.channels import command_frame, offer_live_state, StateChannel, StepBuffer
+from ..ros.diagnostics import diagnostics_msg, DropCounter
+from ..ros.gated_intake import PublisherGate
+from ..ros.parameters import (declare_command_delay, declare_fleet, declare_scenario,
+                              declare_timing, read_only)
+from ..ros.process import run_nodes, RunEnd
+from ..ros.publisher_identity import subscribe_attributed
+from ..ros.topics import resolve_topic
 
 __all__ = ['ControllerNode', 'main', 'main_many', 'tick_together', 'log_delay_margins']
 

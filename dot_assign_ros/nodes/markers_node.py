@@ -26,8 +26,10 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from .. import msg_conversions as conv
 from ..ros import topics
-from ..ros.node_common import (declare_scenario, DropCounter, read_only, run_nodes, RunEnd,
-                               StateChannel)
+from ..ros.channels import StateChannel
+from ..ros.diagnostics import DropCounter
+from ..ros.parameters import declare_scenario, read_only
+from ..ros.process import run_nodes, RunEnd
 
 __all__ = ['MarkersNode', 'markers_msg', 'main']
 

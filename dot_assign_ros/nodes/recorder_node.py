@@ -59,7 +59,8 @@ from .. import bag_io
 from ..core.kinds import Storage, values
 from ..msg_conversions import ros_type_name
 from ..ros import topics as topic_table
-from ..ros.node_common import declare_scenario, read_only, run_nodes
+from ..ros.parameters import declare_scenario, read_only
+from ..ros.process import run_nodes
 
 __all__ = ['RecorderNode', 'graph_topics', 'main']
 
@@ -86,7 +87,7 @@ def graph_topics(scenario, namespace: str = '') -> dict:
     from std_msgs.msg import String
 
     from .. import msg_conversions as conv
-    from ..ros.node_common import StateChannel
+    from ..ros.channels import StateChannel
     types = {topic_table.CLOCK: Clock, topic_table.PLAN: DiagnosticArray,
              topic_table.SIM_STATUS: DiagnosticArray, topic_table.ACTIVE_PLAN: DiagnosticArray,
              topic_table.EVENTS: DiagnosticArray, topic_table.SUMMARY: DiagnosticArray,

@@ -19,7 +19,7 @@ from ..core.kinds import CommandTiming
 from ..core.live_world import LiveRun
 from ..core.lockstep import Refused
 from ..core.sim_timing import RunClock
-from ..ros.node_common import enum_parameter
+from ..ros.parameters import enum_parameter
 
 __all__ = ['LiveTiming']
 

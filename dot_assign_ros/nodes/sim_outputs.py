@@ -27,7 +27,7 @@ __all__ = ['SimOutputs']
 class SimOutputs:
     """The publishers of ``node`` for ``scenario``'s ``world``; states in ``world_frame``.
 
-    ``channels`` are the entities' :class:`node_common.StateChannel` s, agents first.
+    ``channels`` are the entities' :class:`channels.StateChannel` s, agents first.
     """
 
     def __init__(self, node, scenario, world, channels, world_frame: str):

@@ -30,7 +30,7 @@ from . import _fastdds_shm
 __all__ = ['ProcessSupervisor', 'SUPERVISOR_PID_VARIABLE', 'TEARDOWN_MARKER', 'backstop_ended',
            'ended_by_watchdog']
 
-# What a node's exit watchdog (node_common.ExitWatchdog) prints when it ends a stuck
+# What a node's exit watchdog (process.ExitWatchdog) prints when it ends a stuck
 # DDS teardown.
 TEARDOWN_MARKER = '[exit watchdog] DDS teardown did not finish'
 # The environment variable holding the supervisor's pid in every process it starts.
@@ -40,7 +40,7 @@ SUPERVISOR_PID_VARIABLE = 'DOT_ASSIGN_SUPERVISOR_PID'
 _FAULTHANDLER_TIMEOUT = re.compile(
     r'^Timeout \(\d+:\d\d:\d\d(\.\d+)?\)!\n'
     r'(((Current thread|Thread) 0x[0-9a-f]+ \(most recent call first\):|  File .*|)\n)*?'
-    r'  File ".*node_common\.py", line \d+ in run_nodes$', re.MULTILINE)
+    r'  File ".*process\.py", line \d+ in run_nodes$', re.MULTILINE)
 
 
 class ProcessSupervisor:
@@ -60,7 +60,7 @@ class ProcessSupervisor:
 
     def __init__(self, env: dict, log_dir: Path, first_to_stop: str | None = None,
                  survivable=lambda name: False):
-        # A supervised node stops by itself if this process goes (node_common.StopRequest).
+        # A supervised node stops by itself if this process goes (process.StopRequest).
         self.env = dict(env, **{SUPERVISOR_PID_VARIABLE: str(os.getpid())})
         self.log_dir = Path(log_dir)
         self.first_to_stop = first_to_stop
@@ -166,7 +166,7 @@ class ProcessSupervisor:
         Those of processes neither killed on purpose nor survivable and dead
         (:attr:`died`), nor ended cleanly by their exit watchdog's backstop (code 1 under
         faulthandler's ``Timeout`` header: armed for a clean end only, see
-        ``node_common.ExitWatchdog``; reported in :attr:`teardown_stuck`).
+        ``process.ExitWatchdog``; reported in :attr:`teardown_stuck`).
         """
         return {n: c for n, c in codes.items()
                 if c != 0 and n not in self.killed and n not in self.died
@@ -270,7 +270,7 @@ class ProcessSupervisor:
         """SIGUSR1 to each process still alive; record them in ``stuck``.
 
         The nodes print their threads' stacks into their logs (see
-        ``node_common.run_nodes``).
+        ``process.run_nodes``).
         """
         names = {proc: name for name, proc in self.processes.items()}
         alive = [proc for proc in procs if proc.poll() is None]
@@ -295,7 +295,7 @@ def backstop_ended(code: int, log: str) -> bool:
     """Whether exit ``code`` with ``log`` is a clean end cut short by the watchdog's backstop.
 
     Exit 1 under faulthandler's ``Timeout`` header: armed for a clean end (code 0) only
-    (``node_common.ExitWatchdog``), so the node's work had ended cleanly.
+    (``process.ExitWatchdog``), so the node's work had ended cleanly.
     """
     return code == 1 and _FAULTHANDLER_TIMEOUT.search(log) is not None
 

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 __all__ = ['Topic', 'TABLE', 'CLOCK', 'ODOM', 'STATE', 'GOAL', 'CMD', 'ASSIGNED_TARGET',
            'PLAN', 'SIM_STATUS', 'ACTIVE_PLAN', 'EVENTS', 'SUMMARY', 'SCENARIO', 'READY',
-           'DIAGNOSTICS', 'MARKERS', 'graph_namespace', 'markdown_table']
+           'DIAGNOSTICS', 'MARKERS', 'graph_namespace', 'resolve_topic', 'markdown_table']
 
 
 @dataclass(frozen=True)
@@ -100,6 +100,15 @@ def graph_namespace(node_namespace: str, levels: int = 0) -> str:
     for _ in range(levels):
         namespace = namespace.rpartition('/')[0]
     return namespace
+
+
+def resolve_topic(name: str, namespace: str) -> str:
+    """A fleet topic's fully qualified name.
+
+    Absolute as given, relative in ``namespace`` (the graph's, '' for the root), so remapping rules
+    match it as usual.
+    """
+    return name if name.startswith('/') else f'{namespace.rstrip("/")}/{name}'
 
 
 def _qos_text(profile) -> str:
