@@ -12,7 +12,7 @@ one thread and one BLAS thread:
 
 * **pool**: ``dot-assign study`` before Dask — a spawn ``ProcessPoolExecutor``
   (initializer ``threadpool_limits(1)``), every run submitted, gathered as completed;
-* **LocalCluster**: :class:`dot_assign_ros.tools.studies.study.StudyCluster` as ``dot-assign
+* **LocalCluster**: :class:`dot_assign_ros.tools.studies.cluster.StudyCluster` as ``dot-assign
   study`` starts it (worker processes on 127.0.0.1);
 * **scheduler**: a ``dask scheduler`` and ``--workers`` ``dask worker --nthreads 1``
   processes started here on 127.0.0.1 (free ports), the study's client connected to it
@@ -45,7 +45,7 @@ REPO = HERE.parent
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
-from dot_assign_ros.tools.studies import study as studies  # noqa: E402
+from dot_assign_ros.tools.studies import cluster, figures, spec, study  # noqa: E402
 from threadpoolctl import threadpool_limits  # noqa: E402
 
 
@@ -54,12 +54,12 @@ def _one_blas_thread():
 
 
 def _rows(outputs) -> list:
-    rows, _ = studies._collect(outputs)
-    return sorted(rows, key=studies._row_order)
+    rows, _ = figures.collect(outputs)
+    return sorted(rows, key=study.row_order)
 
 
 def _same_rows(a, b) -> bool:
-    fields = studies.CSV_FIELDS
+    fields = spec.CSV_FIELDS
     return [[r[f] for f in fields] for r in a] == [[r[f] for f in fields] for r in b]
 
 
@@ -69,7 +69,7 @@ def run_pool(specs, workers: int) -> dict:
                              mp_context=multiprocessing.get_context('spawn'),
                              initializer=_one_blas_thread) as pool:
         submitted = time.perf_counter()
-        futures = [pool.submit(studies.run_task, studies.StudyTask(s, s.scenario()))
+        futures = [pool.submit(spec.run_task, spec.StudyTask(s, s.scenario()))
                    for s in specs]
         outputs = [f.result() for f in as_completed(futures)]
         done = time.perf_counter()
@@ -79,11 +79,11 @@ def run_pool(specs, workers: int) -> dict:
 
 def run_cluster(specs, workers: int, scheduler: str | None = None) -> dict:
     start = time.perf_counter()
-    with studies.StudyCluster(workers, scheduler) as cluster:
+    with cluster.StudyCluster(workers, scheduler) as engine:
         submitted = time.perf_counter()
-        outputs = cluster.run(specs)
+        outputs = engine.run(specs)
         done = time.perf_counter()
-        count = cluster.worker_count()
+        count = engine.worker_count()
     return {'engine_wall_s': done - start, 'runs_wall_s': done - submitted,
             'startup_s': submitted - start, 'workers_seen': count, 'rows': _rows(outputs)}
 
@@ -154,7 +154,7 @@ def main(argv=None) -> int:
         study = dict(sizes=[5], realizations=10, big=0, quad_realizations=0)
     else:
         study = dict(sizes=[5, 10, 20], realizations=100, big=100, quad_realizations=1)
-    specs = studies.study_specs(mode=args.mode, **study)
+    specs = spec.study_specs(mode=args.mode, **study)
     trials = {engine: [] for engine in args.engines}
     for trial in range(args.repeat):
         for engine in args.engines:

@@ -232,8 +232,8 @@ def _write_plan(path: str, summary: dict, plan) -> None:
 
 
 def _cmd_study(args, rest) -> int:
-    from .tools import studies
-    return studies.main(rest)
+    from .tools.studies.cli import main as study_main
+    return study_main(rest)
 
 
 def _cmd_analyze(args, rest) -> int:

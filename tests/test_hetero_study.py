@@ -7,7 +7,9 @@ import csv
 
 from dot_assign_ros.core.scenario import builtin_scenario
 from dot_assign_ros.core.simulator import simulate
-from dot_assign_ros.tools.studies.study import format_table, main, run_study
+from dot_assign_ros.tools.studies.cli import main
+from dot_assign_ros.tools.studies.stats import format_table
+from dot_assign_ros.tools.studies.study import run_study
 import pytest
 
 

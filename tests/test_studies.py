@@ -17,8 +17,11 @@ import sys
 import time
 
 from dot_assign_ros.tools import figures
-from dot_assign_ros.tools.studies.study import (CSV_FIELDS, FIGURES, main, run_study, StudyCluster,
-                                                StudyError, TIMING_FIELDS)
+from dot_assign_ros.tools.studies.cli import main
+from dot_assign_ros.tools.studies.cluster import StudyCluster, StudyError
+from dot_assign_ros.tools.studies.figures import FIGURES
+from dot_assign_ros.tools.studies.spec import CSV_FIELDS, TIMING_FIELDS
+from dot_assign_ros.tools.studies.study import run_study
 import numpy as np
 import pytest
 
@@ -155,17 +158,18 @@ def test_command_line_rejects_bad_sizes(capsys):
 
 def test_kept_series_are_ordered_dyn_then_emd():
     # Results arrive in completion order; the figures must not depend on it.
-    from dot_assign_ros.tools.studies.study import _collect, RunSpec
+    from dot_assign_ros.tools.studies.figures import collect
+    from dot_assign_ros.tools.studies.spec import RunSpec
     outputs = [{'spec': RunSpec('double_integrator', 2, 0, policy, 'digital', 'big', True),
                 'row': {'predicted_optimum': 1.0}, 'series': {'policy': policy}}
                for policy in ('emd', 'dyn')]
-    _, kept = _collect(outputs)
+    _, kept = collect(outputs)
     assert list(kept[()]['big']) == ['dyn', 'emd']
 
 
 @pytest.mark.parametrize('count, workers', [(0, 2), (1, 2), (7, 1), (604, 2), (604, 16)])
 def test_batches_keep_every_task_in_order_and_end_in_single_runs(count, workers):
-    from dot_assign_ros.tools.studies.study import batches
+    from dot_assign_ros.tools.studies.cluster import batches
     parts = batches(range(count), workers)
     assert [t for part in parts for t in part] == list(range(count))
     sizes = [len(part) for part in parts]
@@ -174,7 +178,6 @@ def test_batches_keep_every_task_in_order_and_end_in_single_runs(count, workers)
     assert sizes[-2 * workers:] == [1] * min(count, 2 * workers)
 
 
-# ------------------------------------------------------------------ parameter grids
 def test_grid_multiplies_the_runs_and_its_default_point_reproduces_the_study(study, tmp_path):
     out, _, _ = study
     summary = run_study(sizes=(3,), realizations=2, big=4, quad_realizations=0,
@@ -236,7 +239,6 @@ def test_unreachable_scheduler_is_a_clear_error():
             pass
 
 
-# ------------------------------------------------------------------ a real cluster
 SMALL_STUDY = ['--sizes', '3', '--realizations', '2', '--big', '4', '--quad', '1',
                '--mode', 'digital', '--no-progress', '--no-figures']
 DEADLINE_S = 120.0

@@ -5,7 +5,7 @@
 
 Every ``plot_*`` function draws on an ``Axes`` it is given and takes plain
 arrays, so the same code serves the reference-simulator study
-(:mod:`dot_assign_ros.studies`) and bag analysis:
+(:mod:`dot_assign_ros.tools.studies`) and bag analysis:
 
 * times ``(K + 1,)`` in s;
 * cumulative costs ``(K + 1,)`` or ``(K + 1, n)`` (summed over agents, NaN
