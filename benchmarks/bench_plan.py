@@ -61,7 +61,7 @@ REPO = HERE.parent
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
-from dot_assign_ros.core.assignment import SPARSE_STARTS  # noqa: E402 (needs REPO on the path)
+from dot_assign_ros.core.assignment_sparse import SPARSE_STARTS  # noqa: E402 (REPO on the path)
 
 MODELS = ('double_integrator', 'quadcopter')
 BACKENDS = ('pot', 'scipy')
@@ -280,14 +280,14 @@ def case_numitermax(n: int, caps: list, check_raises: bool):
 def case_reduce(model: str, n: int, backend: str):
     """The solve on the cost matrix as priced vs row/column-reduced (same optimum)."""
     import numpy as np
-    from dot_assign_ros.core import assignment
+    from dot_assign_ros.core import assignment_dense
     from dot_assign_ros.core.planning import Pricing
     (x, y, g), models, period = _states(model, n)
     C = Pricing(models, 'digital', period).cost_matrix([model] * n, x, [model] * n, y, g)
-    solve = {'pot': lambda M: assignment._solve_pot(M, None, None),
-             'scipy': lambda M: assignment._solve_scipy(M, None)}[backend]
+    solve = {'pot': lambda M: assignment_dense._solve_pot(M, None, None),
+             'scipy': lambda M: assignment_dense._solve_scipy(M, None)}[backend]
     record = dict(model=model, n=n, backend=backend)
-    matrices = (('raw', lambda: C.copy()), ('reduced', lambda: assignment._reduced(C)))
+    matrices = (('raw', lambda: C.copy()), ('reduced', lambda: assignment_dense._reduced(C)))
     for name, matrix in matrices:
         M = matrix()
         start = time.perf_counter()

@@ -3,7 +3,7 @@
 
 """The certified sparse assignment solver against scipy, with its certificate rechecked."""
 
-from dot_assign_ros.core import assignment
+from dot_assign_ros.core import assignment, assignment_problem, assignment_sparse
 from dot_assign_ros.core.assignment import (AssignmentError, distance_cost_factors,
                                             distance_cost_matrix, LowRankCost, solve_assignment)
 from dot_assign_ros.core.models import get_model, model_from_dict
@@ -135,7 +135,7 @@ def test_round_limit_falls_back_to_a_dense_solver(fallback, start):
 
 
 def test_round_limit_without_room_for_the_dense_fallback_raises(monkeypatch):
-    monkeypatch.setattr(assignment, 'DENSE_LIMIT_PAIRS', 1000)
+    monkeypatch.setattr(assignment_problem, 'DENSE_LIMIT_PAIRS', 1000)
     with pytest.raises(AssignmentError, match=r'a dense solve of 300 × 300 would form'):
         solve_assignment(random_cost(300, 300, seed=600), backend='sparse', max_rounds=1)
 
@@ -308,13 +308,13 @@ def test_candidate_graph_grows_with_the_factor_dimension():
     pricing = Pricing(sc.models, 'digital', sc.control_period)
     cost = pricing.cost_factors(sc.agent_models, sc.agent_states, sc.target_models,
                                 sc.target_states, sc.target_goals)
-    assert assignment._candidate_neighbours(cost) == 24
-    assert assignment._candidate_neighbours(random_cost(5, 5, d=2)) == 8
+    assert assignment_sparse._candidate_neighbours(cost) == 24
+    assert assignment_sparse._candidate_neighbours(random_cost(5, 5, d=2)) == 8
     C = cost.dense()
     optimum = scipy_objective(C)
     first_round = {}
     for neighbours in (8, None):
-        result = assignment._solve_sparse(cost, 30, 'pot', None, neighbours=neighbours)
+        result = assignment_sparse.solve_sparse(cost, 30, 'pot', None, neighbours=neighbours)
         assert result.objective == pytest.approx(optimum, rel=1e-12)
         check_certificate(result, C)
         first_round[neighbours] = result.certificate.history[0]['violating_rows']
@@ -340,7 +340,7 @@ def test_multiscale_start_is_used_and_reaches_the_plain_starts_optimum(monkeypat
     plain = solve_assignment(cost, backend='sparse', sparse_start='column_term')
     assert plain.certificate.start == 'column_term'
     results = {'auto': solve_assignment(cost, backend='sparse')}
-    monkeypatch.setattr(assignment, 'MULTISCALE_SMALLEST', 16)
+    monkeypatch.setattr(assignment_sparse, 'MULTISCALE_SMALLEST', 16)
     results['two levels'] = solve_assignment(cost, backend='sparse', sparse_start='multiscale')
     for result in [plain, *results.values()]:
         assert result.objective == pytest.approx(optimum, rel=1e-12)
