@@ -5,7 +5,8 @@
 #
 #   make venv    .venv with the ROS 2 Jazzy wheels, requirements.txt and this package
 #   make run     .venv/bin/dot-assign run $(ARGS)
-#   make test    pytest -q tests $(ARGS)   (this is what .ci/run runs)
+#   make test    pytest -q tests $(ARGS)   (everything; this is what .ci/run runs)
+#   make unit    pytest -q -m 'not graph' tests $(ARGS)   (tests/unit: no ROS graph; the inner loop)
 #   make bench   each benchmarks/bench_*.py $(ARGS)
 #   make clean   build artefacts and caches; `make distclean` also removes .venv
 #
@@ -34,7 +35,7 @@ export AMENT_PREFIX_PATH := $(CURDIR)/$(VENV)$(if $(AMENT_PREFIX_PATH),:$(AMENT_
 export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: venv run test bench clean distclean
+.PHONY: venv run test unit bench clean distclean
 
 venv: $(VENV)/.installed
 
@@ -72,6 +73,13 @@ test: export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 test: venv
 	if [ -x $(BIN)/fastdds ]; then $(BIN)/fastdds shm clean; fi
 	rc=0; $(BIN)/python -m pytest -q tests $(ARGS) || rc=$$?; \
+	if [ $$rc -eq 5 ]; then echo 'error: pytest collected no tests' >&2; exit 1; fi; \
+	exit $$rc
+
+# The inner loop: every test but those under tests/graph (marked graph by tests/conftest.py),
+# i.e. nothing that starts a ROS graph.
+unit: venv
+	rc=0; $(BIN)/python -m pytest -q -m 'not graph' tests $(ARGS) || rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo 'error: pytest collected no tests' >&2; exit 1; fi; \
 	exit $$rc
 

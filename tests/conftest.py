@@ -1,10 +1,17 @@
 # Copyright 2026 dot_assign_ros developers
 # SPDX-License-Identifier: Apache-2.0
 
-"""Shared fixtures: an isolated ROS domain per test, localhost-only discovery."""
+"""Shared fixtures: an isolated ROS domain per test, localhost-only discovery.
+
+Tests are laid out by layer: ``tests/unit`` never starts a ROS graph (no rclpy node, no
+node process), ``tests/graph`` does. Everything under ``tests/graph`` is marked ``graph``
+here, so ``pytest -m "not graph" tests`` (``make unit``) is the inner loop and
+``pytest tests`` (``make test``, CI) runs both.
+"""
 
 import itertools
 import os
+from pathlib import Path
 import signal
 
 import pytest
@@ -30,3 +37,13 @@ def domain_id():
     if domain > 99:
         domain = 10 + domain % 90
     return domain
+
+
+GRAPH_TESTS = Path(__file__).resolve().parent / 'graph'
+
+
+def pytest_collection_modifyitems(config, items):
+    """Mark every test under ``tests/graph`` ``graph``."""
+    for item in items:
+        if GRAPH_TESTS in Path(item.path).resolve().parents:
+            item.add_marker(pytest.mark.graph)

@@ -45,7 +45,7 @@ import numpy as np
 import pytest
 from rosgraph_msgs.msg import Clock
 
-from .rosutil import close, diagnostic_counter, Observer, unclean_exits
+from ..rosutil import close, diagnostic_counter, Observer, unclean_exits
 
 DIAGNOSTICS_QOS = 10
 
@@ -778,7 +778,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.duration import Duration
 from dot_assign_ros.core.scenario import builtin_scenario
 from dot_assign_ros.ros import qos
-from tests.test_faults import _plan_naming_target_99
+from tests.graph.test_faults import _plan_naming_target_99
 rclpy.init(domain_id=int(sys.argv[1]))
 node = rclpy.create_node('outsider')
 pub = node.create_publisher(DiagnosticArray, '/plan', qos.PLANS)
@@ -808,7 +808,7 @@ def test_malformed_plan_from_another_process_leaves_the_runner_listening(domain_
             outsider = subprocess.run(
                 [sys.executable, '-c', _OUTSIDE_PLAN_PUBLISHER, str(domain_id)],
                 capture_output=True, text=True, timeout=60,
-                cwd=Path(__file__).resolve().parents[1], env=run._env)
+                cwd=Path(__file__).resolve().parents[2], env=run._env)
             assert outsider.stdout.strip() == 'acked', outsider.stdout + outsider.stderr
             # A controller's diagnostics, stamped in sim time like everything else.
             assert observer.wait_for(lambda m: any(

@@ -10,7 +10,7 @@ import sys
 
 CORE_MODULES = ('models', 'lqt', 'assignment', 'planning', 'world', 'simulator', 'scenario',
                 'kinds', 'run', 'lockstep', 'live', 'live_world', 'fleet', 'sim_timing')
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_core_imports_without_rclpy():

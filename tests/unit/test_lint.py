@@ -6,7 +6,7 @@
 from pathlib import Path
 import re
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SOURCES = [str(ROOT / name) for name in ('dot_assign_ros', 'tests', 'benchmarks', 'setup.py')]
 
 # ament's own ignore list, plus what numpydoc docstrings (STYLE.md) do differently: the

@@ -16,7 +16,7 @@ from dot_assign_ros.tools import analysis
 from dot_assign_ros.tools.runner import GraphRun, RunStatus
 import numpy as np
 
-from .rosutil import close, timed_live_run, unclean_exits
+from ..rosutil import close, timed_live_run, unclean_exits
 
 
 def test_mixed_6v6_graph_equals_reference_and_its_bag_analysis_equals_live(domain_id,

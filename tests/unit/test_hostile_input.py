@@ -35,10 +35,12 @@ import pytest
 from rosgraph_msgs.msg import Clock
 import yaml
 
-from .rosutil import diagnostic_counter, Observer, unclean_exits
 # The bad-input run of test_faults, under a name pytest does not collect twice.
-from .test_faults import _assert_equals_reference, _clock, _finish, _logs, _wait_until, BadInput
-from .test_faults import test_bad_message_is_dropped_counted_and_changes_nothing as _bad_input_run
+from ..graph.test_faults import (_assert_equals_reference, _clock, _finish, _logs, _wait_until,
+                                 BadInput)
+from ..graph.test_faults import \
+    test_bad_message_is_dropped_counted_and_changes_nothing as _bad_input_run
+from ..rosutil import diagnostic_counter, Observer, unclean_exits
 
 #: The command's whole life: the interpreter and package imports take 2 s on an idle
 #: 2-core machine and up to 19 s at load average 30; the refusal itself is timed in

@@ -23,7 +23,7 @@ import pytest
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from .rosutil import close, Observer, unclean_exits
+from ..rosutil import close, Observer, unclean_exits
 
 
 def _check_against_reference(result, scenario, policy):

@@ -19,7 +19,7 @@ import time
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 PACKAGE = 'dot_assign_ros'
 NODE_EXECUTABLES = ('sim_node', 'assignment_node', 'controller_node', 'controllers', 'recorder',
                     'markers_node')

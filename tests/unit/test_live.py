@@ -48,7 +48,7 @@ from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 import yaml
 
-from .rosutil import diagnostic_counter, Observer
+from ..rosutil import diagnostic_counter, Observer
 
 PERIOD = 0.02                      # control period (s) of the fleet
 STATE_RATE = 37.0                  # Hz the world publishes states at

@@ -34,9 +34,9 @@ from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import Reader, Writer
 import yaml
 
-from .rosutil import close, unclean_exits
+from ..rosutil import close, unclean_exits
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 # Domains 150..231, spread by process id, one per graph run of this module.
 _DOMAIN_BASE = 150 + (os.getpid() % 4) * 20
 SCENARIO = dict(model='double_integrator', agents=3, seed=2, duration=1.0)
@@ -243,7 +243,7 @@ def test_recorder_alone_discovers_topics_and_keeps_the_cdr(tmp_path):
     from rclpy.serialization import serialize_message
     from std_msgs.msg import String
 
-    from .rosutil import Observer
+    from ..rosutil import Observer
 
     domain = _DOMAIN_BASE + 3
     bag = tmp_path / 'alone'
@@ -469,7 +469,7 @@ def test_killed_and_interrupted_recorders_leave_bags_that_open(tmp_path):
     from dot_assign_ros.tools.runner import GraphRun
     from rosgraph_msgs.msg import Clock
 
-    from .rosutil import Observer
+    from ..rosutil import Observer
 
     class TwoRecorders(GraphRun):
         def _ready_names(self):     # the sim waits for both recorders

@@ -16,9 +16,9 @@ from dot_assign_ros.ros import topics
 from dot_assign_ros.tools.runner import GraphRun, RunStatus
 import pytest
 
-from .rosutil import close, Observer
+from ..rosutil import close, Observer
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_readme_topic_table_is_the_code_table():

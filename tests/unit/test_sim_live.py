@@ -26,7 +26,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from .rosutil import timed_live_run, unclean_exits
+from ..rosutil import timed_live_run, unclean_exits
 
 
 def _scenario(n=2, duration=1.0, **overrides):
@@ -289,7 +289,7 @@ class _World:
         from nav_msgs.msg import Odometry
         from diagnostic_msgs.msg import DiagnosticArray
         from dot_assign_ros.ros import qos
-        from .rosutil import Observer
+        from ..rosutil import Observer
         path = tmp_path / 'scenario.yaml'
         sc.to_yaml(path)
         argv = [sys.executable, '-m', 'dot_assign_ros.sim_node', '--ros-args',

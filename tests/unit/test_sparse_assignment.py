@@ -12,7 +12,7 @@ from dot_assign_ros.core.scenario import builtin_scenario
 import numpy as np
 import pytest
 
-from .rosutil import unclean_exits
+from ..rosutil import unclean_exits
 
 
 def random_cost(n, m, d=6, seed=0, spread=1e3):

@@ -26,10 +26,10 @@ from dot_assign_ros.tools.runner import GraphRun
 import numpy as np
 import pytest
 
-from .multihost_run import scenario_of
-from .rosutil import close, diagnostic_counter
+from ..multihost_run import scenario_of
+from ..rosutil import close, diagnostic_counter
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 REASON = unavailable()
 needs_hosts = pytest.mark.skipif(bool(REASON), reason=f'no virtual hosts here: {REASON}')

@@ -42,7 +42,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 N_SAMPLES = 500
 GIMBAL_MARGIN = 1e-3  # |θ| ≤ π/2 − margin keeps ZYX Euler angles well conditioned
 

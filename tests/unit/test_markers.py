@@ -22,7 +22,7 @@ from dot_assign_ros.ros import qos
 import numpy as np
 import pytest
 
-from .rosutil import Observer
+from ..rosutil import Observer
 
 
 def test_markers_msg_ids_and_deletions():
