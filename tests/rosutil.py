@@ -8,8 +8,8 @@ from __future__ import annotations
 import threading
 import time
 
-from dot_assign_ros import topics
-from dot_assign_ros.background_node import BackgroundNode
+from dot_assign_ros.ros import topics
+from dot_assign_ros.ros.background_node import BackgroundNode
 from std_msgs.msg import String
 
 
@@ -42,9 +42,8 @@ class Observer(BackgroundNode):
         self.messages: dict = {}
         self._condition = threading.Condition()
         self._ready_name = None
+        self.ready_pub = None
         self.after_spin = self._report_ready
-        self.ready_pub = self.node.create_publisher(String, topics.READY.name,
-                                                    topics.READY.profile)
         self.start()
 
     def report_ready(self, name: str = 'observer'):
@@ -53,6 +52,9 @@ class Observer(BackgroundNode):
         A run started with ``GraphRun(..., ready_names=[name])`` then publishes its first
         step only after this observer listens, so no message of the run is missed.
         """
+        if self.ready_pub is None:
+            self.ready_pub = self.node.create_publisher(String, topics.READY.name,
+                                                        topics.READY.profile)
         self._ready_name = name
 
     def _report_ready(self):
@@ -105,7 +107,7 @@ def timed_live_run(scenario, domain_id, log_dir, delay=0.1, world_lag=0.03):
     cost / optimum with the same delay (core.live_world.ideal_live_run), the logs).
     """
     from dot_assign_ros.core.live_world import ideal_live_run
-    from dot_assign_ros.runner import GraphRun
+    from dot_assign_ros.tools.runner import GraphRun
     ideal = ideal_live_run(scenario, delay, command_delay=delay).total_over_optimum
     run = GraphRun(scenario, timing='live', command_delay=delay, domain_id=domain_id,
                    command_timeout=30.0, log_dir=log_dir,
