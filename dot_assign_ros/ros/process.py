@@ -12,7 +12,6 @@ import sys
 import threading
 import time
 
-import threadpoolctl
 
 from . import topics
 from .executors import make_executor, spin_until
@@ -22,8 +21,7 @@ from .supervisor import SUPERVISOR_PID_VARIABLE, TEARDOWN_MARKER
 from .. import msg_conversions as conv
 from ..core.kinds import Executor
 
-__all__ = ['run_nodes', 'RunEnd', 'StopRequest', 'ExitWatchdog', 'TEARDOWN_TIMEOUT',
-           'limit_blas_threads']
+__all__ = ['run_nodes', 'RunEnd', 'StopRequest', 'ExitWatchdog', 'TEARDOWN_TIMEOUT']
 
 
 class RunEnd:
@@ -174,19 +172,18 @@ def run_nodes(prog: str, build, args=None, executor: str = Executor.EVENTS,
     rclpy_executor = None
     exit_code = 0
     try:
-        with limit_blas_threads():
-            rclpy_executor = make_executor(executor)
-            try:
-                build(nodes)
-            except (ValueError, OSError) as err:
-                print(f'{prog}: {err}', file=sys.stderr)
-                exit_code = 2
-                return exit_code
-            for node in nodes:
-                rclpy_executor.add_node(node)
-            spin_until(rclpy_executor, lambda: done(nodes), stop)
-            if finish is not None and rclpy.ok():
-                finish(nodes, rclpy_executor)
+        rclpy_executor = make_executor(executor)
+        try:
+            build(nodes)
+        except (ValueError, OSError) as err:
+            print(f'{prog}: {err}', file=sys.stderr)
+            exit_code = 2
+            return exit_code
+        for node in nodes:
+            rclpy_executor.add_node(node)
+        spin_until(rclpy_executor, lambda: done(nodes), stop)
+        if finish is not None and rclpy.ok():
+            finish(nodes, rclpy_executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except BaseException:
@@ -215,11 +212,3 @@ def run_nodes(prog: str, build, args=None, executor: str = Executor.EVENTS,
             rclpy.get_default_context().destroy()
             stop.uninstall()
     return exit_code
-
-
-def limit_blas_threads():
-    """One BLAS thread: the graph's linear algebra is small (≤ 24 × 24).
-
-    OpenBLAS on 2 threads is ~10× slower for it when the cores are busy.
-    """
-    return threadpoolctl.threadpool_limits(1)

@@ -9,7 +9,6 @@ import logging
 import uuid
 
 from distributed import WorkerPlugin
-from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
 from .spec import run_batch, StudyTask
@@ -36,8 +35,8 @@ def batches(tasks, workers: int, max_size: int = 8) -> list:
 class StudyWorkerSetup(WorkerPlugin):
     """Every worker process of the cluster, present and future, set up to compute.
 
-    * One BLAS thread: small linear algebra is ~10x slower with 2 BLAS threads when
-      every core is busy.
+    * The core imported, which pins one BLAS thread (``dot_assign_ros.core``), before
+      any task runs.
     * No statistical profiler, and the event loop's health tick, system monitor and
       memory monitor every 1–2 s instead of 20, 500 and 100 ms: the profiler walks the
       task thread's stack every 10 ms, and each of these wake-ups takes the GIL from the
@@ -53,7 +52,7 @@ class StudyWorkerSetup(WorkerPlugin):
     PERIODS_MS = {'tick': 1000.0, 'monitor': 2000.0, 'memory_monitor': 1000.0}
 
     def setup(self, worker):
-        threadpool_limits(1)
+        import dot_assign_ros.core  # noqa: F401
         callbacks = getattr(worker, 'periodic_callbacks', {})
         for name in ('profile', 'profile-cycle'):
             if name in callbacks:
@@ -79,7 +78,6 @@ class StudyCluster:
         self.start_timeout = start_timeout
         self.client = None
         self._cluster = None
-        self._limits = None
 
     def __enter__(self):
         from distributed import Client, LocalCluster
@@ -90,12 +88,10 @@ class StudyCluster:
                 raise StudyError(f'cannot reach the Dask scheduler at {self.scheduler!r}: '
                                  f'{err}') from None
         else:
-            # workers = 1: a worker thread in this process, BLAS limited for the run only;
-            # else spawned worker processes (no inherited BLAS threads, ROS contexts or
-            # locks). Everything, the scheduler's HTTP routes too, listens on loopback only.
+            # workers = 1: a worker thread in this process; else spawned worker processes
+            # (no inherited ROS contexts or locks). Everything, the scheduler's HTTP routes
+            # too, listens on loopback only.
             in_process = self.workers == 1
-            if in_process:
-                self._limits = threadpool_limits(1)
             # Started without workers and scaled up at once: the worker processes start
             # (about 3 s for two) while this process builds the study's tasks;
             # run() waits for the first of them.
@@ -106,7 +102,7 @@ class StudyCluster:
                 silence_logs=logging.ERROR)
             self._cluster.scale(self.workers)
             self.client = Client(self._cluster)
-        if self._limits is None:
+        if self.scheduler or self.workers > 1:
             self.client.register_plugin(StudyWorkerSetup(), name=StudyWorkerSetup.name)
         return self
 
@@ -115,8 +111,6 @@ class StudyCluster:
             self.client.close()
         if self._cluster is not None:
             self._cluster.close()
-        if self._limits is not None:
-            self._limits.restore_original_limits()
         return False
 
     @property
