@@ -30,7 +30,8 @@ __all__ = ['main', 'scenario_from_args']
 def _add_scenario_arguments(parser):
     group = parser.add_argument_group('scenario')
     group.add_argument('--scenario', metavar='FILE',
-                       help="scenario YAML file (default: the paper's experiment for --model)")
+                       help="scenario YAML or .npz file (default: the paper's experiment for "
+                            '--model)')
     group.add_argument('--model', default='double_integrator',
                        help=f'built-in model {sorted(BUILTIN_SCENARIOS)} (default: '
                             '%(default)s)')
@@ -44,8 +45,11 @@ def _add_scenario_arguments(parser):
                                                             '(0 disables)')
 
 
-def scenario_from_args(args):
-    """The Scenario named by parsed arguments; ScenarioError/ModelError if bad."""
+def scenario_from_args(args, planning: bool = False):
+    """The Scenario named by parsed arguments; ScenarioError/ModelError if bad.
+
+    ``planning``: a file may hold up to MAX_PLAN_ENTITIES (``plan``; the graph's limit otherwise).
+    """
     overrides = {}
     if args.duration is not None:
         overrides['duration'] = args.duration
@@ -56,7 +60,7 @@ def scenario_from_args(args):
     if args.capture_radius is not None:
         overrides['capture_radius'] = args.capture_radius
     if args.scenario:
-        scenario = load_scenario(args.scenario)
+        scenario = load_scenario(args.scenario, planning=planning)
         if overrides:
             data = scenario.to_dict()
             data.update(overrides)
@@ -153,7 +157,7 @@ def _plan_inputs(args):
     if args.scenario or args.agents + (args.targets or args.agents) <= MAX_ENTITIES:
         from .core.planning import Pricing
         from .core.world import World
-        scenario = scenario_from_args(args)
+        scenario = scenario_from_args(args, planning=True)
         world = World(scenario, Pricing(scenario.models, args.mode, scenario.control_period))
         return (world.plan_inputs(), scenario.models, scenario.control_period, scenario.name,
                 scenario.emd_exponent)

@@ -16,6 +16,7 @@ import functools
 import json
 import math
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 import yaml
@@ -27,7 +28,7 @@ __all__ = ['ScenarioError', 'Scenario', 'Event', 'EVENT_TYPES', 'MAX_ENTITIES',
            'MAX_PLAN_ENTITIES', 'MAX_FILE_BYTES', 'MAX_YAML_DEPTH', 'safe_yaml', 'read_yaml_file',
            'paper_double_integrator', 'paper_quadcopter', 'builtin_scenario', 'paper_swarm',
            'BUILTIN_SCENARIOS', 'load_scenario', 'agent_name', 'target_name', 'own_states',
-           'mixed_swarm', 'stack_padded']
+           'mixed_swarm', 'stack_padded', 'PlanningScenario']
 
 #: Largest swarm a scenario may hold (agents + targets); the graph runs one
 #: controller node per agent, so this bounds processes' memory and discovery.
@@ -158,6 +159,9 @@ class Scenario:
     seed: int | None = None
     events: list = field(default_factory=list)
 
+    #: Most agents + targets :meth:`validate` accepts (the graph's limit).
+    entity_limit: ClassVar[int] = MAX_ENTITIES
+
     def __post_init__(self):
         self.validate()
 
@@ -185,9 +189,9 @@ class Scenario:
             raise ScenarioError('agent_models must list at least one agent, got 0')
         if m < 1:
             raise ScenarioError('target_models must list at least one target, got 0')
-        if n + m > MAX_ENTITIES:
+        if n + m > self.entity_limit:
             raise ScenarioError(f'{n} agents + {m} targets exceed the limit of '
-                                f'{MAX_ENTITIES} entities')
+                                f'{self.entity_limit} entities')
         for field_name, names in (('agent_models', self.agent_models),
                                   ('target_models', self.target_models)):
             for i, model_name in enumerate(names):
@@ -404,6 +408,28 @@ class Scenario:
     def from_yaml(cls, path) -> 'Scenario':
         """Read a scenario file: at most MAX_FILE_BYTES, parsed by :func:`safe_yaml`."""
         return cls.from_dict(read_yaml_file(path, 'scenario file'))
+
+    # ------------------------------------------------------------------ .npz
+    def to_npz(self, path) -> Path:
+        """Write the scenario as a NumPy ``.npz`` (layout: :mod:`.scenario_npz`)."""
+        from .scenario_npz import write_npz
+        return write_npz(self, path)
+
+    @classmethod
+    def from_npz(cls, path) -> 'Scenario':
+        """Read a ``.npz`` scenario (never a pickle; size rule: :mod:`.scenario_npz`)."""
+        from .scenario_npz import read_npz
+        return cls.from_dict(read_npz(path, cls.entity_limit))
+
+
+class PlanningScenario(Scenario):
+    """A scenario that is only planned (``dot-assign plan``), of up to MAX_PLAN_ENTITIES.
+
+    The same fields and checks as :class:`Scenario`, whose MAX_ENTITIES bounds what the node
+    graph runs.
+    """
+
+    entity_limit: ClassVar[int] = MAX_PLAN_ENTITIES
 
 
 def read_yaml_file(path, what: str = 'YAML file'):
@@ -693,8 +719,11 @@ def paper_swarm(model: str, agents: int, targets: int | None = None, seed: int =
                 control_period=first.control_period)
 
 
-def load_scenario(source) -> Scenario:
-    """A scenario from a YAML path, or a built-in model name (5v5, seed 0)."""
+def load_scenario(source, planning: bool = False) -> Scenario:
+    """A scenario from a YAML or ``.npz`` path, or a built-in model name (5v5, seed 0).
+
+    ``planning``: a :class:`PlanningScenario` (up to MAX_PLAN_ENTITIES) from a file.
+    """
     if isinstance(source, Scenario):
         return source
     if str(source) in BUILTIN_SCENARIOS:
@@ -703,4 +732,5 @@ def load_scenario(source) -> Scenario:
     if not path.exists():
         raise ScenarioError(f'scenario {str(source)!r} is neither a file nor a built-in '
                             f'({sorted(BUILTIN_SCENARIOS)})')
-    return Scenario.from_yaml(path)
+    kind = PlanningScenario if planning else Scenario
+    return kind.from_npz(path) if path.suffix == '.npz' else kind.from_yaml(path)
