@@ -9,7 +9,8 @@ import subprocess
 import sys
 
 CORE_MODULES = ('models', 'lqt', 'assignment', 'planning', 'world', 'simulator', 'scenario',
-                'kinds', 'run', 'lockstep', 'live', 'live_world', 'fleet', 'sim_timing')
+                'kinds', 'run', 'lockstep', 'live', 'live_world', 'fleet', 'sim_timing',
+                'scenario_npz')
 ROOT = Path(__file__).resolve().parents[1]
 
 
