@@ -100,6 +100,30 @@ def _pad(offset: int, size: int) -> int:
     return -(offset - len(ENCAPSULATION)) % size
 
 
+def _named(name: str, index) -> str:
+    return name if index is None else f'{name}[{index}]'
+
+
+def _merged_floats(items) -> tuple:
+    """``items`` with each run of fixed float64 fields as one ('block', name, count, parts).
+
+    The reader takes a run with one ``np.frombuffer`` (a fixed array of doubles is 8-aligned
+    and whole, so the next one follows with no padding); errors name the run's first field.
+    """
+    steps = []
+    for item in items:
+        if item[0] != 'float64':
+            steps.append(item)
+            continue
+        if steps and steps[-1][0] == 'block':
+            _, first, total, parts = steps[-1]
+            steps[-1] = ('block', first, total + item[2],
+                         parts + ((item[1], total, total + item[2]),))
+        else:
+            steps.append(('block', item[1], item[2], ((item[1], 0, item[2]),)))
+    return tuple(steps)
+
+
 def _check_stamp(stamp) -> tuple:
     try:
         sec, nanosec = stamp
@@ -123,6 +147,7 @@ class Layout:
     def __init__(self, type_name: str):
         self.type_name = type_name
         self.items = _SPECS[type_name]
+        self._steps = _merged_floats(self.items)
         sequences = sum(1 for item in self.items if item[0] == 'float64s')
         #: Bytes after the last field still read as the message: rmw_fastrtps'
         #: ``serialize_message`` sizes its buffer by an estimate that aligns every empty float64
@@ -138,24 +163,32 @@ class Layout:
                          f'(buffer of {len(data)} bytes)')
 
     def _uint32(self, data, offset: int, name: str) -> tuple:
-        offset += _pad(offset, 4)
+        offset += -offset % 4             # 4-aligned after the header is 4-aligned
         if offset + 4 > len(data):
             self._fail(data, name, offset, 'truncated: its 4-byte length is missing')
         return _UINT32.unpack_from(data, offset)[0], offset + 4
 
-    def _string(self, data, offset: int, name: str) -> tuple:
-        size, offset = self._uint32(data, offset, name)
-        if offset + size > len(data):
-            self._fail(data, name, offset, f'declares a string of {size} bytes, '
-                                           f'{len(data) - offset} remain')
+    def _string(self, data, offset: int, name: str, index=None) -> tuple:
+        offset += -offset % 4
+        if offset + 4 > len(data):
+            self._fail(data, _named(name, index), offset,
+                       'truncated: its 4-byte length is missing')
+        size = _UINT32.unpack_from(data, offset)[0]
+        offset += 4
+        end = offset + size
+        if end > len(data):
+            self._fail(data, _named(name, index), offset, f'declares a string of {size} '
+                                                          f'bytes, {len(data) - offset} remain')
         if size == 0:
             return '', offset
-        if data[offset + size - 1] != 0:
-            self._fail(data, name, offset, f'string of {size} bytes does not end in NUL')
+        if data[end - 1] != 0:
+            self._fail(data, _named(name, index), offset,
+                       f'string of {size} bytes does not end in NUL')
         try:
-            return bytes(data[offset:offset + size - 1]).decode('utf-8'), offset + size
+            return str(data[offset:end - 1], 'utf-8'), end
         except UnicodeDecodeError as err:
-            self._fail(data, name, offset, f'is not UTF-8 ({err.reason} at {err.start})')
+            self._fail(data, _named(name, index), offset,
+                       f'is not UTF-8 ({err.reason} at {err.start})')
 
     def _floats(self, data, offset: int, name: str, count: int) -> tuple:
         if count:
@@ -195,7 +228,7 @@ class Layout:
             self._fail(data, 'encapsulation', 0, f'is 0x{kind:04x} ({name}); only CDR '
                                                  'little-endian (0x0001) is read')
         out, offset = {}, 4
-        for item in self.items:
+        for item in self._steps:
             kind, name = item[0], item[1]
             if kind == 'time':
                 offset += _pad(offset, 4)
@@ -213,11 +246,18 @@ class Layout:
                                                    f'{len(data) - offset} bytes remain')
                 names = []
                 for k in range(count):
-                    text, offset = self._string(data, offset, f'{name}[{k}]')
+                    text, offset = self._string(data, offset, name, k)
                     names.append(text)
                 out[name] = tuple(names)
-            elif kind == 'float64':
-                out[name], offset = self._floats(data, offset, name, item[2])
+            elif kind == 'block':
+                start = offset + -(offset - 4) % 8
+                if start + 8 * item[2] > len(data):      # name the field that is cut
+                    room = max(len(data) - start, 0) // 8
+                    part, begin, end = next(p for p in item[3] if p[2] > room)
+                    self._floats(data, start + 8 * begin, part, end - begin)
+                block, offset = self._floats(data, offset, name, item[2])
+                for part, begin, end in item[3]:
+                    out[part] = block[begin:end]
             else:
                 count, offset = self._uint32(data, offset, name)
                 out[name], offset = self._floats(data, offset, name, count)
@@ -360,6 +400,12 @@ class Encoder:
         self._buffer = bytearray(template)
         self._packers = [(struct.Struct(f'<{count}d').pack_into, offset, count, name)
                          for name, offset, count in fields]
+        # numpy values go through a float64 view (faster than unpacking them for struct);
+        # float fields start 8-aligned after the encapsulation header.
+        start = len(ENCAPSULATION)
+        self._view = np.frombuffer(self._buffer, '<f8', (self.size - start) // 8, start)
+        self._slices = [slice((offset - start) // 8, (offset - start) // 8 + count)
+                        for _, offset, count in fields]
         self._stamp_offset = stamp_offset
         self.padding = padding
 
@@ -394,10 +440,16 @@ class Encoder:
         if len(values) != len(self._packers):
             raise CodecError(f'{self.layout.type_name}: encode takes {len(self._packers)} '
                              f'value arrays {self.fields}, got {len(values)}')
-        for (pack, offset, count, name), value in zip(self._packers, values):
+        for (pack, offset, count, name), part, value in zip(self._packers, self._slices,
+                                                            values):
             try:
-                pack(buffer, offset, *value)
-            except (struct.error, TypeError):
+                if type(value) is np.ndarray:
+                    if value.shape != (count,):
+                        raise TypeError
+                    self._view[part] = value
+                else:
+                    pack(buffer, offset, *value)
+            except (struct.error, TypeError, ValueError):
                 raise CodecError(f'{self.layout.type_name}.{name} needs {count} floats, got '
                                  f'{np.shape(value)}') from None
         return bytes(buffer)
@@ -432,16 +484,16 @@ class Reader:
         if position < len(template):
             fixed.append((position, len(template), template[position:]))
         self._fixed = fixed
-        # Fields read as one block each where they are contiguous.
-        wanted = sorted((offsets[name][0], offsets[name][1], name) for name in fields)
-        blocks = []
-        for offset, count, name in wanted:
-            if blocks and blocks[-1][0] + 8 * blocks[-1][1] == offset:
-                first, total, names = blocks[-1]
-                blocks[-1] = (first, total + count, names + [(name, total, total + count)])
-            else:
-                blocks.append((offset, count, [(name, 0, count)]))
-        self._blocks = blocks
+        # One float64 view over every field asked for (each starts 8-aligned after the
+        # encapsulation header, so all are whole doubles apart), sliced per field.
+        spans = [(offsets[name][0], offsets[name][1], name) for name in fields]
+        filled = [(offset, count) for offset, count, _ in spans if count]
+        self._block = ((min(o for o, _ in filled),
+                        (max(o + 8 * c for o, c in filled) - min(o for o, _ in filled)) // 8)
+                       if filled else (len(ENCAPSULATION), 0))
+        first = self._block[0]
+        self._slices = [(name, (offset - first) // 8, (offset - first) // 8 + count)
+                        if count else (name, 0, 0) for offset, count, name in spans]
 
     def __repr__(self):
         return f'Reader({self.layout.type_name!r}, fields={self.fields}, size={self.size})'
@@ -460,10 +512,9 @@ class Reader:
                 return self.layout.decode(data)
         out = dict(self._strings)
         out[self._time_field] = Stamp._make(_TIME.unpack_from(data, self._stamp_offset))
-        for offset, count, names in self._blocks:
-            block = np.frombuffer(data, '<f8', count, offset)
-            for name, begin, end in names:
-                out[name] = block[begin:end]
+        block = np.frombuffer(data, '<f8', self._block[1], self._block[0])
+        for name, begin, end in self._slices:
+            out[name] = block[begin:end]
         return out
 
 

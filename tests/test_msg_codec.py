@@ -302,6 +302,9 @@ MALFORMED = [
      ['name[1]', 'string of 99 bytes']),
     ('positions past the end', JOINT_STATE, _patched(_joint_state_bytes(), 48, U32(10 ** 6)),
      ['position', '1000000 float64 need 8000000 bytes']),
+    ('twist covariance cut', ODOMETRY, _odometry_bytes()[:-8],
+     ['twist_covariance at byte 428', '36 float64 need 288 bytes, 280 remain']),
+    ('position cut', ODOMETRY, _odometry_bytes()[:40], ['position at byte 36', '4 remain']),
     ('trailing bytes', ODOMETRY, _odometry_bytes() + bytes(16),
      ['end at byte 716', '16 bytes follow the last field', '732 bytes']),
 ]
@@ -358,6 +361,9 @@ def test_non_finite_values_are_returned_and_check_finite_names_them():
 
 @pytest.mark.parametrize('make, words', [
     (lambda e: e.encode((0, 0), [1.0, 2.0]), ['position needs 3 floats', '(2,)']),
+    (lambda e: e.encode((0, 0), np.zeros(2)), ['position needs 3 floats', '(2,)']),
+    (lambda e: e.encode((0, 0), np.zeros((3, 1))), ['position needs 3 floats', '(3, 1)']),
+    (lambda e: e.encode((0, 0), np.float64(1.0)), ['position needs 3 floats', '()']),
     (lambda e: e.encode((0, 0), [1.0, 2.0, 3.0], [0.0]), ['takes 1 value arrays', 'got 2']),
     (lambda e: e.encode((2 ** 31, 0), [1.0] * 3), ['stamp', '2147483648', 'int32']),
     (lambda e: e.encode((0, 10 ** 9), [1.0] * 3), ['stamp', '1000000000', 'nanosec']),
