@@ -107,8 +107,9 @@ def _named(name: str, index) -> str:
 def _merged_floats(items) -> tuple:
     """``items`` with each run of fixed float64 fields as one ('block', name, count, parts).
 
-    The reader takes a run with one ``np.frombuffer`` (a fixed array of doubles is 8-aligned
-    and whole, so the next one follows with no padding); errors name the run's first field.
+    :meth:`Layout.decode` takes a run with one ``np.frombuffer`` (a fixed array of doubles is
+    8-aligned and whole, so the next one follows with no padding); a cut run is named by the
+    field that is cut.
     """
     steps = []
     for item in items:
@@ -136,7 +137,7 @@ def _check_stamp(stamp) -> tuple:
 
 
 class Layout:
-    """The CDR layout of one message type: reads any instance, builds an entity's encoder.
+    """The CDR layout of one message type: reads any instance, builds an entity's coders.
 
     Parameters
     ----------
