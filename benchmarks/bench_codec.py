@@ -4,7 +4,7 @@
 
 """The fixed-layout codec (``msg_codec``) against rclpy and rosbags, per message.
 
-    python benchmarks/bench_codec.py [--repeats 20000] [--rounds 7]
+    python benchmarks/bench_codec.py [--repeats 5000] [--rounds 9]
 
 For the double integrator's Odometry (position and velocity patched) and the quadcopter's
 12-value JointState, in one process (no ROS context):
@@ -18,8 +18,11 @@ For the double integrator's Odometry (position and velocity patched) and the qua
   ``joint_state_to_state``); rosbags: ``deserialize_cdr`` (what the controllers use today) (+
   the same conversion).
 
-Prints a markdown table of µs per call (median and best of ``--rounds`` rounds of
-``--repeats`` calls) and writes ``benchmarks/results/codec.json``.
+The rounds are interleaved (round r of every case, then round r + 1), so on a shared
+machine every case sees the same load. Prints a markdown table of µs per call, the process
+CPU time (``time.process_time``, which a busy machine inflates least) and the wall time
+(median and best of ``--rounds`` rounds of ``--repeats`` calls), and writes
+``benchmarks/results/codec.json``.
 """
 
 from __future__ import annotations
@@ -38,16 +41,13 @@ if str(HERE.parent) not in sys.path:
     sys.path.insert(0, str(HERE.parent))
 
 
-def per_call_us(function, repeats: int, rounds: int) -> tuple:
-    """(median, best) of ``rounds`` rounds of ``repeats`` calls, in µs per call."""
-    function()
-    times = []
-    for _ in range(rounds):
-        start = time.perf_counter()
-        for _ in range(repeats):
-            function()
-        times.append((time.perf_counter() - start) / repeats * 1e6)
-    return statistics.median(times), min(times)
+def per_call_us(function, repeats: int) -> tuple:
+    """(wall, CPU) µs per call of one round of ``repeats`` calls."""
+    start, cpu = time.perf_counter(), time.process_time()
+    for _ in range(repeats):
+        function()
+    return ((time.perf_counter() - start) / repeats * 1e6,
+            (time.process_time() - cpu) / repeats * 1e6)
 
 
 def cases():
@@ -148,18 +148,29 @@ def cases():
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('--repeats', type=int, default=20000)
-    parser.add_argument('--rounds', type=int, default=7)
+    parser.add_argument('--repeats', type=int, default=5000)
+    parser.add_argument('--rounds', type=int, default=9)
     parser.add_argument('--out', default=str(HERE / 'results' / 'codec.json'))
     args = parser.parse_args(argv)
+    timed = cases()
+    for _, _, _, function in timed:
+        function()                                   # warm up
+    walls, cpus = [[] for _ in timed], [[] for _ in timed]
+    for _ in range(args.rounds):                     # interleaved: every case sees the load
+        for k, (_, _, _, function) in enumerate(timed):
+            wall, cpu = per_call_us(function, args.repeats)
+            walls[k].append(wall)
+            cpus[k].append(cpu)
     rows = []
-    print('| message | operation | implementation | µs/call median | best |')
-    print('|---|---|---|---|---|')
-    for message, operation, name, function in cases():
-        median, best = per_call_us(function, args.repeats, args.rounds)
+    print('| message | operation | implementation | CPU µs/call median | wall median | '
+          'wall best |')
+    print('|---|---|---|---|---|---|')
+    for (message, operation, name, _), wall, cpu in zip(timed, walls, cpus):
         rows.append(dict(message=message, operation=operation, implementation=name,
-                         median_us=median, best_us=best))
-        print(f'| {message} | {operation} | {name} | {median:.2f} | {best:.2f} |', flush=True)
+                         cpu_median_us=statistics.median(cpu),
+                         wall_median_us=statistics.median(wall), wall_best_us=min(wall)))
+        print(f'| {message} | {operation} | {name} | {statistics.median(cpu):.2f} | '
+              f'{statistics.median(wall):.2f} | {min(wall):.2f} |')
     niced = ['nice', '-n', str(os.nice(0))] if os.nice(0) else []
     record = dict(date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds'),
                   command=' '.join([*niced, 'python', *sys.argv]), repeats=args.repeats,
