@@ -73,7 +73,7 @@ setup(
         'distributed',
         'numba',
     ],
-    extras_require={'test': ['pytest']},
+    extras_require={'test': ['pytest', 'hypothesis']},
     zip_safe=False,
     entry_points={
         'console_scripts': [f'{name} = {target}' for name, target in console_scripts.items()],

@@ -19,6 +19,8 @@ from builtin_interfaces.msg import Time
 from dot_assign_ros import msg_codec
 from dot_assign_ros.msg_codec import CodecError, Stamp
 from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped, WrenchStamped
+import hypothesis
+from hypothesis import strategies as st
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
@@ -474,3 +476,46 @@ def test_dds_delivers_the_codecs_bytes(domain_id):
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
+
+
+_TEXT = st.text(st.characters(blacklist_categories=('Cs',), blacklist_characters='\x00'),
+                max_size=40)
+_FLOAT = st.floats(width=64, allow_nan=True, allow_infinity=True, allow_subnormal=True)
+
+
+@st.composite
+def _messages(draw, type_name):
+    """(stamp, strings, float values) of any message of ``type_name`` the codec can write."""
+    _, _, string_fields, float_fields = TYPES[type_name]
+    stamp = (draw(st.integers(-2 ** 31, 2 ** 31 - 1)), draw(st.integers(0, 10 ** 9 - 1)))
+    strings = {name: (tuple(draw(st.lists(_TEXT, max_size=8))) if name == 'name'
+                      else draw(_TEXT)) for name in string_fields}
+    values = {name: np.array(draw(st.lists(_FLOAT, min_size=size or 0,
+                                           max_size=size if size is not None else 16)),
+                             dtype=float)
+              for name, size in float_fields.items()}
+    return stamp, strings, values
+
+
+@pytest.mark.parametrize('type_name', sorted(TYPES))
+def test_property_any_message_matches_rclpy(type_name):
+    """Hypothesis: any strings, stamps and doubles (NaN payloads too) match rclpy bit for bit."""
+    msg_type, build = TYPES[type_name][:2]
+    layout = msg_codec.layout(type_name)
+
+    @hypothesis.settings(max_examples=150, deadline=None, derandomize=True, database=None)
+    @hypothesis.given(_messages(type_name))
+    def check(case):
+        stamp, strings, values = case
+        encoder = _encoder(type_name, strings, values)
+        ours = encoder.encode(stamp, *values.values())
+        theirs = serialize_message(build(stamp, strings, values))
+        _assert_same_bytes(ours, theirs, encoder)
+        for data in (ours, theirs):
+            _assert_fields(layout.decode(data), stamp, strings, values, type_name)
+            _assert_fields(layout.reader(**strings, **values).read(data), stamp, strings,
+                           values, type_name)
+        _assert_same_bytes(ours, serialize_message(deserialize_message(ours, msg_type)),
+                           encoder)
+
+    check()
