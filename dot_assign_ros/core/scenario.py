@@ -4,8 +4,10 @@
 """Scenarios: who is in the world, how they start, and how the run is set up.
 
 A :class:`Scenario` is a plain object that round-trips through YAML
-(:meth:`Scenario.to_yaml` / :meth:`Scenario.from_yaml`); the reference
-simulator and the node graph read the same files. Entities are named
+(:meth:`Scenario.to_yaml` / :meth:`Scenario.from_yaml`) and through NumPy ``.npz``
+(:meth:`Scenario.to_npz` / :meth:`Scenario.from_npz`, :mod:`.scenario_npz`: the same fields
+as arrays, for swarms beyond what a 2 MiB YAML holds); the reference simulator and the node
+graph read the same files. Entities are named
 ``agent_<i>`` and ``target_<j>`` (also their ROS namespaces).
 """
 
