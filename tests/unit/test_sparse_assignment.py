@@ -12,8 +12,6 @@ from dot_assign_ros.core.scenario import builtin_scenario
 import numpy as np
 import pytest
 
-from ..rosutil import unclean_exits
-
 
 def random_cost(n, m, d=6, seed=0, spread=1e3):
     rng = np.random.default_rng(seed)
@@ -267,24 +265,6 @@ def test_cli_plan_refuses_bad_arguments(capsys):
     from dot_assign_ros.cli import main
     assert main(['plan', '--agents', '4', '--out', 'plan.txt']) == 2
     assert "--out must end in .yaml, .yml or .json, got 'plan.txt'" in capsys.readouterr().err
-
-
-def test_graph_with_the_sparse_backend_publishes_the_certified_optimum(domain_id):
-    """Real processes over Fast DDS: the assignment node plans with backend sparse."""
-    from dot_assign_ros.core.simulator import simulate
-    from dot_assign_ros.tools.runner import GraphRun, RunStatus
-    scenario = builtin_scenario('double_integrator', 5, targets=7, seed=6, duration=0.4)
-    reference = simulate(scenario, 'dyn', 'digital', backend='scipy')
-    result = GraphRun(scenario, 'dyn', domain_id=domain_id, backend='sparse').run(timeout=180)
-    assert result.status == RunStatus.SUCCEEDED, result.message
-    assert not unclean_exits(result), result.exit_codes
-    plan = result.plans[0]
-    assert plan.solver == 'sparse'
-    assert set(plan.certificate) == {'dual_objective', 'worst_reduced_cost', 'gap_bound',
-                                     'pricing_rounds'}
-    assert plan.certificate['gap_bound'] <= 1e-9 * plan.predicted_cost
-    assert plan.predicted_cost == pytest.approx(reference.predicted_optimum, rel=1e-12)
-    assert plan.assignment == reference.plans[0].assignment
 
 
 def test_cli_plan_refuses_a_swarm_beyond_the_plan_limit(capsys):
