@@ -28,7 +28,9 @@ def test_mixed_study_rows_and_excess_equal_direct_runs(tmp_path):
         dyn, emd = simulate(scenario, 'dyn'), simulate(scenario, 'emd')
         row = next(r for r in rows if r['model'] == 'mixed' and r['seed'] == str(seed)
                    and r['policy'] == 'dyn')
-        assert float(row['total_cost']) == dyn.total_cost
+        # The study's worker runs on one BLAS thread, this process on the default: floats
+        # from the two agree to round-off, not bit for bit.
+        assert float(row['total_cost']) == pytest.approx(dyn.total_cost, rel=1e-12)
         excess.append(100 * (emd.total_cost - dyn.total_cost) / dyn.total_cost)
     mixed = summary['mixed']
     assert mixed['runs'] == 2 and mixed['n'] == 3
