@@ -30,7 +30,7 @@ checkpoint interval of messages) plus one ~100-byte index entry per chunk.
 
 This relies on rosbags internals (``McapWriter.chunk``, ``close_chunk``,
 ``bio``; ``Sqlite3Writer.conn``), checked against rosbags 0.11.9 by
-``tests/test_bags.py``.
+``tests/unit/test_bags.py``.
 
 Message timestamps
 ------------------

@@ -1,7 +1,7 @@
 # Copyright 2026 dot_assign_ros developers
 # SPDX-License-Identifier: Apache-2.0
 
-"""One run across virtual hosts, in a fresh process, as ``tests/test_multihost.py`` needs it.
+"""One run across virtual hosts, in a fresh process, as ``tests/graph/test_multihost.py`` needs it.
 
     python -m tests.multihost_run CASE DOMAIN_ID
 

@@ -7,7 +7,7 @@ Names are relative: a node resolves them in the graph's namespace (its own, or f
 controller in ``<graph>/agent_<i>`` its parent's), so ``dot-assign run --namespace
 swarm_a`` moves the whole graph under ``/swarm_a``. ``{agent}``, ``{target}`` and
 ``{entity}`` stand for entity names. README's topic table is :func:`markdown_table`
-(``tests/test_topics.py`` compares them).
+(``tests/unit/test_topics.py`` compares them).
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 # Copyright 2026 dot_assign_ros developers
 # SPDX-License-Identifier: Apache-2.0
 
-"""The topic table: README shows it, and a namespace moves a whole graph.
+"""A namespace moves a whole graph.
 
 Two graphs run at once in one ROS domain under two namespaces; each must equal its own
 reference run exactly and nothing may cross (no dropped messages, every graph topic

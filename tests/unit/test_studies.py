@@ -107,7 +107,7 @@ def test_summary_json_matches_csv(study):
 def test_every_figure_is_a_png(study):
     out, summary, _ = study
     # No mixed realizations in this study: every figure but the mixed swarms' two
-    # (tests/test_hetero_study.py checks those).
+    # (tests/unit/test_hetero_study.py checks those).
     assert set(summary['figures']) == {key for key in FIGURES if not key.startswith('mixed_')}
     for name in summary['figures'].values():
         data = (out / name).read_bytes()
