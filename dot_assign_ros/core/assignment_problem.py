@@ -19,16 +19,10 @@ __all__ = ['BACKENDS', 'PLAN_BACKENDS', 'AUTO_SPARSE_PAIRS', 'DENSE_LIMIT_PAIRS'
 
 #: The dense solvers (exact on any n × m matrix; the sparse solver's fallback and oracle).
 BACKENDS = values(Backend)
-
-
 #: Every backend :func:`solve_assignment` takes: 'sparse' needs a LowRankCost; 'auto' is
 #: 'sparse' for such a cost with n·m ≥ AUTO_SPARSE_PAIRS, else 'pot'.
 PLAN_BACKENDS = values(PlanBackend)
-
-
 AUTO_SPARSE_PAIRS = 250_000
-
-
 #: The dense fallback (and 'pot'/'scipy' on a LowRankCost) forms C only up to this many
 #: entries (10⁸ float64 = 0.8 GB).
 DENSE_LIMIT_PAIRS = 10 ** 8

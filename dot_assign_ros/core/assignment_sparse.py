@@ -302,8 +302,6 @@ def _multiscale_column_duals(pricer: '_BlockPricer', neighbours: int) -> np.ndar
 #: 1.5 s; double integrator (d = 6) 198 → 718 rows and 1.1 s → 0.45 s + 1.6 s (there the
 #: column term alone is the better start).
 SPARSE_STARTS = ('auto', 'multiscale', 'column_term')
-
-
 MULTISCALE_DIMENSION = 12
 
 

@@ -26,8 +26,6 @@ FIGURES = {
     'mixed_excess_histogram': 'mixed_{x}v{x}_excess_histogram.png',
     'mixed_cumulative_cost': 'mixed_{x}v{x}_cumulative_cost.png',
 }
-
-
 LABEL = {'dyn': 'Dyn', 'emd': 'EMD'}
 
 

@@ -20,30 +20,18 @@ __all__ = ['MIXED_SIZE', 'QUAD_SIZE', 'TRAJECTORY_SIZE', 'CSV_FIELDS', 'TIMING_F
 
 
 DI, QUAD, MIXED = 'double_integrator', 'quadcopter', 'mixed'
-
-
 #: Default size of the mixed-swarm Monte Carlo (issue 12: 10 vs 10).
 MIXED_SIZE = 10
-
-
 #: Size of the quadcopter engagement (the paper's 5 vs 5).
 QUAD_SIZE = 5
-
-
 #: Preferred size of the double-integrator trajectory example (the paper's 5 vs 5).
 TRAJECTORY_SIZE = 5
-
-
 #: Columns of ``results.csv`` (grid fields, if any, follow ``policy``): the run's
 #: results only, reproducible bit for bit.
 CSV_FIELDS = ('model', 'n', 'seed', 'policy', 'total_cost', 'predicted_optimum',
               'remaining_cost', 'switches', 'replans')
-
-
 #: Columns of ``timings.csv`` after the run's key columns (measured, so never reproducible).
 TIMING_FIELDS = ('assignment_time', 'wall_time', 'worker')
-
-
 #: Scenario fields a ``--grid`` may sweep (numbers; see :class:`Scenario`).
 GRID_FIELDS = ('control_period', 'capture_radius', 'replan_period', 'duration',
                'emd_exponent')
