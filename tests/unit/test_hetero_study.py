@@ -29,6 +29,7 @@ def test_mixed_study_rows_and_excess_equal_direct_runs(tmp_path):
         dyn, emd = simulate(scenario, 'dyn'), simulate(scenario, 'emd')
         row = next(r for r in rows if r['model'] == 'mixed' and r['seed'] == str(seed)
                    and r['policy'] == 'dyn')
+        # Both processes run the core on one BLAS thread (core/__init__.py): bit for bit.
         assert float(row['total_cost']) == dyn.total_cost
         excess.append(100 * (emd.total_cost - dyn.total_cost) / dyn.total_cost)
     mixed = summary['mixed']
