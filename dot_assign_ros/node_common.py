@@ -125,7 +125,12 @@ def declare_fleet(node):
                                            'fleet the scenario implies')).value
     scenario = declare_scenario(node)
     if path:
-        return load_fleet(path)
+        fleet = load_fleet(path)
+        unwired = fleet.not_yet_wired()
+        if unwired:
+            raise ValueError(f'fleet {path}: the nodes do not run {", ".join(unwired)} yet '
+                             '(docs/VEHICLES.md)')
+        return fleet
     if scenario is None:
         raise ValueError('parameters fleet and scenario are both empty: name one')
     return fleet_of(scenario)

@@ -21,8 +21,16 @@ topic). No initial states: the world publishes those. A fleet file::
       - {name: t2, model: double_integrator}             # goal latched on t2/goal
 
 Topic names are relative (resolved in the node's graph namespace, so namespaces and
-``--ros-args -r`` remapping work as usual) or absolute. A scenario implies its fleet
+``--ros-args -r`` remapping work as usual) or absolute; every topic a fleet names is its
+own (two fields naming one topic are refused, naming both). A scenario implies its fleet
 (:func:`fleet_of`): the sim's topics, names ``agent_<i>``, ``target_<j>``, its goals.
+
+Real vehicles (docs/VEHICLES.md): per agent ``command_type`` (:mod:`.command_types`) and
+``min_command_rate`` (Hz); per member ``state_type`` ``geometry_msgs/msg/PoseStamped``
+(pose only, estimated by :mod:`.estimation`) with ``measurement_noise`` ``{position: m,
+orientation: rad}`` and ``process_noise`` (input-disturbance density per input, input
+units/√Hz); ``state_publisher`` (the one node whose states are taken; fleet-wide default
+at the top level); the fleet's ``frame``, ``enu`` (REP-103, default) or ``ned``.
 """
 
 from __future__ import annotations
@@ -33,17 +41,29 @@ import re
 
 import numpy as np
 
+from . import command_types
 from .lqt import check_goals, recommended_control_period
 from .models import (get_model, LinearModel, model_from_dict, ModelError,
                      WORLD_POSITION_VELOCITY)
 from .scenario import MAX_ENTITIES, read_yaml_file, ScenarioError
 
 __all__ = ['FleetError', 'Member', 'Fleet', 'fleet_of', 'load_fleet', 'ODOMETRY',
-           'JOINT_STATE', 'STATE_TYPES']
+           'JOINT_STATE', 'POSE_STAMPED', 'STATE_TYPES', 'FRAMES',
+           'DEFAULT_MEASUREMENT_NOISE', 'DEFAULT_PROCESS_NOISE']
 
 ODOMETRY = 'nav_msgs/msg/Odometry'
 JOINT_STATE = 'sensor_msgs/msg/JointState'
-STATE_TYPES = (ODOMETRY, JOINT_STATE)
+POSE_STAMPED = 'geometry_msgs/msg/PoseStamped'
+STATE_TYPES = (ODOMETRY, JOINT_STATE, POSE_STAMPED)
+FRAMES = ('enu', 'ned')
+
+#: Pose noise (standard deviations) a PoseStamped member has unless its fleet entry says:
+#: position 2 mm (a lab motion capture), orientation 0.01 rad.
+DEFAULT_MEASUREMENT_NOISE = {'position': 0.002, 'orientation': 0.01}
+#: Default process noise: a white disturbance on each input k of density
+#: ``DEFAULT_PROCESS_NOISE / ‖B[:, k]‖`` (input units/√Hz), i.e. 0.5 state units/s/√Hz
+#: where the input acts (0.5 m/s²/√Hz on a double integrator's accelerations).
+DEFAULT_PROCESS_NOISE = 0.5
 
 #: State vectors an Odometry holds (msg_conversions.odometry_to_state): a point mass's
 #: exactly; the quadcopter's with its angles on the principal branch.
@@ -52,6 +72,8 @@ _ODOMETRY_STATES = (WORLD_POSITION_VELOCITY,
 
 _TOKEN = re.compile(r'[A-Za-z_][A-Za-z0-9_]*')
 _TOPIC = re.compile(r'/?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*')
+#: A user command type: an entry-point name (a ROS type name or a plain token).
+_TYPE_NAME = re.compile(r'[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*')
 
 
 class FleetError(ScenarioError):
@@ -65,7 +87,11 @@ class Member:
     ``state_topic``/``command_topic``/``goal_topic`` are ROS topic names (relative to
     the graph namespace unless absolute); ``command_topic`` is '' for a target, and
     ``goal`` (d,) is None for a target whose goal comes on ``goal_topic`` (and for
-    agents).
+    agents). ``command_type`` ('' for a target) is a ROS type name;
+    ``min_command_rate`` (Hz, 0: none) how often an agent's command goes out at least.
+    ``measurement_noise`` (position m, orientation rad) and ``process_noise`` (du,)
+    (input units/√Hz) are the Kalman filter's for a ``PoseStamped`` member (None
+    otherwise); ``state_publisher`` the node whose states are taken ('' = the first heard).
     """
 
     name: str
@@ -75,6 +101,11 @@ class Member:
     command_topic: str = ''
     goal: np.ndarray | None = None
     goal_topic: str = ''
+    command_type: str = ''
+    min_command_rate: float = 0.0
+    measurement_noise: tuple | None = None
+    process_noise: tuple | None = None
+    state_publisher: str = ''
 
 
 @dataclass(frozen=True)
@@ -88,6 +119,7 @@ class Fleet:
     control_period: float
     replan_period: float = 0.1
     emd_exponent: float = 1.0
+    frame: str = 'enu'
 
     @property
     def num_agents(self) -> int:
@@ -124,6 +156,28 @@ class Fleet:
     def step_of(self, time: float) -> int:
         return int(round(time / self.control_period))
 
+    def not_yet_wired(self) -> list:
+        """The fields (``'agents[cf1].command_type = ...'``) the nodes cannot run yet.
+
+        The fleet accepts them (docs/VEHICLES.md); the nodes take today's command types,
+        full states (Odometry, JointState), the ``enu`` frame and no minimum rate or
+        named publisher, and refuse the rest at start rather than misread it.
+        """
+        found = [] if self.frame == 'enu' else [f'frame = {self.frame!r}']
+        for kind, members in (('agents', self.agents), ('targets', self.targets)):
+            for m in members:
+                where = f'{kind}[{m.name}]'
+                if m.state_type == POSE_STAMPED:
+                    found.append(f'{where}.state_type = {m.state_type!r}')
+                if m.state_publisher:
+                    found.append(f'{where}.state_publisher = {m.state_publisher!r}')
+                if m.command_type and m.command_type != command_types.default_command_type(
+                        self.models[m.model]):
+                    found.append(f'{where}.command_type = {m.command_type!r}')
+                if m.min_command_rate:
+                    found.append(f'{where}.min_command_rate = {m.min_command_rate!r}')
+        return found
+
 
 def fleet_of(scenario) -> Fleet:
     """The fleet a scenario implies.
@@ -137,6 +191,8 @@ def fleet_of(scenario) -> Fleet:
                       state_topic=f'{name}/{_default_channel(model)[0]}',
                       state_type=_default_channel(model)[1],
                       command_topic=f'{name}/cmd' if agent else '',
+                      command_type=(command_types.default_command_type(model) if agent
+                                    else ''),
                       # A mixed swarm's goal rows are padded to the widest model.
                       goal=None if goal is None else np.array(goal[:model.state_dim],
                                                               dtype=float),
@@ -167,7 +223,7 @@ def fleet_from_dict(data) -> Fleet:
     if not isinstance(data, dict):
         raise FleetError(f'a fleet must be a mapping, got {type(data).__name__}')
     known = {'name', 'models', 'agents', 'targets', 'control_period', 'replan_period',
-             'emd_exponent'}
+             'emd_exponent', 'frame', 'state_publisher'}
     unknown = set(map(str, data)) - known
     if unknown:
         raise FleetError(f'unknown fleet fields {sorted(unknown)}; known: {sorted(known)}')
@@ -178,8 +234,9 @@ def fleet_from_dict(data) -> Fleet:
     if not isinstance(name, str) or not name:
         raise FleetError(f'name must be a non-empty string, got {name!r}')
     models = _models(data.get('models', {}))
-    agents = _members('agents', data['agents'], models, agent=True)
-    targets = _members('targets', data['targets'], models, agent=False)
+    publisher = _check_node_name('state_publisher', data.get('state_publisher', ''))
+    agents = _members('agents', data['agents'], models, agent=True, publisher=publisher)
+    targets = _members('targets', data['targets'], models, agent=False, publisher=publisher)
     if len(agents) + len(targets) > MAX_ENTITIES:
         raise FleetError(f'{len(agents)} agents + {len(targets)} targets exceed the limit of '
                          f'{MAX_ENTITIES} entities')
@@ -190,6 +247,11 @@ def fleet_from_dict(data) -> Fleet:
                 raise FleetError(f'{kind}[{i}].name = {m.name!r} is taken by {seen[m.name]}: '
                                  'names must be unique')
             seen[m.name] = f'{kind}[{i}]'
+    _check_topic_clashes(agents, targets)
+    frame = data.get('frame', 'enu')
+    if frame not in FRAMES:
+        raise FleetError(f'frame = {frame!r} must be one of {list(FRAMES)} (enu: REP-103 '
+                         'x east, y north, z up; ned: x north, y east, z down)')
     used = {m.model: models[m.model] for m in (*agents, *targets)}
     if 'control_period' in data:
         period = _seconds('control_period', data['control_period'])
@@ -204,7 +266,8 @@ def fleet_from_dict(data) -> Fleet:
     if isinstance(exponent, bool) or exponent not in (1, 2):
         raise FleetError(f'emd_exponent must be 1 or 2, got {exponent!r}')
     return Fleet(name=name, models=used, agents=agents, targets=targets,
-                 control_period=period, replan_period=replan, emd_exponent=float(exponent))
+                 control_period=period, replan_period=replan, emd_exponent=float(exponent),
+                 frame=frame)
 
 
 def _default_channel(model: LinearModel):
@@ -249,11 +312,101 @@ def _check_topic(field: str, value) -> str:
     return value
 
 
-def _members(kind: str, entries, models: dict, agent: bool) -> tuple:
+def _check_node_name(field: str, value) -> str:
+    if value == '':
+        return value
+    if not isinstance(value, str) or not _TOPIC.fullmatch(value) or '__' in value:
+        raise FleetError(f'{field} = {value!r} is not a ROS node name (e.g. '
+                         "'/mocap/vrpn_client'; '' or absent: the first publisher heard)")
+    return value
+
+
+def _rate(field: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+            not math.isfinite(value) or value < 0:
+        raise FleetError(f'{field} must be a finite number of Hz >= 0 (0: no minimum), '
+                         f'got {value!r}')
+    return float(value)
+
+
+def _positive(field: str, value, unit: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+            not math.isfinite(value) or value <= 0:
+        raise FleetError(f'{field} must be a finite number of {unit} > 0, got {value!r}')
+    return float(value)
+
+
+def _measurement_noise(where: str, value) -> tuple:
+    noise = dict(DEFAULT_MEASUREMENT_NOISE)
+    if value is not None:
+        if not isinstance(value, dict) or set(map(str, value)) - set(noise):
+            raise FleetError(f'{where}.measurement_noise = {value!r} must be a mapping with '
+                             f'keys among {sorted(noise)} (standard deviations: m, rad)')
+        noise.update(value)
+    return (_positive(f'{where}.measurement_noise.position', noise['position'], 'm'),
+            _positive(f'{where}.measurement_noise.orientation', noise['orientation'], 'rad'))
+
+
+def _process_noise(where: str, value, model: LinearModel) -> tuple:
+    du = model.input_dim
+    if value is None:
+        return tuple(DEFAULT_PROCESS_NOISE / float(np.linalg.norm(model.B[:, k]))
+                     for k in range(du))
+    values = value if isinstance(value, list) else [value] * du
+    if len(values) != du:
+        raise FleetError(f'{where}.process_noise = {value!r} must be one number or {du} '
+                         f'(one per input of model {model.name!r}: '
+                         f'{",".join(model.input_names)})')
+    return tuple(_positive(f'{where}.process_noise[{k}]', v, 'input units/√Hz')
+                 for k, v in enumerate(values))
+
+
+def _command_type(where: str, entry: dict, model: LinearModel, model_name: str) -> str:
+    if 'command_type' not in entry:
+        return command_types.default_command_type(model)
+    given = entry['command_type']
+    if not isinstance(given, str) or not _TYPE_NAME.fullmatch(given):
+        raise FleetError(f'{where}.command_type = {given!r} is not a message type name')
+    name = command_types.normalize_type_name(given)
+    if name in command_types.BUILTIN_COMMAND_TYPES:
+        problem = command_types.carry_problem(name, model)
+        if problem:
+            raise FleetError(f'{where}.command_type = {given!r} cannot carry the inputs of '
+                             f'{where}.model = {model_name!r}: {problem}')
+        return name
+    users = command_types.user_command_types()
+    if given in users:
+        return given
+    raise FleetError(f'{where}.command_type = {given!r} is neither a built-in '
+                     f'{list(command_types.BUILTIN_COMMAND_TYPES)} nor registered by an '
+                     f'installed package in the entry-point group '
+                     f'{command_types.ENTRY_POINT_GROUP!r} {list(users)}')
+
+
+def _check_topic_clashes(agents: tuple, targets: tuple) -> None:
+    """Refuse two fields naming one topic (a leading / is ignored: root namespace)."""
+    seen: dict = {}
+    for kind, members in (('agents', agents), ('targets', targets)):
+        for m in members:
+            for attr in ('state_topic', 'command_topic', 'goal_topic'):
+                topic = getattr(m, attr)
+                if not topic:
+                    continue
+                field = f'{kind}[{m.name}].{attr}'
+                other = seen.get(topic.lstrip('/'))
+                if other is not None:
+                    raise FleetError(f'{field} = {topic!r} is also {other[0]} = {other[1]!r}: '
+                                     'every topic a fleet names must be its own')
+                seen[topic.lstrip('/')] = (field, topic)
+
+
+def _members(kind: str, entries, models: dict, agent: bool, publisher: str = '') -> tuple:
     if not isinstance(entries, list) or not entries:
         raise FleetError(f'{kind} must be a non-empty list of mappings, got {entries!r}')
-    known = {'name', 'model', 'state_topic', 'state_type'}
-    known |= {'command_topic'} if agent else {'goal', 'goal_topic'}
+    known = {'name', 'model', 'state_topic', 'state_type', 'measurement_noise',
+             'process_noise', 'state_publisher'}
+    known |= ({'command_topic', 'command_type', 'min_command_rate'} if agent
+              else {'goal', 'goal_topic'})
     members = []
     for i, entry in enumerate(entries):
         where = f'{kind}[{i}]'
@@ -278,8 +431,8 @@ def _members(kind: str, entries, models: dict, agent: bool) -> tuple:
                                  f'{sorted(models)} nor a built-in') from None
         model = models[model_name]
         suffix, default_type = _default_channel(model)
-        state_type = str(entry.get('state_type', default_type)).replace('/msg/', '/')
-        state_type = state_type.replace('/', '/msg/', 1)
+        state_type = command_types.normalize_type_name(
+            str(entry.get('state_type', default_type)))
         if state_type not in STATE_TYPES:
             raise FleetError(f'{where}.state_type = {entry["state_type"]!r} must be one of '
                              f'{list(STATE_TYPES)}')
@@ -290,10 +443,26 @@ def _members(kind: str, entries, models: dict, agent: bool) -> tuple:
         state_topic = _check_topic(f'{where}.state_topic',
                                    entry.get('state_topic', f'{name}/{suffix}'))
         fields = dict(name=name, model=model_name, state_topic=state_topic,
-                      state_type=state_type)
+                      state_type=state_type,
+                      state_publisher=_check_node_name(f'{where}.state_publisher',
+                                                       entry.get('state_publisher',
+                                                                 publisher)))
+        if state_type == POSE_STAMPED:
+            fields['measurement_noise'] = _measurement_noise(where,
+                                                             entry.get('measurement_noise'))
+            fields['process_noise'] = _process_noise(where, entry.get('process_noise'), model)
+        else:
+            for noise in ('measurement_noise', 'process_noise'):
+                if noise in entry:
+                    raise FleetError(f'{where}.{noise} is for state_type {POSE_STAMPED!r} '
+                                     f'(estimated states); {where}.state_type is '
+                                     f'{state_type!r}')
         if agent:
             fields['command_topic'] = _check_topic(f'{where}.command_topic',
                                                    entry.get('command_topic', f'{name}/cmd'))
+            fields['command_type'] = _command_type(where, entry, model, model_name)
+            fields['min_command_rate'] = _rate(f'{where}.min_command_rate',
+                                               entry.get('min_command_rate', 0.0))
         else:
             if 'goal' in entry:
                 try:

@@ -32,6 +32,7 @@ __all__ = [
     'model_to_dict',
     'is_stabilizable',
     'is_detectable',
+    'INPUT_KINDS',
 ]
 
 
@@ -116,6 +117,12 @@ class LinearModel:
     output_names : tuple of str, optional
         Names of the p outputs (default ``state_names``); two models' outputs are
         matched by these names.
+    input_kind : str, optional
+        What the inputs are physically (:data:`INPUT_KINDS`), which decides the command
+        messages that can carry them: ``acceleration`` (m/s², rad/s²), ``velocity``
+        (m/s, rad/s), ``wrench`` (thrust N and torques N·m) or ``other``. Default: by the
+        input names, ``acceleration`` for ax ay az, ``wrench`` for f_t tau_x tau_y tau_z,
+        else ``other``.
     """
 
     name: str
@@ -131,6 +138,7 @@ class LinearModel:
     Q_e: np.ndarray | None = None
     Q_self: np.ndarray | None = None
     output_names: tuple = field(default=())
+    input_kind: str = ''
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name:
@@ -186,6 +194,11 @@ class LinearModel:
         if len(output_names) != p:
             raise ModelError(f'{self.name}.output_names must have {p} names (rows of C), '
                              f'got {len(output_names)}')
+        input_kind = self.input_kind or _default_input_kind(input_names)
+        if input_kind not in INPUT_KINDS:
+            raise ModelError(f'{self.name}.input_kind = {self.input_kind!r} must be one of '
+                             f'{list(INPUT_KINDS)}')
+        object.__setattr__(self, 'input_kind', input_kind)
         lam = _uncontrollable_mode(A, B)
         if lam is not None:
             raise ModelError(f'model {self.name!r} is not stabilizable: (A, B) has an '
@@ -253,6 +266,18 @@ class LinearModel:
         """‖A g‖ relative to ‖A‖‖g‖: zero when ``g`` is a rest state with u = 0."""
         scale = np.linalg.norm(self.A) * max(np.linalg.norm(state), 1.0)
         return float(np.linalg.norm(self.A @ state) / max(scale, 1e-300))
+
+
+#: What a model's inputs can be physically (:attr:`LinearModel.input_kind`).
+INPUT_KINDS = ('acceleration', 'velocity', 'wrench', 'other')
+
+
+def _default_input_kind(input_names: tuple) -> str:
+    if input_names == ('ax', 'ay', 'az'):
+        return 'acceleration'
+    if input_names == ('f_t', 'tau_x', 'tau_y', 'tau_z'):
+        return 'wrench'
+    return 'other'
 
 
 #: Output names of every built-in: world position (m) and velocity (m/s), REP-103.
@@ -348,7 +373,7 @@ def model_from_dict(name: str, spec) -> LinearModel:
     if not isinstance(spec, dict):
         raise ModelError(f'models.{name} must be a built-in name or a mapping, got {spec!r}')
     known = {'base', 'A', 'B', 'Q', 'R', 'position_indices', 'state_names', 'input_names',
-             'input_limits', *OUTPUT_FIELDS}
+             'input_limits', 'input_kind', *OUTPUT_FIELDS}
     unknown = set(spec) - known
     if unknown:
         raise ModelError(f'models.{name} has unknown fields {sorted(unknown)}')
@@ -358,6 +383,8 @@ def model_from_dict(name: str, spec) -> LinearModel:
                   'position_indices': base.position_indices,
                   'state_names': base.state_names, 'input_names': base.input_names,
                   **{k: getattr(base, k) for k in OUTPUT_FIELDS}}
+        if 'input_names' not in spec:
+            fields['input_kind'] = base.input_kind
     else:
         missing = {'A', 'B', 'Q', 'R'} - set(spec)
         if missing:
@@ -371,7 +398,7 @@ def _renamed(model: LinearModel, name: str) -> LinearModel:
     return LinearModel(name=name, A=model.A, B=model.B, Q=model.Q, R=model.R,
                        position_indices=model.position_indices,
                        state_names=model.state_names, input_names=model.input_names,
-                       input_limits=model.input_limits,
+                       input_limits=model.input_limits, input_kind=model.input_kind,
                        **{k: getattr(model, k) for k in OUTPUT_FIELDS})
 
 
@@ -385,6 +412,7 @@ def model_to_dict(model: LinearModel):
         if (all(np.array_equal(getattr(builtin, k), getattr(model, k))
                 for k in ('A', 'B', 'Q', 'R', 'C', 'Q_e', 'Q_self'))
                 and builtin.output_names == model.output_names
+                and builtin.input_kind == model.input_kind
                 and not model.input_limits):
             return model.name
     spec = {'A': model.A.tolist(), 'B': model.B.tolist(), 'Q': model.Q.tolist(),
@@ -401,4 +429,6 @@ def model_to_dict(model: LinearModel):
         spec['Q_self'] = model.Q_self.tolist()
     if model.output_names != model.state_names:
         spec['output_names'] = list(model.output_names)
+    if model.input_kind != _default_input_kind(model.input_names):
+        spec['input_kind'] = model.input_kind
     return spec

@@ -1,0 +1,200 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
+"""Fleet fields for real vehicles: command and state types, rates, noise, frame, topics.
+
+Each rule at load: a good value is taken as given (or its default), a bad one is a
+FleetError naming the field and the value (the nodes exit 2 on it).
+"""
+
+import subprocess
+import sys
+
+from dot_assign_ros.core import command_types
+from dot_assign_ros.core.fleet import (DEFAULT_MEASUREMENT_NOISE, fleet_from_dict, FleetError,
+                                       load_fleet, POSE_STAMPED)
+from dot_assign_ros.core.models import model_from_dict, ModelError
+import pytest
+import yaml
+
+#: A velocity-controlled vehicle (p' = v_cmd): what Gazebo's velocity controller flies.
+VELOCITY_MODEL = {'A': [[0.0] * 3 for _ in range(3)], 'B': [[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]],
+                  'Q': [[1e3, 0, 0], [0, 1e3, 0], [0, 0, 1e3]],
+                  'R': [[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]],
+                  'state_names': ['x', 'y', 'z'], 'input_names': ['vx', 'vy', 'vz'],
+                  'input_kind': 'velocity'}
+
+
+def _fleet(**agent):
+    agent = {'name': 'cf1', 'model': 'double_integrator', **agent}
+    return {'name': 'lab', 'control_period': 0.02, 'models': {'vel': VELOCITY_MODEL},
+            'agents': [agent, {'name': 'cf2', 'model': 'double_integrator'}],
+            'targets': [{'name': 't1', 'model': 'double_integrator',
+                         'goal': [0, 0, 1, 0, 0, 0]}]}
+
+
+def _refused(data, *parts):
+    with pytest.raises(FleetError) as err:
+        fleet_from_dict(data)
+    for part in parts:
+        assert part in str(err.value), str(err.value)
+    return str(err.value)
+
+
+def test_defaults_are_todays_interfaces():
+    fleet = fleet_from_dict({**_fleet(), 'models': {'q': 'quadcopter'},
+                             'agents': [{'name': 'cf1', 'model': 'double_integrator'},
+                                        {'name': 'cf2', 'model': 'q'}]})
+    assert [a.command_type for a in fleet.agents] == [command_types.ACCEL_STAMPED,
+                                                      command_types.WRENCH_STAMPED]
+    assert [a.min_command_rate for a in fleet.agents] == [0.0, 0.0]
+    assert fleet.frame == 'enu' and fleet.agents[0].state_publisher == ''
+    assert fleet.agents[0].measurement_noise is None     # not estimated
+    assert fleet.not_yet_wired() == []
+
+
+def test_new_fields_are_taken_and_flagged_as_not_yet_wired():
+    data = _fleet(model='vel', command_type='geometry_msgs/TwistStamped', state_type=POSE_STAMPED,
+                  min_command_rate=2, measurement_noise={'position': 0.003},
+                  state_publisher='/mocap/vrpn')
+    data['frame'] = 'ned'
+    fleet = fleet_from_dict(data)
+    cf1 = fleet.agents[0]
+    assert cf1.command_type == command_types.TWIST_STAMPED
+    assert cf1.min_command_rate == 2.0 and cf1.state_publisher == '/mocap/vrpn'
+    assert cf1.measurement_noise == (0.003, DEFAULT_MEASUREMENT_NOISE['orientation'])
+    assert cf1.process_noise == (0.5, 0.5, 0.5)        # 0.5 / ‖B[:, k]‖ with ‖B[:, k]‖ = 1
+    assert fleet.frame == 'ned'
+    wired = ' '.join(fleet.not_yet_wired())
+    for field in ('frame', 'agents[cf1].state_type', 'agents[cf1].command_type',
+                  'agents[cf1].min_command_rate', 'agents[cf1].state_publisher'):
+        assert field in wired, wired
+
+
+def test_a_fleet_wide_state_publisher_is_each_members_default():
+    fleet = fleet_from_dict({**_fleet(state_publisher='/sim'), 'state_publisher': '/mocap'})
+    assert [m.state_publisher for m in (*fleet.agents, *fleet.targets)] == \
+        ['/sim', '/mocap', '/mocap']
+
+
+def test_default_process_noise_scales_with_the_input_matrix():
+    data = {**_fleet(state_type=POSE_STAMPED), 'models': {'q': 'quadcopter'}}
+    data['agents'][1].update(model='q', state_type=POSE_STAMPED)
+    fleet = fleet_from_dict(data)
+    assert fleet.agents[0].process_noise == (0.5, 0.5, 0.5)
+    quad = fleet.models['q']
+    # thrust: 0.5 m/s² through 1/m; torque x: 0.5 rad/s² through 1/Ixx.
+    assert fleet.agents[1].process_noise[0] == pytest.approx(0.5 * 0.1)
+    assert fleet.agents[1].process_noise[1] == pytest.approx(0.5 / quad.B[9, 1])
+
+
+def test_targets_may_be_pose_only():
+    data = _fleet()
+    data['targets'][0].update(state_type='geometry_msgs/msg/PoseStamped',
+                              process_noise=[0.1, 0.2, 0.3])
+    target = fleet_from_dict(data).targets[0]
+    assert target.state_type == POSE_STAMPED and target.process_noise == (0.1, 0.2, 0.3)
+
+
+def test_the_clash_of_the_issue_names_both_fields(tmp_path):
+    """cf1's command topic is cf2's state topic: refused at load, not an RCLError later."""
+    path = tmp_path / 'fleet.yaml'
+    path.write_text(yaml.safe_dump(_fleet(command_topic='cf2/odom')))
+    with pytest.raises(FleetError) as err:
+        load_fleet(path)
+    assert 'agents[cf1].command_topic' in str(err.value)
+    assert 'agents[cf2].state_topic' in str(err.value)
+
+
+@pytest.mark.parametrize('change, first, second', [
+    (lambda f: f['agents'][0].update(state_topic='/cf2/odom'), 'agents[cf2].state_topic',
+     'agents[cf1].state_topic'),
+    (lambda f: f['agents'][1].update(command_topic='t1/goal'), 'targets[t1].goal_topic',
+     'agents[cf2].command_topic'),
+    (lambda f: f['targets'][0].update(state_topic='cf1/cmd', goal=[0, 0, 1, 0, 0, 0]),
+     'targets[t1].state_topic', 'agents[cf1].command_topic'),
+    (lambda f: f['agents'][0].update(command_topic='cf1/odom'), 'agents[cf1].command_topic',
+     'agents[cf1].state_topic'),
+])
+def test_every_topic_clash_names_both_fields(change, first, second):
+    data = _fleet()
+    data['targets'][0].pop('goal')
+    change(data)
+    _refused(data, first, second)
+
+
+def test_a_command_type_that_cannot_carry_the_inputs_names_both():
+    message = _refused(_fleet(command_type='geometry_msgs/msg/TwistStamped'),
+                       'agents[0].command_type', 'agents[0].model', 'double_integrator',
+                       'acceleration')
+    assert 'TwistStamped' in message
+    _refused(_fleet(model='vel', command_type='geometry_msgs/msg/AccelStamped'),
+             'agents[0].command_type', "'vel'", 'velocity')
+    _refused(_fleet(command_type='geometry_msgs/msg/WrenchStamped'), 'agents[0].command_type',
+             'wrench')
+    # A model with velocity inputs takes TwistStamped and the setpoint type.
+    for kind in (command_types.TWIST_STAMPED, command_types.MULTI_DOF_TRAJECTORY):
+        assert fleet_from_dict(_fleet(model='vel', command_type=kind)).agents[0].command_type \
+            == kind
+
+
+def test_a_user_models_input_kind_is_explicit_and_checked():
+    assert model_from_dict('vel', VELOCITY_MODEL).input_kind == 'velocity'
+    assert model_from_dict('di', {'base': 'double_integrator'}).input_kind == 'acceleration'
+    assert model_from_dict('x', {**VELOCITY_MODEL, 'input_kind': ''}).input_kind == 'other'
+    with pytest.raises(ModelError, match="input_kind = 'speed'"):
+        model_from_dict('bad', {**VELOCITY_MODEL, 'input_kind': 'speed'})
+
+
+@pytest.mark.parametrize('agent, parts', [
+    ({'command_type': 'px4_msgs/msg/TrajectorySetpoint'},
+     ("agents[0].command_type = 'px4_msgs/msg/TrajectorySetpoint'", 'entry-point group',
+      command_types.ENTRY_POINT_GROUP)),
+    ({'command_type': 3}, ('agents[0].command_type = 3',)),
+    ({'state_type': 'geometry_msgs/msg/PoseWithCovariance'}, ('agents[0].state_type',)),
+    ({'min_command_rate': -1}, ('agents[0].min_command_rate', '-1')),
+    ({'min_command_rate': float('nan')}, ('agents[0].min_command_rate', 'nan')),
+    ({'min_command_rate': True}, ('agents[0].min_command_rate', 'True')),
+    ({'state_type': POSE_STAMPED, 'measurement_noise': {'position': 0}},
+     ('agents[0].measurement_noise.position', '0')),
+    ({'state_type': POSE_STAMPED, 'measurement_noise': 0.01},
+     ('agents[0].measurement_noise = 0.01',)),
+    ({'state_type': POSE_STAMPED, 'measurement_noise': {'yaw': 0.01}},
+     ('agents[0].measurement_noise', 'yaw')),
+    ({'state_type': POSE_STAMPED, 'process_noise': [1, 2]},
+     ('agents[0].process_noise = [1, 2]', 'one number or 3')),
+    ({'state_type': POSE_STAMPED, 'process_noise': -0.1}, ('agents[0].process_noise[0]',)),
+    ({'measurement_noise': {'position': 0.01}},
+     ('agents[0].measurement_noise is for state_type', 'Odometry')),
+    ({'state_publisher': 'mocap node'}, ("agents[0].state_publisher = 'mocap node'",)),
+    ({'speed': 1}, ("unknown fields ['speed']",)),
+])
+def test_bad_values_name_field_and_value(agent, parts):
+    _refused(_fleet(**agent), *parts)
+
+
+def test_bad_fleet_level_values_name_field_and_value():
+    _refused({**_fleet(), 'frame': 'NED'}, "frame = 'NED'", 'enu', 'ned')
+    _refused({**_fleet(), 'state_publisher': 7}, 'state_publisher = 7')
+    data = _fleet()
+    data['targets'][0]['min_command_rate'] = 2               # targets take no commands
+    _refused(data, "targets[0] has unknown fields ['min_command_rate']")
+
+
+@pytest.mark.parametrize('agent, names', [
+    ({'command_topic': 'cf2/odom'}, ['agents[cf1].command_topic', 'agents[cf2].state_topic']),
+    ({'min_command_rate': 2}, ['agents[cf1].min_command_rate = 2.0', 'not run', 'yet']),
+])
+def test_the_assignment_node_exits_2_on_such_a_fleet(tmp_path, domain_id, monkeypatch,
+                                                     agent, names):
+    """The clash of the issue killed the node with RCLError (exit 1); now exit 2, both named."""
+    path = tmp_path / 'fleet.yaml'
+    path.write_text(yaml.safe_dump(_fleet(**agent)))
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(domain_id))
+    proc = subprocess.run([sys.executable, '-m', 'dot_assign_ros.assignment_node', '--ros-args',
+                           '-p', f'fleet:={path}', '-p', 'timing:=live'], capture_output=True,
+                          text=True, timeout=120, stdin=subprocess.DEVNULL)
+    assert proc.returncode == 2, (proc.returncode, proc.stderr)
+    assert proc.stderr.startswith('assignment_node: '), proc.stderr
+    for name in names:
+        assert name in proc.stderr, (name, proc.stderr)
