@@ -42,6 +42,7 @@ import re
 import numpy as np
 
 from . import command_types
+from .estimation import check_pose_observable
 from .lqt import check_goals, recommended_control_period
 from .models import (get_model, LinearModel, model_from_dict, ModelError,
                      WORLD_POSITION_VELOCITY)
@@ -448,6 +449,10 @@ def _members(kind: str, entries, models: dict, agent: bool, publisher: str = '')
                                                        entry.get('state_publisher',
                                                                  publisher)))
         if state_type == POSE_STAMPED:
+            try:
+                check_pose_observable(model, what=f'{where}.state_type = {POSE_STAMPED!r}')
+            except ModelError as err:
+                raise FleetError(str(err)) from None
             fields['measurement_noise'] = _measurement_noise(where,
                                                              entry.get('measurement_noise'))
             fields['process_noise'] = _process_noise(where, entry.get('process_noise'), model)

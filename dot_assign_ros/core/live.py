@@ -133,6 +133,14 @@ class Exponentials:
         """e^{A_cl τ} (d, d) of ``regulator``'s closed loop."""
         return self._get('transition', regulator, tau, lambda r, h: r.transition(h))
 
+    def cached(self, kind: str, obj, tau: float, compute):
+        """``compute(obj, τ)``, once per (``kind``, object, τ) among the recent ones.
+
+        For other exponentials of the same kind of use (the Kalman filter's process
+        noise, :mod:`~.estimation`).
+        """
+        return self._get(kind, obj, tau, compute)
+
     def _get(self, kind, obj, tau, compute):
         # Keyed by identity, with the object kept in the entry so that its id is not reused.
         key = (kind, id(obj), float(tau))
