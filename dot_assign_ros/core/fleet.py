@@ -30,18 +30,20 @@ Real vehicles (docs/VEHICLES.md): per agent ``command_type`` (:mod:`.command_typ
 (pose only, estimated by :mod:`.estimation`) with ``measurement_noise`` ``{position: m,
 orientation: rad}`` and ``process_noise`` (input-disturbance density per input, input
 units/√Hz); ``state_publisher`` (the one node whose states are taken; fleet-wide default
-at the top level); the fleet's ``frame``, ``enu`` (REP-103, default) or ``ned``.
+at the top level); the fleet's ``frame``, ``enu`` (REP-103, default) or ``ned``
+(:mod:`.frames`; the goals in the file are then NED, ``Member.goal`` holds them in ENU).
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 import math
 import re
 
 import numpy as np
 
-from . import command_types
+from . import command_types, frames
 from .estimation import check_pose_observable
 from .lqt import check_goals, recommended_control_period
 from .models import (get_model, LinearModel, model_from_dict, ModelError,
@@ -253,6 +255,8 @@ def fleet_from_dict(data) -> Fleet:
     if frame not in FRAMES:
         raise FleetError(f'frame = {frame!r} must be one of {list(FRAMES)} (enu: REP-103 '
                          'x east, y north, z up; ned: x north, y east, z down)')
+    if frame == frames.NED:
+        agents, targets = _from_ned(agents, targets, models)
     used = {m.model: models[m.model] for m in (*agents, *targets)}
     if 'control_period' in data:
         period = _seconds('control_period', data['control_period'])
@@ -382,6 +386,20 @@ def _command_type(where: str, entry: dict, model: LinearModel, model_name: str) 
                      f'{list(command_types.BUILTIN_COMMAND_TYPES)} nor registered by an '
                      f'installed package in the entry-point group '
                      f'{command_types.ENTRY_POINT_GROUP!r} {list(users)}')
+
+
+def _from_ned(agents: tuple, targets: tuple, models: dict) -> tuple:
+    """Check every model converts between NED and ENU; goals in the file are NED."""
+    for kind, members in (('agents', agents), ('targets', targets)):
+        for i, m in enumerate(members):
+            try:
+                frames.check_convertible(models[m.model])
+            except ModelError as err:
+                raise FleetError(f"frame = 'ned': {kind}[{i}].model = {m.model!r}: "
+                                 f'{err}') from None
+    targets = tuple(m if m.goal is None else dataclasses.replace(
+        m, goal=frames.states_to_enu(models[m.model], m.goal, frames.NED)) for m in targets)
+    return agents, targets
 
 
 def _check_topic_clashes(agents: tuple, targets: tuple) -> None:
