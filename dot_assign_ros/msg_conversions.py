@@ -66,6 +66,7 @@ __all__ = [
     'command_to_msg',
     'msg_to_command',
     'point_to_array',
+    'set_vector',
     'entity_index',
     'plan_to_msg',
     'msg_to_plan',
@@ -140,6 +141,11 @@ def is_message_of(msg, msg_type) -> bool:
 def _set_xyz(vector, values) -> None:
     vector.x, vector.y, vector.z = (values.tolist() if isinstance(values, np.ndarray)
                                     else map(float, values))
+
+
+def set_vector(vector, values) -> None:
+    """Set the x y z of a Vector3 or Point from 3 floats (..., a (3,) array)."""
+    _set_xyz(vector, values)
 
 
 def _finite_fields(message, axes: str, name: str) -> list:

@@ -7,6 +7,8 @@ Each rule at load: a good value is taken as given (or its default), a bad one is
 FleetError naming the field and the value (the nodes exit 2 on it).
 """
 
+import pathlib
+import re
 import subprocess
 import sys
 
@@ -131,7 +133,7 @@ def test_a_command_type_that_cannot_carry_the_inputs_names_both():
     _refused(_fleet(model='vel', command_type='geometry_msgs/msg/AccelStamped'),
              'agents[0].command_type', "'vel'", 'velocity')
     _refused(_fleet(command_type='geometry_msgs/msg/WrenchStamped'), 'agents[0].command_type',
-             'wrench')
+             'f_t,tau_x,tau_y,tau_z')
     # A model with velocity inputs takes TwistStamped and the setpoint type.
     for kind in (command_types.TWIST_STAMPED, command_types.MULTI_DOF_TRAJECTORY):
         assert fleet_from_dict(_fleet(model='vel', command_type=kind)).agents[0].command_type \
@@ -198,3 +200,13 @@ def test_the_assignment_node_exits_2_on_such_a_fleet(tmp_path, domain_id, monkey
     assert proc.stderr.startswith('assignment_node: '), proc.stderr
     for name in names:
         assert name in proc.stderr, (name, proc.stderr)
+
+
+def test_the_example_fleets_of_the_docs_load():
+    """docs/VEHICLES.md's fleet files are valid fleets (and flagged as not yet wired)."""
+    text = (pathlib.Path(__file__).parents[1] / 'docs' / 'VEHICLES.md').read_text()
+    blocks = re.findall(r'```yaml\n(.*?)```', text, re.DOTALL)
+    assert len(blocks) == 3
+    for block in blocks:
+        fleet = fleet_from_dict(yaml.safe_load(block))
+        assert fleet.not_yet_wired(), fleet.name

@@ -39,8 +39,9 @@ def normalize_type_name(name: str) -> str:
 
 
 def default_command_type(model: LinearModel) -> str:
-    """Today's command type of ``model``: AccelStamped for accelerations, else WrenchStamped."""
-    return ACCEL_STAMPED if model.input_kind == 'acceleration' else WRENCH_STAMPED
+    """Today's command type of ``model``: AccelStamped for ax ay az, else WrenchStamped."""
+    return ACCEL_STAMPED if tuple(model.input_names) == _TODAYS[ACCEL_STAMPED] \
+        else WRENCH_STAMPED
 
 
 def user_command_types() -> tuple:
@@ -52,27 +53,30 @@ def user_command_types() -> tuple:
 def carry_problem(command_type: str, model: LinearModel) -> str | None:
     """Why a built-in ``command_type`` cannot carry ``model``'s inputs exactly, or None.
 
-    * AccelStamped: inputs of kind ``acceleration``, at most 6 (``accel.linear`` 0–2,
-      ``accel.angular`` 3–5).
-    * WrenchStamped: kind ``wrench``, 4 inputs f_t, τx, τy, τz (``force.z``, ``torque``).
-    * TwistStamped: kind ``velocity``, at most 6 (``twist.linear`` 0–2, ``twist.angular`` 3–5).
+    * AccelStamped: today's accelerations ax ay az (``accel.linear``).
+    * WrenchStamped: today's f_t tau_x tau_y tau_z (``force.z``, ``torque``).
+    * TwistStamped: inputs of kind ``velocity``, at most 6 (``twist.linear`` 0–2,
+      ``twist.angular`` 3–5).
     * MultiDOFJointTrajectory: any model (a setpoint from the predicted state: every
       model has positions, and their derivatives under the held input are exact).
 
     A user type is not checked here (None): its adapter checks when it is built.
     """
-    du, kind = model.input_dim, model.input_kind
-    if command_type == MULTI_DOF_TRAJECTORY or command_type not in BUILTIN_COMMAND_TYPES:
-        return None
-    need = {ACCEL_STAMPED: ('acceleration', 6), WRENCH_STAMPED: ('wrench', 4),
-            TWIST_STAMPED: ('velocity', 6)}[command_type]
-    if kind != need[0]:
-        return (f'{command_type} carries {need[0]} inputs; model {model.name!r} has '
-                f'{kind} inputs ({",".join(model.input_names)})')
-    if command_type == WRENCH_STAMPED and du != 4:
-        return (f'{command_type} carries 4 inputs (f_t, tau_x, tau_y, tau_z); model '
-                f'{model.name!r} has {du}')
-    if du > need[1]:
-        return (f'{command_type} carries at most {need[1]} inputs; model {model.name!r} '
-                f'has {du}')
+    names = tuple(model.input_names)
+    about = f'model {model.name!r} has {model.input_kind} inputs {",".join(names)}'
+    if command_type in _TODAYS:
+        expected = _TODAYS[command_type]
+        if names != expected:
+            return f'{command_type} carries the inputs {",".join(expected)}; {about}'
+    elif command_type == TWIST_STAMPED:
+        if model.input_kind != 'velocity':
+            return (f'{command_type} carries velocity inputs (input_kind: velocity); '
+                    f'{about}')
+        if model.input_dim > 6:
+            return f'{command_type} carries at most 6 inputs; {about}'
     return None
+
+
+#: Today's command types and the input names they carry (msg_conversions.command_to_msg).
+_TODAYS = {ACCEL_STAMPED: ('ax', 'ay', 'az'),
+           WRENCH_STAMPED: ('f_t', 'tau_x', 'tau_y', 'tau_z')}

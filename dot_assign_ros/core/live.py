@@ -35,7 +35,7 @@ from .lqt import TargetRegulator, zoh_discretize
 from .models import LinearModel
 
 __all__ = ['NewestStates', 'CommandHistory', 'Exponentials', 'LiveController',
-           'propagate_agent', 'propagate_target']
+           'propagate_agent', 'propagate_target', 'closed_loop_preview']
 
 
 class NewestStates:
@@ -191,6 +191,30 @@ def propagate_target(regulator: TargetRegulator, y: np.ndarray, goal: np.ndarray
     E = (regulator.transition(t - t0) if exponentials is None
          else exponentials.transition(regulator, t - t0))
     return goal + E @ (y - goal)
+
+
+def closed_loop_preview(lqt, regulator: TargetRegulator, x: np.ndarray, y: np.ndarray,
+                        goal: np.ndarray, steps: int,
+                        exponentials: Exponentials | None = None) -> list:
+    """The digital closed loop's next ``steps`` periods from agent ``x`` and target ``y``.
+
+    Returns ``[(k h, x_k (d_a,), u_k (du,)), …]`` for k = 1 … steps (h = ``lqt.period``):
+    the agent's predicted state at k h under the policy held over each period, and the
+    command the policy gives there (what a setpoint-tracking flight stack is sent as
+    look-ahead points). ``lqt``: the pair's :class:`~.lqt.DigitalLQT`; ``goal`` (d_t,).
+    """
+    exponentials = Exponentials() if exponentials is None else exponentials
+    h = lqt.period
+    Phi, Gamma = exponentials.zoh(lqt.agent_model, h)
+    x, y, goal = (np.asarray(v, dtype=float) for v in (x, y, goal))
+    points = []
+    u = lqt.control(x[None], y[None], goal[None])[0]
+    for k in range(1, int(steps) + 1):
+        x = Phi @ x + Gamma @ u
+        y = propagate_target(regulator, y, goal, 0.0, h, exponentials)
+        u = lqt.control(x[None], y[None], goal[None])[0]
+        points.append((k * h, x, u))
+    return points
 
 
 class LiveController:
