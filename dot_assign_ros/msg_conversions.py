@@ -45,6 +45,7 @@ from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 
 from .core import kinds
+from .core.estimation import ATTITUDE_STATES
 from .core.kinds import EntityStatus, EventKind, Policy
 from .core.run import RunEvent, RunSummary
 from .core.scenario import agent_name, target_name
@@ -62,6 +63,7 @@ __all__ = [
     'odometry_to_state',
     'state_to_joint_state',
     'joint_state_to_state',
+    'pose_to_measurement',
     'command_message_type',
     'command_to_msg',
     'msg_to_command',
@@ -408,6 +410,26 @@ def joint_state_to_state(msg: JointState, model) -> np.ndarray:
             raise ConversionError(f'JointState.{field_name} has {count} values, must be '
                                   'empty: the state is all in JointState.position')
     return _states('JointState.position', msg.position, model)
+
+
+# --- poses -----------------------------------------------------------------------------
+
+def pose_to_measurement(msg, model) -> np.ndarray:
+    """What a ``geometry_msgs/PoseStamped`` measures of ``model``'s state.
+
+    The rows of :func:`~.core.estimation.pose_rows`: the position (3,) (m), then the
+    attitude angles ψ θ φ the model has (rad; the principal ZYX angles of the unit
+    quaternion, as :func:`odometry_to_state`; the filter wraps the innovations, so the
+    branch does not matter). Raises :class:`ConversionError` for non-finite fields or a
+    quaternion whose norm is not 1 within 1e-6. The header is not checked.
+    """
+    position = point_to_array(msg.pose.position, 'PoseStamped.pose.position')
+    quaternion = _quaternion_to_array(msg.pose.orientation, 'PoseStamped.pose.orientation')
+    names = tuple(model.state_names)
+    present = [k for k, name in enumerate(ATTITUDE_STATES) if name in names]
+    if not present:
+        return position
+    return np.concatenate([position, _zyx_angles(quaternion)[present]])
 
 
 # --- commands --------------------------------------------------------------------------

@@ -14,6 +14,7 @@
 import functools
 import math
 
+from dot_assign_ros import msg_conversions as conv
 from dot_assign_ros.core.estimation import (check_pose_observable, discrete_process_noise,
                                             EstimationError, pose_rows, PoseFilter)
 from dot_assign_ros.core.fleet import fleet_from_dict, FleetError, POSE_STAMPED
@@ -21,6 +22,7 @@ from dot_assign_ros.core.live import (CommandHistory, Exponentials, propagate_ag
                                       propagate_target)
 from dot_assign_ros.core.lqt import TargetRegulator
 from dot_assign_ros.core.models import get_model, model_from_dict
+from geometry_msgs.msg import PoseStamped
 import numpy as np
 import pytest
 from scipy.integrate import quad_vec
@@ -241,3 +243,21 @@ def test_a_state_no_pose_can_see_is_refused_naming_it():
     # Named psi, the pose's yaw reads it: the same model is estimable.
     data['models']['yaw_di'] = _yaw_di('psi')
     assert fleet_from_dict(data).agents[0].state_type == POSE_STAMPED
+
+
+def test_a_pose_message_gives_the_filters_rows():
+    """PoseStamped → (position, ψ θ φ): the rows the filter measures, as Odometry holds them."""
+    quad, di = get_model('quadcopter'), get_model('double_integrator')
+    x = np.array([1.0, -2, 3, 0.3, -0.2, 0.1, 0, 0, 0, 0, 0, 0])
+    msg = PoseStamped()
+    msg.pose = conv.state_to_odometry(x, quad, 1.0).pose.pose
+    z = conv.pose_to_measurement(msg, quad)
+    np.testing.assert_allclose(z, x[list(pose_rows(quad)[0])], rtol=1e-12, atol=1e-14)
+    np.testing.assert_array_equal(conv.pose_to_measurement(msg, di), x[:3])
+    msg.pose.position.y = math.nan
+    with pytest.raises(conv.ConversionError, match=r'PoseStamped\.pose\.position\.y is nan'):
+        conv.pose_to_measurement(msg, di)
+    msg.pose.position.y = 0.0
+    msg.pose.orientation.w = 2.0
+    with pytest.raises(conv.ConversionError, match='PoseStamped.pose.orientation has norm'):
+        conv.pose_to_measurement(msg, di)
