@@ -72,6 +72,7 @@ from .core.planning import PlanSide, Pricing
 from .core.run import optimal_plan, PlanLedger
 from .core.scenario import (agent_name, safe_yaml, Scenario, ScenarioError, stack_padded,
                             target_name)
+from .core.separation import trajectory_separation
 from .core.world import interval_costs
 
 __all__ = ['AnalysisError', 'BagAnalysis', 'analyze_bag', 'analyze_bags', 'comparison_table',
@@ -111,6 +112,11 @@ class BagAnalysis:
         Σ C[i, σ*(i)] of the optimal plan from the step-0 states.
     summary : RunSummary or None
         The live ``sim/summary``, None if absent.
+    min_separation : float
+        Closest approach (m) of two recorded agents over the steps they were active
+        (:func:`~.core.separation.trajectory_separation`).
+    separation_violations : int
+        Approaches closer than the scenario's ``safety_radius``.
     namespace : str
         The graph namespace the bag's topics are under ('' for the root).
     """
@@ -139,6 +145,8 @@ class BagAnalysis:
     final_assignment: dict
     message_counts: dict
     summary: object = None
+    min_separation: float = math.nan
+    separation_violations: int = 0
     namespace: str = ''
     recovered_from: str = ''
     scenario_source: str = '/sim/scenario'
@@ -167,7 +175,9 @@ class BagAnalysis:
                'switches': self.switches - s.switches,
                'plans': self.plans - s.plans,
                'captures': self.captures - len(s.captures),
-               'assignment_time': _relative(self.assignment_time, s.assignment_time)}
+               'assignment_time': _relative(self.assignment_time, s.assignment_time),
+               'min_separation': self.min_separation - s.min_separation,
+               'separation_violations': self.separation_violations - s.separation_violations}
         if live_agents.shape == self.final_costs.shape:
             out['agent_costs'] = max((_relative(a, b) for a, b in
                                       zip(self.final_costs, live_agents)), default=0.0)
@@ -192,6 +202,8 @@ class BagAnalysis:
             'capture_list': self.capture_list, 'assignment_time': self.assignment_time,
             'final_assignment': {str(k): v for k, v in self.final_assignment.items()},
             'message_counts': self.message_counts,
+            'min_separation': self.min_separation,
+            'separation_violations': self.separation_violations,
             'namespace': self.namespace,
             'live_summary': self.summary.as_dict() if self.summary is not None else {},
             'live_differences': self.live_differences(),
@@ -216,6 +228,7 @@ class _Setup:
     goals: np.ndarray | None
     source: str
     notes: list
+    safety_radius: float = 0.0
 
 
 class _Recorded:
@@ -281,7 +294,7 @@ def _setup_from_scenario(text: str) -> _Setup:
     scenario = Scenario.from_dict(safe_yaml(text, "the bag's sim/scenario"))
     return _Setup(scenario.name, scenario.models, list(scenario.agent_models),
                   list(scenario.target_models), scenario.control_period, scenario.num_steps,
-                  scenario.target_goals, '/sim/scenario', [])
+                  scenario.target_goals, '/sim/scenario', [], scenario.safety_radius)
 
 
 def _infer_setup(reader, namespace: str) -> _Setup:
@@ -575,6 +588,11 @@ def _analyze(path: Path, storage: str, setup: _Setup, rec: _Recorded) -> BagAnal
             notes.append(f'/clock spacing {spacing / 1e9!r} s differs from the control '
                          f'period {h!r} s')
     positions = sc_models[setup.agent_models[0]].position_indices
+    agent_positions = np.full((K + 1, n, 3), np.nan)
+    for i, name in enumerate(setup.agent_models):
+        steps = min(K + 1, agent_stop[i])
+        agent_positions[:steps, i] = sc_models[name].positions(agent_traj[:steps, i])
+    separation = trajectory_separation(agent_positions, setup.safety_radius, times)
     return BagAnalysis(
         path=str(path), scenario=setup.name, policy=adopted[0][1].policy, storage=storage,
         control_period=h, num_steps=K, steps_analyzed=steps_analyzed,
@@ -589,6 +607,8 @@ def _analyze(path: Path, storage: str, setup: _Setup, rec: _Recorded) -> BagAnal
         assignment_time=float(ledger.assignment_time),
         predicted_optimum=float(optimum), final_assignment=final_assignment,
         message_counts=rec.counts, summary=rec.summary, namespace=rec.namespace,
+        min_separation=separation.min_separation,
+        separation_violations=separation.violations,
         scenario_source=setup.source, notes=notes)
 
 
@@ -736,6 +756,11 @@ def comparison_table(results) -> str:
             ('captures (live)', [f'{r.captures} ({_live(r, "captures")})'
                                  for r in results]),
             ('assignment time', [f'{1e3 * r.assignment_time:.2f} ms' for r in results]),
+            ('min separation (live)', [f'{_fmt(r.min_separation, ".4g")} m '
+                                       f'({_live(r, "min_separation")})' for r in results]),
+            ('separation violations (live)',
+             [f'{r.separation_violations} ({_live(r, "separation_violations")})'
+              for r in results]),
             ('messages', [str(sum(r.message_counts.values())) for r in results])]
     n = results[0].agent_costs.shape[1]
     if all(r.agent_costs.shape[1] == n for r in results) and n <= 20:

@@ -765,6 +765,11 @@ _SUMMARY_FLOATS = ('duration', 'total_cost', 'predicted_optimum', 'remaining_cos
                    'steps_per_second', 'sim_lag_median', 'sim_lag_max',
                    'command_age_median', 'command_age_max')
 
+#: Optional in a summary (older ones lack them): key → the value a missing one reads as.
+_SUMMARY_SEPARATION = {'safety_radius': 0.0, 'min_separation': math.nan,
+                       'separation_violations': 0, 'filtered_commands': 0,
+                       'infeasible_commands': 0}
+
 
 def summary_to_msg(summary: RunSummary) -> DiagnosticArray:
     """The run's :class:`RunSummary` (``sim/summary``).
@@ -780,6 +785,7 @@ def summary_to_msg(summary: RunSummary) -> DiagnosticArray:
     values = {key: getattr(summary, key) for key in
               _SUMMARY_TEXT + _SUMMARY_INTS + _SUMMARY_FLOATS}
     values['late_commands'] = summary.late_commands
+    values.update({key: getattr(summary, key) for key in _SUMMARY_SEPARATION})
     values['captures'] = len(summary.captures)
     values['lost_agents'] = [agent_name(i) for i in summary.lost_agents]
     values['removed_agents'] = [agent_name(i) for i in summary.removed_agents]
@@ -814,6 +820,10 @@ def msg_to_summary(msg: DiagnosticArray) -> RunSummary:
     # Absent from the summaries of runs recorded before it was counted.
     fields['late_commands'] = (_int(values, 'late_commands', where)
                                if 'late_commands' in values else 0)
+    for key, default in _SUMMARY_SEPARATION.items():   # absent before separation was measured
+        if key in values:
+            fields[key] = (_int(values, key, where) if isinstance(default, int)
+                           else _float(values, key, where, allow_inf=True, allow_nan=True))
     fields['lost_agents'] = _indices(values, 'lost_agents', where, 'agent')
     fields['removed_agents'] = _indices(values, 'removed_agents', where, 'agent')
     assignment = {}

@@ -31,7 +31,7 @@ from .planning import count_switches, make_plan, Plan, PlanOptions, Pricing
 __all__ = ['time_tolerance', 'plan_holds', 'PlanLedger', 'ReplanSchedule', 'LossRule',
            'StallWatch', 'LiveRoster', 'positive_seconds_problem',
            'optimal_plan', 'predicted_optimum', 'RunEvent', 'apply_scheduled_events',
-           'RunSummary']
+           'RunSummary', 'separation_fields']
 
 
 def time_tolerance(t: float) -> float:
@@ -409,6 +409,13 @@ def apply_scheduled_events(world, removed: list) -> list:
     return events
 
 
+def separation_fields(separation) -> dict:
+    """:class:`RunSummary` fields of a :class:`~.separation.Separation`."""
+    return dict(safety_radius=separation.safety_radius,
+                min_separation=separation.min_separation,
+                separation_violations=separation.violations)
+
+
 @dataclass
 class RunSummary:
     """The result of one run, whoever ran it (reference simulator, graph, bag analysis).
@@ -452,6 +459,16 @@ class RunSummary:
     sim_lag_max: float = math.nan
     command_age_median: float = math.nan
     command_age_max: float = math.nan
+    # Separation (core.separation) over the agents active at each world step: the closest
+    # approach (m; inf with fewer than two agents, NaN in summaries from before it was
+    # measured) and the approaches closer than safety_radius (m, 0: off). With the safety
+    # filter (core.safety): the agent-steps whose command it changed, and those whose QP
+    # was infeasible (flown with the least-violation command instead).
+    safety_radius: float = 0.0
+    min_separation: float = math.nan
+    separation_violations: int = 0
+    filtered_commands: int = 0
+    infeasible_commands: int = 0
 
     @classmethod
     def of_world(cls, scenario, world, ledger, optimum: float, lost, removed, **fields):
@@ -471,7 +488,8 @@ class RunSummary:
                               if world.assigned[i] >= 0},
             agent_costs=world.cumulative_cost.tolist(),
             assignment_time=float(ledger.assignment_time),
-            plan_ids=[plan.plan_id for _, plan in ledger.adopted], **fields)
+            plan_ids=[plan.plan_id for _, plan in ledger.adopted],
+            **separation_fields(world.separation.result()), **fields)
 
     @property
     def total_over_optimum(self) -> float:

@@ -19,6 +19,11 @@ Rules, in order, at each step k (time t_k = k h):
 5. an agent within ``capture_radius`` of its assigned target's position
    captures it: both become inactive. Agents that shared that target lose it
    and force a re-plan.
+
+Separation (:class:`dot_assign_ros.core.separation.SeparationMonitor`) is observed over the
+agents active at every step k as its commands are applied (after 1.–3. and the captures
+of step k), and at the final step: the closest approach and the violations of the
+scenario's ``safety_radius``.
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ from scipy.integrate import solve_ivp
 from .kinds import EntityStatus
 from .lqt import zoh_discretize
 from .planning import PlanSide, Pricing
+from .separation import SeparationMonitor
 
 __all__ = ['World', 'WorldStatus', 'Capture', 'interval_costs']
 
@@ -130,6 +136,8 @@ class World:
         self.cumulative_cost = np.zeros(n)
         self.clamped_commands = 0          # agent-steps whose command hit an input limit
         self.captures: list = []
+        self.separation = SeparationMonitor(getattr(scenario, 'safety_radius', 0.0))
+        self._agent_model_array = np.array(self.agent_models, dtype=object)
         self._agent_zoh = {name: zoh_discretize(scenario.models[name], self.period)
                            for name in set(self.agent_models)}
         self._target_transition = {name: pricing.regulator(name).transition(self.period)
@@ -189,6 +197,21 @@ class World:
         da, dt, _ = _dims(lqt)
         return self.x[rows, :da], self.y[cols, :dt], self.goals[cols, :dt]
 
+    def agent_positions(self, agents) -> np.ndarray:
+        """Positions (k, 3) (m) of ``agents`` (k,), each in its model's position components."""
+        agents = np.asarray(agents, dtype=int)
+        positions = np.zeros((len(agents), 3))
+        names = self._agent_model_array[agents]
+        for name in set(names):
+            rows = names == name
+            positions[rows] = self.scenario.models[name].positions(self.x[agents[rows]])
+        return positions
+
+    def observe_separation(self) -> None:
+        """Feed the active agents' positions now to ``separation``."""
+        agents = self.active_agents()
+        self.separation.observe(agents, self.agent_positions(agents), self.time)
+
     def remaining_cost(self) -> float:
         """Σ cost-to-go z̃ᵀPz̃ of the assigned active agents from now on."""
         total = 0.0
@@ -227,6 +250,7 @@ class World:
 
         Returns the captures made at the new time.
         """
+        self.observe_separation()
         u = self._limited(np.asarray(u, dtype=float))
         rows = [i for i in self.active_agents() if self.assigned[i] >= 0
                 and self.target_status[self.assigned[i]] == ACTIVE]
@@ -243,7 +267,13 @@ class World:
                 self.x[rows, :d] = self.x[rows, :d] @ Phi.T + u[rows, :du] @ Gamma.T
         self._step_targets(self._target_transition)
         self.step_index += 1
-        return self.check_captures()
+        return self._captures_and_last_look()
+
+    def _captures_and_last_look(self) -> list:
+        made = self.check_captures()
+        if self.done:
+            self.observe_separation()
+        return made
 
     def _limited(self, u: np.ndarray) -> np.ndarray:
         """Commands clamped to each agent model's input limits (counted in ``clamped_commands``).
@@ -278,6 +308,7 @@ class World:
         cost as an extra state, goes through ``solve_ivp``; captures are
         checked at the period's end.
         """
+        self.observe_separation()
         groups = list(self._assigned_groups())
         free = [i for i in self.active_agents() if self.assigned[i] < 0
                 or self.target_status[self.assigned[i]] != ACTIVE]
@@ -335,7 +366,7 @@ class World:
         for idx, j in enumerate(targets):
             self.y[j, :target_dims[idx]] = s[target_at[idx]:target_at[idx + 1]]
         self.step_index += 1
-        return self.check_captures()
+        return self._captures_and_last_look()
 
     def check_captures(self) -> list:
         """Deactivate agent–target pairs within ε; release agents that shared a taken target."""

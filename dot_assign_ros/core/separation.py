@@ -1,0 +1,169 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
+"""Separation between agents: the closest approach and the violations of a safety radius.
+
+One implementation serves the world (:class:`dot_assign_ros.core.world.World`, so the
+reference simulator and ``sim_node`` in both timings), the bag analysis and the tests.
+
+* :func:`closest_pair` — the smallest distance between any two of k positions;
+* :func:`pairs_within` — the pairs closer than a radius;
+* :class:`SeparationMonitor` — fed the active agents' positions at every world step, it
+  keeps the closest approach and counts violations: a pair of agents closer than
+  ``safety_radius`` counts once per approach (entering counts, staying inside does not,
+  leaving and coming back counts again);
+* :func:`trajectory_separation` — the same over recorded trajectories.
+
+Small sets use :func:`scipy.spatial.distance.pdist`, large ones a
+:class:`scipy.spatial.cKDTree`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+from scipy.spatial import cKDTree
+from scipy.spatial.distance import pdist
+
+__all__ = ['closest_pair', 'pairs_within', 'SeparationMonitor', 'Separation',
+           'trajectory_separation', 'radius_problem', 'DENSE_LIMIT']
+
+#: Up to this many positions all k(k−1)/2 distances are computed (pdist); above, a k-d tree.
+DENSE_LIMIT = 128
+
+
+def radius_problem(name: str, value) -> str | None:
+    """Why ``value`` is no good for the radius field ``name`` (finite, ≥ 0), or None."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        return f'{name} must be a number (m), got {value!r}'
+    if not math.isfinite(value) or value < 0:
+        return f'{name} must be finite and ≥ 0 (m), got {value}'
+    return None
+
+
+def _pair_of(flat: np.ndarray, k: int) -> tuple:
+    """Rows (a, b), a < b, of condensed-distance indices ``flat`` of k points."""
+    # pdist order: (0,1), (0,2) … (0,k−1), (1,2) …; row a starts at a·k − a(a+1)/2.
+    starts = np.arange(k) * k - np.arange(k) * (np.arange(k) + 1) // 2
+    a = np.searchsorted(starts, flat, side='right') - 1
+    b = flat - starts[a] + a + 1
+    return a, b
+
+
+def closest_pair(positions: np.ndarray) -> tuple:
+    """The closest two of ``positions`` (k, 3) (m): (distance, a, b) with a < b.
+
+    (inf, -1, -1) for fewer than two positions.
+    """
+    positions = np.asarray(positions, dtype=float)
+    k = len(positions)
+    if k < 2:
+        return math.inf, -1, -1
+    if k <= DENSE_LIMIT:
+        distances = pdist(positions)
+        flat = int(np.argmin(distances))
+        a, b = _pair_of(np.array([flat]), k)
+        return float(distances[flat]), int(a[0]), int(b[0])
+    distances, neighbours = cKDTree(positions).query(positions, k=2)
+    a = int(np.argmin(distances[:, 1]))
+    b = int(neighbours[a, 1])
+    # The tree's distance may differ from the direct norm in the last bit: report the norm.
+    return float(np.linalg.norm(positions[a] - positions[b])), min(a, b), max(a, b)
+
+
+def pairs_within(positions: np.ndarray, radius: float) -> np.ndarray:
+    """Pairs (p, 2) of row indices, a < b, of ``positions`` (k, 3) closer than ``radius`` (m).
+
+    Strictly closer: a pair exactly ``radius`` apart is not within.
+    """
+    positions = np.asarray(positions, dtype=float)
+    k = len(positions)
+    if k < 2 or radius <= 0:
+        return np.zeros((0, 2), dtype=int)
+    if k <= DENSE_LIMIT:
+        flat = np.flatnonzero(pdist(positions) < radius)
+        a, b = _pair_of(flat, k)
+        return np.column_stack([a, b]).astype(int)
+    pairs = cKDTree(positions).query_pairs(radius, output_type='ndarray')
+    if len(pairs) == 0:
+        return np.zeros((0, 2), dtype=int)
+    gaps = np.linalg.norm(positions[pairs[:, 0]] - positions[pairs[:, 1]], axis=1)
+    pairs = np.sort(pairs[gaps < radius], axis=1)
+    return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))].astype(int)
+
+
+@dataclass(frozen=True)
+class Separation:
+    """What a run says about separation.
+
+    ``min_separation`` (m, inf if no two agents were ever active together) was reached by
+    agents ``closest_agents`` at ``closest_time`` (s); ``violations`` counts approaches closer
+    than ``safety_radius`` (m; 0: none counted).
+    """
+
+    min_separation: float
+    closest_agents: tuple
+    closest_time: float
+    violations: int
+    safety_radius: float
+
+
+class SeparationMonitor:
+    """The closest approach and the radius violations over a run, one world step at a time.
+
+    Parameters
+    ----------
+    safety_radius : float
+        m (≥ 0); 0 counts no violations.
+    """
+
+    def __init__(self, safety_radius: float = 0.0):
+        problem = radius_problem('safety_radius', safety_radius)
+        if problem:
+            raise ValueError(problem)
+        self.safety_radius = float(safety_radius)
+        self.min_separation = math.inf
+        self.closest_agents = (-1, -1)
+        self.closest_time = math.nan
+        self.violations = 0
+        self.inside: set = set()          # agent pairs (a, b), a < b, now closer than r
+
+    def observe(self, agents, positions: np.ndarray, time: float = math.nan) -> list:
+        """Positions (k, 3) of the active ``agents`` (k,) (indices) at one world step.
+
+        Returns the agent pairs that entered the radius at this step (each a violation).
+        """
+        agents = np.asarray(agents, dtype=int)
+        distance, a, b = closest_pair(positions)
+        if distance < self.min_separation:
+            self.min_separation = distance
+            self.closest_agents = (int(agents[a]), int(agents[b]))
+            self.closest_time = float(time)
+        if self.safety_radius <= 0:
+            return []
+        now = {(int(min(agents[p], agents[q])), int(max(agents[p], agents[q])))
+               for p, q in pairs_within(positions, self.safety_radius)}
+        entered = sorted(now - self.inside)
+        self.violations += len(entered)
+        self.inside = now
+        return entered
+
+    def result(self) -> Separation:
+        return Separation(self.min_separation, self.closest_agents, self.closest_time,
+                          self.violations, self.safety_radius)
+
+
+def trajectory_separation(positions: np.ndarray, safety_radius: float = 0.0,
+                          times=None) -> Separation:
+    """:class:`Separation` of recorded ``positions`` (K + 1, n, 3) (m).
+
+    A NaN row is an agent not active at that step (it does not count).
+    """
+    positions = np.asarray(positions, dtype=float)
+    monitor = SeparationMonitor(safety_radius)
+    for k, step in enumerate(positions):
+        agents = np.flatnonzero(np.all(np.isfinite(step), axis=1))
+        monitor.observe(agents, step[agents], math.nan if times is None else times[k])
+    return monitor.result()
