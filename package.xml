@@ -36,7 +36,8 @@
       POT (pip: pot), threadpoolctl (pip: threadpoolctl), mcap (pip: mcap; pulled in by
       mcap-ros2-support), Dask's scheduler (pip: distributed, which pulls in dask; runs
       `dot-assign study`), numba (pip: numba, the sparse assignment kernels; a python3-numba
-      key was not verified against rosdistro). They are declared in setup.py install_requires and
+      key was not verified against rosdistro), DAQP (pip: daqp, the safety filter's QP
+      solver, core/safety.py; no python3-daqp key known). They are declared in setup.py install_requires and
       requirements.txt instead; declaring an unknown key here would make `rosdep install` fail.
     Not declared either: iproute2 (the `ip` command), which only the runner's virtual hosts
       (`GraphRun(hosts=...)`) and tests/test_multihost.py use (they skip without it), and which

@@ -72,6 +72,7 @@ setup(
         'mcap-ros2-support',
         'distributed',
         'numba',
+        'daqp',
     ],
     extras_require={'test': ['pytest']},
     zip_safe=False,

@@ -21,6 +21,7 @@ import sys
 from .core.assignment import AssignmentError, PLAN_BACKENDS
 from .core.kinds import Executor, Mode, PlanBackend, Policy, RunStatus, Storage, Timing, values
 from .core.models import ModelError
+from .core.safety import DEFAULT_GAINS
 from .core.scenario import (builtin_scenario, BUILTIN_SCENARIOS, load_scenario, MAX_ENTITIES,
                             MAX_PLAN_ENTITIES, paper_swarm, ScenarioError)
 
@@ -42,6 +43,10 @@ def _add_scenario_arguments(parser):
                                                   "model's recommended rate)")
     group.add_argument('--capture-radius', type=float, help='capture radius ε, m '
                                                             '(0 disables)')
+    group.add_argument('--safety-radius', type=float,
+                       help='safety radius r, m (0: off): separation violations are counted '
+                            'against it; the reference simulator keeps it with the safety '
+                            'filter')
 
 
 def scenario_from_args(args):
@@ -55,6 +60,8 @@ def scenario_from_args(args):
         overrides['control_period'] = 1.0 / args.rate
     if args.capture_radius is not None:
         overrides['capture_radius'] = args.capture_radius
+    if args.safety_radius is not None:
+        overrides['safety_radius'] = args.safety_radius
     if args.scenario:
         scenario = load_scenario(args.scenario)
         if overrides:
@@ -117,6 +124,10 @@ def _cmd_run(args) -> int:
           + (f' in {run.namespace}' if run.namespace else '')
           + f' (logs: {run.log_dir})', file=sys.stderr if args.json else sys.stdout,
           flush=True)
+    if scenario.safety_radius > 0:
+        print(f'note: the graph counts separation violations of safety_radius = '
+              f'{scenario.safety_radius} m but has no safety filter yet (issue 22); '
+              '`dot-assign reference` flies the filtered run', file=sys.stderr, flush=True)
     # SIGTERM (a CI job cancelled, `timeout`) stops the graph as SIGINT does.
     signal.signal(signal.SIGTERM, _interrupt)
     result = run.run(timeout=args.timeout)
@@ -136,8 +147,17 @@ def _cmd_run(args) -> int:
 def _cmd_reference(args) -> int:
     from .core.simulator import simulate
     scenario = scenario_from_args(args)
-    result = simulate(scenario, args.policy, args.mode, args.backend)
+    result = simulate(scenario, args.policy, args.mode, args.backend,
+                      barrier_gains=tuple(args.barrier_gains))
     summary = result.summary().as_dict()
+    if result.safety_filter:
+        # The cost of safety: the same run with the nominal commands.
+        free = simulate(scenario, args.policy, args.mode, args.backend, safety_filter=False)
+        summary.update(unfiltered_total_cost=free.total_cost,
+                       unfiltered_min_separation=free.separation.min_separation,
+                       unfiltered_separation_violations=free.separation.violations,
+                       safety_cost_overhead=result.total_cost / free.total_cost - 1.0
+                       if free.total_cost else math.nan)
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
@@ -291,6 +311,9 @@ def main(argv=None) -> int:
     ref.add_argument('--policy', choices=values(Policy), default=Policy.DYN)
     ref.add_argument('--mode', choices=values(Mode), default=Mode.DIGITAL)
     ref.add_argument('--backend', choices=PLAN_BACKENDS, default=PlanBackend.AUTO)
+    ref.add_argument('--barrier-gains', type=float, nargs=2, metavar=('ALPHA1', 'ALPHA2'),
+                     default=list(DEFAULT_GAINS),
+                     help='safety filter barrier gains, 1/s (default: %(default)s)')
     ref.add_argument('--json', action='store_true')
 
     plan = sub.add_parser('plan', help='one plan without the graph: cost, certificate, '

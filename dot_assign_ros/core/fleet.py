@@ -19,6 +19,11 @@ topic). No initial states: the world publishes those. A fleet file::
     targets:
       - {name: t1, model: double_integrator, goal: [5, 0, 1, 0, 0, 0]}
       - {name: t2, model: double_integrator}             # goal latched on t2/goal
+    safety_radius: 0.3            # m; optional, default 0 (off): agents kept this far apart
+
+A ``safety_radius`` > 0 is refused for agent models the safety filter cannot keep apart
+(:func:`~.safety.barrier_model_problem`: the quadcopter) and when two goals given in the
+file are closer than it (naming both targets and the distance).
 
 Topic names are relative (resolved in the node's graph namespace, so namespaces and
 ``--ros-args -r`` remapping work as usual) or absolute. A scenario implies its fleet
@@ -36,7 +41,9 @@ import numpy as np
 from .lqt import check_goals, recommended_control_period
 from .models import (get_model, LinearModel, model_from_dict, ModelError,
                      WORLD_POSITION_VELOCITY)
+from .safety import barrier_model_problem
 from .scenario import MAX_ENTITIES, read_yaml_file, ScenarioError
+from .separation import closest_pair, radius_problem
 
 __all__ = ['FleetError', 'Member', 'Fleet', 'fleet_of', 'load_fleet', 'ODOMETRY',
            'JOINT_STATE', 'STATE_TYPES']
@@ -88,6 +95,7 @@ class Fleet:
     control_period: float
     replan_period: float = 0.1
     emd_exponent: float = 1.0
+    safety_radius: float = 0.0
 
     @property
     def num_agents(self) -> int:
@@ -148,7 +156,8 @@ def fleet_of(scenario) -> Fleet:
                                zip(scenario.target_names, scenario.target_models,
                                    scenario.target_goals)),
                  control_period=scenario.control_period, replan_period=scenario.replan_period,
-                 emd_exponent=scenario.emd_exponent)
+                 emd_exponent=scenario.emd_exponent,
+                 safety_radius=getattr(scenario, 'safety_radius', 0.0))
 
 
 def load_fleet(path) -> Fleet:
@@ -167,7 +176,7 @@ def fleet_from_dict(data) -> Fleet:
     if not isinstance(data, dict):
         raise FleetError(f'a fleet must be a mapping, got {type(data).__name__}')
     known = {'name', 'models', 'agents', 'targets', 'control_period', 'replan_period',
-             'emd_exponent'}
+             'emd_exponent', 'safety_radius'}
     unknown = set(map(str, data)) - known
     if unknown:
         raise FleetError(f'unknown fleet fields {sorted(unknown)}; known: {sorted(known)}')
@@ -203,8 +212,31 @@ def fleet_from_dict(data) -> Fleet:
     exponent = data.get('emd_exponent', 1)
     if isinstance(exponent, bool) or exponent not in (1, 2):
         raise FleetError(f'emd_exponent must be 1 or 2, got {exponent!r}')
+    radius = _safety_radius(data.get('safety_radius', 0.0), agents, targets, used)
     return Fleet(name=name, models=used, agents=agents, targets=targets,
-                 control_period=period, replan_period=replan, emd_exponent=float(exponent))
+                 control_period=period, replan_period=replan, emd_exponent=float(exponent),
+                 safety_radius=radius)
+
+
+def _safety_radius(value, agents, targets, models) -> float:
+    """The fleet's ``safety_radius`` (m), refused as the module docstring says."""
+    problem = radius_problem('safety_radius', value)
+    if problem:
+        raise FleetError(problem)
+    radius = float(value)
+    if radius == 0:
+        return radius
+    for m in agents:
+        problem = barrier_model_problem(models[m.model])
+        if problem:
+            raise FleetError(f'safety_radius = {radius} m: agent {m.name}: {problem}')
+    placed = [t for t in targets if t.goal is not None]
+    distance, a, b = closest_pair(np.array([models[t.model].positions(t.goal) for t in placed])
+                                  if placed else np.zeros((0, 3)))
+    if distance < radius:
+        raise FleetError(f'targets {placed[a].name} and {placed[b].name}: their goals are '
+                         f'{distance:.6g} m apart, closer than safety_radius = {radius} m')
+    return radius
 
 
 def _default_channel(model: LinearModel):

@@ -22,12 +22,14 @@ import yaml
 
 from .lqt import check_goals, ContinuousLQT, recommended_control_period, TrackingError
 from .models import get_model, LinearModel, model_from_dict, model_to_dict, ModelError
+from .safety import barrier_model_problem
+from .separation import closest_pair
 
 __all__ = ['ScenarioError', 'Scenario', 'Event', 'EVENT_TYPES', 'MAX_ENTITIES',
            'MAX_PLAN_ENTITIES', 'MAX_FILE_BYTES', 'MAX_YAML_DEPTH', 'safe_yaml', 'read_yaml_file',
            'paper_double_integrator', 'paper_quadcopter', 'builtin_scenario', 'paper_swarm',
            'BUILTIN_SCENARIOS', 'load_scenario', 'agent_name', 'target_name', 'own_states',
-           'mixed_swarm', 'stack_padded']
+           'mixed_swarm', 'stack_padded', 'lab_arena', 'LAB_ARENA', 'spread_points']
 
 #: Largest swarm a scenario may hold (agents + targets); the graph runs one
 #: controller node per agent, so this bounds processes' memory and discovery.
@@ -141,6 +143,13 @@ class Scenario:
     seed : int or None
         Seed the states were drawn with (informational).
     events : list of Event
+    safety_radius : float
+        r (m): no two agents should come closer (0, the default: off). Separation
+        violations are counted against it, and the safety filter
+        (:mod:`dot_assign_ros.core.safety`) keeps it. A scenario whose agents start closer
+        than r, or whose targets' goals are closer than r (agents sitting on them would
+        be), is refused, naming the pair and the distance; so is r > 0 with an agent
+        model the filter cannot keep apart (relative degree ≠ 2, e.g. the quadcopter).
     """
 
     name: str
@@ -157,6 +166,7 @@ class Scenario:
     emd_exponent: float = 1.0
     seed: int | None = None
     events: list = field(default_factory=list)
+    safety_radius: float = 0.0
 
     def __post_init__(self):
         self.validate()
@@ -228,6 +238,9 @@ class Scenario:
         self.duration = _number('duration', self.duration, positive=True)
         self.control_period = _number('control_period', self.control_period, positive=True)
         self.capture_radius = _number('capture_radius', self.capture_radius, nonnegative=True)
+        self.safety_radius = _number('safety_radius', self.safety_radius, nonnegative=True)
+        if self.safety_radius > 0:
+            self._check_separable()
         self.replan_period = _number('replan_period', self.replan_period, positive=True)
         if self.seed is not None and (isinstance(self.seed, bool)
                                       or not isinstance(self.seed, (int, np.integer))
@@ -246,6 +259,23 @@ class Scenario:
         for i, event in enumerate(self.events):
             events.append(self._event(i, event, n, m))
         self.events = sorted(events, key=lambda e: e.time)
+
+    def _check_separable(self):
+        """Refuse a safety radius no run could keep: models, starts, goals (see the class)."""
+        for name in dict.fromkeys(self.agent_models):
+            problem = barrier_model_problem(self.models[name])
+            if problem:
+                raise ScenarioError(f'safety_radius = {self.safety_radius} m: {problem}')
+        for field_name, states, names, label in (
+                ('agent_states', self.agent_states, self.agent_models, agent_name),
+                ('target_goals', self.target_goals, self.target_models, target_name)):
+            positions = np.array([self.models[name].positions(row)
+                                  for row, name in zip(states, names)])
+            distance, a, b = closest_pair(positions)
+            if distance < self.safety_radius:
+                raise ScenarioError(
+                    f'{field_name}: {label(a)} and {label(b)} are {distance:.6g} m apart, '
+                    f'closer than safety_radius = {self.safety_radius} m')
 
     def _width(self, names) -> int:
         """Columns of one side's state arrays: the largest state dimension among ``names``."""
@@ -350,6 +380,7 @@ class Scenario:
             'emd_exponent': self.emd_exponent,
             'seed': self.seed,
             'events': [e.to_dict() for e in self.events],
+            'safety_radius': self.safety_radius,
         }
 
     def _rows_out(self, array: np.ndarray, names) -> list:
@@ -362,7 +393,8 @@ class Scenario:
             raise ScenarioError(f'a scenario must be a mapping, got {type(data).__name__}')
         known = {'name', 'models', 'agent_models', 'target_models', 'agent_states',
                  'target_states', 'target_goals', 'duration', 'control_period',
-                 'capture_radius', 'replan_period', 'emd_exponent', 'seed', 'events'}
+                 'capture_radius', 'replan_period', 'emd_exponent', 'seed', 'events',
+                 'safety_radius'}
         unknown = set(data) - known
         if unknown:
             raise ScenarioError(f'unknown scenario fields {sorted(unknown)}')
@@ -630,10 +662,62 @@ def mixed_swarm(num_agents: int = 6, num_targets: int | None = None, seed: int =
     return Scenario(**fields)
 
 
+def spread_points(rng, count: int, low, high, min_gap: float, tries: int = 2000) -> np.ndarray:
+    """``count`` points (count, 3) uniform in the box [low, high] (m), each ≥ ``min_gap`` apart.
+
+    Drawn one at a time, a draw closer than ``min_gap`` to those kept is drawn again;
+    ScenarioError if ``tries`` draws in a row fail (the box is too full).
+    """
+    low, high = np.asarray(low, dtype=float), np.asarray(high, dtype=float)
+    points = np.zeros((count, 3))
+    for k in range(count):
+        for _ in range(tries):
+            point = rng.uniform(low, high)
+            if k == 0 or np.min(np.linalg.norm(points[:k] - point, axis=1)) >= min_gap:
+                points[k] = point
+                break
+        else:
+            raise ScenarioError(f'cannot place {count} points {min_gap} m apart in the box '
+                                f'{low.tolist()}..{high.tolist()} m (placed {k})')
+    return points
+
+
+#: The lab arena (m): a Crazyflie-sized flight room.
+LAB_ARENA = (4.0, 4.0, 2.0)
+
+
+def lab_arena(num_agents: int = 10, num_targets: int | None = None, seed: int = 0,
+              arena=LAB_ARENA, start_gap: float = 0.5, goal_gap: float = 0.8,
+              **overrides) -> Scenario:
+    """Double integrators at rest in a lab arena tracking targets that fly to their goals.
+
+    Agents and targets start at rest, uniform in the box [0, arena] (m); agents' starts are
+    each ≥ ``start_gap`` apart, the targets' goals ≥ ``goal_gap`` apart, so every agent can
+    sit on its target with a safety radius below ``goal_gap`` kept. 4 s at 50 Hz, no
+    capture.
+    """
+    m = num_agents if num_targets is None else num_targets
+    rng = np.random.default_rng(seed)
+    starts = spread_points(rng, num_agents, np.zeros(3), arena, start_gap)
+    goals = spread_points(rng, m, np.zeros(3), arena, goal_gap)
+    target_starts = rng.uniform(np.zeros(3), arena, (m, 3))
+    model = get_model('double_integrator')
+    goal_states = np.hstack([goals, np.zeros((m, 3))])
+    fields = dict(name=f'lab_di_{num_agents}v{m}', models={model.name: model},
+                  agent_models=[model.name] * num_agents, target_models=[model.name] * m,
+                  agent_states=np.hstack([starts, np.zeros((num_agents, 3))]),
+                  target_states=np.hstack([target_starts, np.zeros((m, 3))]),
+                  target_goals=goal_states,
+                  duration=4.0, control_period=recommended_control_period(model), seed=seed)
+    fields.update(overrides)
+    return Scenario(**fields)
+
+
 BUILTIN_SCENARIOS = {
     'double_integrator': paper_double_integrator,
     'quadcopter': paper_quadcopter,
     'mixed': mixed_swarm,
+    'lab': lab_arena,
 }
 
 

@@ -8,6 +8,10 @@
 ``digital`` mode controllers act at the control period with zero-order hold
 and the world steps exactly (what the node graph does); in ``continuous``
 mode the continuous LQT policy is integrated with RK45 (the paper's setting).
+
+With a scenario ``safety_radius`` > 0 (digital mode) every active agent's LQT command goes
+through the safety filter (:func:`dot_assign_ros.core.safety.filter_commands`) before the
+world holds it: the world integrates, and accounts the exact cost of, the filtered input.
 """
 
 from __future__ import annotations
@@ -20,7 +24,9 @@ import numpy as np
 from .kinds import EventKind, Mode, Policy, values
 from .planning import make_plan, PlanOptions, Pricing
 from .run import (apply_scheduled_events, optimal_plan, PlanLedger, ReplanSchedule, RunEvent,
-                  RunSummary)
+                  RunSummary, separation_fields)
+from .safety import BarrierModel, DEFAULT_GAINS, filter_commands, SafetySettings
+from .separation import Separation
 from .world import World
 
 __all__ = ['RunResult', 'simulate']
@@ -51,6 +57,12 @@ class RunResult:
     captures : list of Capture
     assignment_time : float
         Wall time (s) of all planning (cost matrices and solves).
+    separation : Separation
+        Closest approach and safety-radius violations over the run.
+    safety_filter : bool
+        Whether the safety filter acted; ``filtered_commands`` and ``infeasible_commands``
+        count the agent-steps it changed by its QP and those whose QP was infeasible
+        (flown with the least-violation command).
     """
 
     scenario_name: str
@@ -70,6 +82,10 @@ class RunResult:
     assignment_time: float
     wall_time: float
     final_assignment: dict = field(default_factory=dict)
+    separation: Separation = None
+    safety_filter: bool = False
+    filtered_commands: int = 0
+    infeasible_commands: int = 0
 
     def summary(self) -> RunSummary:
         """The run's :class:`RunSummary` (the schema the graph and the analysis report)."""
@@ -86,11 +102,16 @@ class RunResult:
             removed_agents=list(self.removed_agents),
             final_assignment=dict(self.final_assignment),
             agent_costs=self.cumulative_cost[-1].tolist(),
-            assignment_time=self.assignment_time, wall_time=self.wall_time)
+            assignment_time=self.assignment_time, wall_time=self.wall_time,
+            filtered_commands=self.filtered_commands,
+            infeasible_commands=self.infeasible_commands,
+            **separation_fields(self.separation))
 
 
 def simulate(scenario, policy: str = 'dyn', mode: str = 'digital', backend: str = 'auto',
-             pricing: Pricing | None = None) -> RunResult:
+             pricing: Pricing | None = None, safety_filter: bool = True,
+             barrier_gains: tuple = DEFAULT_GAINS,
+             sensing_radius: float | None = None) -> RunResult:
     """Run ``scenario`` to its end under ``policy`` in ``mode``.
 
     Parameters
@@ -102,11 +123,29 @@ def simulate(scenario, policy: str = 'dyn', mode: str = 'digital', backend: str 
         Assignment solver (auto: the certified sparse solver for large swarms).
     pricing : Pricing, optional
         Reuse designs across runs of the same models and mode.
+    safety_filter : bool
+        Filter the commands when the scenario has a ``safety_radius`` > 0 (False: fly
+        the nominal commands and only measure separation).
+    barrier_gains : (float, float)
+        α₁, α₂ (1/s) of the barrier (:class:`~.safety.SafetySettings`).
+    sensing_radius : float, optional
+        m; default :class:`~.safety.SafetySettings`'.
     """
     if policy not in values(Policy):
         raise ValueError(f'policy must be one of {values(Policy)}, got {policy!r}')
     if mode not in values(Mode):
         raise ValueError(f'mode must be one of {values(Mode)}, got {mode!r}')
+    safety = None
+    if safety_filter and scenario.safety_radius > 0:
+        if mode != Mode.DIGITAL:
+            raise ValueError('the safety filter changes held commands: it needs mode '
+                             f"'digital', got {mode!r} (or safety_radius 0)")
+        safety = SafetySettings(scenario.safety_radius, *barrier_gains,
+                                sensing_radius=sensing_radius)
+        barriers = {name: BarrierModel.of(scenario.models[name])
+                    for name in set(scenario.agent_models)}
+        barrier_of = [barriers[name] for name in scenario.agent_models]
+    filtered = infeasible = 0
     wall_start = time.perf_counter()
     if pricing is None:
         pricing = Pricing(scenario.models, mode, scenario.control_period)
@@ -147,7 +186,13 @@ def simulate(scenario, policy: str = 'dyn', mode: str = 'digital', backend: str 
             world.set_assignment(ledger.assignment(world.agent_status))
             plans.append(plan)
         if mode == Mode.DIGITAL:
-            world.step(world.policy_inputs())
+            u = world.policy_inputs()
+            if safety is not None:
+                result = filter_commands(barrier_of, world.x, u, world.active_agents(), safety)
+                u = result.commands
+                filtered += result.filtered
+                infeasible += result.infeasible
+            world.step(u)
         else:
             world.advance_continuous()
     return RunResult(
@@ -159,4 +204,6 @@ def simulate(scenario, policy: str = 'dyn', mode: str = 'digital', backend: str 
         removed_agents=removed, assignment_time=ledger.assignment_time,
         wall_time=time.perf_counter() - wall_start,
         final_assignment={int(i): int(world.assigned[i]) for i in world.active_agents()
-                          if world.assigned[i] >= 0})
+                          if world.assigned[i] >= 0},
+        separation=world.separation.result(), safety_filter=safety is not None,
+        filtered_commands=filtered, infeasible_commands=infeasible)
