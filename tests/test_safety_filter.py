@@ -9,7 +9,8 @@ import itertools
 from dot_assign_ros.core.models import double_integrator, model_from_dict
 from dot_assign_ros.core.safety import (barrier_constraints, BarrierModel, filter_commands,
                                         FILTERED, Neighbours, QP_TOLERANCE, RELAXED,
-                                        safe_command, SafetyError, SafetySettings, UNTOUCHED)
+                                        safe_command, SafetyError, SafetySettings,
+                                        sound_sensing_radius, UNTOUCHED)
 from dot_assign_ros.core.scenario import lab_arena, paper_double_integrator, Scenario
 from dot_assign_ros.core.simulator import simulate
 import numpy as np
@@ -187,12 +188,37 @@ def test_the_swarm_filter_is_the_per_agent_filter_of_each_agent():
     assert swarm.statuses[4] == UNTOUCHED and np.array_equal(swarm.commands[4], nominal[4])
     for i in active:
         others = [j for j in active if j != i
-                  and np.linalg.norm(states[j, :3] - states[i, :3]) < settings.sensing_radius]
+                  and np.linalg.norm(states[j, :3] - states[i, :3]) < swarm.sensing_radius]
         order = [j for j in others if j > i] + [j for j in others if j < i]
         nb = Neighbours(states[order, :3], states[order, 3:], np.zeros((len(order), 3)))
         alone = safe_command(DI, states[i], nominal[i], nb, settings)
         assert alone.status == swarm.statuses[i], i
         assert np.array_equal(alone.command, swarm.commands[i]), i
+
+
+def test_no_half_beyond_the_sound_sensing_radius_is_violated():
+    """Pairs beyond sound_sensing_radius: every half holds, whatever the bounded command."""
+    settings = SafetySettings(RADIUS)
+    rng = np.random.default_rng(8)
+    speed, command = 6.0, 150.0
+    reach = sound_sensing_radius(settings, 2 * speed, command)
+    assert reach > settings.sensing_radius
+    worst = -np.inf
+    for _ in range(4000):
+        unit = rng.normal(size=(3, 3))
+        unit /= np.linalg.norm(unit, axis=1)[:, None]
+        dp = unit[0] * reach * rng.uniform(1.0, 1.05)
+        dv = (unit[1] - unit[2]) * speed * rng.uniform(0, 1, 1)   # each agent ≤ speed
+        row, bound = barrier_constraints(dp[None], dv[None], np.zeros((1, 3)), np.eye(3),
+                                         settings)
+        u = -command * dp / np.linalg.norm(dp)                   # straight at the other
+        worst = max(worst, float(bound[0] - row[0] @ u))
+    assert worst <= 0
+    # Just inside, the head-on worst case is violated: the radius is not loose by much.
+    dp = np.array([reach * 0.97, 0, 0])
+    row, bound = barrier_constraints(dp[None], np.array([[-2 * speed, 0, 0]]),
+                                     np.zeros((1, 3)), np.eye(3), settings)
+    assert bound[0] > row[0] @ np.array([-command, 0, 0])
 
 
 def test_both_halves_add_up_to_the_pairwise_barrier():

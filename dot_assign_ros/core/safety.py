@@ -63,7 +63,8 @@ from .separation import pairs_within, radius_problem
 __all__ = ['SafetyError', 'SafetySettings', 'BarrierModel', 'barrier_model_problem',
            'Neighbours', 'SafeCommand', 'UNTOUCHED', 'FILTERED', 'RELAXED',
            'relative_degrees', 'barrier_constraints', 'solve_barrier_qp', 'safe_command',
-           'filter_commands', 'SwarmFilterResult', 'DEFAULT_GAINS', 'QP_TOLERANCE']
+           'sound_sensing_radius', 'filter_commands', 'SwarmFilterResult', 'DEFAULT_GAINS',
+           'QP_TOLERANCE']
 
 UNTOUCHED, FILTERED, RELAXED = 'untouched', 'filtered', 'relaxed'
 
@@ -315,10 +316,15 @@ def safe_command(model: BarrierModel, state: np.ndarray, nominal: np.ndarray,
 
 @dataclass
 class SwarmFilterResult:
-    """Filtered commands (n, du) and, per agent, UNTOUCHED / FILTERED / RELAXED."""
+    """One tick of the swarm's filter.
+
+    Filtered ``commands`` (n, du); per agent ``statuses`` UNTOUCHED / FILTERED / RELAXED; the
+    ``sensing_radius`` (m) within which agents were neighbours (nan with < 2 active).
+    """
 
     commands: np.ndarray
     statuses: list
+    sensing_radius: float = math.nan
 
     @property
     def filtered(self) -> int:
@@ -327,6 +333,23 @@ class SwarmFilterResult:
     @property
     def infeasible(self) -> int:
         return sum(s == RELAXED for s in self.statuses)
+
+
+def sound_sensing_radius(settings: SafetySettings, closing_speed: float, command: float,
+                         drift: float = 0.0) -> float:
+    """The distance (m) beyond which no agent's half can be violated.
+
+    For a pair at distance D closing at most at ``closing_speed`` (m/s) whose agents command
+    at most ``command`` and drift at most ``drift`` (m/s²): c ≤ −2s² + 2(α₁+α₂)Ds + 4Dd −
+    α₁α₂(D² − r²), and agent i's half holds for any such command once c + 4D·command ≤ 0,
+    i.e. for every D beyond the larger root of
+    α₁α₂D² − (2(α₁+α₂)s + 4(command + drift))D + 2s² − α₁α₂r² = 0.
+    """
+    a1, a2, r, s = settings.alpha1, settings.alpha2, settings.radius, closing_speed
+    a = a1 * a2
+    b = 2.0 * (a1 + a2) * s + 4.0 * (command + drift)
+    c = 2.0 * s * s - a * r * r
+    return float((b + math.sqrt(b * b - 4.0 * a * c)) / (2.0 * a))
 
 
 def filter_commands(models: list, states: np.ndarray, nominal: np.ndarray, agents,
@@ -345,35 +368,46 @@ def filter_commands(models: list, states: np.ndarray, nominal: np.ndarray, agent
     settings : SafetySettings
 
     Each agent's result is exactly what :func:`safe_command` gives it with the active agents
-    within ``sensing_radius`` as its neighbours.
+    within ``sensing_radius`` as its neighbours — widened, where this tick's speeds and
+    commands need it, to :func:`sound_sensing_radius`, beyond which no half can be violated
+    (so no pair is missed).
     """
     agents = np.asarray(agents, dtype=int)
     commands = np.array(nominal, dtype=float, copy=True)
     statuses = [UNTOUCHED] * len(commands)
     if len(agents) < 2:
         return SwarmFilterResult(commands, statuses)
+    # Each model class once: its agents' kinematics, its padded M and limits.
+    distinct = {}
+    kind = np.array([distinct.setdefault(models[i].name, len(distinct)) for i in agents])
+    classes = [None] * len(distinct)
+    for a, c in zip(agents, kind):
+        classes[c] = classes[c] or models[a]
+    du_max = commands.shape[1]
+    M_of = np.zeros((len(classes), 3, du_max))
+    limits_of = np.full((len(classes), du_max), np.inf)
     kin = np.zeros((3, len(agents), 3))
-    for name in {models[i].name for i in agents}:
-        sel = np.array([models[i].name == name for i in agents])
-        model = models[agents[sel][0]]
-        d = model.P.shape[1]
-        kin[:, sel] = model.kinematics(states[agents[sel], :d])
+    for c, model in enumerate(classes):
+        sel = kind == c
+        kin[:, sel] = model.kinematics(states[agents[sel], :model.P.shape[1]])
+        M_of[c, :, :model.input_dim] = model.M
+        limits_of[c, :model.input_dim] = model.limits
     positions, velocities, drifts = kin
-    pairs = pairs_within(positions, settings.sensing_radius)
+    reach = sound_sensing_radius(
+        settings, 2.0 * float(np.sqrt(_dot3(velocities, velocities)).max()),
+        float(np.linalg.norm(commands[agents], axis=1).max()),
+        float(np.sqrt(_dot3(drifts, drifts)).max()))
+    sensing = max(settings.sensing_radius, reach)
+    pairs = pairs_within(positions, sensing)
     if len(pairs) == 0:
-        return SwarmFilterResult(commands, statuses)
+        return SwarmFilterResult(commands, statuses, sensing)
     # Directed halves: pair (a, b) gives a its row and b its own.
     owner = np.concatenate([pairs[:, 0], pairs[:, 1]])
     other = np.concatenate([pairs[:, 1], pairs[:, 0]])
     order = np.argsort(owner, kind='stable')
     owner, other = owner[order], other[order]
     dp, dv, dd = (q[owner] - q[other] for q in (positions, velocities, drifts))
-    du_max = commands.shape[1]
-    M = np.zeros((len(owner), 3, du_max))
-    limits = np.full((len(owner), du_max), np.inf)
-    for k, i in enumerate(agents[owner]):
-        M[k, :, :models[i].input_dim] = models[i].M
-        limits[k, :models[i].input_dim] = models[i].limits
+    M, limits = M_of[kind[owner]], limits_of[kind[owner]]
     rows, bounds = barrier_constraints(dp, dv, dd, M, settings)
     applied = np.clip(commands[agents[owner]], -limits, limits)
     violated = _row_products(rows, applied) < bounds
@@ -387,4 +421,4 @@ def filter_commands(models: list, states: np.ndarray, nominal: np.ndarray, agent
         result = _resolve(model, commands[i, :du], rows[span, :du], bounds[span])
         commands[i, :du] = result.command
         statuses[i] = result.status
-    return SwarmFilterResult(commands, statuses)
+    return SwarmFilterResult(commands, statuses, sensing)
