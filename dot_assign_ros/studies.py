@@ -952,7 +952,36 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--no-figures', action='store_true',
                         help='write results.csv, timings.csv and summary.json only')
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
+    safety = parser.add_argument_group(
+        'safety study', 'with --safety, the lab-arena safety study instead '
+        '(dot_assign_ros.safety_study): --sizes, --realizations (seeds), --seed, --workers '
+        '(default 1) and --out apply')
+    safety.add_argument('--safety', action='store_true',
+                        help='run the safety study: n double integrators in 4 × 4 × 2 m, dyn '
+                             'and emd, without and with the safety filter')
+    safety.add_argument('--safety-radius', type=float, default=0.3,
+                        help='r, m (default: %(default)s)')
+    safety.add_argument('--barrier-gains', type=float, nargs=2, default=[40.0, 40.0],
+                        metavar=('ALPHA1', 'ALPHA2'), help='1/s (default: %(default)s)')
     return parser
+
+
+def _safety_main(parser, args) -> int:
+    from .core.safety import SafetyError
+    from .safety_study import format_safety_table, run_safety_study
+    try:
+        summary = run_safety_study(sizes=args.sizes, seeds=args.realizations,
+                                   radius=args.safety_radius, gains=args.barrier_gains,
+                                   workers=args.workers or 1, out_dir=args.out,
+                                   base_seed=args.seed)
+    except (ValueError, SafetyError, ScenarioError) as err:
+        print(f'{parser.prog}: error: {err}', file=sys.stderr)
+        return 2
+    print(format_safety_table(summary))
+    print(f'\nr = {args.safety_radius} m, gains {args.barrier_gains}, '
+          f'{summary["wall_time_s"]:.1f} s; wrote {args.out}/safety_results.csv and '
+          'safety_summary.json')
+    return 0
 
 
 def main(argv=None) -> int:
@@ -962,6 +991,8 @@ def main(argv=None) -> int:
         grid = parse_grid(args.grid)
     except ValueError as err:
         parser.error(str(err))
+    if args.safety:
+        return _safety_main(parser, args)
     import dask
     scheduler = args.scheduler or dask.config.get('scheduler-address', None)
     try:
