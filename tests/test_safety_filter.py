@@ -187,10 +187,8 @@ def test_the_swarm_filter_is_the_per_agent_filter_of_each_agent():
     assert swarm.filtered > 0
     assert swarm.statuses[4] == UNTOUCHED and np.array_equal(swarm.commands[4], nominal[4])
     for i in active:
-        others = [j for j in active if j != i
-                  and np.linalg.norm(states[j, :3] - states[i, :3]) < swarm.sensing_radius]
-        order = [j for j in others if j > i] + [j for j in others if j < i]
-        nb = Neighbours(states[order, :3], states[order, 3:], np.zeros((len(order), 3)))
+        others = [j for j in active if j != i]
+        nb = Neighbours(states[others, :3], states[others, 3:], np.zeros((len(others), 3)))
         alone = safe_command(DI, states[i], nominal[i], nb, settings)
         assert alone.status == swarm.statuses[i], i
         assert np.array_equal(alone.command, swarm.commands[i]), i
@@ -219,6 +217,20 @@ def test_no_half_beyond_the_sound_sensing_radius_is_violated():
     row, bound = barrier_constraints(dp[None], np.array([[-2 * speed, 0, 0]]),
                                      np.zeros((1, 3)), np.eye(3), settings)
     assert bound[0] > row[0] @ np.array([-command, 0, 0])
+
+
+def test_a_fast_neighbour_beyond_the_sensing_radius_is_still_a_neighbour():
+    """Closing at 20 m/s from 1.5 m: past the 1 m sensing radius, inside the sound reach."""
+    settings = SafetySettings(RADIUS)
+    own = np.array([0.0, 0, 1, 10, 0, 0])
+    others = Neighbours(np.array([[1.5, 0, 1]]), np.array([[-10.0, 0, 0]]), np.zeros((1, 3)))
+    assert settings.sensing_radius == 1.0
+    result = safe_command(DI, own, np.zeros(3), others, settings)
+    assert result.status == FILTERED
+    rows, bounds = barrier_constraints(np.array([[-1.5, 0, 0]]), np.array([[20.0, 0, 0]]),
+                                       np.zeros((1, 3)), np.eye(3), settings)
+    assert rows[0] @ result.command >= bounds[0] - QP_TOLERANCE * abs(bounds[0])
+    assert rows[0] @ np.zeros(3) < bounds[0]
 
 
 def test_both_halves_add_up_to_the_pairwise_barrier():

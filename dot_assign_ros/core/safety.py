@@ -192,7 +192,7 @@ class BarrierModel:
 
 @dataclass(frozen=True)
 class Neighbours:
-    """The agents near one agent: positions, velocities and drifts D x, each (k, 3)."""
+    """Other agents as one agent sees them: positions, velocities and drifts D x, each (k, 3)."""
 
     positions: np.ndarray
     velocities: np.ndarray
@@ -293,9 +293,45 @@ def least_violation(nominal, rows, bounds, limits, weight: float = 1e-6) -> np.n
     return np.asarray(x[:du], dtype=float)
 
 
+def _reach(settings: SafetySettings, speed_bound: float, command: float,
+           drift_bound: float) -> float:
+    """An agent's neighbour radius (m): the sensing radius, or wider where the tick needs it."""
+    reach = np.maximum(settings.sensing_radius,
+                       sound_sensing_radius(settings, speed_bound, command, drift_bound))
+    return float(reach) if np.ndim(reach) == 0 else reach
+
+
+def _sizes(u: np.ndarray) -> np.ndarray:
+    """Row-wise ‖u‖ (k,) of u (k, du), summed in one fixed order."""
+    return np.sqrt(_row_products(u, u))
+
+
+def _agent_command(model, nominal, dp, dv, dd, distances, settings, speed_bound,
+                   drift_bound) -> tuple:
+    """One agent's rule over the others (rows of dp, dv, dd, distances): (SafeCommand, reach).
+
+    Neighbours are the others within the reach of the command's size; a QP answer larger
+    than that widens the reach and, if that brings new neighbours, solves again.
+    """
+    command = float(_sizes(np.clip(nominal, -model.limits, model.limits)[None])[0])
+    near, result = np.zeros(len(distances), dtype=bool), None
+    while True:
+        reach = _reach(settings, speed_bound, command, drift_bound)
+        wider = distances < reach
+        if result is not None and np.array_equal(wider, near):
+            return result, reach
+        near = wider
+        rows, bounds = barrier_constraints(dp[near], dv[near], dd[near], model.M, settings)
+        result = _resolve(model, nominal, rows, bounds)
+        size = float(_sizes(np.clip(result.command, -model.limits, model.limits)[None])[0])
+        if size <= command or result.status == UNTOUCHED:
+            return result, reach
+        command = size
+
+
 def safe_command(model: BarrierModel, state: np.ndarray, nominal: np.ndarray,
-                 neighbours: Neighbours, settings: SafetySettings) -> SafeCommand:
-    """One agent's filtered command from its own state and its neighbours' kinematics.
+                 others: Neighbours, settings: SafetySettings) -> SafeCommand:
+    """One agent's filtered command from its own state and the other agents' kinematics.
 
     Parameters
     ----------
@@ -304,14 +340,27 @@ def safe_command(model: BarrierModel, state: np.ndarray, nominal: np.ndarray,
     state : array (d,)
     nominal : array (du,)
         Its LQT command.
-    neighbours : Neighbours
-        The other agents closer than ``settings.sensing_radius`` (k may be 0).
+    others : Neighbours
+        Every other active agent (k may be 0). The agent's neighbours among them are those
+        closer than its reach: ``settings.sensing_radius``, widened to
+        :func:`sound_sensing_radius` for a closing speed of its own speed plus the fastest
+        agent's (itself included), its command's size and drifts bounded likewise, so that
+        no half beyond it can be violated by a command of that size.
     settings : SafetySettings
     """
     p, v, a = (row[0] for row in model.kinematics(np.asarray(state)[None, :]))
-    rows, bounds = barrier_constraints(p - neighbours.positions, v - neighbours.velocities,
-                                       a - neighbours.drifts, model.M, settings)
-    return _resolve(model, np.asarray(nominal, dtype=float), rows, bounds)
+    nominal = np.asarray(nominal, dtype=float)
+    if len(others.positions) == 0:
+        return SafeCommand(nominal, UNTOUCHED)
+    dp, dv, dd = p - others.positions, v - others.velocities, a - others.drifts
+    speeds = np.sqrt(_dot3(others.velocities, others.velocities))
+    drifts = np.sqrt(_dot3(others.drifts, others.drifts))
+    own_speed = float(np.sqrt(_dot3(v[None], v[None]))[0])
+    own_drift = float(np.sqrt(_dot3(a[None], a[None]))[0])
+    result, _ = _agent_command(model, nominal, dp, dv, dd, np.sqrt(_dot3(dp, dp)), settings,
+                               own_speed + max(own_speed, float(speeds.max())),
+                               own_drift + max(own_drift, float(drifts.max())))
+    return result
 
 
 @dataclass
@@ -335,21 +384,21 @@ class SwarmFilterResult:
         return sum(s == RELAXED for s in self.statuses)
 
 
-def sound_sensing_radius(settings: SafetySettings, closing_speed: float, command: float,
-                         drift: float = 0.0) -> float:
+def sound_sensing_radius(settings: SafetySettings, closing_speed, command, drift=0.0):
     """The distance (m) beyond which no agent's half can be violated.
 
     For a pair at distance D closing at most at ``closing_speed`` (m/s) whose agents command
     at most ``command`` and drift at most ``drift`` (m/s²): c ≤ −2s² + 2(α₁+α₂)Ds + 4Dd −
     α₁α₂(D² − r²), and agent i's half holds for any such command once c + 4D·command ≤ 0,
     i.e. for every D beyond the larger root of
-    α₁α₂D² − (2(α₁+α₂)s + 4(command + drift))D + 2s² − α₁α₂r² = 0.
+    α₁α₂D² − (2(α₁+α₂)s + 4(command + drift))D + 2s² − α₁α₂r² = 0. Arrays give arrays.
     """
     a1, a2, r, s = settings.alpha1, settings.alpha2, settings.radius, closing_speed
     a = a1 * a2
     b = 2.0 * (a1 + a2) * s + 4.0 * (command + drift)
     c = 2.0 * s * s - a * r * r
-    return float((b + math.sqrt(b * b - 4.0 * a * c)) / (2.0 * a))
+    root = (b + np.sqrt(b * b - 4.0 * a * c)) / (2.0 * a)
+    return float(root) if np.ndim(root) == 0 else root
 
 
 def filter_commands(models: list, states: np.ndarray, nominal: np.ndarray, agents,
@@ -367,10 +416,9 @@ def filter_commands(models: list, states: np.ndarray, nominal: np.ndarray, agent
         The active agents; the others keep their nominal rows and status UNTOUCHED.
     settings : SafetySettings
 
-    Each agent's result is exactly what :func:`safe_command` gives it with the active agents
-    within ``sensing_radius`` as its neighbours — widened, where this tick's speeds and
-    commands need it, to :func:`sound_sensing_radius`, beyond which no half can be violated
-    (so no pair is missed).
+    Each agent's result is exactly what :func:`safe_command` gives it with the other active
+    agents as ``others``; the pairs are found and the halves of every nominal command
+    checked at once, and only the agents with a violated half run the per-agent rule.
     """
     agents = np.asarray(agents, dtype=int)
     commands = np.array(nominal, dtype=float, copy=True)
@@ -393,32 +441,37 @@ def filter_commands(models: list, states: np.ndarray, nominal: np.ndarray, agent
         M_of[c, :, :model.input_dim] = model.M
         limits_of[c, :model.input_dim] = model.limits
     positions, velocities, drifts = kin
-    reach = sound_sensing_radius(
-        settings, 2.0 * float(np.sqrt(_dot3(velocities, velocities)).max()),
-        float(np.linalg.norm(commands[agents], axis=1).max()),
-        float(np.sqrt(_dot3(drifts, drifts)).max()))
-    sensing = max(settings.sensing_radius, reach)
-    pairs = pairs_within(positions, sensing)
+    speeds = np.sqrt(_dot3(velocities, velocities))
+    drift_sizes = np.sqrt(_dot3(drifts, drifts))
+    speed_bound = speeds + float(speeds.max())
+    drift_bound = drift_sizes + float(drift_sizes.max())
+    applied = np.clip(commands[agents], -limits_of[kind], limits_of[kind])
+    reach = _reach(settings, speed_bound, _sizes(applied), drift_bound)
+    sensing = float(reach.max())
+    # Candidates within the widest reach (a hair wider: pdist's rounding), then each owner's.
+    pairs = pairs_within(positions, sensing * (1 + 1e-9))
     if len(pairs) == 0:
         return SwarmFilterResult(commands, statuses, sensing)
     # Directed halves: pair (a, b) gives a its row and b its own.
     owner = np.concatenate([pairs[:, 0], pairs[:, 1]])
     other = np.concatenate([pairs[:, 1], pairs[:, 0]])
-    order = np.argsort(owner, kind='stable')
-    owner, other = owner[order], other[order]
-    dp, dv, dd = (q[owner] - q[other] for q in (positions, velocities, drifts))
-    M, limits = M_of[kind[owner]], limits_of[kind[owner]]
-    rows, bounds = barrier_constraints(dp, dv, dd, M, settings)
-    applied = np.clip(commands[agents[owner]], -limits, limits)
-    violated = _row_products(rows, applied) < bounds
-    starts = np.searchsorted(owner, np.arange(len(agents)))
-    ends = np.searchsorted(owner, np.arange(len(agents)), side='right')
+    dp = positions[owner] - positions[other]
+    keep = np.sqrt(_dot3(dp, dp)) < reach[owner]
+    owner, other, dp = owner[keep], other[keep], dp[keep]
+    dv, dd = velocities[owner] - velocities[other], drifts[owner] - drifts[other]
+    rows, bounds = barrier_constraints(dp, dv, dd, M_of[kind[owner]], settings)
+    violated = _row_products(rows, applied[owner]) < bounds
     for a in np.unique(owner[violated]):
         i = agents[a]
         model = models[i]
         du = model.input_dim
-        span = slice(starts[a], ends[a])
-        result = _resolve(model, commands[i, :du], rows[span, :du], bounds[span])
+        rest = np.flatnonzero(np.arange(len(agents)) != a)
+        dp_a = positions[a] - positions[rest]
+        result, wide = _agent_command(
+            model, commands[i, :du], dp_a, velocities[a] - velocities[rest],
+            drifts[a] - drifts[rest], np.sqrt(_dot3(dp_a, dp_a)), settings, speed_bound[a],
+            drift_bound[a])
         commands[i, :du] = result.command
         statuses[i] = result.status
+        sensing = max(sensing, wide)
     return SwarmFilterResult(commands, statuses, sensing)
