@@ -396,6 +396,9 @@ def test_analysis_equals_the_live_summary(recorded, policy):
     differences = found.live_differences()
     assert differences['total_cost'] <= 1e-6 and differences['agent_costs'] <= 1e-6
     assert np.all(np.diff(found.agent_costs, axis=0) >= 0)
+    # Separation recomputed from the recorded odometry: the sim's own (issue 22).
+    assert close(found.min_separation, result.summary.min_separation, 1e-12)
+    assert found.separation_violations == result.summary.separation_violations
     if policy == 'emd':
         assert found.switches > 0, 'this scenario should make EMD switch'
 
