@@ -24,10 +24,13 @@ and any split of the controllers over processes. Each agent solves
 
     min_u ‖u − u_nom‖²  s.t.  2 Δp_ijᵀ M_i u ≥ ½ c_ij for every neighbour j,  |u| ≤ limits,
 
-with DAQP (a dual active-set solver for small dense QPs). Neighbours are the agents closer
-than ``sensing_radius``. When the nominal command (clamped to the model's input limits, as
-the world applies it) already satisfies every constraint it is returned untouched — bit
-for bit, so a run that never comes close is the unfiltered run.
+with DAQP (a dual active-set solver for small dense QPs). An agent's neighbours are the
+agents closer than its reach: ``sensing_radius``, widened where its speed, the fastest
+agent's and its command need it to :func:`sound_sensing_radius`, beyond which no half can be
+violated (so no pair is missed whatever the swarm's speeds). When the nominal command
+(clamped to the model's input limits, as the world applies it) already satisfies every
+constraint it is returned untouched — bit for bit, so a run that never comes close is the
+unfiltered run.
 
 **Infeasible QP** (the halves and the input limits contradict each other): the agent flies
 the command within its limits that violates its halves least, min ‖s‖² over
@@ -92,7 +95,8 @@ class SafetySettings:
     alpha1, alpha2 : float
         Barrier gains (1/s) > 0: ḧ + (α₁ + α₂) ḣ + α₁ α₂ h ≥ 0.
     sensing_radius : float, optional
-        Agents closer than this (m) constrain each other; default max(1 m, 3 r).
+        Agents closer than this (m) always constrain each other (farther ones too where
+        :func:`sound_sensing_radius` says so); default max(1 m, 3 r).
     """
 
     radius: float
