@@ -15,7 +15,7 @@ Each field is one member ``<field>.npy`` (``np.savez(file, agent_states=..., ...
 ``name``                                          a 0-d string
 ``duration``, ``control_period``,                 0-d numbers (defaults as in YAML when left out)
 ``capture_radius``, ``replan_period``,
-``emd_exponent``
+``emd_exponent``, ``safety_radius``
 ``seed``                                          a 0-d integer; left out: none
 ``models``                                        a 0-d string, the JSON of YAML's ``models``
                                                   mapping; may be left out when every model
@@ -53,7 +53,8 @@ MAX_NPZ_BYTES = 256 * 1024 * 1024
 _STATE_ARRAYS = ('agent_states', 'target_states', 'target_goals')
 _NAME_ARRAYS = ('agent_models', 'target_models')
 _TEXT = ('name', 'models', 'events')
-_NUMBERS = ('duration', 'control_period', 'capture_radius', 'replan_period', 'emd_exponent')
+_NUMBERS = ('duration', 'control_period', 'capture_radius', 'replan_period', 'emd_exponent',
+            'safety_radius')
 _FIELDS = _STATE_ARRAYS + _NAME_ARRAYS + _TEXT + _NUMBERS + ('seed',)
 _KINDS = {**{key: ('fiu', 2, 'numbers') for key in _STATE_ARRAYS},
           **{key: ('U', 1, 'unicode strings') for key in _NAME_ARRAYS},

@@ -37,6 +37,7 @@ class Setup:
     goals: np.ndarray | None
     source: str
     notes: list
+    safety_radius: float = 0.0
 
 
 class Recorded:
@@ -102,7 +103,7 @@ def _setup_from_scenario(text: str) -> Setup:
     scenario = Scenario.from_dict(safe_yaml(text, "the bag's sim/scenario"))
     return Setup(scenario.name, scenario.models, list(scenario.agent_models),
                  list(scenario.target_models), scenario.control_period, scenario.num_steps,
-                 scenario.target_goals, '/sim/scenario', [])
+                 scenario.target_goals, '/sim/scenario', [], scenario.safety_radius)
 
 
 def _infer_setup(reader, namespace: str) -> Setup:
