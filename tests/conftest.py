@@ -9,12 +9,13 @@ here, so ``pytest -m "not graph" tests`` (``make unit``) is the inner loop and
 ``pytest tests`` (``make test``, CI) runs both.
 """
 
-import itertools
 import os
 from pathlib import Path
 import signal
 
 import pytest
+
+from .domains import hold_domain
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
@@ -25,18 +26,12 @@ os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
 if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
     signal.signal(signal.SIGINT, signal.default_int_handler)
 
-# Graph tests take domains 10..99, spread by process id so that two test runs on one
-# machine are unlikely to share one; every test gets its own.
-_DOMAINS = itertools.count(10 + (os.getpid() % 9) * 10)
-
 
 @pytest.fixture
 def domain_id():
-    """A ROS_DOMAIN_ID no other test of this run uses."""
-    domain = next(_DOMAINS)
-    if domain > 99:
-        domain = 10 + domain % 90
-    return domain
+    """A ROS_DOMAIN_ID held for this test alone (:func:`hold_domain`)."""
+    with hold_domain() as domain:
+        yield domain
 
 
 GRAPH_TESTS = Path(__file__).resolve().parent / 'graph'

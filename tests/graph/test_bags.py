@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from pathlib import Path
 import shutil
 import signal
@@ -31,12 +30,9 @@ import pytest
 from rosbags.highlevel import AnyReader
 import yaml
 
+from ..domains import hold_domain
 from ..rosutil import close, unclean_exits
 from ..unit.test_bags import _foxglove, _read_all, CLOCK, ROOT, STRING
-
-
-# Domains 150..231, spread by process id, one per graph run of this module.
-_DOMAIN_BASE = 150 + (os.getpid() % 4) * 20
 
 
 SCENARIO = dict(model='double_integrator', agents=3, seed=2, duration=1.0)
@@ -58,7 +54,7 @@ def _metadata_counts(bag) -> dict:
             for t in info['rosbag2_bagfile_information']['topics_with_message_count']}
 
 
-def test_recorder_alone_discovers_topics_and_keeps_the_cdr(tmp_path):
+def test_recorder_alone_discovers_topics_and_keeps_the_cdr(tmp_path, domain_id):
     """``ros2 run dot_assign_ros recorder BAG`` beside any graph.
 
     It finds the topics, gets a latched sample published before it started, and stores rclpy's CDR
@@ -75,7 +71,7 @@ def test_recorder_alone_discovers_topics_and_keeps_the_cdr(tmp_path):
 
     from ..rosutil import Observer
 
-    domain = _DOMAIN_BASE + 3
+    domain = domain_id
     bag = tmp_path / 'alone'
     observer = Observer(domain, name='publisher')
     latched = observer.publisher(String, '/latched', qos.LATCHED)
@@ -133,12 +129,13 @@ def recorded(tmp_path_factory):
     from dot_assign_ros.tools.runner import GraphRun
     root = tmp_path_factory.mktemp('bags')
     runs = {}
-    for offset, (policy, storage) in enumerate((('dyn', 'mcap'), ('emd', 'sqlite3'))):
+    for policy, storage in (('dyn', 'mcap'), ('emd', 'sqlite3')):
         bag = root / f'{policy}_{storage}'
-        run = GraphRun(
-            _scenario(), policy, domain_id=_DOMAIN_BASE + offset, bag=bag,
-            bag_storage=storage, log_dir=root / f'{policy}_logs')
-        result = run.run(timeout=120)
+        with hold_domain() as domain:
+            run = GraphRun(
+                _scenario(), policy, domain_id=domain, bag=bag,
+                bag_storage=storage, log_dir=root / f'{policy}_logs')
+            result = run.run(timeout=120)
         assert result.status.value == 'succeeded', (result.message, run.log_tail('recorder'))
         assert not unclean_exits(result), result.exit_codes
         runs[policy] = (bag, storage, result)
@@ -293,7 +290,7 @@ def test_analyze_command_compares_dyn_and_emd(recorded, tmp_path, capsys):
 
 
 # ------------------------------------------------------------------ crash safety
-def test_killed_and_interrupted_recorders_leave_bags_that_open(tmp_path):
+def test_killed_and_interrupted_recorders_leave_bags_that_open(tmp_path, domain_id):
     """A real-time run with two recorders: SIGKILL one at t ≈ 1.2 s, SIGINT the other at t ≈ 2 s.
 
     Both bags open as they are and hold the run up to then.
@@ -308,7 +305,7 @@ def test_killed_and_interrupted_recorders_leave_bags_that_open(tmp_path):
         def _ready_names(self):     # the sim waits for both recorders
             return '[runner, recorder, recorder_b]'
 
-    domain = _DOMAIN_BASE + 2
+    domain = domain_id
     logs = tmp_path / 'logs'
     killed, interrupted = tmp_path / 'killed', tmp_path / 'interrupted'
     second = [sys.executable, '-m', 'dot_assign_ros.nodes.recorder_node', str(interrupted),
