@@ -232,9 +232,10 @@ def test_timed_commands_fly_the_quadcopter_live_as_the_ideal_loop_does(tmp_path,
 
     The controllers tick on the multiples of 10 ms and the sim steps on the multiples of
     2.5 ms, so each command is held exactly over its own period: the graph costs what
-    the ideal loop with the same delay costs (core.live_world.ideal_live_run: 1.43x), to
-    within 10 % when no command came late (measured 0.98-1.03x in four runs). A late
-    command kicks the loop: then the run only stays stable (within 3x).
+    the ideal loop with the same delay costs (core.live_world.ideal_live_run: 1.43x): with
+    no command late within 50 % of it (measured 0.98-1.03x in four runs on an idle machine,
+    1.23x at load 6, where states reach the controllers later). A late command kicks the
+    loop: then the run only stays stable (within 3x).
     """
     from dot_assign_ros.tools.runner import RunStatus
     sc = builtin_scenario('quadcopter', 2, seed=0, duration=2.0, control_period=0.01)
@@ -253,7 +254,7 @@ def test_timed_commands_fly_the_quadcopter_live_as_the_ideal_loop_does(tmp_path,
     # world's last state carried forward made it 1.0 to 34 x.
     over_ideal = result.total_cost / result.predicted_optimum / ideal
     if s.late_commands == 0:
-        assert 0.9 < over_ideal < 1.1, (over_ideal, ideal, s)
+        assert 0.9 < over_ideal < 1.5, (over_ideal, ideal, s)
     else:
         assert over_ideal < 3, (over_ideal, ideal, s)
     assert '2.54 ms later than its tick' in logs['controllers_0'], logs['controllers_0']
