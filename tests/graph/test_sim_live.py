@@ -234,7 +234,7 @@ def test_timed_commands_fly_the_quadcopter_live_as_the_ideal_loop_does(tmp_path,
     2.5 ms, so each command is held exactly over its own period: the graph costs what
     the ideal loop with the same delay costs (core.live_world.ideal_live_run: 1.43x): with
     no command late within 50 % of it (measured 0.98-1.03x in four runs on an idle machine,
-    1.23x at load 6, where states reach the controllers later). A late command kicks the
+    1.23x at load 6). A late command kicks the
     loop: then the run only stays stable (within 3x).
     """
     from dot_assign_ros.tools.runner import RunStatus
