@@ -23,6 +23,7 @@ from .core.kinds import Executor, Mode, PlanBackend, Policy, RunStatus, Storage,
 from .core.models import ModelError
 from .core.scenario import (builtin_scenario, BUILTIN_SCENARIOS, load_scenario, MAX_ENTITIES,
                             MAX_PLAN_ENTITIES, paper_swarm, ScenarioError)
+from .ros.parameter_schema import ASSIGNMENT, entry, TIMING
 
 __all__ = ['main', 'scenario_from_args']
 
@@ -251,8 +252,10 @@ def main(argv=None) -> int:
 
     run = sub.add_parser('run', help='run the node graph and print its result')
     _add_scenario_arguments(run)
-    run.add_argument('--policy', choices=values(Policy), default=Policy.DYN)
-    run.add_argument('--backend', choices=PLAN_BACKENDS, default=PlanBackend.AUTO)
+    # The choices of the node parameters these set, from their schema.
+    for name in ('policy', 'backend'):
+        parameter = entry(ASSIGNMENT, name)
+        run.add_argument(f'--{name}', choices=parameter.choices, default=parameter.default)
     run.add_argument('--domain-id', type=int, help='ROS_DOMAIN_ID (default: the '
                                                    "environment's, else 0)")
     run.add_argument('--namespace', default='',
@@ -263,7 +266,7 @@ def main(argv=None) -> int:
     run.add_argument('--executor', choices=values(Executor), default=Executor.EVENTS,
                      help='executor of the controller processes (default: %(default)s)')
     run.add_argument('--real-time', action='store_true', help='pace to the wall clock')
-    run.add_argument('--timing', choices=values(Timing), default=Timing.LOCKSTEP,
+    run.add_argument('--timing', choices=TIMING.choices, default=TIMING.default,
                      help='lockstep (deterministic: each step waits for every command) or '
                           'live (the sim runs on the wall clock, nobody waits)')
     run.add_argument('--state-rate', type=float, help='live: states per s the sim '

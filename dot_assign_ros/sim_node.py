@@ -23,25 +23,24 @@ from __future__ import annotations
 import sys
 
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from std_msgs.msg import String
 
 from . import msg_conversions as conv
-from .core.kinds import Timing, values
+from .core.kinds import Timing
 from .core.lockstep import Refused
 from .core.planning import PlanError
-from .core.run import LossRule, positive_seconds_problem
-from .core.sim_timing import parameter_change_problem, RUN_TIME_PARAMETERS, StartBarrier
+from .core.run import LossRule
+from .core.sim_timing import parameter_change_problem, StartBarrier
 from .nodes.sim_live import LiveTiming
 from .nodes.sim_lockstep import LockstepTiming
 from .nodes.sim_outputs import SimOutputs
-from .ros import topics
+from .ros import parameter_schema, topics
 from .ros.channels import decode_command, StateChannel
 from .ros.diagnostics import diagnostics_msg, DropCounter
 from .ros.executors import STALL_LOOKS
 from .ros.gated_intake import GatedIntake, PublisherGate
-from .ros.parameters import declare_scenario, enum_parameter, read_only
+from .ros.parameters import declare, on_set_parameters, scenario_of
 from .ros.process import run_nodes
 from .ros.publisher_identity import subscribe_attributed
 
@@ -55,30 +54,16 @@ class SimNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('sim', **kwargs)
-        self.scenario = sc = declare_scenario(self)
-        self.real_time = self.parameter('real_time', False, 'pace steps to the wall clock')
-        self.real_time_factor = self.parameter('real_time_factor', 1.0,
-                                               'sim seconds per wall second in real-time '
-                                               'mode (> 0; may change during a run)')
-        command_timeout = self.parameter('command_timeout', 5.0,
-                                         "wall seconds to wait for a step's commands before "
-                                         'marking agents lost (> 0; may change during a run)')
-        startup_timeout = self.parameter('startup_timeout', 120.0,
-                                         "wall seconds to wait for the first step's commands "
-                                         '(graph start-up)')
-        self.world_frame = self.parameter('world_frame', 'map',
-                                          'REP-105 world-fixed frame of all states')
-        self.exit_when_done = self.parameter('exit_when_done', True,
-                                             'stop spinning once the summary is delivered')
-        self.barrier = StartBarrier(self.parameter(
-            'wait_for', [''], 'names that must report on sim/ready before the first step '
-            '(a recorder, the runner); bounded by startup_timeout'), startup_timeout)
-        self.timing = enum_parameter('timing', self.parameter(
-            'timing', 'lockstep', f"{values(Timing)}: wait for every step's commands, or "
-            "run on the node's clock"), Timing)
-        problem = positive_seconds_problem('real_time_factor', self.real_time_factor)
-        if problem:
-            raise ValueError(problem)
+        self.parameters = parameters = declare(self, parameter_schema.SIM)
+        self.scenario = sc = scenario_of(parameters)
+        self.timing = Timing(parameters['timing'])
+        self.real_time = parameters['real_time']
+        self.real_time_factor = parameters['real_time_factor']
+        self.world_frame = parameters['world_frame']
+        self.exit_when_done = parameters['exit_when_done']
+        command_timeout, startup_timeout = (parameters['command_timeout'],
+                                            parameters['startup_timeout'])
+        self.barrier = StartBarrier(parameters['wait_for'], startup_timeout)
         # The deadline check looks every DEADLINE_CHECK_PERIOD; a gap of several looks is
         # the sim's own stall, which must not lose the agents whose commands wait queued.
         loss_rule = LossRule(command_timeout, startup_timeout,
@@ -111,7 +96,9 @@ class SimNode(Node):
                                  topics.READY.profile)
         self.started = False
         self.stalls_logged = 0.0          # s of the sim's own stalls already logged
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        on_set_parameters(self, parameter_schema.SIM, self._apply_parameters,
+                          lambda name, value: parameter_change_problem(
+                              name, value, self.timing, self.real_time))
         self.create_timer(DEADLINE_CHECK_PERIOD, self._check_deadline)
         self.create_timer(1.0, self._publish_diagnostics)
         self.mode.create_timers()
@@ -119,36 +106,18 @@ class SimNode(Node):
             f'scenario {sc.name!r}: {sc.num_agents} agents, {sc.num_targets} targets, '
             f'{sc.num_steps} steps of {sc.control_period} s ({self.mode.description})')
 
-    def parameter(self, name, default, description):
-        """Declare a parameter, read-only unless in ``RUN_TIME_PARAMETERS``; its value."""
-        descriptor = (ParameterDescriptor(description=description)
-                      if name in RUN_TIME_PARAMETERS else read_only(description))
-        return self.declare_parameter(name, default, descriptor).value
-
     @property
     def finished(self) -> bool:
         return self.run.finished
 
     # ----------------------------------------------------------------- inputs
-    def _on_set_parameters(self, parameters):
-        """Validate and apply the run-time parameters (``ros2 param set``); all or none."""
-        changes = {}
-        for p in parameters:
-            if p.name not in RUN_TIME_PARAMETERS:
-                continue
-            problem = parameter_change_problem(p.name, p.value, self.timing, self.real_time)
-            if problem:
-                self.get_logger().warning(f'refused parameter change: {problem}')
-                return SetParametersResult(successful=False, reason=problem)
-            changes[p.name] = float(p.value)
+    def _apply_parameters(self, changes):
+        """Apply checked changes of the run-time parameters (``ros2 param set``)."""
         if 'real_time_factor' in changes:      # only a real-time lockstep sim takes it
-            self.mode.set_real_time_factor(changes['real_time_factor'])
-            self.real_time_factor = changes['real_time_factor']
+            self.mode.set_real_time_factor(float(changes['real_time_factor']))
+            self.real_time_factor = float(changes['real_time_factor'])
         if 'command_timeout' in changes:
-            self.run.loss_rule.set('command_timeout', changes['command_timeout'])
-        if changes:
-            self.get_logger().info(f'parameters changed: {changes}')
-        return SetParametersResult(successful=True)
+            self.run.loss_rule.set('command_timeout', float(changes['command_timeout']))
 
     def _on_ready(self, msg):
         self.barrier.report(msg.data)

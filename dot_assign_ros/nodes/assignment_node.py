@@ -36,18 +36,16 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from .. import msg_conversions as conv
-from ..core.assignment import PLAN_BACKENDS
-from ..core.kinds import Mode, PlanBackend, Policy, Timing, values
+from ..core.kinds import Mode, PlanBackend, Policy, Timing
 from ..core.live import CommandHistory, NewestStates, propagate_agent, propagate_target
 from ..core.planning import check_plan, make_plan, PlanError, PlanOptions, PlanSide, Pricing
-from ..core.run import LiveRoster, positive_seconds_problem, ReplanSchedule
+from ..core.run import LiveRoster, ReplanSchedule
 from ..core.scenario import stack_padded
-from ..ros import qos, topics
+from ..ros import parameter_schema, qos, topics
 from ..ros.channels import offer_live_state, StateChannel, StepBuffer
 from ..ros.diagnostics import diagnostics_msg, DropCounter
 from ..ros.executors import STALL_LOOKS
-from ..ros.parameters import (declare_command_delay, declare_fleet, declare_scenario,
-                              declare_timing, enum_parameter, read_only)
+from ..ros.parameters import command_delay_of, declare, fleet_of_values, scenario_of
 from ..ros.process import run_nodes, RunEnd
 from ..ros.topics import resolve_topic
 
@@ -59,28 +57,13 @@ class AssignmentNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('assignment', **kwargs)
-        self.timing = declare_timing(self)
-        self.scenario = None if self.timing == Timing.LIVE else declare_scenario(self)
-        self.policy = self.declare_parameter(
-            'policy', 'dyn',
-            read_only(description=f'assignment policy {values(Policy)}: dyn = exact '
-                                  'LQT cost, planned once; emd = distance, '
-                                  're-planned every replan_period')).value
-        self.backend = self.declare_parameter(
-            'backend', PlanBackend.AUTO.value,
-            read_only(description=f'assignment solver {PLAN_BACKENDS}: auto = the certified '
-                                  'sparse solver for large swarms, else pot')).value
-        self.recovery_timeout = self.declare_parameter(
-            'recovery_timeout', 2.0,
-            read_only(description='wall seconds a late-started instance waits for '
-                                  'the plan in force before planning anew')).value
-        self.policy = enum_parameter('policy', self.policy, Policy)
-        self.world_frame = self.declare_parameter(
-            'world_frame', 'map',
-            read_only(description='REP-105 world-fixed frame of all states')).value
-        if self.backend not in PLAN_BACKENDS:
-            raise ValueError(f'parameter backend must be one of {PLAN_BACKENDS}, got '
-                             f'{self.backend!r}')
+        self.parameters = parameters = declare(self, parameter_schema.ASSIGNMENT)
+        self.timing = Timing(parameters['timing'])
+        self.scenario = None if self.timing == Timing.LIVE else scenario_of(parameters)
+        self.policy = Policy(parameters['policy'])
+        self.backend = parameters['backend']
+        self.recovery_timeout = parameters['recovery_timeout']
+        self.world_frame = parameters['world_frame']
         if self.timing == Timing.LIVE:
             self._init_live()
             return
@@ -301,22 +284,11 @@ class AssignmentNode(Node):
 
     # ------------------------------------------------------------- live timing
     def _init_live(self):
-        self.fleet = fleet = declare_fleet(self)
-        timeouts = {}
-        for name, default, text in (
-                ('agent_timeout', 1.0, 'an agent (or target) silent this long is lost '
-                                       'and the others re-planned'),
-                ('plan_deadline', 10.0, 'the first plan waits this long for every member, '
-                                        'then plans over those heard')):
-            timeouts[name] = self.declare_parameter(
-                name, default, read_only(description=f's (node clock): {text}')).value
-            problem = positive_seconds_problem(name, timeouts[name])
-            if problem:
-                raise ValueError(problem)
-        self.agent_timeout = timeouts['agent_timeout']
-        self.plan_deadline = timeouts['plan_deadline']
+        self.fleet = fleet = fleet_of_values(self.parameters)
+        self.agent_timeout = self.parameters['agent_timeout']
+        self.plan_deadline = self.parameters['plan_deadline']
         self.period = fleet.control_period
-        self.command_delay = declare_command_delay(self, self.period)
+        self.command_delay = command_delay_of(self.parameters, self.period)
         self.pricing = Pricing(fleet.models, Mode.DIGITAL, self.period)
         self.pricing.prepare(fleet.agent_models, fleet.target_models,
                              sparse=True if self.backend == PlanBackend.SPARSE else None)

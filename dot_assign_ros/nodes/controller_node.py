@@ -45,13 +45,12 @@ from ..core.fleet import FleetError
 from ..core.kinds import Executor, Mode, Timing, values
 from ..core.live import Exponentials, LiveController, NewestStates
 from ..core.planning import check_plan, PlanError, Pricing
-from ..core.run import plan_holds, positive_seconds_problem
-from ..ros import qos, topics
+from ..core.run import plan_holds
+from ..ros import parameter_schema, qos, topics
 from ..ros.channels import command_frame, offer_live_state, StateChannel, StepBuffer
 from ..ros.diagnostics import diagnostics_msg, DropCounter
 from ..ros.gated_intake import PublisherGate
-from ..ros.parameters import (declare_command_delay, declare_fleet, declare_scenario,
-                              declare_timing, read_only)
+from ..ros.parameters import command_delay_of, declare, fleet_of_values, scenario_of
 from ..ros.process import run_nodes, RunEnd
 from ..ros.publisher_identity import subscribe_attributed
 from ..ros.topics import resolve_topic
@@ -78,12 +77,14 @@ class ControllerNode(Node):
     def __init__(self, pricing: Pricing | None = None, targets=None, exponentials=None,
                  **kwargs):
         super().__init__('controller', **kwargs)
-        self.timing = declare_timing(self)
+        self.parameters = parameters = declare(self, parameter_schema.CONTROLLER)
+        self.timing = Timing(parameters['timing'])
+        self.world_frame = parameters['world_frame']
         if self.timing == Timing.LIVE:
             self._init_live(pricing, targets, exponentials)
             return
         self.fleet = None
-        self.scenario = sc = declare_scenario(self)
+        self.scenario = sc = scenario_of(parameters)
         namespace = self.get_namespace().rstrip('/').rpartition('/')[2]
         try:
             self.agent = conv.entity_index(namespace, 'agent')
@@ -99,9 +100,6 @@ class ControllerNode(Node):
             pricing = Pricing(sc.models, Mode.DIGITAL, sc.control_period)
         self.pricing = pricing
         self.pricing.prepare([sc.agent_models[self.agent]], sc.target_models)
-        self.world_frame = self.declare_parameter(
-            'world_frame', 'map',
-            read_only(description='REP-105 world-fixed frame of all states')).value
         self.period = sc.control_period
         self.name = sc.agent_names[self.agent]
         self.drops = DropCounter(self.get_logger())
@@ -281,7 +279,7 @@ class ControllerNode(Node):
     # ------------------------------------------------------------- live timing
     def _init_live(self, pricing, targets, exponentials):
         self.scenario = None
-        self.fleet = fleet = declare_fleet(self)
+        self.fleet = fleet = fleet_of_values(self.parameters)
         self.name = self.get_namespace().rstrip('/').rpartition('/')[2]
         try:
             self.agent = fleet.agent_index(self.name)
@@ -295,18 +293,9 @@ class ControllerNode(Node):
             pricing = Pricing(fleet.models, Mode.DIGITAL, fleet.control_period)
         self.pricing = pricing
         self.pricing.prepare([self.member.model], fleet.target_models)
-        self.world_frame = self.declare_parameter(
-            'world_frame', 'map',
-            read_only(description='REP-105 world-fixed frame of all states')).value
-        self.state_timeout = self.declare_parameter(
-            'state_timeout', 0.5,
-            read_only(description='s (node clock): an own or target state older than this '
-                                  'gives the safe command')).value
-        problem = positive_seconds_problem('state_timeout', self.state_timeout)
-        if problem:
-            raise ValueError(problem)
+        self.state_timeout = self.parameters['state_timeout']
         self.period = fleet.control_period
-        self.command_delay = declare_command_delay(self, self.period)
+        self.command_delay = command_delay_of(self.parameters, self.period)
         self.drops = DropCounter(self.get_logger())
         self.newest = NewestStates()          # 'own' → (stamp, state)
         self.policy = LiveController(self.model, self.command_delay,

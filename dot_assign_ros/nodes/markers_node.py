@@ -25,10 +25,10 @@ from rclpy.qos import qos_profile_sensor_data
 from visualization_msgs.msg import Marker, MarkerArray
 
 from .. import msg_conversions as conv
-from ..ros import topics
+from ..ros import parameter_schema, topics
 from ..ros.channels import StateChannel
 from ..ros.diagnostics import DropCounter
-from ..ros.parameters import declare_scenario, read_only
+from ..ros.parameters import declare, scenario_of
 from ..ros.process import run_nodes, RunEnd
 
 __all__ = ['MarkersNode', 'markers_msg', 'main']
@@ -90,20 +90,12 @@ class MarkersNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('markers', **kwargs)
-        self.scenario = sc = declare_scenario(self)
-        self.world_frame = self.declare_parameter(
-            'world_frame', 'map', read_only('REP-105 world-fixed frame of all states')).value
-        rate = self.declare_parameter(
-            'marker_rate', 5.0, read_only('MarkerArrays published per second (Hz, > 0)')).value
-        self.stale_after = self.declare_parameter(
-            'stale_after', 2.0, read_only('wall seconds after which a silent entity is '
-                                          'taken off the view')).value
-        self.scale = self.declare_parameter(
-            'marker_scale', 0.5, read_only('marker size (m)')).value
-        for name, value in (('marker_rate', rate), ('stale_after', self.stale_after),
-                            ('marker_scale', self.scale)):
-            if not (isinstance(value, (int, float)) and 0 < value < float('inf')):
-                raise ValueError(f'parameter {name} must be a finite number > 0, got {value!r}')
+        self.parameters = parameters = declare(self, parameter_schema.MARKERS)
+        self.scenario = sc = scenario_of(parameters)
+        self.world_frame = parameters['world_frame']
+        rate = parameters['marker_rate']
+        self.stale_after = parameters['stale_after']
+        self.scale = parameters['marker_scale']
         self.drops = DropCounter(self.get_logger())
         self.heard: dict = {}             # ('agent'|'target', index) → (position, wall s)
         self.stamp = None                 # the newest state stamp (s): the world's time base

@@ -58,8 +58,9 @@ from std_msgs.msg import String
 from .. import bag_io
 from ..core.kinds import Storage, values
 from ..msg_conversions import ros_type_name
+from ..ros import parameter_schema
 from ..ros import topics as topic_table
-from ..ros.parameters import declare_scenario, read_only
+from ..ros.parameters import declare, scenario_of
 from ..ros.process import run_nodes
 
 __all__ = ['RecorderNode', 'graph_topics', 'main']
@@ -147,47 +148,12 @@ class RecorderNode(Node):
     def __init__(self, bag, storage: str = 'mcap', topics: str | None = None,
                  exclude: str | None = None, include_hidden: bool = False, **kwargs):
         super().__init__('recorder', **kwargs)
-        self.discovery_period = self.declare_parameter(
-            'discovery_period', 0.5,
-            read_only(description='wall s between looks for new topics')).value
-        self.checkpoint_period = self.declare_parameter(
-            'checkpoint_period', 0.5,
-            read_only(description='wall s between checkpoints: a killed recorder '
-                                  'loses at most this much')).value
-        self.drain_quiet = self.declare_parameter(
-            'drain_quiet', 0.2,
-            read_only(description='on SIGINT, wall s without a new message '
-                                  'before closing the bag')).value
-        self.drain_timeout = self.declare_parameter(
-            'drain_timeout', 5.0,
-            read_only(description='on SIGINT, most wall s spent draining')).value
-        self.max_stamp_skew = self.declare_parameter(
-            'max_stamp_skew', 3600.0,
-            read_only(description="s: a stamp further than this from the recorder's "
-                                  'clock is on another clock (wall-stamped '
-                                  'diagnostics) and is not used as the bag '
-                                  'timestamp')).value
-        self.ready_timeout = self.declare_parameter(
-            'ready_timeout', 60.0,
-            read_only(description='wall s to wait for a publisher on every topic '
-                                  'of the scenario before reporting ready anyway')).value
-        self.ready_settle = self.declare_parameter(
-            'ready_settle', 0.3,
-            read_only(description='wall s between every expected topic matching '
-                                  'here and reporting ready, for the publishers '
-                                  'to match this node too')).value
-        self.ready_name = self.declare_parameter(
-            'ready_name', 'recorder',
-            read_only(description='name reported on /sim/ready once subscribed '
-                                  "(the sim's wait_for lists it)")).value
-        graph = declare_scenario(self, '', 'scenario YAML of the graph (subscribe to its '
-                                           'topics before they are published; empty: '
-                                           'discovery only), or a built-in model name')
-        scenario = self.get_parameter('scenario').value
+        self.parameters = parameters = declare(self, parameter_schema.RECORDER)
         for name in ('discovery_period', 'checkpoint_period', 'drain_quiet', 'drain_timeout',
-                     'max_stamp_skew', 'ready_timeout', 'ready_settle'):
-            if not getattr(self, name) > 0:
-                raise ValueError(f'parameter {name} must be > 0, got {getattr(self, name)}')
+                     'max_stamp_skew', 'ready_timeout', 'ready_settle', 'ready_name'):
+            setattr(self, name, parameters[name])
+        graph = scenario_of(parameters)
+        scenario = parameters['scenario']
         self.include = re.compile(topics) if topics else None
         self.exclude = re.compile(exclude) if exclude else None
         self.include_hidden = include_hidden

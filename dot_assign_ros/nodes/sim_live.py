@@ -12,56 +12,31 @@ that clock; it holds still at t = 0 until the first plan. Optional ``state_jitte
 
 from __future__ import annotations
 
-import math
-
 from .. import msg_conversions as conv
 from ..core.kinds import CommandTiming
 from ..core.live_world import LiveRun
 from ..core.lockstep import Refused
 from ..core.sim_timing import RunClock
-from ..ros.parameters import enum_parameter
 
 __all__ = ['LiveTiming']
 
 
 class LiveTiming:
-    """The live mode of ``node`` (a :class:`sim_node.SimNode`): declares its parameters."""
+    """The live mode of ``node`` (a :class:`sim_node.SimNode`), from its live parameters."""
 
     def __init__(self, node, loss_rule):
         self.node = node
-        state_rate = node.parameter('state_rate', 0.0, 'live: states published per s '
-                                    '(Hz, > 0; 0: the control rate)')
-        if state_rate < 0 or not math.isfinite(state_rate):
-            raise ValueError(f'parameter state_rate must be finite and >= 0 Hz, '
-                             f'got {state_rate}')
+        parameters = node.parameters         # declared and checked from its schema
+        state_rate = parameters['state_rate']
         self.run = LiveRun(
-            node.scenario, loss_rule,
-            substeps=node.parameter('substeps', 4, 'live: fine steps per control period '
-                                    'the world is integrated at (commands act at them)'),
-            command_latency=node.parameter('command_latency', 0.0, 'live: injected delay '
-                                           '(s) from a command arriving (command_timing '
-                                           'stamp: from its stamp) to its effect'),
-            command_timing=enum_parameter('command_timing', node.parameter(
-                'command_timing', str(CommandTiming.ARRIVAL), 'live: a command is held '
-                'from its arrival (arrival) or from its stamp (stamp, a timed command; '
-                'from when it comes if the world has stepped past that) + '
-                'command_latency'), CommandTiming),
-            command_drop=node.parameter('command_drop', 0.0, 'live: probability that a '
-                                        'command is lost'),
+            node.scenario, loss_rule, substeps=parameters['substeps'],
+            command_latency=parameters['command_latency'],
+            command_timing=CommandTiming(parameters['command_timing']),
+            command_drop=parameters['command_drop'],
             state_period=1.0 / state_rate if state_rate > 0 else None,
-            state_jitter=node.parameter('state_jitter', 0.0, 'live: each state sample '
-                                        'time is off its grid by up to this (s, < half '
-                                        'the state period)'),
-            state_drop=node.parameter('state_drop', 0.0, 'live: probability that a '
-                                      'published state sample is lost'),
-            seed=node.parameter('drop_seed', 0, 'live: seed of the jitter and drops'))
-        self.world_lag = node.parameter(
-            'world_lag', 0.0, 'live: s the world is stepped behind its clock (its states '
-            'go out that much later): a timed command this sim takes up to that late '
-            '(its executor busy) still acts at its stamp + command_latency')
-        if not (math.isfinite(self.world_lag) and self.world_lag >= 0):
-            raise ValueError(f'parameter world_lag must be finite and >= 0 s, '
-                             f'got {self.world_lag}')
+            state_jitter=parameters['state_jitter'], state_drop=parameters['state_drop'],
+            seed=parameters['drop_seed'])
+        self.world_lag = parameters['world_lag']
         self.clock = RunClock(lambda: node.get_clock().now().nanoseconds * 1e-9,
                               node.get_parameter('use_sim_time').value,
                               node.real_time_factor)

@@ -1,109 +1,123 @@
 # Copyright 2026 dot_assign_ros developers
 # SPDX-License-Identifier: Apache-2.0
 
-"""The parameters every node of the graph shares, and the checks of one parameter.
+"""Declaring a node's parameters from its schema (:mod:`ros.parameter_schema`).
 
-Each node declares the same scenario parameters, so one ``--params-file`` (or
-``-p scenario:=...``) configures the whole graph:
-
-* ``scenario`` (string): a scenario YAML path, or a built-in model name
-  (``double_integrator``, ``quadcopter``) for the paper's experiment;
-* ``agents``, ``targets``, ``seed`` (int): size and seed of a built-in scenario.
+:func:`declare` makes every declaration of a node and checks every value;
+:func:`on_set_parameters` validates the run-time ones. What the scenario parameters
+name (``scenario``, ``agents``, ``targets``, ``seed``, ``fleet``) is built here:
+:func:`scenario_of`, :func:`fleet_of_values`, :func:`command_delay_of`.
 """
 
 from __future__ import annotations
 
 import functools
-import math
 
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 
-from ..core.kinds import Timing, values
+from .parameter_schema import declared, TIMING
 from ..core.scenario import builtin_scenario, BUILTIN_SCENARIOS, load_scenario
 
-__all__ = ['read_only', 'declare_scenario', 'enum_parameter', 'declare_timing',
-           'declare_command_delay', 'declare_fleet']
+__all__ = ['descriptor', 'declare', 'on_set_parameters', 'scenario_of', 'fleet_of_values',
+           'command_delay_of']
 
 
-def read_only(description: str) -> ParameterDescriptor:
-    """Descriptor of a parameter read once at start-up.
+def descriptor(parameter) -> ParameterDescriptor:
+    """The rclpy descriptor of a schema entry.
 
-    ``ros2 param set`` is refused (it would report success and change nothing).
+    Read-only unless ``run_time`` (``ros2 param set`` is refused: it would report success
+    and change nothing); the choices or range as ``additional_constraints``. rclpy types
+    the parameter by its default (it ignores a descriptor's type).
     """
-    return ParameterDescriptor(description=description, read_only=True)
+    return ParameterDescriptor(description=parameter.description,
+                               additional_constraints=parameter.constraints,
+                               read_only=not parameter.run_time)
 
 
-def declare_scenario(node, default: str = 'double_integrator',
-                     description: str = 'scenario YAML path, or a built-in model name'):
-    """Declare the scenario parameters on ``node`` and return the Scenario they name.
+def declare(node, schema) -> dict:
+    """Declare ``schema``'s parameters on ``node``; their checked values, by name.
 
-    The parameters are read only: the graph is built from them at start-up. Returns None
-    if ``scenario`` is ''.
+    ``timing`` first, if the schema has it: the entries of the other timing are not
+    declared. A value outside its choices or range raises ParameterError (a ValueError,
+    exit 2 in :func:`process.run_nodes`) naming the parameter and the value.
     """
-    scenario = node.declare_parameter(
-        'scenario', default,
-        read_only(description=f'{description} {sorted(BUILTIN_SCENARIOS)}')).value
-    agents = node.declare_parameter(
-        'agents', 5, read_only(description='agents of a built-in scenario')).value
-    targets = node.declare_parameter(
-        'targets', 0, read_only(description='targets of a built-in scenario '
-                                            '(0: as many as agents)')).value
-    seed = node.declare_parameter(
-        'seed', 0, read_only(description='seed of a built-in scenario')).value
+    values = {}
+    timing = None
+    if any(p.name == TIMING.name for p in schema):
+        values[TIMING.name] = timing = _declare(node, TIMING)
+    for parameter in declared(schema, timing):
+        if parameter.name not in values:
+            values[parameter.name] = _declare(node, parameter)
+    return values
+
+
+def _declare(node, parameter):
+    value = node.declare_parameter(parameter.name, parameter.default,
+                                   descriptor(parameter)).value
+    return parameter.check(value)
+
+
+def on_set_parameters(node, schema, apply, check=None) -> None:
+    """Validate and apply changes of ``schema``'s run-time parameters; all or none.
+
+    A change is refused (logged, and the reason returned to the caller) if outside the
+    entry's choices or range, or if ``check(name, value)`` returns a problem; else
+    ``apply(changes)`` takes the dict of new values. rclpy itself refuses read-only
+    parameters and type changes. Call it after :func:`declare` (rclpy runs these
+    callbacks on declarations too).
+    """
+    run_time = {p.name: p for p in schema if p.run_time}
+
+    def callback(parameters):
+        changes = {}
+        for change in parameters:
+            parameter = run_time.get(change.name)
+            if parameter is None:
+                continue
+            problem = parameter.problem(change.value) or (
+                check(change.name, change.value) if check is not None else None)
+            if problem:
+                node.get_logger().warning(f'refused parameter change: {problem}')
+                return SetParametersResult(successful=False, reason=problem)
+            changes[change.name] = change.value
+        if changes:
+            apply(changes)
+            node.get_logger().info(f'parameters changed: {changes}')
+        return SetParametersResult(successful=True)
+    node.add_on_set_parameters_callback(callback)
+
+
+def scenario_of(values: dict):
+    """The Scenario the scenario parameters name; None if ``scenario`` is ''."""
+    scenario = values['scenario']
     if not scenario:
         return None
     if scenario in BUILTIN_SCENARIOS:
-        return builtin_scenario(scenario, agents, targets or None, seed)
+        return builtin_scenario(scenario, values['agents'], values['targets'] or None,
+                                values['seed'])
     return _load_cached(scenario)
 
 
-def enum_parameter(name: str, value: str, kind):
-    """Parameter ``name``'s ``value`` as a member of the StrEnum ``kind``.
-
-    ValueError naming the parameter, the choices and the value otherwise.
-    """
-    if value not in values(kind):
-        raise ValueError(f'parameter {name} must be one of {values(kind)}, got {value!r}')
-    return kind(value)
-
-
-def declare_timing(node) -> Timing:
-    """Declare and validate the ``timing`` parameter (read only): lockstep or live."""
-    timing = node.declare_parameter(
-        'timing', Timing.LOCKSTEP.value,
-        read_only(description=f'{values(Timing)}: lockstep = step by step with sim_node '
-                              '(deterministic); live = on timers, against any world')).value
-    return enum_parameter('timing', timing, Timing)
-
-
-def declare_command_delay(node, period: float) -> float:
-    """Declare ``command_delay`` (read only, s); < 0 (the default) means one ``period``.
+def command_delay_of(values: dict, period: float) -> float:
+    """``command_delay`` (s); < 0 (the default) means one ``period``.
 
     The time from a controller's tick to the world holding its command: the controllers
     compensate it (:class:`core.live.LiveController`), and the assignment node carries
     each agent's state under the commands it heard, each held from its stamp + this delay.
     Give both nodes the same value.
     """
-    command_delay = node.declare_parameter(
-        'command_delay', -1.0,
-        read_only(description='s: expected time from a tick to the world holding its '
-                              'command, compensated (core.live.LiveController); '
-                              '< 0: one control period')).value
-    if not math.isfinite(command_delay):
-        raise ValueError(f'parameter command_delay must be finite, got {command_delay}')
+    command_delay = values['command_delay']
     return period if command_delay < 0 else float(command_delay)
 
 
-def declare_fleet(node):
-    """Declare ``fleet`` and the scenario parameters; return the Fleet to task.
+def fleet_of_values(values: dict):
+    """The Fleet to task: the ``fleet`` file's, else the one the scenario implies.
 
-    The fleet file's, else the one the scenario implies (:func:`core.fleet.fleet_of`).
+    (:func:`core.fleet.fleet_of`).
     """
     from ..core.fleet import fleet_of, load_fleet
-    path = node.declare_parameter(
-        'fleet', '', read_only(description='fleet YAML path (live timing); empty: the '
-                                           'fleet the scenario implies')).value
-    scenario = declare_scenario(node)
+    path = values['fleet']
+    scenario = scenario_of(values)
     if path:
         fleet = load_fleet(path)
         unwired = fleet.not_yet_wired()

@@ -15,7 +15,6 @@ import time
 
 from . import topics
 from .executors import make_executor, spin_until
-from .parameters import read_only
 from .publisher_identity import destroy_attributed
 from .supervisor import SUPERVISOR_PID_VARIABLE, TEARDOWN_MARKER
 from .. import msg_conversions as conv
@@ -28,7 +27,8 @@ class RunEnd:
     """Notices the end of the run on the sim's latched ``sim/summary``.
 
     For a node started on its own (``ros2 run``) to exit with the sim: parameter
-    ``exit_when_done``.
+    ``exit_when_done`` (:data:`parameter_schema.EXIT_WITH_SIM`), which ``node`` has
+    declared (``node.parameters``, from :func:`parameters.declare`).
 
     ``namespace``: the graph's, if not the node's own (a controller's is its parent).
     Only a summary that decodes counts; true once it has come.
@@ -36,10 +36,7 @@ class RunEnd:
 
     def __init__(self, node, namespace: str | None = None):
         self.ended = False
-        self.enabled = node.declare_parameter(
-            'exit_when_done', True,
-            read_only(description="exit once the sim's sim/summary says the run has "
-                                  'ended')).value
+        self.enabled = node.parameters['exit_when_done']   # declared from its schema
         if self.enabled:
             from diagnostic_msgs.msg import DiagnosticArray
             name = (topics.SUMMARY.name if namespace is None
@@ -152,8 +149,9 @@ def run_nodes(prog: str, build, args=None, executor: str = Executor.EVENTS,
     """A node executable's whole life; returns its exit code.
 
     ``rclpy.init(args)``, then ``build(nodes)`` appends the nodes to host (a
-    ``ValueError`` or ``OSError`` from it — a bad parameter or scenario file — prints
-    ``prog: message`` and returns 2), spins them on one executor until ROS shuts
+    ``ValueError`` or ``OSError`` from it — a bad parameter or scenario file — or rclpy's
+    ``ParameterException`` — an override of the wrong type — prints ``prog: message``
+    and returns 2), spins them on one executor until ROS shuts
     down, ``done(nodes)`` or SIGINT/SIGTERM (:class:`StopRequest`), and destroys every
     node built, in this thread, before shutting rclpy down: a stop ends the run
     normally (0). ``finish(nodes, executor)`` runs after the spinning while the context
@@ -161,6 +159,7 @@ def run_nodes(prog: str, build, args=None, executor: str = Executor.EVENTS,
     it is destroyed. The DDS teardown after the closes is bounded (:class:`ExitWatchdog`).
     """
     import rclpy
+    from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
     stop = StopRequest().install()
@@ -175,7 +174,7 @@ def run_nodes(prog: str, build, args=None, executor: str = Executor.EVENTS,
         rclpy_executor = make_executor(executor)
         try:
             build(nodes)
-        except (ValueError, OSError) as err:
+        except (ValueError, OSError, ParameterException) as err:
             print(f'{prog}: {err}', file=sys.stderr)
             exit_code = 2
             return exit_code

@@ -38,7 +38,9 @@ import yaml
 from ..core.kinds import Executor, PlanBackend, Policy, RunStatus, Storage, Timing, values
 from ..core.scenario import Scenario
 from ..ros import _fastdds_shm
+from ..ros import parameter_schema as schemas
 from ..ros import topics
+from ..ros.parameter_schema import ASSIGNMENT, CONTROLLER, MARKERS, RECORDER, SIM
 from ..ros.supervisor import ProcessSupervisor
 
 __all__ = ['RunStatus', 'GraphResult', 'GraphRun', 'ros_environment',
@@ -174,8 +176,23 @@ def ros_environment(domain_id: int) -> dict:
     return env
 
 
-def _ros_params(params: dict) -> list:
-    """``-p name:=value`` arguments for each of ``params``, in order."""
+def _ros_params(params: dict, schema) -> list:
+    """``-p name:=value`` arguments for each of ``params``, in order.
+
+    Each must be a parameter of the node's ``schema`` (:mod:`ros.parameter_schema`), and
+    one of its choices if it has them: ValueError naming it otherwise (a node would
+    ignore an unknown name).
+    """
+    for name, value in params.items():
+        try:
+            parameter = schemas.entry(schema, name)
+        except KeyError:
+            if name != 'use_sim_time':            # every node's, from rclpy
+                raise ValueError(f'{name} is not a parameter of this node '
+                                 f'({", ".join(p.name for p in schema)})') from None
+            continue
+        if parameter.choices:
+            parameter.check(str(value))
     return [arg for name, value in params.items() for arg in ('-p', f'{name}:={value}')]
 
 
@@ -248,9 +265,10 @@ class GraphRun:
                  markers: bool = False, sim_parameters: dict | None = None,
                  hosts: dict | None = None, discovery_server: bool = False,
                  command_delay: float | None = None, ready_names=()):
-        for name, value, kind in (('policy', policy, Policy), ('backend', backend, PlanBackend),
-                                  ('timing', timing, Timing),
-                                  ('executor', executor, Executor),
+        for schema, name, value in ((ASSIGNMENT, 'policy', policy),
+                                    (ASSIGNMENT, 'backend', backend), (SIM, 'timing', timing)):
+            schemas.check(schema, name, value)        # the node parameters they set
+        for name, value, kind in (('executor', executor, Executor),
                                   ('bag_storage', bag_storage, Storage)):
             if value not in values(kind):
                 raise ValueError(f'{name} must be one of {values(kind)}, got {value!r}')
@@ -371,27 +389,31 @@ class GraphRun:
         if self.command_delay is not None:
             tasking['command_delay'] = float(self.command_delay)
 
-        def node(module, *args, params, ros=ros):
-            return py + [f'dot_assign_ros.{module}', *args] + ros + _ros_params(params)
+        def node(module, *args, params, schema, ros=ros):
+            return (py + [f'dot_assign_ros.{module}', *args] + ros
+                    + _ros_params(params, schema))
         commands = {
             'sim': node('sim_node', params={
                 **timing, 'wait_for': self._ready_names(), **stay,
                 'real_time': str(self.real_time).lower(),
-                'command_timeout': float(self.command_timeout), **self.sim_parameters}),
+                'command_timeout': float(self.command_timeout), **self.sim_parameters},
+                schema=SIM),
             'assignment': node('nodes.assignment_node', params={
-                **sim_time, **tasking, 'policy': self.policy, 'backend': self.backend, **stay}),
+                **sim_time, **tasking, 'policy': self.policy, 'backend': self.backend, **stay},
+                schema=ASSIGNMENT),
         }
         n, k = self.scenario.num_agents, self.controller_processes
         for p in range(k):
             commands[f'controllers_{p}'] = node(
                 'nodes.controller_node', '--agents', *[str(i) for i in range(p, n, k)],
                 '--executor', self.executor, '--namespace', self.namespace,
-                ros=['--ros-args', '--params-file', params], params={**stay, **tasking})
+                ros=['--ros-args', '--params-file', params], params={**stay, **tasking},
+                schema=CONTROLLER)
         if self.markers:
-            commands['markers'] = node('nodes.markers_node', params=stay)
+            commands['markers'] = node('nodes.markers_node', params=stay, schema=MARKERS)
         if self.bag is not None:
             commands['recorder'] = node('nodes.recorder_node', str(self.bag), '--storage',
-                                        self.bag_storage, params=sim_time)
+                                        self.bag_storage, params=sim_time, schema=RECORDER)
         for name, argv in self.extra_processes:
             commands[name] = list(argv)
         if self.discovery_server:

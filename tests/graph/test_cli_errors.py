@@ -26,6 +26,11 @@ NODE_CASES = [
     ('assignment_node', ['-p', 'scenario:={bad}'], ['agent_states[1][2]', 'nan']),
     ('assignment_node', ['-p', 'agents:=2', '-p', 'policy:=greedy'], ['policy', "'greedy'"]),
     ('controller_node', ['-p', 'scenario:={bad}'], ['agent_states[1][2]', 'nan']),
+    # From the schema's validator, and from rclpy's type check (its ParameterException).
+    ('markers_node', ['-p', 'agents:=2', '-p', 'marker_rate:=0.0'],
+     ['parameter marker_rate must be finite and > 0, got 0.0']),
+    ('assignment_node', ['-p', 'agents:=2', '-p', 'backend:=cplex'], ['backend', "'cplex'"]),
+    ('markers_node', ['-p', 'agents:=2', '-p', 'marker_rate:=5'], ["'marker_rate'", "'5'"]),
 ]
 
 

@@ -18,7 +18,7 @@ README_MAX_LINES = 300
 DOCUMENTS = [ROOT / 'README.md', *sorted((ROOT / 'docs').glob('*.md'))]
 # Linked before they exist: docs/PARAMETERS.md is generated from the parameter schema
 # (issue 21 item 4). Remove an entry once its file is in the repository.
-PENDING = {ROOT / 'docs' / 'PARAMETERS.md'}
+PENDING = set()
 
 LINK = re.compile(r'!?\[[^\]]*\]\(([^)\s]+)(?:\s+"[^"]*")?\)')
 FENCE = re.compile(r'^\s*```')
