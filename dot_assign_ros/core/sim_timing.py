@@ -20,10 +20,7 @@ import time
 from .kinds import Timing
 from .run import positive_seconds_problem
 
-__all__ = ['RUN_TIME_PARAMETERS', 'StartBarrier', 'parameter_change_problem', 'RunClock']
-
-RUN_TIME_PARAMETERS = ('real_time_factor', 'command_timeout')
-"""The sim's parameters that may change during a run; all others are read-only."""
+__all__ = ['StartBarrier', 'parameter_change_problem', 'RunClock']
 
 
 class StartBarrier:
@@ -54,6 +51,8 @@ class StartBarrier:
 
 def parameter_change_problem(name: str, value, timing: str, real_time: bool) -> str | None:
     """Why a sim refuses to set run-time parameter ``name`` to ``value``, or None.
+
+    Which parameters are run-time is the sim's schema (``ros/parameter_schema.py``).
 
     Both must be finite and > 0; ``real_time_factor`` paces only a lockstep sim with
     ``real_time`` on (a live sim reads it at start-up).
