@@ -75,11 +75,17 @@ def _events(messages, kind: str) -> int:
                if conv.msg_to_event(m).kind == kind)
 
 
-def _wall_to_advance(observer, start: float, stop: float, timeout: float) -> float:
-    """Wall seconds the sim clock takes to go from ``start`` to ``stop`` (s of sim time)."""
+def _wall_to_advance(observer, span: float, timeout: float) -> float:
+    """Wall seconds the sim clock takes to advance ``span`` s of sim time from now.
+
+    The window opens a step after the clock last seen, never at a fixed sim time: the
+    parameter calls before it can take any share of the run on a loaded machine.
+    """
+    with observer._condition:
+        start = _clock(observer.messages) + 0.1
     assert observer.wait_for(lambda m: _clock(m) >= start, timeout)
     began = time.monotonic()
-    assert observer.wait_for(lambda m: _clock(m) >= stop, timeout)
+    assert observer.wait_for(lambda m: _clock(m) >= start + span, timeout)
     return time.monotonic() - began
 
 
@@ -88,7 +94,7 @@ def test_run_time_parameters_take_effect_and_bad_values_are_refused(domain_id):
     from rcl_interfaces.srv import SetParameters
     # 20 Hz: at twice real time the lockstep graph needs 40 steps/s, well inside what it
     # runs unpaced here (at 50 Hz, 100 steps/s, a busy CI machine held it to 0.84 s per s).
-    scenario = builtin_scenario('double_integrator', 2, seed=3, duration=4.0,
+    scenario = builtin_scenario('double_integrator', 2, seed=3, duration=10.0,
                                 control_period=0.05)
     observer = Observer(domain_id)
     try:
@@ -115,15 +121,19 @@ def test_run_time_parameters_take_effect_and_bad_values_are_refused(domain_id):
             # (lockstep tops out near 6x here: 2x is within reach on a loaded machine).
             assert _set(observer, client, 'command_timeout', 1.0).successful
             paced = {}
-            for factor, start, stop in ((1.0, 0.3, 0.6), (0.25, 0.7, 1.2), (2.0, 1.3, 2.3)):
+            for factor, span in ((1.0, 1.0), (0.25, 0.5), (2.0, 1.0)):  # (factor, sim s)
                 if factor != 1.0:
                     result = _set(observer, client, 'real_time_factor', factor)
                     assert result.successful, result.reason
-                paced[factor] = _wall_to_advance(observer, start, stop, 30.0) / (stop - start)
+                paced[factor] = _wall_to_advance(observer, span, 30.0) / span
             # Wall seconds per sim second: 1, 4, 0.5 nominally (measured 1.58, 3.99, 0.54
             # at load average 31). Pacing can fall behind, never run ahead: the lower
-            # bounds hold on any machine (a step's granularity aside) ...
-            assert paced[1.0] > 0.9 and paced[0.25] > 3.6 and paced[2.0] > 0.45, paced
+            # bounds hold on any machine, less two steps of granularity (the clock message
+            # that opens a window and the one that closes it each arrive up to a step late).
+            period = scenario.control_period
+            windows = ((1.0, 1.0), (0.25, 0.5), (2.0, 1.0))
+            floor = {f: (span - 2 * period) / f / span for f, span in windows}
+            assert all(paced[f] > floor[f] for f in paced), (paced, floor)
             # ... and each factor is in force: at 1/4 slower than the 1x window fell
             # behind to, and at 2x faster than pacing at 1x can ever go (lockstep alone
             # runs several times real time here).
