@@ -47,8 +47,13 @@ def _add_scenario_arguments(parser):
                                                             '(0 disables)')
     group.add_argument('--safety-radius', type=float,
                        help='safety radius r, m (0: off): separation violations are counted '
-                            'against it; the reference simulator keeps it with the safety '
-                            'filter')
+                            'against it, and the safety filter keeps it (reference and run)')
+
+
+def _add_barrier_gains(parser):
+    parser.add_argument('--barrier-gains', type=float, nargs=2, metavar=('ALPHA1', 'ALPHA2'),
+                        default=list(DEFAULT_GAINS),
+                        help='safety filter barrier gains, 1/s (default: %(default)s)')
 
 
 def scenario_from_args(args, planning: bool = False):
@@ -121,7 +126,9 @@ def _cmd_run(args) -> int:
                    log_dir=args.log_dir, namespace=args.namespace, timing=args.timing,
                    markers=args.markers, sim_parameters=_live_sim_parameters(args),
                    hosts=_parse_hosts(args.hosts), discovery_server=args.discovery_server,
-                   command_delay=_live_option(args, 'command_delay'))
+                   command_delay=_live_option(args, 'command_delay'),
+                   controller_parameters=dict(zip(('barrier_alpha1', 'barrier_alpha2'),
+                                                  map(float, args.barrier_gains))))
     # Progress on stderr: with --json, stdout is the JSON alone.
     print(f'running {scenario.name}: {scenario.num_agents} agents, {scenario.num_targets} '
           f'targets, policy {args.policy}, {scenario.num_steps} steps at '
@@ -129,10 +136,6 @@ def _cmd_run(args) -> int:
           + (f' in {run.namespace}' if run.namespace else '')
           + f' (logs: {run.log_dir})', file=sys.stderr if args.json else sys.stdout,
           flush=True)
-    if scenario.safety_radius > 0:
-        print(f'note: the graph counts separation violations of safety_radius = '
-              f'{scenario.safety_radius} m but has no safety filter yet (docs/SAFETY.md); '
-              '`dot-assign reference` flies the filtered run', file=sys.stderr, flush=True)
     # SIGTERM (a CI job cancelled, `timeout`) stops the graph as SIGINT does.
     signal.signal(signal.SIGTERM, _interrupt)
     result = run.run(timeout=args.timeout)
@@ -302,6 +305,7 @@ def main(argv=None) -> int:
     run.add_argument('--discovery-server', action='store_true',
                      help='with --hosts: discover through a Fast DDS discovery server on the '
                           "sim's host instead of multicast")
+    _add_barrier_gains(run)
     run.add_argument('--markers', action='store_true', help='also start markers_node: '
                      'a MarkerArray on markers for RViz / Foxglove')
     run.add_argument('--bag', metavar='DIR', help='record every topic into this bag')
@@ -318,9 +322,7 @@ def main(argv=None) -> int:
     ref.add_argument('--policy', choices=values(Policy), default=Policy.DYN)
     ref.add_argument('--mode', choices=values(Mode), default=Mode.DIGITAL)
     ref.add_argument('--backend', choices=PLAN_BACKENDS, default=PlanBackend.AUTO)
-    ref.add_argument('--barrier-gains', type=float, nargs=2, metavar=('ALPHA1', 'ALPHA2'),
-                     default=list(DEFAULT_GAINS),
-                     help='safety filter barrier gains, 1/s (default: %(default)s)')
+    _add_barrier_gains(ref)
     ref.add_argument('--json', action='store_true')
 
     plan = sub.add_parser('plan', help='one plan without the graph: cost, certificate, '

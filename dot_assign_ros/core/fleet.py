@@ -171,13 +171,10 @@ class Fleet:
         """The fields (``'agents[cf1].command_type = ...'``) the nodes cannot run yet.
 
         The fleet accepts them (docs/VEHICLES.md); the nodes take today's command types,
-        full states (Odometry, JointState), the ``enu`` frame, no minimum rate, named
-        publisher or safety filter (``safety_radius``), and refuse the rest at start
-        rather than misread it or fly unfiltered.
+        full states (Odometry, JointState), the ``enu`` frame, no minimum rate or named
+        publisher, and refuse the rest at start rather than misread it.
         """
         found = [] if self.frame == 'enu' else [f'frame = {self.frame!r}']
-        if self.safety_radius:                  # the controllers do not filter yet
-            found.append(f'safety_radius = {self.safety_radius!r}')
         for kind, members in (('agents', self.agents), ('targets', self.targets)):
             for m in members:
                 where = f'{kind}[{m.name}]'

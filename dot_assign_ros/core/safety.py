@@ -67,7 +67,7 @@ __all__ = ['SafetyError', 'SafetySettings', 'BarrierModel', 'barrier_model_probl
            'Neighbours', 'SafeCommand', 'UNTOUCHED', 'FILTERED', 'RELAXED',
            'relative_degrees', 'barrier_constraints', 'solve_barrier_qp', 'safe_command',
            'sound_sensing_radius', 'filter_commands', 'SwarmFilterResult', 'DEFAULT_GAINS',
-           'QP_TOLERANCE']
+           'QP_TOLERANCE', 'neighbours_of', 'SwarmSteps', 'FilterCounts']
 
 UNTOUCHED, FILTERED, RELAXED = 'untouched', 'filtered', 'relaxed'
 
@@ -479,3 +479,74 @@ def filter_commands(models: list, states: np.ndarray, nominal: np.ndarray, agent
         statuses[i] = result.status
         sensing = max(sensing, wide)
     return SwarmFilterResult(commands, statuses, sensing)
+
+
+def neighbours_of(models, states: dict, agent: int) -> Neighbours:
+    """Every agent of ``states`` but ``agent``, in index order, as :class:`Neighbours`.
+
+    ``models``: index → BarrierModel (a list or dict); ``states``: index → state (d,) of
+    that agent's model. The order is :func:`filter_commands`' (the active agents by
+    index), so one agent's :func:`safe_command` over them is its row of the swarm's filter.
+    """
+    rest = sorted(i for i in states if i != agent)
+    if not rest:
+        empty = np.zeros((0, 3))
+        return Neighbours(empty, empty, empty)
+    kin = [models[i].kinematics(np.asarray(states[i], dtype=float)[None]) for i in rest]
+    return Neighbours(*(np.concatenate([k[part] for k in kin]) for part in range(3)))
+
+
+class SwarmSteps:
+    """Lockstep: every agent's state at each step and which agents are active then.
+
+    What one agent's filter needs before it commands step k (:meth:`neighbours`): the
+    active set of step k and the state of every agent in it. Steps before the newest
+    active set are forgotten when it comes (a world publishes step k's set only after
+    every command of step k − 1 arrived).
+    """
+
+    def __init__(self, models):
+        self.models = models            # index → BarrierModel
+        self.states: dict = {}          # step → {agent: state (d,)}
+        self.active: dict = {}          # step → tuple of agent indices
+
+    def put_state(self, step: int, agent: int, state: np.ndarray) -> bool:
+        """Keep agent's state of ``step``; whether it completed that step."""
+        self.states.setdefault(step, {})[agent] = state
+        return self.complete(step)
+
+    def put_active(self, step: int, agents) -> bool:
+        """Keep the active set of ``step``; whether that step is complete."""
+        self.active[step] = tuple(sorted(int(a) for a in agents))
+        for old in [k for k in self.active if k < step]:
+            del self.active[old]
+        for old in [k for k in self.states if k < step]:
+            del self.states[old]
+        return self.complete(step)
+
+    def complete(self, step: int) -> bool:
+        active = self.active.get(step)
+        have = self.states.get(step, {})
+        return active is not None and all(a in have for a in active)
+
+    def neighbours(self, step: int, agent: int) -> Neighbours | None:
+        """The other active agents of ``step`` (None until that step is complete)."""
+        if not self.complete(step):
+            return None
+        have = self.states[step]
+        return neighbours_of(self.models, {a: have[a] for a in self.active[step]}, agent)
+
+
+@dataclass
+class FilterCounts:
+    """Commands a controller's filter saw: ``filtered`` (QP) and ``infeasible`` (RELAXED)."""
+
+    filtered: int = 0
+    infeasible: int = 0
+
+    def count(self, result: SafeCommand) -> None:
+        self.filtered += result.status == FILTERED
+        self.infeasible += result.status == RELAXED
+
+    def as_values(self) -> dict:
+        return {'filtered_commands': self.filtered, 'infeasible_commands': self.infeasible}

@@ -43,9 +43,11 @@ from rclpy.utilities import remove_ros_args
 from .. import msg_conversions as conv
 from ..core.fleet import FleetError
 from ..core.kinds import Executor, Mode, Timing, values
-from ..core.live import Exponentials, LiveController, NewestStates
+from ..core.live import Exponentials, LiveController, NewestStates, propagate_agent
 from ..core.planning import check_plan, PlanError, Pricing
 from ..core.run import plan_holds
+from ..core.safety import (BarrierModel, FilterCounts, neighbours_of, safe_command,
+                           SafetySettings, SwarmSteps)
 from ..ros import parameter_schema, qos, topics
 from ..ros.channels import command_frame, offer_live_state, StateChannel, StepBuffer
 from ..ros.diagnostics import diagnostics_msg, DropCounter
@@ -72,16 +74,19 @@ class ControllerNode(Node):
     exponentials : core.live.Exponentials, optional
         Live timing: the propagation's exponentials, shared by the controllers of a
         process (they tick together: :func:`tick_together`).
+    swarm : SwarmIntake, optional
+        With a safety filter: every agent's state as another controller of this process
+        hears it (one subscription per agent a process).
     """
 
     def __init__(self, pricing: Pricing | None = None, targets=None, exponentials=None,
-                 **kwargs):
+                 swarm=None, **kwargs):
         super().__init__('controller', **kwargs)
         self.parameters = parameters = declare(self, parameter_schema.CONTROLLER)
         self.timing = Timing(parameters['timing'])
         self.world_frame = parameters['world_frame']
         if self.timing == Timing.LIVE:
-            self._init_live(pricing, targets, exponentials)
+            self._init_live(pricing, targets, exponentials, swarm)
             return
         self.fleet = None
         self.scenario = sc = scenario_of(parameters)
@@ -124,6 +129,21 @@ class ControllerNode(Node):
                              topics.ASSIGNED_TARGET.profile, decoder='rclpy')
         self.plan_gate = PublisherGate(self, assigned, f'{self.graph_namespace}/assignment')
         self.held_plan = None         # (msg, gid) from a publisher the graph has not named
+        self._init_safety(sc, swarm)
+
+    def _init_safety(self, roster, swarm):
+        """The safety filter, when the scenario or fleet has a ``safety_radius`` > 0."""
+        self.safety = self.swarm = None
+        self.filter_counts = FilterCounts()
+        if roster.safety_radius <= 0:
+            return
+        p = self.parameters
+        self.safety = SafetySettings(roster.safety_radius, p['barrier_alpha1'],
+                                     p['barrier_alpha2'], sensing_radius=p['sensing_radius']
+                                     or None)
+        self.barrier = BarrierModel.of(self.model)
+        self.swarm = swarm if swarm is not None else SwarmIntake(self)
+        self.swarm.nodes.append(self)
 
     def _topic(self, topic, **names) -> str:
         """A table topic's name in this controller's graph namespace."""
@@ -245,6 +265,13 @@ class ControllerNode(Node):
             lqt = self.pricing.pair(self.scenario.agent_models[self.agent],
                                     self.scenario.target_models[target])
             u = lqt.control(x[None], y[None], self.goals[target][None])[0]
+        if self.safety is not None:
+            others = self.swarm.steps.neighbours(step, self.agent)
+            if others is None:
+                return                       # waits for every active agent's state
+            result = safe_command(self.barrier, x, u, others, self.safety)
+            self.filter_counts.count(result)
+            u = result.command
         try:
             # Refilled each step: rclpy serializes in publish().
             self.cmd_msg = conv.command_to_msg(u, self.model, t, self._command_frame(),
@@ -273,11 +300,13 @@ class ControllerNode(Node):
         counts = {'commands_sent': self.commands_sent, 'last_step': self.last_step}
         if self.fleet is not None:
             counts.update({f'safe_{k}': v for k, v in self.safe_commands.items()})
+        if self.safety is not None:
+            counts.update(self.filter_counts.as_values())
         counts.update(self.drops.as_values())
         return (self.get_fully_qualified_name(), f'{self.commands_sent} commands', counts)
 
     # ------------------------------------------------------------- live timing
-    def _init_live(self, pricing, targets, exponentials):
+    def _init_live(self, pricing, targets, exponentials, swarm):
         self.scenario = None
         self.fleet = fleet = fleet_of_values(self.parameters)
         self.name = self.get_namespace().rstrip('/').rpartition('/')[2]
@@ -322,6 +351,7 @@ class ControllerNode(Node):
         subscribe_attributed(self, DiagnosticArray, assigned, self._on_plan,
                              topics.ASSIGNED_TARGET.profile, decoder='rclpy')
         self.plan_gate = PublisherGate(self, assigned, f'{self.graph_namespace}/assignment')
+        self._init_safety(fleet, swarm)
         # No timer of its own: the process's controllers tick together (tick_together).
 
     def _live_subscribe(self, store, key, member, model):
@@ -348,6 +378,8 @@ class ControllerNode(Node):
     def _live_tick(self, t: float):
         """Command for tick ``t`` (s on the node's clock)."""
         u = self._live_command(t)
+        if self.safety is not None:
+            u = self._live_filter(t, u)
         try:
             self.cmd_msg = conv.command_to_msg(u, self.model, t, self._command_frame(),
                                                out=self.cmd_msg)
@@ -393,6 +425,27 @@ class ControllerNode(Node):
                                    self.pricing.regulator(target_model), own, other,
                                    self.targets.goals[target])
 
+    def _live_filter(self, t: float, u):
+        """``u`` through the safety filter at the time it will act, t + command_delay.
+
+        The agent is carried there under the commands it sent (as its policy is), the
+        others from their newest fresh states under zero input: each enforces its own half
+        of every pair (:mod:`core.safety`), so their commands are theirs to keep apart.
+        Without a fresh own state there is nothing to filter from: ``u`` is the safe command.
+        """
+        own = self.newest.newest('own')
+        if own is None or t - own[0] > self.state_timeout:
+            return u
+        acts = t + self.command_delay
+        x = propagate_agent(self.model, own[1], own[0], acts, self.policy.history,
+                            self.policy.exponentials)
+        carried = self.swarm.carried(acts, t - self.state_timeout, self.policy.exponentials)
+        others = neighbours_of(self.swarm.barriers,
+                               {i: y for i, y in carried.items() if i != self.agent}, self.agent)
+        result = safe_command(self.barrier, x, u, others, self.safety)
+        self.filter_counts.count(result)
+        return result.command
+
     def _safe(self, reason: str, detail: str):
         n = self.safe_commands[reason] = self.safe_commands.get(reason, 0) + 1
         # Throttled here: rclpy's throttle_duration_sec inspects the caller's frame on
@@ -427,6 +480,80 @@ class LiveTargets:
                     lambda m, j=j, n=member.name, c=channel: node._on_live_goal(
                         self.goals, j, n, c, m),
                     topics.GOAL.profile)
+
+
+class SwarmIntake:
+    """Every agent's state, for the safety filters of one process's controllers.
+
+    Heard through the first filtering controller node for all of them (one subscription
+    per agent a process; drops counted by that node as ``bad_neighbour_state`` …).
+    Lockstep: states by step and the world's active set of each step (``sim/status``) in
+    :class:`core.safety.SwarmSteps`; a step made complete commands every waiting node.
+    Live: each agent's newest state (:class:`core.live.NewestStates`).
+    """
+
+    def __init__(self, node: ControllerNode):
+        self.node, self.nodes = node, []
+        roster = node.scenario if node.fleet is None else node.fleet
+        models = [roster.models[m] for m in roster.agent_models]
+        barriers = {m.name: BarrierModel.of(m) for m in models}
+        self.barriers = [barriers[m.name] for m in models]
+        self.models = models
+        if node.fleet is not None:
+            self.newest = NewestStates()
+            self._carried_for, self._carried = None, {}
+            for i, member in enumerate(node.fleet.agents):
+                node._live_subscribe(self.newest, i, member, models[i])
+            return
+        self.steps = SwarmSteps(self.barriers)
+        for i, name in enumerate(roster.agent_names):
+            channel = StateChannel(models[i])
+            channel.subscribe(node, node._topic(channel.topic, entity=name),
+                              lambda m, i=i, c=channel: self._on_state(i, c, m), qos.STATE_IN)
+        node.create_subscription(DiagnosticArray, node._topic(topics.SIM_STATUS),
+                                 self._on_status, topics.SIM_STATUS.profile)
+
+    def _on_state(self, agent: int, channel, msg):
+        node = self.node
+        try:
+            state, stamp = channel.to_state(msg, node.world_frame,
+                                            f'{node.scenario.agent_names[agent]}/base_link')
+            step = conv.stamp_to_step(stamp, node.period)
+        except conv.ConversionError as err:
+            node.drops.drop('bad_neighbour_state', f'agent {agent}: {err}')
+            return
+        if self.steps.put_state(step, agent, state):
+            self._command()
+
+    def _on_status(self, msg):
+        try:
+            status = conv.msg_to_sim_status(msg)
+        except conv.ConversionError as err:
+            self.node.drops.drop('bad_status', str(err))
+            return
+        if self.steps.put_active(status.step, status.active_agents()):
+            self._command()
+
+    def _command(self):
+        for node in self.nodes:
+            node._try_command()
+
+    def carried(self, acts: float, fresh_after: float, exponentials) -> dict:
+        """Live: agent → state at ``acts`` of every agent stamped after ``fresh_after``.
+
+        Each carried from its stamp under zero input (x ← Φ(τ) x): its own filter keeps
+        its half of every pair whatever it commands. Computed once a tick for all the
+        process's controllers (they tick together).
+        """
+        if self._carried_for != (acts, fresh_after):
+            self._carried = {}
+            for i, model in enumerate(self.models):
+                newest = self.newest.newest(i)
+                if newest is not None and newest[0] > fresh_after:
+                    Phi, _ = exponentials.zoh(model, acts - newest[0])
+                    self._carried[i] = Phi @ newest[1]
+            self._carried_for = (acts, fresh_after)
+        return self._carried
 
 
 def tick_together(nodes):
@@ -561,16 +688,19 @@ def main_many(args=None):
     def build(nodes):
         pricing = None       # one Pricing (one Riccati solve per model pair) for all
         targets = None       # live: one subscription per target for all
+        swarm = None         # safety filter: one subscription per agent for all
         exponentials = Exponentials()       # live: the tick's intervals, common to all
         for i in options.agents:
             # Parameter services and /rosout on every one of many nodes would multiply
             # start-up time (about 5x); the process's nodes share one set of parameters.
             node = ControllerNode(pricing=pricing, targets=targets, exponentials=exponentials,
+                                  swarm=swarm,
                                   namespace=f'{topics.graph_namespace(options.namespace)}'
                                             f'/{i}',
                                   start_parameter_services=False, enable_rosout=False)
             pricing = node.pricing
             targets = getattr(node, 'targets', None)
+            swarm = node.swarm
             nodes.append(node)
         tick_together(nodes)
         log_delay_margins(nodes)

@@ -22,6 +22,7 @@ import dataclasses
 import math
 
 from ..core.kinds import CommandTiming, PlanBackend, Policy, Timing, values
+from ..core.safety import DEFAULT_GAINS
 from ..core.scenario import BUILTIN_SCENARIOS
 
 __all__ = ['ParameterError', 'Range', 'Parameter', 'FINITE', 'POSITIVE', 'FINITE_POSITIVE',
@@ -210,6 +211,14 @@ CONTROLLER = (
     Parameter('state_timeout', 0.5, 's (node clock): an own or target state older than '
               'this gives the safe command', range=FINITE_POSITIVE, timing=Timing.LIVE),
     COMMAND_DELAY,
+    Parameter('barrier_alpha1', DEFAULT_GAINS[0], 'safety filter barrier gain alpha1 (1/s); '
+              'the filter acts when the scenario or fleet has safety_radius > 0',
+              range=FINITE_POSITIVE),
+    Parameter('barrier_alpha2', DEFAULT_GAINS[1], 'safety filter barrier gain alpha2 (1/s)',
+              range=FINITE_POSITIVE),
+    Parameter('sensing_radius', 0.0, 'm: other agents closer than this always constrain '
+              "an agent's safety filter (0: max(1 m, 3 safety_radius)); farther ones where "
+              'their speeds need it', range=FINITE_NON_NEGATIVE),
     EXIT_WITH_SIM,
 )
 

@@ -219,6 +219,8 @@ class GraphRun:
         Also start ``markers_node`` (a MarkerArray on ``markers`` for RViz/Foxglove).
     sim_parameters : dict, optional
         Further ``-p name:=value`` parameters of the sim.
+    controller_parameters : dict, optional
+        Further parameters of every controller process (the safety filter's gains, say).
     command_delay : float, optional
         Live: the ``command_delay`` (s) of the controllers and of the assignment node,
         both (default: theirs, one control period).
@@ -264,7 +266,8 @@ class GraphRun:
                  deferred=None, namespace: str = '', timing: str = Timing.LOCKSTEP,
                  markers: bool = False, sim_parameters: dict | None = None,
                  hosts: dict | None = None, discovery_server: bool = False,
-                 command_delay: float | None = None, ready_names=()):
+                 command_delay: float | None = None, ready_names=(),
+                 controller_parameters: dict | None = None):
         for schema, name, value in ((ASSIGNMENT, 'policy', policy),
                                     (ASSIGNMENT, 'backend', backend), (SIM, 'timing', timing)):
             schemas.check(schema, name, value)        # the node parameters they set
@@ -292,6 +295,9 @@ class GraphRun:
         self.timing = Timing(timing)
         self.markers = bool(markers)
         self.sim_parameters = dict(sim_parameters or {})
+        self.controller_parameters = dict(controller_parameters or {})
+        for name, value in self.controller_parameters.items():
+            schemas.check(CONTROLLER, name, value)
         if command_delay is not None:
             if self.timing != Timing.LIVE:
                 raise ValueError('command_delay is an option of live timing (timing=live)')
@@ -407,8 +413,8 @@ class GraphRun:
             commands[f'controllers_{p}'] = node(
                 'nodes.controller_node', '--agents', *[str(i) for i in range(p, n, k)],
                 '--executor', self.executor, '--namespace', self.namespace,
-                ros=['--ros-args', '--params-file', params], params={**stay, **tasking},
-                schema=CONTROLLER)
+                ros=['--ros-args', '--params-file', params],
+                params={**stay, **tasking, **self.controller_parameters}, schema=CONTROLLER)
         if self.markers:
             commands['markers'] = node('nodes.markers_node', params=stay, schema=MARKERS)
         if self.bag is not None:

@@ -64,10 +64,12 @@ class OdometryWorld(Observer):
     agent has commanded at or after it (commands act from their stamps, so only then is
     the record up to it final): the states the controllers hear are then exactly what the
     world did, however late the machine delivers messages.
+    ``frozen``: nothing moves until :meth:`release` (a world that holds its robots until
+    tasked, whatever their velocities say); only with ``final_states`` False.
     """
 
     def __init__(self, domain_id, agents, targets, goals, reliability='reliable',
-                 sim_time=False, muted=(), final_states=False):
+                 sim_time=False, muted=(), final_states=False, frozen=False):
         super().__init__(domain_id, 'test_world')
         node = self.node
         self.x = {a: np.array(s, dtype=float) for a, s in agents.items()}
@@ -83,6 +85,8 @@ class OdometryWorld(Observer):
         self.newest_stamp = {a: -math.inf for a in agents}
         self.tick_gap = 0.0                          # s, longest between an agent's commands
         self.final_states = final_states
+        assert not (frozen and final_states)
+        self.frozen = frozen
         self.muted = set(muted)
         self.sim_time = sim_time
         self.t_sim = 1.0 if sim_time else None
@@ -131,6 +135,9 @@ class OdometryWorld(Observer):
         """Everything to world time ``t``: agents under their held command (exact ZOH)."""
         tau = t - self.t_last
         if tau <= 0:
+            return
+        if self.frozen:
+            self.t_last = t
             return
         Phi, Gamma = zoh_discretize(MODEL, tau)
         for a in self.x:
@@ -209,6 +216,12 @@ class OdometryWorld(Observer):
                                                           f'{name}/base_link')))
         for name, msg in msgs:
             self.pubs[name].publish(msg)
+
+    def release(self):
+        """Let a frozen world move from now on."""
+        with self.lock:
+            self._advance(self.now())
+            self.frozen = False
 
     # ------------------------------------------------------------------ what happened
     def plans(self):

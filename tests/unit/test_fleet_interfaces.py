@@ -191,9 +191,8 @@ def test_the_example_fleets_of_the_docs_load():
         assert fleet.not_yet_wired(), fleet.name
 
 
-def test_a_fleet_with_a_safety_radius_is_flagged_as_not_yet_wired():
-    """The controllers do not filter yet: the nodes must refuse it, not fly it unfiltered."""
+def test_a_fleet_with_a_safety_radius_is_wired():
+    """The controllers filter with the fleet's radius (tests/graph/test_safety_graph.py)."""
     fleet = fleet_from_dict({**_fleet(), 'safety_radius': 0.3})
     assert fleet.safety_radius == 0.3
-    assert fleet.not_yet_wired() == ['safety_radius = 0.3']
-    assert fleet_from_dict(_fleet()).not_yet_wired() == []
+    assert fleet.not_yet_wired() == []

@@ -8,9 +8,10 @@ import itertools
 
 from dot_assign_ros.core.models import double_integrator, model_from_dict
 from dot_assign_ros.core.safety import (barrier_constraints, BarrierModel, filter_commands,
-                                        FILTERED, Neighbours, QP_TOLERANCE, RELAXED,
-                                        safe_command, SafetyError, SafetySettings,
-                                        sound_sensing_radius, UNTOUCHED)
+                                        FilterCounts, FILTERED, Neighbours,
+                                        neighbours_of, QP_TOLERANCE, RELAXED, safe_command,
+                                        SafetyError, SafetySettings, sound_sensing_radius,
+                                        SwarmSteps, UNTOUCHED)
 from dot_assign_ros.core.scenario import lab_arena, paper_double_integrator, Scenario
 from dot_assign_ros.core.simulator import simulate
 import numpy as np
@@ -192,6 +193,43 @@ def test_the_swarm_filter_is_the_per_agent_filter_of_each_agent():
         alone = safe_command(DI, states[i], nominal[i], nb, settings)
         assert alone.status == swarm.statuses[i], i
         assert np.array_equal(alone.command, swarm.commands[i]), i
+
+
+def test_a_controller_sees_its_row_of_the_swarm_filter_through_swarm_steps():
+    """What a lockstep controller holds of step k (SwarmSteps) gives its swarm row, bit for bit.
+
+    States arrive in any order, the active set before or after them; the step is complete
+    only with the set and every active state, and a newer set forgets older steps.
+    """
+    rng = np.random.default_rng(6)
+    n = 12
+    states = np.hstack([rng.uniform(0, [2, 2, 1], (n, 3)), rng.normal(0, 2, (n, 3))])
+    nominal = rng.normal(0, 6, (n, 3))
+    settings = SafetySettings(RADIUS)
+    active = [i for i in range(n) if i not in (3, 7)]
+    swarm = filter_commands([DI] * n, states, nominal, active, settings)
+    assert swarm.filtered > 0
+    steps = SwarmSteps([DI] * n)
+    order = rng.permutation(active)
+    assert not steps.put_state(5, int(order[0]), states[order[0]])
+    assert not steps.put_active(5, active)                  # states still missing
+    assert steps.neighbours(5, int(order[0])) is None
+    completed = [steps.put_state(5, int(i), states[i]) for i in order[1:]]
+    assert completed == [False] * (len(order) - 2) + [True]
+    steps.put_state(5, 3, states[3])                         # an inactive agent's: unused
+    counts = FilterCounts()
+    for i in active:
+        nb = steps.neighbours(5, i)
+        assert len(nb.positions) == len(active) - 1
+        alone = safe_command(DI, states[i], nominal[i], nb, settings)
+        counts.count(alone)
+        assert alone.status == swarm.statuses[i], i
+        assert np.array_equal(alone.command, swarm.commands[i]), i
+    assert counts.as_values() == {'filtered_commands': swarm.filtered,
+                                  'infeasible_commands': swarm.infeasible}
+    assert not steps.put_active(6, active) and steps.states == {} and 5 not in steps.active
+    alone = neighbours_of([DI] * n, {2: states[2]}, 2)
+    assert alone.positions.shape == (0, 3)
 
 
 def test_no_half_beyond_the_sound_sensing_radius_is_violated():
