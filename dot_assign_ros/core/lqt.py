@@ -287,7 +287,10 @@ class _LQTBase:
 
     def shifted(self, agent_states, target_states, goals) -> np.ndarray:
         """Shifted augmented states (k, d_a + d_t) for paired rows (k, d_a), (k, d_t)."""
-        return np.hstack([agent_states - self.rest_states(goals), target_states - goals])
+        # concatenate, not hstack: the same array without hstack's per-call overhead (the
+        # world calls this every step).
+        return np.concatenate([agent_states - self.rest_states(goals), target_states - goals],
+                              axis=-1)
 
     def control(self, agent_states, target_states, goals) -> np.ndarray:
         """Policy inputs (k, du) for paired agent (k, d_a), target and goal rows (k, d_t)."""
@@ -426,7 +429,7 @@ class DigitalLQT(_LQTBase):
 
     def interval_cost(self, z: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Exact ∫ over one period of e'Qe + u'Ru (k,), from z̃ (k, d_a + d_t) held u (k, du)."""
-        w = np.hstack([z, u])
+        w = np.concatenate([z, u], axis=-1)
         return np.einsum('ki,ij,kj->k', w, self.W, w)
 
     def delayed_spectral_radius(self, delay: float) -> float:

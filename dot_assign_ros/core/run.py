@@ -136,6 +136,7 @@ class ReplanSchedule:
 
     @staticmethod
     def unforeseen(plan: Plan, agent_status, target_status) -> bool:
+        """Whether an unforeseen event (see the class docstring) left ``plan`` behind."""
         if any(agent_status[i] in (EntityStatus.LOST, EntityStatus.REMOVED)
                for i in plan.agents):
             return True

@@ -14,13 +14,15 @@ reference simulator and ``sim_node`` in both timings), the bag analysis and the 
   leaving and coming back counts again);
 * :func:`trajectory_separation` — the same over recorded trajectories.
 
-Small sets use :func:`scipy.spatial.distance.pdist`, large ones a
+Small sets compute all k(k−1)/2 distances (:func:`condensed_distances`, pdist's values and
+order, without its per-call overhead: the world measures every step), large ones use a
 :class:`scipy.spatial.cKDTree`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+import functools
 import math
 
 import numpy as np
@@ -28,7 +30,7 @@ from scipy.spatial import cKDTree
 from scipy.spatial.distance import pdist
 
 __all__ = ['closest_pair', 'pairs_within', 'SeparationMonitor', 'Separation',
-           'trajectory_separation', 'radius_problem', 'DENSE_LIMIT']
+           'trajectory_separation', 'radius_problem', 'DENSE_LIMIT', 'condensed_distances']
 
 #: Up to this many positions all k(k−1)/2 distances are computed (pdist); above, a k-d tree.
 DENSE_LIMIT = 128
@@ -43,13 +45,39 @@ def radius_problem(name: str, value) -> str | None:
     return None
 
 
+_NUMPY_PAIRS = 24
+
+
+@functools.lru_cache(maxsize=DENSE_LIMIT)
+def _pairs(k: int) -> tuple:
+    """Rows (a, b), a < b, of every pair of k points, in pdist's order (0,1), (0,2) … (1,2) …."""
+    a, b = np.triu_indices(k, 1)
+    a.flags.writeable = b.flags.writeable = False
+    return a, b
+
+
 def _pair_of(flat: np.ndarray, k: int) -> tuple:
     """Rows (a, b), a < b, of condensed-distance indices ``flat`` of k points."""
-    # pdist order: (0,1), (0,2) … (0,k−1), (1,2) …; row a starts at a·k − a(a+1)/2.
-    starts = np.arange(k) * k - np.arange(k) * (np.arange(k) + 1) // 2
-    a = np.searchsorted(starts, flat, side='right') - 1
-    b = flat - starts[a] + a + 1
-    return a, b
+    a, b = _pairs(k)
+    return a[flat], b[flat]
+
+
+def condensed_distances(positions: np.ndarray) -> np.ndarray:
+    """Distances (k(k−1)/2,) between all pairs of ``positions`` (k, 3) (m), pdist's order.
+
+    Bit for bit :func:`scipy.spatial.distance.pdist` (the squares summed x, y, z in that
+    order, then the root: tests/unit/test_separation.py); for k ≤ 24 in numpy, which skips
+    pdist's per-call overhead (5.8 against 8.5 µs at k = 10, measured 2026-12-24), above it
+    pdist itself (the fancy indexing grows faster than pdist's C loop).
+    """
+    if len(positions) > _NUMPY_PAIRS:
+        return pdist(positions)
+    a, b = _pairs(len(positions))
+    d = positions[a] - positions[b]
+    d *= d
+    total = d[:, 0] + d[:, 1]
+    total += d[:, 2]
+    return np.sqrt(total, out=total)
 
 
 def closest_pair(positions: np.ndarray) -> tuple:
@@ -62,10 +90,10 @@ def closest_pair(positions: np.ndarray) -> tuple:
     if k < 2:
         return math.inf, -1, -1
     if k <= DENSE_LIMIT:
-        distances = pdist(positions)
+        distances = condensed_distances(positions)
         flat = int(np.argmin(distances))
-        a, b = _pair_of(np.array([flat]), k)
-        return float(distances[flat]), int(a[0]), int(b[0])
+        a, b = _pairs(k)
+        return float(distances[flat]), int(a[flat]), int(b[flat])
     distances, neighbours = cKDTree(positions).query(positions, k=2)
     a = int(np.argmin(distances[:, 1]))
     b = int(neighbours[a, 1])
@@ -83,7 +111,7 @@ def pairs_within(positions: np.ndarray, radius: float) -> np.ndarray:
     if k < 2 or radius <= 0:
         return np.zeros((0, 2), dtype=int)
     if k <= DENSE_LIMIT:
-        flat = np.flatnonzero(pdist(positions) < radius)
+        flat = np.flatnonzero(condensed_distances(positions) < radius)
         a, b = _pair_of(flat, k)
         return np.column_stack([a, b]).astype(int)
     pairs = cKDTree(positions).query_pairs(radius, output_type='ndarray')

@@ -82,6 +82,12 @@ def interval_costs(pricing: Pricing, pairs, agent_states, target_states, goals,
     holding ``commands[r]`` (du,): [z̃; u]ᵀ W [z̃; u] of the pair's digital design.
     Rows may be zero-padded (a mixed swarm): each pair reads its models' own columns.
     """
+    distinct = set(map(tuple, pairs))
+    if len(distinct) == 1:            # one pair of models (the usual swarm): no regrouping
+        lqt = pricing.pair(*distinct.pop())
+        da, dt, du = _dims(lqt)
+        z = lqt.shifted(agent_states[:, :da], target_states[:, :dt], goals[:, :dt])
+        return lqt.interval_cost(z, commands[:, :du])
     costs = np.zeros(len(pairs))
     rows_of: dict = {}
     for row, pair in enumerate(pairs):
@@ -144,6 +150,15 @@ class World:
                                    for name in set(self.target_models)}
         self._events = list(scenario.events)
         self.input_dim = max(scenario.models[name].input_dim for name in self._agent_zoh)
+        # One agent model (the usual swarm): its position columns, for the per-step paths.
+        self._one_agent_model = (next(iter(self._agent_zoh)) if len(self._agent_zoh) == 1
+                                 else None)
+        self._one_pair = ((self._one_agent_model, self.target_models[0])
+                          if self._one_agent_model is not None
+                          and len(set(self.target_models)) == 1 else None)
+        self._position_columns = (
+            np.array(scenario.models[self._one_agent_model].position_indices)
+            if self._one_agent_model is not None else None)
 
     # ---------------------------------------------------------------- queries
     @property
@@ -176,14 +191,24 @@ class World:
 
     def _assigned_groups(self):
         """(pair design, agent rows, target rows) for active agents with an active target."""
+        rows = self._paired_rows(self.active_agents())
+        if self._one_pair is not None:
+            if rows:
+                rows = np.array(rows)
+                yield self.pricing.pair(*self._one_pair), rows, self.assigned[rows]
+            return
         groups = {}
-        for i in self.active_agents():
-            j = self.assigned[i]
-            if j >= 0 and self.target_status[j] == ACTIVE:
-                groups.setdefault((self.agent_models[i], self.target_models[j]), []).append(i)
+        for i in rows:
+            groups.setdefault((self.agent_models[i], self.target_models[self.assigned[i]]),
+                              []).append(i)
         for key, rows in groups.items():
             rows = np.array(rows)
             yield self.pricing.pair(*key), rows, self.assigned[rows]
+
+    def _paired_rows(self, active) -> list:
+        """The agents of ``active`` assigned to an active target."""
+        assigned, status = self.assigned, self.target_status
+        return [i for i in active if assigned[i] >= 0 and status[assigned[i]] == ACTIVE]
 
     def policy_inputs(self) -> np.ndarray:
         """The LQT command u_k (n, du) of every agent under the current assignment."""
@@ -200,6 +225,8 @@ class World:
     def agent_positions(self, agents) -> np.ndarray:
         """Positions (k, 3) (m) of ``agents`` (k,), each in its model's position components."""
         agents = np.asarray(agents, dtype=int)
+        if self._position_columns is not None:
+            return self.x[agents[:, None], self._position_columns]
         positions = np.zeros((len(agents), 3))
         names = self._agent_model_array[agents]
         for name in set(names):
@@ -207,9 +234,9 @@ class World:
             positions[rows] = self.scenario.models[name].positions(self.x[agents[rows]])
         return positions
 
-    def observe_separation(self) -> None:
-        """Feed the active agents' positions now to ``separation``."""
-        agents = self.active_agents()
+    def observe_separation(self, agents=None) -> None:
+        """Feed the active agents' positions now to ``separation`` (``agents``: if known)."""
+        agents = self.active_agents() if agents is None else agents
         self.separation.observe(agents, self.agent_positions(agents), self.time)
 
     def remaining_cost(self) -> float:
@@ -250,10 +277,10 @@ class World:
 
         Returns the captures made at the new time.
         """
-        self.observe_separation()
-        u = self._limited(np.asarray(u, dtype=float))
-        rows = [i for i in self.active_agents() if self.assigned[i] >= 0
-                and self.target_status[self.assigned[i]] == ACTIVE]
+        active = self.active_agents()
+        self.observe_separation(active)
+        u = self._limited(np.asarray(u, dtype=float), active)
+        rows = self._paired_rows(active)
         if rows:
             cols = self.assigned[rows]
             self.cumulative_cost[rows] += interval_costs(
@@ -261,7 +288,8 @@ class World:
                                for i, j in zip(rows, cols)],
                 self.x[rows], self.y[cols], self.goals[cols], u[rows])
         for name, (Phi, Gamma) in self._agent_zoh.items():
-            rows = [i for i in self.active_agents() if self.agent_models[i] == name]
+            rows = (active if self._one_agent_model is not None
+                    else [i for i in active if self.agent_models[i] == name])
             if rows:
                 d, du = Gamma.shape
                 self.x[rows, :d] = self.x[rows, :d] @ Phi.T + u[rows, :du] @ Gamma.T
@@ -275,18 +303,19 @@ class World:
             self.observe_separation()
         return made
 
-    def _limited(self, u: np.ndarray) -> np.ndarray:
+    def _limited(self, u: np.ndarray, active=None) -> np.ndarray:
         """Commands clamped to each agent model's input limits (counted in ``clamped_commands``).
 
-        Models without limits pass through.
+        Models without limits pass through. ``active``: the active agents, if known.
         """
         models = self.scenario.models
         limited = [name for name in self._agent_zoh if models[name].input_limits]
         if not limited:
             return u
         u = u.copy()
+        active = self.active_agents() if active is None else active
         for name in limited:
-            rows = [i for i in self.active_agents() if self.agent_models[i] == name]
+            rows = [i for i in active if self.agent_models[i] == name]
             if rows:
                 du = models[name].input_dim
                 u[rows, :du], clamped = models[name].limit_inputs(u[rows, :du])
@@ -294,8 +323,10 @@ class World:
         return u
 
     def _step_targets(self, transitions):
+        active = self.active_targets()
         for name, E in transitions.items():
-            cols = [j for j in self.active_targets() if self.target_models[j] == name]
+            cols = (active if len(transitions) == 1
+                    else [j for j in active if self.target_models[j] == name])
             if cols:
                 d = len(E)
                 g = self.goals[cols, :d]

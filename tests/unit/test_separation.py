@@ -13,8 +13,9 @@ from dot_assign_ros import msg_conversions as conv
 from dot_assign_ros.core.fleet import fleet_from_dict, FleetError
 from dot_assign_ros.core.run import RunSummary
 from dot_assign_ros.core.scenario import lab_arena, paper_quadcopter, Scenario, ScenarioError
-from dot_assign_ros.core.separation import (closest_pair, DENSE_LIMIT, pairs_within,
-                                            SeparationMonitor, trajectory_separation)
+from dot_assign_ros.core.separation import (closest_pair, condensed_distances, DENSE_LIMIT,
+                                            pairs_within, SeparationMonitor,
+                                            trajectory_separation)
 from dot_assign_ros.core.simulator import simulate
 import numpy as np
 import pytest
@@ -235,3 +236,13 @@ def test_the_cli_exits_2_naming_the_bad_radius(args, words):
                            '--duration', '0.1', *args], capture_output=True, text=True)
     assert done.returncode == 2, done.stderr
     assert words in done.stderr
+
+
+def test_condensed_distances_are_pdist_bit_for_bit():
+    """The world's per-step distances are scipy's pdist, value for value, in its order."""
+    from scipy.spatial.distance import pdist
+    rng = np.random.default_rng(12)
+    for k in (2, 3, 10, 57, DENSE_LIMIT):
+        for scale in (1e-3, 1.0, 1e4):
+            positions = rng.normal(0, scale, (k, 3))
+            assert np.array_equal(condensed_distances(positions), pdist(positions)), (k, scale)
