@@ -43,6 +43,7 @@ import numpy as np
 from numpy.lib import format as npy_format
 
 from .models import BUILTIN_MODELS, model_to_dict
+from .scenario_limits import ScenarioError
 
 __all__ = ['MAX_NPZ_BYTES', 'read_npz', 'write_npz']
 
@@ -67,8 +68,7 @@ _HEADER_READERS = {(1, 0): npy_format.read_array_header_1_0,
 _READ_ERRORS = (ValueError, EOFError, OSError, zipfile.BadZipFile, zlib.error)
 
 
-def _error(message: str):
-    from .scenario import ScenarioError
+def _error(message: str) -> ScenarioError:
     return ScenarioError(message)
 
 

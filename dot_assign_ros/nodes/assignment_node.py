@@ -40,7 +40,7 @@ from ..core.kinds import Mode, PlanBackend, Policy, Timing
 from ..core.live import CommandHistory, NewestStates, propagate_agent, propagate_target
 from ..core.planning import check_plan, make_plan, PlanError, PlanOptions, PlanSide, Pricing
 from ..core.run import LiveRoster, ReplanSchedule
-from ..core.scenario import stack_padded
+from ..core.scenario_data import stack_padded
 from ..ros import parameter_schema, qos, topics
 from ..ros.channels import offer_live_state, StateChannel, StepBuffer
 from ..ros.diagnostics import diagnostics_msg, DropCounter
@@ -451,7 +451,7 @@ class AssignmentNode(Node):
         agent_models = [fleet.agents[i].model for i in agents]
         target_models = [fleet.targets[j].model for j in targets]
         # A mixed fleet's rows have their own models' lengths: padded with zeros, as the
-        # world's are (core.scenario.stack_padded).
+        # world's are (core.scenario_data.stack_padded).
         x = stack_padded([propagate_agent(fleet.models[fleet.agents[i].model],
                                           self.newest.newest(('agent', i))[1],
                                           self.newest.newest(('agent', i))[0], t,

@@ -22,7 +22,7 @@ import dataclasses
 import math
 
 from ..core.kinds import CommandTiming, PlanBackend, Policy, Timing, values
-from ..core.scenario import BUILTIN_SCENARIOS
+from ..core.scenario_builtins import BUILTIN_SCENARIOS
 
 __all__ = ['ParameterError', 'Range', 'Parameter', 'FINITE', 'POSITIVE', 'FINITE_POSITIVE',
            'FINITE_NON_NEGATIVE', 'SCENARIO', 'AGENTS', 'TARGETS', 'SEED', 'TIMING',

@@ -36,7 +36,7 @@ import time
 import yaml
 
 from ..core.kinds import Executor, PlanBackend, Policy, RunStatus, Storage, Timing, values
-from ..core.scenario import Scenario
+from ..core.scenario_data import Scenario
 from ..ros import _fastdds_shm
 from ..ros import parameter_schema as schemas
 from ..ros import topics

@@ -10,7 +10,8 @@ import sys
 
 CORE_MODULES = ('models', 'lqt', 'assignment', 'planning', 'world', 'simulator', 'scenario',
                 'kinds', 'run', 'lockstep', 'live', 'live_world', 'fleet', 'sim_timing',
-                'scenario_npz')
+                'scenario_npz', 'scenario_limits', 'scenario_yaml', 'scenario_data',
+                'scenario_builtins')
 ROOT = Path(__file__).resolve().parents[2]
 
 

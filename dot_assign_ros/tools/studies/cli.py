@@ -85,7 +85,7 @@ def build_parser() -> argparse.ArgumentParser:
 def _safety_main(parser, args) -> int:
     from .safety import format_safety_table, run_safety_study
     from ...core.safety import SafetyError
-    from ...core.scenario import ScenarioError
+    from ...core.scenario_limits import ScenarioError
     try:
         summary = run_safety_study(sizes=args.sizes, seeds=args.realizations,
                                    radius=args.safety_radius, gains=args.barrier_gains,

@@ -45,7 +45,7 @@ SAFETY_FIELDS = ('n', 'seed', 'policy', 'filter', 'total_cost', 'remaining_cost'
 def safety_row(task) -> list:
     """The rows (one per policy × filter) of one (n, seed, radius, gains) arena."""
     from threadpoolctl import threadpool_limits
-    from ...core.scenario import lab_arena
+    from ...core.scenario_builtins import lab_arena
     from ...core.simulator import simulate
     n, seed, radius, gains = task
     scenario = lab_arena(n, seed=seed, safety_radius=radius)

@@ -59,7 +59,7 @@ from .spec import (check_point, CSV_FIELDS, DI, grid_points, MIXED, MIXED_SIZE, 
                    RunSpec, study_specs, TIMING_FIELDS, TRAJECTORY_SIZE)
 from .stats import point_summaries, policy_pairs, summarize
 from ...core.planning import MODES, POLICIES
-from ...core.scenario import builtin_scenario
+from ...core.scenario_builtins import builtin_scenario
 
 __all__ = ['run_study']
 
