@@ -8,9 +8,7 @@ from __future__ import annotations
 import threading
 import time
 
-from dot_assign_ros.ros import topics
 from dot_assign_ros.ros.background_node import BackgroundNode
-from std_msgs.msg import String
 
 
 def close(a, b, rel=1e-6):
@@ -34,35 +32,17 @@ class Observer(BackgroundNode):
     """Subscribes to topics on ``domain_id`` and keeps every message, by topic.
 
     Spins in a background thread with its own ``rclpy.Context``; use
-    :meth:`wait_for` to block on a condition with a deadline.
+    :meth:`wait_for` to block on a condition with a deadline. ``report_ready(name)``
+    (:meth:`BackgroundNode.report_ready`, after subscribing) makes a run started with
+    ``GraphRun(..., ready_names=[name])`` publish its first step only once this observer
+    listens, so no message of the run is missed.
     """
 
     def __init__(self, domain_id: int, name: str = 'observer'):
         super().__init__(domain_id, name)
         self.messages: dict = {}
         self._condition = threading.Condition()
-        self._ready_name = None
-        self.ready_pub = None
-        self.after_spin = self._report_ready
         self.start()
-
-    def report_ready(self, name: str = 'observer'):
-        """Report ``name`` on sim/ready once every subscription has a publisher.
-
-        A run started with ``GraphRun(..., ready_names=[name])`` then publishes its first
-        step only after this observer listens, so no message of the run is missed.
-        """
-        if self.ready_pub is None:
-            self.ready_pub = self.node.create_publisher(String, topics.READY.name,
-                                                        topics.READY.profile)
-        self._ready_name = name
-
-    def _report_ready(self):
-        name = self._ready_name
-        if name is not None and all(s.get_publisher_count() > 0
-                                    for s in self.node.subscriptions):
-            self.ready_pub.publish(String(data=name))
-            self._ready_name = None
 
     def subscribe(self, msg_type, topic: str, qos):
         self.messages.setdefault(topic, [])

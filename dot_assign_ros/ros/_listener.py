@@ -12,7 +12,6 @@ from __future__ import annotations
 import threading
 
 from diagnostic_msgs.msg import DiagnosticArray
-from std_msgs.msg import String
 
 from . import topics
 from .background_node import BackgroundNode
@@ -34,31 +33,19 @@ class RunListener(BackgroundNode):
         self.events: list = []
         self.dropped: dict = {}           # reason → messages dropped
         self._lock = threading.Lock()
-        self.reported_ready = False
         self.node.create_subscription(DiagnosticArray, topics.SUMMARY.name, self._on_summary,
                                       topics.SUMMARY.profile)
         self.node.create_subscription(DiagnosticArray, topics.PLAN.name, self._on_plan,
                                       topics.PLAN.profile)
         self.node.create_subscription(DiagnosticArray, topics.EVENTS.name, self._on_event,
                                       topics.EVENTS.profile)
-        self.ready_pub = self.node.create_publisher(String, topics.READY.name,
-                                                    topics.READY.profile)
-        self.after_spin = self._report_ready
+        # The sim (``wait_for: [runner]``) steps once the summary, event and plan topics
+        # match: then nothing the run publishes is published before we listen.
+        self.report_ready(READY_NAME)
         # The thread is the run's only ear: a callback that fails on one message must
         # not leave the runner waiting for a summary nobody hears.
         self.on_error = lambda err: self._drop('callback_error', f'{type(err).__name__}: {err}')
         self.start()
-
-    def _report_ready(self):
-        """Tell the sim (``wait_for: [runner]``) once the summary, event and plan topics match.
-
-        Then nothing the run publishes is published before we listen.
-        """
-        if self.reported_ready:
-            return
-        if all(s.get_publisher_count() > 0 for s in self.node.subscriptions):
-            self.ready_pub.publish(String(data=READY_NAME))
-            self.reported_ready = True
 
     def _drop(self, reason: str, detail: str):
         with self._lock:

@@ -5,7 +5,8 @@
 
 What the runner's listener and the tests' observer share: a private
 ``rclpy.Context`` on one ROS domain, a SingleThreadedExecutor spinning in a daemon
-thread, and a clean :meth:`close`.
+thread, the report on ``sim/ready`` that lets a run wait for them
+(:meth:`BackgroundNode.report_ready`), and a clean :meth:`close`.
 """
 
 from __future__ import annotations
@@ -15,6 +16,9 @@ import threading
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from std_msgs.msg import String
+
+from . import topics
 
 __all__ = ['BackgroundNode']
 
@@ -22,7 +26,6 @@ __all__ = ['BackgroundNode']
 class BackgroundNode:
     """``node`` on ``domain_id``, spun by a daemon thread once :meth:`start` is called.
 
-    ``after_spin`` (a callable, optional) runs in that thread after every spin;
     ``on_error(err)`` (optional) takes an exception a callback raised, which otherwise
     ends the thread. Create subscriptions and publishers before :meth:`start`.
     """
@@ -32,8 +35,9 @@ class BackgroundNode:
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = Node(name, namespace=namespace or None, context=self.context,
                          start_parameter_services=False)
-        self.after_spin = None
         self.on_error = None
+        self._ready_name = None
+        self._ready_pub = None
         self._closed = False
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
@@ -43,12 +47,31 @@ class BackgroundNode:
         self._thread.start()
         return self
 
+    def report_ready(self, name: str):
+        """Publish ``name`` once on ``sim/ready`` as soon as every subscription has a publisher.
+
+        A sim started with ``wait_for`` naming ``name`` (``GraphRun(..., ready_names=[name])``;
+        the runner's own listener is ``runner``) publishes its first step only then, so
+        nothing the run publishes goes out before this node listens. Call it once its
+        subscriptions are made; the spinning thread checks after every spin.
+        """
+        if self._ready_pub is None:
+            self._ready_pub = self.node.create_publisher(String, topics.READY.name,
+                                                         topics.READY.profile)
+        self._ready_name = name
+
+    def _report_ready(self):
+        name = self._ready_name
+        if name is not None and all(s.get_publisher_count() > 0
+                                    for s in self.node.subscriptions):
+            self._ready_pub.publish(String(data=name))
+            self._ready_name = None
+
     def _spin(self):
         while self.context.ok():
             try:
                 self.executor.spin_once(timeout_sec=0.05)
-                if self.after_spin is not None:
-                    self.after_spin()
+                self._report_ready()
             except Exception as err:  # noqa: BLE001 - shutting down under us, or a bug
                 if not self.context.ok():
                     return
