@@ -40,6 +40,10 @@ def test_a_domain_another_process_holds_is_never_handed_out():
         for _ in TEST_DOMAINS:                 # every start offset once
             with hold_domain() as domain:
                 ours.append(domain)
-        assert set(ours) == set(TEST_DOMAINS) - theirs, (sorted(theirs), ours)
+        # Never one of theirs. Every other domain, unless a third process (another
+        # developer's suite on this machine) held it at that moment.
+        assert not set(ours) & theirs, (sorted(theirs), ours)
+        assert set(ours) <= set(TEST_DOMAINS) - theirs, (sorted(theirs), ours)
+        assert ours, ours
     finally:
         holder.communicate('', timeout=30)
