@@ -124,6 +124,7 @@ class ReplanSchedule:
     def __init__(self, policy: str, replan_steps: int):
         self.policy = Policy(policy)
         self.replan_steps = int(replan_steps)
+        self._checked = None          # (plan, statuses, unforeseen) of the last reason()
 
     def valid_until(self, time_s: float, period: float,
                     next_event_time: float = math.inf) -> float:
@@ -156,7 +157,13 @@ class ReplanSchedule:
         """
         if plan is None:
             return 'start'
-        if self.unforeseen(plan, agent_status, target_status):
+        # Asked every step, and the statuses rarely change: the last answer is kept.
+        statuses = (tuple(agent_status), tuple(target_status))
+        checked = self._checked
+        if checked is None or checked[0] is not plan or checked[1] != statuses:
+            checked = self._checked = (plan, statuses,
+                                       self.unforeseen(plan, agent_status, target_status))
+        if checked[2]:
             return 'event'
         if time_s >= plan.valid_until - time_tolerance(time_s):
             return 'expired'

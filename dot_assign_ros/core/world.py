@@ -100,6 +100,14 @@ def interval_costs(pricing: Pricing, pairs, agent_states, target_states, goals,
     return costs
 
 
+def _all_or(rows: list, n: int):
+    """``rows`` (sorted, distinct) as an index: a slice when they are all n rows.
+
+    The same values either way; the slice skips fancy indexing's copies every step.
+    """
+    return slice(None) if len(rows) == n else rows
+
+
 def _dims(lqt) -> tuple:
     """(agent states, target states, agent inputs) of a pair's design."""
     return lqt.agent_model.state_dim, lqt.target_model.state_dim, lqt.agent_model.input_dim
@@ -283,15 +291,16 @@ class World:
         rows = self._paired_rows(active)
         if rows:
             cols = self.assigned[rows]
+            pairs = ([self._one_pair] * len(rows) if self._one_pair is not None else
+                     [(self.agent_models[i], self.target_models[j]) for i, j in zip(rows, cols)])
             self.cumulative_cost[rows] += interval_costs(
-                self.pricing, [(self.agent_models[i], self.target_models[j])
-                               for i, j in zip(rows, cols)],
-                self.x[rows], self.y[cols], self.goals[cols], u[rows])
+                self.pricing, pairs, self.x[rows], self.y[cols], self.goals[cols], u[rows])
         for name, (Phi, Gamma) in self._agent_zoh.items():
             rows = (active if self._one_agent_model is not None
                     else [i for i in active if self.agent_models[i] == name])
             if rows:
                 d, du = Gamma.shape
+                rows = _all_or(rows, len(self.x))
                 self.x[rows, :d] = self.x[rows, :d] @ Phi.T + u[rows, :du] @ Gamma.T
         self._step_targets(self._target_transition)
         self.step_index += 1
@@ -329,6 +338,7 @@ class World:
                     else [j for j in active if self.target_models[j] == name])
             if cols:
                 d = len(E)
+                cols = _all_or(cols, len(self.y))
                 g = self.goals[cols, :d]
                 self.y[cols, :d] = g + (self.y[cols, :d] - g) @ E.T
 

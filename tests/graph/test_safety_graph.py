@@ -126,6 +126,10 @@ def test_live_controllers_keep_the_radius_on_a_head_on_course(domain_id, tmp_pat
     try:
         assert world.wait_for(lambda m: m.get('/plan'), 300), ('no plan', _stop(procs))
         plan = world.plans()[0]
+        # Released once both controllers fly their policy (a command other than the
+        # zero safe one): before that they may not hear the states yet (discovery).
+        assert world.wait_for(lambda m: all(np.any(world.u[a] != 0) for a in names), 120), \
+            _stop(procs)
         world.release()
         released = world.now()
         assert plan.assignment == {0: 0, 1: 1}, plan.assignment
