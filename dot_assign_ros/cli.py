@@ -127,8 +127,10 @@ def _cmd_run(args) -> int:
                    markers=args.markers, sim_parameters=_live_sim_parameters(args),
                    hosts=_parse_hosts(args.hosts), discovery_server=args.discovery_server,
                    command_delay=_live_option(args, 'command_delay'),
-                   controller_parameters=dict(zip(('barrier_alpha1', 'barrier_alpha2'),
-                                                  map(float, args.barrier_gains))))
+                   controller_parameters={
+                       **dict(zip(('barrier_alpha1', 'barrier_alpha2'),
+                                  map(float, args.barrier_gains))),
+                       'safety_filter': not args.no_safety_filter})
     # Progress on stderr: with --json, stdout is the JSON alone.
     print(f'running {scenario.name}: {scenario.num_agents} agents, {scenario.num_targets} '
           f'targets, policy {args.policy}, {scenario.num_steps} steps at '
@@ -306,6 +308,9 @@ def main(argv=None) -> int:
                      help='with --hosts: discover through a Fast DDS discovery server on the '
                           "sim's host instead of multicast")
     _add_barrier_gains(run)
+    run.add_argument('--no-safety-filter', action='store_true',
+                     help='fly the LQT commands unfiltered even with --safety-radius '
+                          '(separation is still measured against it)')
     run.add_argument('--markers', action='store_true', help='also start markers_node: '
                      'a MarkerArray on markers for RViz / Foxglove')
     run.add_argument('--bag', metavar='DIR', help='record every topic into this bag')

@@ -135,9 +135,9 @@ class ControllerNode(Node):
         """The safety filter, when the scenario or fleet has a ``safety_radius`` > 0."""
         self.safety = self.swarm = None
         self.filter_counts = FilterCounts()
-        if roster.safety_radius <= 0:
-            return
         p = self.parameters
+        if roster.safety_radius <= 0 or not p['safety_filter']:
+            return
         self.safety = SafetySettings(roster.safety_radius, p['barrier_alpha1'],
                                      p['barrier_alpha2'], sensing_radius=p['sensing_radius']
                                      or None)

@@ -211,6 +211,9 @@ CONTROLLER = (
     Parameter('state_timeout', 0.5, 's (node clock): an own or target state older than '
               'this gives the safe command', range=FINITE_POSITIVE, timing=Timing.LIVE),
     COMMAND_DELAY,
+    Parameter('safety_filter', True, 'keep the scenario or fleet safety_radius (> 0) with the '
+              'safety filter; false: fly the LQT commands unfiltered (separation is still '
+              'measured)'),
     Parameter('barrier_alpha1', DEFAULT_GAINS[0], 'safety filter barrier gain alpha1 (1/s); '
               'the filter acts when the scenario or fleet has safety_radius > 0',
               range=FINITE_POSITIVE),

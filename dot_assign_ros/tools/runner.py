@@ -193,7 +193,8 @@ def _ros_params(params: dict, schema) -> list:
             continue
         if parameter.choices:
             parameter.check(str(value))
-    return [arg for name, value in params.items() for arg in ('-p', f'{name}:={value}')]
+    return [arg for name, value in params.items()
+            for arg in ('-p', f'{name}:={str(value).lower() if isinstance(value, bool) else value}')]
 
 
 class GraphRun:
