@@ -8,10 +8,15 @@ reference simulator and ``sim_node`` in both timings), the bag analysis and the 
 
 * :func:`closest_pair` — the smallest distance between any two of k positions;
 * :func:`pairs_within` — the pairs closer than a radius;
+* :func:`close_pairs` — the same by agent index, with their distances, closest first (what
+  ``/diagnostics`` and the markers show);
 * :class:`SeparationMonitor` — fed the active agents' positions at every world step, it
   keeps the closest approach and counts violations: a pair of agents closer than
   ``safety_radius`` counts once per approach (entering counts, staying inside does not,
-  leaving and coming back counts again);
+  leaving and coming back counts again), the pairs inside now (``close``) and those inside
+  at any step since the last :meth:`~SeparationMonitor.since_last_look`;
+* :class:`CloseSightings` — the pairs closer than a radius from positions heard one agent
+  at a time, judged among those of one stamp (a viewer's: markers_node);
 * :func:`trajectory_separation` — the same over recorded trajectories.
 
 Small sets use :func:`scipy.spatial.distance.pdist`, large ones a
@@ -27,8 +32,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 from scipy.spatial.distance import pdist
 
-__all__ = ['closest_pair', 'pairs_within', 'SeparationMonitor', 'Separation',
-           'trajectory_separation', 'radius_problem', 'DENSE_LIMIT']
+__all__ = ['closest_pair', 'pairs_within', 'close_pairs', 'SeparationMonitor', 'Separation',
+           'CloseSightings', 'trajectory_separation', 'radius_problem', 'DENSE_LIMIT']
 
 #: Up to this many positions all k(k−1)/2 distances are computed (pdist); above, a k-d tree.
 DENSE_LIMIT = 128
@@ -94,6 +99,24 @@ def pairs_within(positions: np.ndarray, radius: float) -> np.ndarray:
     return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))].astype(int)
 
 
+def close_pairs(agents, positions: np.ndarray, radius: float) -> list:
+    """The pairs of ``agents`` (k,) (indices) at ``positions`` (k, 3) closer than ``radius``.
+
+    A list of (a, b, distance m), agent indices a < b, closest first (ties by (a, b));
+    empty if ``radius`` ≤ 0. Strictly closer, as :func:`pairs_within`.
+    """
+    agents = np.asarray(agents, dtype=int)
+    positions = np.asarray(positions, dtype=float)
+    rows = pairs_within(positions, radius)
+    if len(rows) == 0:
+        return []
+    gaps = np.linalg.norm(positions[rows[:, 0]] - positions[rows[:, 1]], axis=1)
+    a, b = agents[rows[:, 0]], agents[rows[:, 1]]
+    low, high = np.minimum(a, b), np.maximum(a, b)
+    return sorted(zip(low.tolist(), high.tolist(), gaps.tolist()),
+                  key=lambda pair: (pair[2], pair[0], pair[1]))
+
+
 @dataclass(frozen=True)
 class Separation:
     """What a run says about separation.
@@ -129,6 +152,9 @@ class SeparationMonitor:
         self.closest_time = math.nan
         self.violations = 0
         self.inside: set = set()          # agent pairs (a, b), a < b, now closer than r
+        self.close: list = []             # (a, b, distance) of ``inside``, closest first
+        self.time = math.nan              # s of the last observation
+        self._seen: dict = {}             # (a, b) → (closest distance, time) since last look
 
     def observe(self, agents, positions: np.ndarray, time: float = math.nan) -> list:
         """Positions (k, 3) of the active ``agents`` (k,) (indices) at one world step.
@@ -141,18 +167,77 @@ class SeparationMonitor:
             self.min_separation = distance
             self.closest_agents = (int(agents[a]), int(agents[b]))
             self.closest_time = float(time)
+        self.time = float(time)
         if self.safety_radius <= 0:
             return []
-        now = {(int(min(agents[p], agents[q])), int(max(agents[p], agents[q])))
-               for p, q in pairs_within(positions, self.safety_radius)}
+        self.close = close_pairs(agents, positions, self.safety_radius)
+        now = {(a, b) for a, b, _ in self.close}
+        for a, b, gap in self.close:
+            if gap < self._seen.get((a, b), (math.inf,))[0]:
+                self._seen[(a, b)] = (gap, self.time)
         entered = sorted(now - self.inside)
         self.violations += len(entered)
         self.inside = now
         return entered
 
+    def since_last_look(self) -> list:
+        """The pairs closer than the radius at any step since the last call, then forgets them.
+
+        A list of (a, b, closest distance m, its time s), closest first: a pair that came
+        inside and left again between two looks is in it (a sampled report misses nothing).
+        """
+        seen, self._seen = self._seen, {}
+        return sorted(((a, b, gap, t) for (a, b), (gap, t) in seen.items()),
+                      key=lambda pair: (pair[2], pair[0], pair[1]))
+
     def result(self) -> Separation:
         return Separation(self.min_separation, self.closest_agents, self.closest_time,
                           self.violations, self.safety_radius)
+
+
+class CloseSightings:
+    """Pairs of agents closer than ``radius`` (m), from states heard one agent at a time.
+
+    A world publishes each step's (or sample's) states with one stamp, agent after agent.
+    Pairs are judged among the agents last heard at the same stamp: when a newer stamp
+    begins (the previous stamp's set is complete) and at :meth:`take`. :meth:`take` returns
+    every pair judged inside since the last take, so a viewer drawing a frame every few
+    hundred ms still shows a pair that was inside for one step.
+    """
+
+    def __init__(self, radius: float):
+        problem = radius_problem('safety_radius', radius)
+        if problem:
+            raise ValueError(problem)
+        self.radius = float(radius)
+        self.heard: dict = {}             # agent → (position (3,), stamp s)
+        self.newest = -math.inf           # the newest stamp heard (s)
+        self.seen: set = set()            # pairs (a, b) judged inside since the last take
+
+    def hear(self, agent: int, position, stamp: float) -> None:
+        """Agent ``agent`` at ``position`` (3,) (m) at ``stamp`` (s)."""
+        if self.radius <= 0:
+            return
+        if stamp > self.newest:
+            self._judge()
+            self.newest = stamp
+        self.heard[agent] = (np.asarray(position, dtype=float), stamp)
+
+    def forget(self, agent: int) -> None:
+        """Agent ``agent`` is no longer shown (silent): it judges no more pairs."""
+        self.heard.pop(agent, None)
+
+    def take(self) -> list:
+        """The pairs (a, b), a < b, inside at any judged stamp since the last take, sorted."""
+        self._judge()
+        seen, self.seen = self.seen, set()
+        return sorted(seen)
+
+    def _judge(self):
+        agents = [a for a, (_, stamp) in self.heard.items() if stamp == self.newest]
+        if len(agents) >= 2:
+            positions = np.array([self.heard[a][0] for a in agents])
+            self.seen.update((a, b) for a, b, _ in close_pairs(agents, positions, self.radius))
 
 
 def trajectory_separation(positions: np.ndarray, safety_radius: float = 0.0,
