@@ -204,7 +204,8 @@ class SimNode(Node):
         counts.update(self.drops.as_values())
         counts.update(self.mode.diagnostic_counts())
         name = self.get_fully_qualified_name()
-        entries = [(name, f'step {self.world.step_index}', counts)]
+        entries = [(name, f'step {self.world.step_index}', counts),
+                   self.out.separation_report.status()]
         # A second publisher on a command topic or plan gets a status of its own.
         for intake in self.command_intakes + [self.plan_intake]:
             entry = intake.gate.diagnostics_entry(name)

@@ -106,6 +106,7 @@ class LiveTiming:
     def _advance(self, tau):
         events, adopted = self.run.advance_to(tau)
         self.node.out.events(events)
+        self.node.out.separation()
         if events:
             self.node.out.status()
         self.node.out.adopted(adopted)

@@ -79,6 +79,7 @@ class LockstepTiming:
             if node.real_time and not run.pace_due(node.real_time_factor):
                 return
             node.out.events(run.advance())
+            node.out.separation()
             if run.finished:
                 node.finish(run.summary(node.drops.total))
                 return

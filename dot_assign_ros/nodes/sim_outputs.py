@@ -5,7 +5,8 @@
 
 The scenario (YAML) and the targets' goals once, latched; then the clock, the states
 of the active entities, the world's status, its events, each plan the world adopts,
-and at the end the run's summary.
+and at the end the run's summary. On ``/diagnostics``, besides sim_node's 1 Hz report,
+the separation status at once whenever the pairs closer than the safety radius change.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import yaml
 
 from .. import msg_conversions as conv
 from ..ros import topics
+from ..ros.diagnostics import diagnostics_msg, SeparationReport
 
 __all__ = ['SimOutputs']
 
@@ -51,6 +53,8 @@ class SimOutputs:
                 channel.msg_type, topics.GOAL.relative(target=name), topics.GOAL.profile))
             goal = scenario.target_goals[j, :channel.model.state_dim]
             self.goal_pubs[j].publish(channel.to_msg(goal, 0.0, world_frame, f'{name}/goal'))
+        self.separation_report = SeparationReport(node.get_fully_qualified_name(),
+                                                  world.separation, scenario.agent_names)
 
     def _state_publisher(self, name, channel, frame):
         """publish(state, t) for an entity's state topics (odom, and state if needed)."""
@@ -114,6 +118,16 @@ class SimOutputs:
 
     def diagnostics(self, msg):
         self.pub[topics.DIAGNOSTICS].publish(msg)
+
+    def separation(self):
+        """After world steps: the separation status at once if the pairs inside changed.
+
+        A pair inside the safety radius for a single step between two 1 Hz reports is
+        still reported (WARN), and so is the radius clearing again (OK).
+        """
+        status = self.separation_report.changes()
+        if status is not None:
+            self.diagnostics(diagnostics_msg(self.node.get_clock().now().to_msg(), [status]))
 
     def summary(self, summary, final_clock: float, wait: bool):
         """The final clock, then ``summary``; ``wait`` until subscribers have it."""
