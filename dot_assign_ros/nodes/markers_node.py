@@ -8,9 +8,13 @@ Subscribes to every entity's state topic and to ``/plan`` and publishes, throttl
 ``world_frame`` (REP-105 ``map``): a sphere per agent (namespace ``agents``, id = its
 index), a cube per target (``targets``, id = its index), their names (``labels``, id =
 index for agents, n + index for targets) and one line list from each agent to its
-assigned target (``assignment``, id 0). An entity silent for ``stale_after`` wall
-seconds (lost, captured, or a world that stopped) has its markers deleted. It works in
-lockstep and live mode alike: it only listens.
+assigned target (``assignment``, id 0). With the scenario's ``safety_radius`` r > 0, a
+red line list joins the agents of every pair that came closer than r since the last frame
+(``separation``, id 0; deleted while there is none): judged among the states of one
+stamp (:class:`core.separation.CloseSightings`), so a pair inside for a single step is
+shown for a frame. An entity silent for ``stale_after`` wall seconds (lost, captured, or a
+world that stopped) has its markers deleted. It works in lockstep and live mode alike: it
+only listens.
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ from rclpy.qos import qos_profile_sensor_data
 from visualization_msgs.msg import Marker, MarkerArray
 
 from .. import msg_conversions as conv
+from ..core.separation import CloseSightings
 from ..ros import parameter_schema, topics
 from ..ros.channels import StateChannel
 from ..ros.diagnostics import DropCounter
@@ -36,6 +41,7 @@ __all__ = ['MarkersNode', 'markers_msg', 'main']
 AGENT_COLOR = (0.15, 0.45, 0.95, 1.0)
 TARGET_COLOR = (0.95, 0.3, 0.15, 1.0)
 LINE_COLOR = (0.2, 0.8, 0.3, 0.8)
+CLOSE_COLOR = (1.0, 0.1, 0.1, 1.0)
 
 
 def _marker(ns, marker_id, kind, frame, stamp, color=(1.0, 1.0, 1.0, 1.0), scale=1.0):
@@ -48,13 +54,16 @@ def _marker(ns, marker_id, kind, frame, stamp, color=(1.0, 1.0, 1.0, 1.0), scale
 
 
 def markers_msg(frame: str, stamp, agents: dict, targets: dict, assignment: dict,
-                num_agents: int, gone=(), scale: float = 0.5) -> MarkerArray:
+                num_agents: int, gone=(), scale: float = 0.5,
+                close_pairs=None) -> MarkerArray:
     """The MarkerArray of one frame.
 
     ``agents`` / ``targets``: index → (name, position (3,) m) of the entities heard
     from; ``assignment``: agent index → target index (lines drawn where both are
     known); ``gone``: (kind, index) pairs, kind 'agent' or 'target', whose markers are
-    deleted. ``scale``: marker size (m).
+    deleted. ``scale``: marker size (m). ``close_pairs``: agent index pairs (a, b) too
+    close, joined by red lines (``separation``) where both are known; an empty list
+    deletes that marker, None (no safety radius) leaves it out.
     """
     out = MarkerArray()
     for side, ns, kind, color, entities, offset in (
@@ -82,6 +91,16 @@ def markers_msg(frame: str, stamp, agents: dict, targets: dict, assignment: dict
             lines.points += [Point(x=float(p[0]), y=float(p[1]), z=float(p[2]))
                              for p in (agents[agent][1], targets[target][1])]
     out.markers.append(lines)
+    if close_pairs is not None:
+        close = _marker('separation', 0, Marker.LINE_LIST, frame, stamp, CLOSE_COLOR,
+                        0.3 * scale)
+        for a, b in close_pairs:
+            if a in agents and b in agents:
+                close.points += [Point(x=float(p[0]), y=float(p[1]), z=float(p[2]))
+                                 for p in (agents[a][1], agents[b][1])]
+        if not close.points:
+            close.action = Marker.DELETE
+        out.markers.append(close)
     return out
 
 
@@ -102,6 +121,7 @@ class MarkersNode(Node):
         self.assignment: dict = {}
         self.plan_key = None
         self.shown: set = set()
+        self.sightings = CloseSightings(sc.safety_radius)
         # A viewer must match any publisher of states: best effort + volatile is
         # compatible with every reliability and durability a world may offer.
         for side, names, model_names in (('agent', sc.agent_names, sc.agent_models),
@@ -124,8 +144,11 @@ class MarkersNode(Node):
         except conv.ConversionError as err:
             self.drops.drop('bad_state', f'{key[0]}_{key[1]}: {err}')
             return
-        self.heard[key] = (channel.model.positions(state), time.monotonic())
-        self.stamp = max(self.stamp or 0.0, conv.stamp_to_seconds(stamp))
+        position, seconds = channel.model.positions(state), conv.stamp_to_seconds(stamp)
+        self.heard[key] = (position, time.monotonic())
+        self.stamp = max(self.stamp or 0.0, seconds)
+        if key[0] == 'agent':
+            self.sightings.hear(key[1], position, seconds)
 
     def _on_plan(self, msg):
         try:
@@ -149,10 +172,14 @@ class MarkersNode(Node):
             entities[side][index] = (names[index], self.heard[(side, index)][0])
         gone = self.shown - fresh
         self.shown = fresh
+        for side, index in gone:
+            if side == 'agent':
+                self.sightings.forget(index)
+        close = self.sightings.take() if sc.safety_radius > 0 else None
         self.pub.publish(markers_msg(self.world_frame, conv.to_stamp(self.stamp),
                                      entities['agent'],
                                      entities['target'], self.assignment, sc.num_agents,
-                                     sorted(gone), self.scale))
+                                     sorted(gone), self.scale, close))
 
 
 def main(args=None):

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from dot_assign_ros.nodes.markers_node import markers_msg
 import numpy as np
+import pytest
 
 
 def test_markers_msg_ids_and_deletions():
@@ -29,3 +30,24 @@ def test_markers_msg_ids_and_deletions():
     (lines,) = by_ns['assignment']
     # Only agent_0 → target_1 has both ends known (target_0 is not heard).
     assert [(p.x, p.y, p.z) for p in lines.points] == [(1.0, 2.0, 3.0), (4.0, 5.0, 6.0)]
+
+
+def test_close_pairs_are_red_lines_and_none_deletes_them():
+    from builtin_interfaces.msg import Time
+    from visualization_msgs.msg import Marker
+    agents = {0: ('agent_0', np.array([1.0, 2.0, 3.0])), 1: ('agent_1', np.zeros(3)),
+              3: ('agent_3', np.array([1.1, 2.0, 3.0]))}
+
+    def separation(msg):
+        return [m for m in msg.markers if m.ns == 'separation']
+    # (0, 3) is drawn; (1, 2) is not: agent_2 is not heard.
+    msg = markers_msg('map', Time(sec=1), agents, {}, {}, num_agents=4,
+                      close_pairs=[(0, 3), (1, 2)])
+    (line,) = separation(msg)
+    assert (line.type, line.action, line.id) == (Marker.LINE_LIST, Marker.ADD, 0)
+    assert (line.color.r, line.color.g) == pytest.approx((1.0, 0.1))
+    assert [(p.x, p.y, p.z) for p in line.points] == [(1.0, 2.0, 3.0), (1.1, 2.0, 3.0)]
+    (cleared,) = separation(markers_msg('map', Time(sec=1), agents, {}, {}, num_agents=4,
+                                        close_pairs=[]))
+    assert cleared.action == Marker.DELETE and (cleared.ns, cleared.id) == ('separation', 0)
+    assert separation(markers_msg('map', Time(sec=1), agents, {}, {}, num_agents=4)) == []
