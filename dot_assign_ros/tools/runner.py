@@ -43,7 +43,7 @@ from ..ros import topics
 from ..ros.parameter_schema import ASSIGNMENT, CONTROLLER, MARKERS, RECORDER, SIM
 from ..ros.supervisor import ProcessSupervisor
 
-__all__ = ['RunStatus', 'GraphResult', 'GraphRun', 'ros_environment',
+__all__ = ['RunStatus', 'GraphResult', 'GraphRun', 'ros_environment', 'separation_rows',
            'default_controller_processes', 'DISCOVERY_PORT']
 
 DISCOVERY_PORT = 11811                    # Fast DDS's default discovery server port
@@ -147,6 +147,7 @@ class GraphResult:
                 ('plans', s.plans),
                 ('captures', len(s.captures)),
                 ('lost agents', ', '.join(f'agent_{i}' for i in s.lost_agents) or '-'),
+                *separation_rows(s),
                 ('assignment time', f'{1e3 * s.assignment_time:.2f} ms'),
                 ('sim wall time', f'{s.wall_time:.2f} s'),
                 ('real-time factor', f'{s.real_time_factor:.2f}×'),
@@ -161,6 +162,25 @@ class GraphResult:
             rows.append(('note', self.message))
         width = max(len(k) for k, _ in rows)
         return '\n'.join(f'{k:<{width}}  {v}' for k, v in rows)
+
+
+def separation_rows(summary) -> list:
+    """The report's rows on separation (issue 22) of a :class:`core.run.RunSummary`.
+
+    The closest approach (m) always; with a safety radius, the violations of it; with the
+    safety filter at work, the commands it changed and its infeasible QPs.
+    """
+    s = summary
+    text = f'{s.min_separation:.6g} m'
+    if s.safety_radius > 0:
+        text += (f', {s.separation_violations} violation'
+                 f'{"" if s.separation_violations == 1 else "s"} of safety_radius '
+                 f'{s.safety_radius:g} m')
+    rows = [('min separation', text)]
+    if s.filtered_commands or s.infeasible_commands:
+        rows.append(('safety filter', f'{s.filtered_commands} commands filtered, '
+                                      f'{s.infeasible_commands} infeasible'))
+    return rows
 
 
 def ros_environment(domain_id: int) -> dict:

@@ -13,9 +13,11 @@ from dot_assign_ros import msg_conversions as conv
 from dot_assign_ros.core.fleet import fleet_from_dict, FleetError
 from dot_assign_ros.core.run import RunSummary
 from dot_assign_ros.core.scenario import lab_arena, paper_quadcopter, Scenario, ScenarioError
-from dot_assign_ros.core.separation import (closest_pair, DENSE_LIMIT, pairs_within,
-                                            SeparationMonitor, trajectory_separation)
+from dot_assign_ros.core.separation import (close_pairs, CloseSightings, closest_pair,
+                                            DENSE_LIMIT, pairs_within, SeparationMonitor,
+                                            trajectory_separation)
 from dot_assign_ros.core.simulator import simulate
+from dot_assign_ros.tools.runner import GraphResult, RunStatus, separation_rows
 import numpy as np
 import pytest
 
@@ -76,6 +78,66 @@ def test_an_agent_that_leaves_and_returns_inside_counts_again():
     monitor.observe([0, 1, 2], near)
     assert monitor.violations == 2
     assert SeparationMonitor(0.0).observe([0, 1], near[:2]) == []
+
+
+@pytest.mark.parametrize('k', [20, 40, DENSE_LIMIT + 1, 300])
+def test_close_pairs_are_by_agent_index_with_distances_closest_first(k):
+    """Both paths against brute force, mapped through the agent indices, sorted by distance."""
+    rng = np.random.default_rng(100 + k)
+    positions = rng.uniform(0, [4, 4, 2], (k, 3))
+    agents = rng.permutation(np.arange(1000, 1000 + k))     # indices unrelated to rows
+    found = close_pairs(agents, positions, 0.6)
+    expected = sorted(((min(agents[a], agents[b]), max(agents[a], agents[b]),
+                        float(np.linalg.norm(positions[a] - positions[b])))
+                       for a, b in brute_within(positions, 0.6)), key=lambda p: p[2])
+    assert found, 'the arena should hold close pairs'
+    assert [p[:2] for p in found] == [p[:2] for p in expected]
+    np.testing.assert_allclose([p[2] for p in found], [p[2] for p in expected], rtol=1e-12)
+    assert close_pairs(agents, positions, 0.0) == []
+
+
+def test_the_monitor_keeps_the_pairs_inside_now_and_since_the_last_look():
+    """``close`` is now; a pair in and out between two looks is still in the next look."""
+    monitor = SeparationMonitor(0.3)
+    far, near = [0.0, 0, 0], [0.1, 0, 0]
+    # agent 2 comes within 0.1 m of agent 5 at t = 1 and leaves at t = 2; 5 and 9 at t = 2.
+    for t, (p2, p9) in enumerate([([1.0, 0, 0], [3.0, 0, 0]), (near, [3.0, 0, 0]),
+                                  ([1.0, 0, 0], [0.0, 0.2, 0])]):
+        monitor.observe([2, 5, 9], np.array([p2, far, p9]), float(t))
+    assert monitor.close == [(5, 9, pytest.approx(0.2))]
+    assert monitor.time == 2.0
+    look = monitor.since_last_look()
+    assert [(a, b) for a, b, _, _ in look] == [(2, 5), (5, 9)]
+    assert look[0][2:] == (pytest.approx(0.1), 1.0)
+    assert monitor.since_last_look() == []          # forgotten once looked at
+    monitor.observe([2, 5, 9], np.array([[1.0, 0, 0], far, [0.0, 0.25, 0]]), 3.0)
+    assert [(a, b, t) for a, b, _, t in monitor.since_last_look()] == [(5, 9, 3.0)]
+    assert monitor.violations == 2
+    off = SeparationMonitor(0.0)
+    off.observe([0, 1], np.array([far, near]))
+    assert off.close == [] and off.since_last_look() == []
+
+
+def test_sightings_judge_pairs_among_the_states_of_one_stamp():
+    """A pair inside for one stamp is taken once; positions of different stamps never pair."""
+    sightings = CloseSightings(0.3)
+    sightings.hear(0, [0.0, 0, 0], 1.0)
+    sightings.hear(1, [0.1, 0, 0], 1.0)          # inside at stamp 1.0
+    sightings.hear(0, [0.0, 0, 0], 2.0)
+    sightings.hear(1, [1.0, 0, 0], 2.0)          # apart at 2.0: stamp 1.0 was judged already
+    sightings.hear(2, [0.05, 0, 0], 0.5)         # an old state: never judged with newer ones
+    assert sightings.take() == [(0, 1)]
+    assert sightings.take() == []
+    sightings.hear(2, [0.05, 0, 0], 2.0)         # now at the newest stamp, near agent 0
+    assert sightings.take() == [(0, 2)]
+    sightings.forget(2)
+    assert sightings.take() == []
+    off = CloseSightings(0.0)
+    off.hear(0, [0.0, 0, 0], 1.0)
+    off.hear(1, [0.0, 0, 0], 1.0)
+    assert off.take() == []
+    with pytest.raises(ValueError, match='safety_radius'):
+        CloseSightings(-1.0)
 
 
 def test_trajectory_separation_skips_inactive_rows():
@@ -149,6 +211,25 @@ def test_a_summary_from_before_separation_still_reads():
     back = conv.msg_to_summary(msg)
     assert math.isnan(back.min_separation)
     assert (back.safety_radius, back.separation_violations, back.infeasible_commands) == (0, 0, 0)
+
+
+def test_the_report_table_shows_the_separation():
+    """``dot-assign run``'s table: the closest approach, violations of r, the filter's counts."""
+    scenario = lab_arena(10, seed=0, safety_radius=0.3, duration=2.0)
+    summary = simulate(scenario, safety_filter=False).summary()
+    result = GraphResult(RunStatus.SUCCEEDED, scenario.name, 'dyn', summary,
+                         predicted_optimum=summary.predicted_optimum)
+    rows = dict(separation_rows(summary))
+    assert rows == {'min separation': f'{summary.min_separation:.6g} m, '
+                                      f'{summary.separation_violations} violations of '
+                                      'safety_radius 0.3 m'}
+    assert summary.separation_violations == 4           # docs/SAFETY.md
+    assert f'min separation     {summary.min_separation:.6g} m' in result.report()
+    filtered = dataclasses.replace(summary, filtered_commands=40, infeasible_commands=1)
+    assert dict(separation_rows(filtered))['safety filter'] == ('40 commands filtered, '
+                                                                '1 infeasible')
+    off = dataclasses.replace(summary, safety_radius=0.0, separation_violations=0)
+    assert dict(separation_rows(off)) == {'min separation': f'{summary.min_separation:.6g} m'}
 
 
 # ------------------------------------------------------------------ the radius as input
