@@ -102,13 +102,22 @@ def test_diagnostics_warn_naming_every_pair_inside_the_radius(violated):
     a, b = reference.separation.closest_agents
     closest = [w for w in warnings if w['closest_pair'] == f'{names[a]} {names[b]}']
     assert closest, warnings
-    best = min(float(w['closest_distance']) for w in closest)
-    assert close(best, result.summary.min_separation, 1e-12)
-    assert any(w['message'].startswith(f'{names[a]} and {names[b]} {best:.3f} m apart')
-               for w in closest)
+    gap = float(closest[0]['closest_distance'])
+    assert result.summary.min_separation <= gap < RADIUS
+    assert closest[0]['message'].startswith(f'{names[a]} and {names[b]} {gap:.3f} m apart')
     assert all(float(w['safety_radius']) == RADIUS for w in warnings)
+    _check_counts(messages, result.summary)
+
+
+def _check_counts(messages, summary):
+    """The separation statuses' running counts end at the summary's."""
+    statuses = [{kv.key: kv.value for kv in status.values}
+                for msg in messages['/diagnostics'] for status in msg.status
+                if status.name == SEPARATION]
+    assert close(min(float(v['min_separation']) for v in statuses), summary.min_separation,
+                 1e-12)
     assert (diagnostic_counter(messages, SEPARATION, 'separation_violations')
-            == result.summary.separation_violations)
+            == summary.separation_violations)
 
 
 def test_markers_join_the_pairs_inside_the_radius_in_red(violated):
@@ -158,3 +167,30 @@ def test_the_printed_table_shows_the_separation(tmp_path):
     assert close(float(row[1]), reference.separation.min_separation, 1e-5)
     assert int(row[2]) == reference.separation.violations
     assert float(row[3]) == RADIUS
+
+
+def test_live_timing_warns_of_the_pairs_it_counts(tmp_path):
+    """Live (the world on the wall clock): WARNs come; the statuses' counts end at the summary's."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from dot_assign_ros.tools.runner import GraphRun
+    with hold_domain() as domain:
+        observer = Observer(domain)
+        try:
+            observer.subscribe(DiagnosticArray, '/diagnostics', qos.DIAGNOSTICS)
+            observer.report_ready()
+            run = GraphRun(_scenario(), 'dyn', domain_id=domain, timing='live',
+                           command_timeout=30.0, log_dir=tmp_path / 'logs',
+                           ready_names=['observer'])
+            result = run.run(timeout=180)
+        finally:
+            observer.close()
+    assert result.status == RunStatus.SUCCEEDED, (result.message, run.log_tail('sim', 40))
+    s = result.summary
+    assert s.timing == 'live' and s.safety_radius == RADIUS
+    assert s.separation_violations >= 1 and s.min_separation < RADIUS, s
+    warnings = _warnings(observer.messages)
+    assert warnings, 'no WARN separation status on /diagnostics'
+    names = _scenario().agent_names
+    assert all(s.min_separation <= float(w['closest_distance']) < RADIUS for w in warnings)
+    assert all(w['closest_pair'].split(' ')[0] in names for w in warnings)
+    _check_counts(observer.messages, s)
