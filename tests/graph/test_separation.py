@@ -170,7 +170,7 @@ def test_the_printed_table_shows_the_separation(tmp_path):
 
 
 def test_live_timing_warns_of_the_pairs_it_counts(tmp_path):
-    """Live (the world on the wall clock): WARNs come; the statuses' counts end at the summary's."""
+    """Live (the world on the wall clock): WARNs come; the counts end at the summary's."""
     from diagnostic_msgs.msg import DiagnosticArray
     from dot_assign_ros.tools.runner import GraphRun
     with hold_domain() as domain:
