@@ -82,10 +82,12 @@ SCENARIO = Topic('sim/scenario', ('std_msgs/msg/String',), 'LATCHED', 'sim',
 READY = Topic('sim/ready', ('std_msgs/msg/String',), 'EVENTS', 'runner, recorder', 'sim',
               'start barrier')
 DIAGNOSTICS = Topic('/diagnostics', ('diagnostic_msgs/msg/DiagnosticArray',), 'DIAGNOSTICS',
-                    'every node, 1 Hz', 'ROS tools')
+                    'every node, 1 Hz', 'ROS tools',
+                    "sim's separation status also at once when the pairs inside the safety "
+                    'radius change')
 
 MARKERS = Topic('markers', ('visualization_msgs/msg/MarkerArray',), 'DIAGNOSTICS', 'markers',
-                'RViz, Foxglove', 'agents, targets, assignment lines; 5 Hz')
+                'RViz, Foxglove', 'agents, targets, assignment lines, close pairs; 5 Hz')
 
 TABLE = (CLOCK, ODOM, STATE, GOAL, CMD, ASSIGNED_TARGET, PLAN, SIM_STATUS, ACTIVE_PLAN,
          EVENTS, SUMMARY, SCENARIO, READY, DIAGNOSTICS, MARKERS)
