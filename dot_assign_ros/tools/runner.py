@@ -213,8 +213,10 @@ def _ros_params(params: dict, schema) -> list:
             continue
         if parameter.choices:
             parameter.check(str(value))
-    return [arg for name, value in params.items()
-            for arg in ('-p', f'{name}:={str(value).lower() if isinstance(value, bool) else value}')]
+
+    def text(value) -> str:
+        return str(value).lower() if isinstance(value, bool) else str(value)
+    return [arg for name, value in params.items() for arg in ('-p', f'{name}:={text(value)}')]
 
 
 class GraphRun:

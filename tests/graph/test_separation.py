@@ -4,10 +4,11 @@
 """Separation reported by the real graph (issue 22): /diagnostics, markers, summary, bag, table.
 
 A lockstep lab-arena run (10 double integrators in 4 × 4 × 2 m, seed 0) with a safety
-radius of 0.3 m that the unfiltered graph violates (docs/SAFETY.md: four approaches,
-closest 0.118 m). It is paced to the wall clock so that markers_node, which draws a frame
-every 200 ms, is still running after the approaches; an observer that the sim waits for
-hears every /diagnostics and /markers message. The reference simulator's unfiltered run of
+radius of 0.3 m that the graph violates with its safety filter off (controllers parameter
+``safety_filter:=false``; docs/SAFETY.md: four approaches, closest 0.118 m). It is paced to
+the wall clock so that markers_node, which draws a frame every 200 ms, is still running after
+the approaches; an observer that the sim waits for hears every /diagnostics and /markers
+message. The reference simulator's unfiltered run of
 the same scenario says which pairs came inside the radius and how close.
 """
 
@@ -31,6 +32,7 @@ from ..rosutil import close, diagnostic_counter, Observer, unclean_exits
 
 RADIUS = 0.3
 SEPARATION = '/sim: separation'
+UNFILTERED = {'safety_filter': False}      # the controllers fly the LQT commands as they are
 
 
 def _scenario():
@@ -60,9 +62,10 @@ def violated(tmp_path_factory):
         try:
             observer.subscribe(DiagnosticArray, '/diagnostics', qos.DIAGNOSTICS)
             observer.subscribe(MarkerArray, '/markers', qos.DIAGNOSTICS)
-            observer.report_ready()
+            observer.report_ready('observer')
             run = GraphRun(_scenario(), 'dyn', domain_id=domain, real_time=True, markers=True,
-                           bag=root / 'bag', log_dir=root / 'logs', ready_names=['observer'])
+                           bag=root / 'bag', log_dir=root / 'logs', ready_names=['observer'],
+                           controller_parameters=UNFILTERED)
             result = run.run(timeout=180)
         finally:
             observer.close()
@@ -156,6 +159,7 @@ def test_the_printed_table_shows_the_separation(tmp_path):
         out = subprocess.run(
             [sys.executable, '-m', 'dot_assign_ros.cli', 'run', '--model', 'lab', '--agents',
              '10', '--seed', '0', '--duration', '2', '--safety-radius', str(RADIUS),
+             '--no-safety-filter',
              '--domain-id', str(domain), '--log-dir', str(tmp_path / 'logs'),
              '--timeout', '180'],
             capture_output=True, text=True, timeout=300, stdin=subprocess.DEVNULL,
@@ -177,10 +181,10 @@ def test_live_timing_warns_of_the_pairs_it_counts(tmp_path):
         observer = Observer(domain)
         try:
             observer.subscribe(DiagnosticArray, '/diagnostics', qos.DIAGNOSTICS)
-            observer.report_ready()
+            observer.report_ready('observer')
             run = GraphRun(_scenario(), 'dyn', domain_id=domain, timing='live',
                            command_timeout=30.0, log_dir=tmp_path / 'logs',
-                           ready_names=['observer'])
+                           ready_names=['observer'], controller_parameters=UNFILTERED)
             result = run.run(timeout=180)
         finally:
             observer.close()
