@@ -3,6 +3,8 @@
 
 """The runner's own ROS node: hears the plan, the events and the summary of a run.
 
+And the controllers' safety-filter counts on ``/diagnostics``, which only they know.
+
 Like every node of the graph it drops and counts a message it cannot decode (a
 malformed ``plan`` from another publisher, say) and keeps listening.
 """
@@ -32,6 +34,9 @@ class RunListener(BackgroundNode):
         self.plans: list = []
         self.events: list = []
         self.dropped: dict = {}           # reason → messages dropped
+        self.namespace = namespace
+        self.filter_counts: dict = {}     # controller → (filtered, infeasible), newest
+        self.reported_after_summary: set = set()   # controllers heard since the summary
         self._lock = threading.Lock()
         self.node.create_subscription(DiagnosticArray, topics.SUMMARY.name, self._on_summary,
                                       topics.SUMMARY.profile)
@@ -39,6 +44,8 @@ class RunListener(BackgroundNode):
                                       topics.PLAN.profile)
         self.node.create_subscription(DiagnosticArray, topics.EVENTS.name, self._on_event,
                                       topics.EVENTS.profile)
+        self.node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS.name,
+                                      self._on_diagnostics, topics.DIAGNOSTICS.profile)
         # The sim (``wait_for: [runner]``) steps once the summary, event and plan topics
         # match: then nothing the run publishes is published before we listen.
         self.report_ready(READY_NAME)
@@ -88,6 +95,34 @@ class RunListener(BackgroundNode):
             return plans
         by_id = {p.plan_id: p for p in plans}
         return [by_id[k] for k in summary.plan_ids if k in by_id]
+
+    def _on_diagnostics(self, msg):
+        ended = self.summary_event.is_set()
+        prefix = f'{self.namespace.rstrip("/")}/' if self.namespace else '/'
+        for status in msg.status:
+            if not status.name.startswith(prefix):
+                continue                  # another graph's, in another namespace
+            values = {kv.key: kv.value for kv in status.values}
+            try:
+                counts = (int(values['filtered_commands']), int(values['infeasible_commands']))
+            except (KeyError, ValueError):
+                continue
+            with self._lock:
+                self.filter_counts[status.name] = counts
+                if ended:
+                    self.reported_after_summary.add(status.name)
+
+    def final_filter_counts(self, controllers: int):
+        """(filtered, infeasible) commands over the run's ``controllers`` filtering controllers.
+
+        None until every one of them has reported since the summary came (each reports
+        once a second; its counts are final once the run has ended).
+        """
+        with self._lock:
+            if len(self.reported_after_summary) < controllers:
+                return None
+            counts = list(self.filter_counts.values())
+        return sum(c[0] for c in counts), sum(c[1] for c in counts)
 
     def _on_event(self, msg):
         try:

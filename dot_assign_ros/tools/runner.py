@@ -24,7 +24,7 @@ marks its agents lost after ``command_timeout`` and the run completes
 from __future__ import annotations
 
 import contextlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import math
 import os
 from pathlib import Path
@@ -564,6 +564,12 @@ class GraphRun:
             self.start()
             finished = self.wait(timeout)
             status = RunStatus.SUCCEEDED if finished else RunStatus.FAILED
+            if finished and self._filtering():
+                # The filter's counts are the controllers' (/diagnostics, once a second).
+                deadline = time.monotonic() + 5.0
+                while (self._listener.final_filter_counts(self.scenario.num_agents) is None
+                       and time.monotonic() < deadline):
+                    time.sleep(0.05)
         except KeyboardInterrupt:
             status, self._failure = RunStatus.CANCELED, 'interrupted'
             self.supervisor.interrupts += 1
@@ -596,6 +602,11 @@ class GraphRun:
                     "node's exit watchdog (every thread's stack is in its log)")
             message = f'{message}; {note}' if message else note
         summary = listener.summary if listener else None
+        counts = (listener.final_filter_counts(self.scenario.num_agents)
+                  if listener and summary is not None and self._filtering() else None)
+        if counts is not None:
+            summary = replace(summary, filtered_commands=counts[0],
+                              infeasible_commands=counts[1])
         if math.isnan(optimum) and summary is not None:
             optimum = summary.predicted_optimum
         return GraphResult(
@@ -611,6 +622,11 @@ class GraphRun:
 
     def log_tail(self, name: str, lines: int = 30) -> str:
         return self.supervisor.log_tail(name, lines)
+
+    def _filtering(self) -> bool:
+        """Whether the controllers filter their commands (core.safety)."""
+        return (self.scenario.safety_radius > 0
+                and self.controller_parameters.get('safety_filter', True))
 
 
 def _discovery_server_program() -> str:

@@ -80,6 +80,17 @@ def test_the_filtered_graph_over_two_processes_equals_the_filtered_reference(dom
     assert infeasible == reference.infeasible_commands
 
 
+def test_dot_assign_run_reports_the_filtered_commands(domain_id):
+    """``dot-assign run`` (GraphRun.run) sums the controllers' counts into its summary."""
+    scenario = lab_arena(10, seed=0, safety_radius=RADIUS, duration=2.0)
+    reference = simulate(scenario, 'dyn', 'digital')
+    result = GraphRun(scenario, 'dyn', domain_id=domain_id).run(timeout=180)
+    assert result.status == RunStatus.SUCCEEDED, result.message
+    assert result.summary.filtered_commands == reference.filtered_commands > 0
+    assert result.summary.infeasible_commands == reference.infeasible_commands
+    assert 'commands filtered' in result.report()
+
+
 def _fleet_file(tmp_path, agents, goals, radius):
     fleet = {'name': 'head_on', 'control_period': PERIOD, 'safety_radius': radius,
              'models': {MODEL.name: MODEL_SPEC},
