@@ -290,6 +290,54 @@ def trajectory_comparison_figure(panels: Mapping, position_indices=(0, 1, 2),
     return fig
 
 
+def safety_study_figure(rows, radius: float) -> Figure:
+    """The safety study in two panels, per swarm size n (``rows``: safety_results.csv rows).
+
+    Left: every dyn run's closest approach (m), without and with the filter, and the
+    radius. Right: the filter's cost overhead (%) per run, dyn and emd, at each n.
+    """
+    fig = new_figure((9.6, 4.2))
+    near, cost = fig.subplots(1, 2)
+    sizes = sorted({int(r['n']) for r in rows})
+    by = {}
+    for r in rows:
+        by.setdefault((int(r['n']), r['policy'], int(r['filter'])), {})[int(r['seed'])] = r
+    positions, data, colours = [], [], []
+    for k, n in enumerate(sizes):
+        for f, colour in ((0, 'tab:red'), (1, 'tab:blue')):
+            data.append([float(r['min_separation']) for r in by.get((n, 'dyn', f), {}).values()])
+            positions.append(3 * k + f)
+            colours.append(colour)
+    parts = near.boxplot(data, positions=positions, widths=0.8, patch_artist=True,
+                         showfliers=True)
+    for box, colour in zip(parts['boxes'], colours):
+        box.set_facecolor(colour)
+        box.set_alpha(0.5)
+    near.axhline(radius, color='k', linestyle='--', linewidth=1, label=f'r = {radius:g} m')
+    near.set_xticks([3 * k + 0.5 for k in range(len(sizes))], [f'n = {n}' for n in sizes])
+    near.set_ylabel('closest approach of a dyn run (m)')
+    near.set_title('red: no filter, blue: filter')
+    near.legend(loc='upper right')
+    for j, (policy, colour) in enumerate((('dyn', 'tab:green'), ('emd', 'tab:purple'))):
+        overhead = []
+        for n in sizes:
+            free, kept = by.get((n, policy, 0), {}), by.get((n, policy, 1), {})
+            overhead.append([100 * (float(kept[s]['total_cost']) / float(free[s]['total_cost'])
+                                    - 1) for s in sorted(set(free) & set(kept))])
+        parts = cost.boxplot(overhead, positions=[3 * k + j for k in range(len(sizes))],
+                             widths=0.8, patch_artist=True, showfliers=True)
+        for box in parts['boxes']:
+            box.set_facecolor(colour)
+            box.set_alpha(0.5)
+        parts['boxes'][0].set_label(policy)
+    cost.set_xticks([3 * k + 0.5 for k in range(len(sizes))], [f'n = {n}' for n in sizes])
+    cost.set_ylabel('cost with the filter over without (%)')
+    cost.set_yscale('symlog', linthresh=1.0)
+    cost.legend(loc='upper left')
+    cost.set_title('the cost of safety')
+    return fig
+
+
 def save_figure(fig: Figure, path, dpi: int = 100) -> Path:
     """Write ``fig`` as PNG (parents created); returns the path."""
     path = Path(path)

@@ -10,7 +10,8 @@ import sys
 
 from dot_assign_ros.core.scenario import lab_arena
 from dot_assign_ros.core.simulator import simulate
-from dot_assign_ros.tools.studies.safety import run_safety_study
+from dot_assign_ros.tools.studies.safety import (figure_from_csv, run_safety_study,
+                                                 SAFETY_FIGURE)
 import numpy as np
 import pytest
 
@@ -39,6 +40,11 @@ def test_rows_are_the_reference_runs_and_the_summary_follows_from_them(tmp_path)
     assert dyn['worst'] == pytest.approx(max(overheads), rel=1e-12)
     on_disk = json.loads((tmp_path / 'safety_summary.json').read_text())
     assert on_disk['sizes'] == summary['sizes']
+    # Its figure beside the CSV, and the same drawn again from the CSV alone.
+    figure = tmp_path / SAFETY_FIGURE
+    assert figure.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    again = figure_from_csv(tmp_path / 'safety_results.csv', 0.3, tmp_path / 'again.png')
+    assert again.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n' and again.stat().st_size > 10_000
 
 
 @pytest.mark.parametrize('args, words', [

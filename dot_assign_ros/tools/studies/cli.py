@@ -96,8 +96,8 @@ def _safety_main(parser, args) -> int:
         return 2
     print(format_safety_table(summary))
     print(f'\nr = {args.safety_radius} m, gains {args.barrier_gains}, '
-          f'{summary["wall_time_s"]:.1f} s; wrote {args.out}/safety_results.csv and '
-          'safety_summary.json')
+          f'{summary["wall_time_s"]:.1f} s; wrote {args.out}/safety_results.csv, '
+          'safety_summary.json and safety_study.png')
     return 0
 
 

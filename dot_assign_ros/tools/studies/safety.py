@@ -159,4 +159,22 @@ def run_safety_study(sizes=(5, 10, 20), seeds: int = 100, radius: float = 0.3,
     summary.update(gains=list(gains), seeds=seeds, base_seed=base_seed, workers=workers,
                    wall_time_s=time.perf_counter() - start)
     (out / 'safety_summary.json').write_text(json.dumps(summary, indent=2) + '\n')
+    write_safety_figure(rows, radius, out / SAFETY_FIGURE)
     return summary
+
+
+#: The study's figure, beside its CSV.
+SAFETY_FIGURE = 'safety_study.png'
+
+
+def write_safety_figure(rows, radius: float, path, dpi: int = 100):
+    """Render :func:`tools.figures.safety_study_figure` of ``rows`` to ``path`` (PNG)."""
+    from .. import figures                  # matplotlib only where a figure is drawn
+    return figures.save_figure(figures.safety_study_figure(rows, radius), path, dpi=dpi)
+
+
+def figure_from_csv(csv_path, radius: float, path, dpi: int = 100):
+    """The figure of a study already run, from its ``safety_results.csv``."""
+    with open(csv_path, newline='') as stream:
+        rows = list(csv.DictReader(stream))
+    return write_safety_figure(rows, radius, path, dpi)
