@@ -71,7 +71,7 @@ class GraphResult:
     scenario: str
     policy: str
     summary: object = None            # core.run.RunSummary
-    predicted_optimum: float = math.nan
+    predicted_optimum: float = math.nan   # the sim's (its summary's): computed once, there
     plans: list = field(default_factory=list)
     events: list = field(default_factory=list)
     exit_codes: dict = field(default_factory=dict)
@@ -555,12 +555,9 @@ class GraphRun:
 
     def run(self, timeout: float | None = None) -> GraphResult:
         """Start, wait for the end, stop; the result says how it went."""
-        from ..core.run import predicted_optimum
         self._failure = ''
         status = RunStatus.FAILED
-        optimum = math.nan
         try:
-            optimum = predicted_optimum(self.scenario, self.backend)
             self.start()
             finished = self.wait(timeout)
             status = RunStatus.SUCCEEDED if finished else RunStatus.FAILED
@@ -577,12 +574,13 @@ class GraphRun:
             codes = self.stop()
         if self.interrupts and status != RunStatus.SUCCEEDED:
             status, self._failure = RunStatus.CANCELED, 'interrupted'
-        return self.result(status, codes, optimum)
+        return self.result(status, codes)
 
     def result(self, status: RunStatus, codes: dict, optimum: float = math.nan) -> GraphResult:
         """The result of a run driven with :meth:`start`, :meth:`wait` and :meth:`stop`.
 
-        ``codes`` is what :meth:`stop` returned; :meth:`run` returns it too.
+        ``codes`` is what :meth:`stop` returned; :meth:`run` returns it too. The predicted
+        optimum is the sim's, as its summary reports it (``optimum`` if there is none).
         """
         listener = self._listener
         message = self._failure
