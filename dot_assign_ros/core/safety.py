@@ -67,7 +67,8 @@ __all__ = ['SafetyError', 'SafetySettings', 'BarrierModel', 'barrier_model_probl
            'Neighbours', 'SafeCommand', 'UNTOUCHED', 'FILTERED', 'RELAXED',
            'relative_degrees', 'barrier_constraints', 'solve_barrier_qp', 'safe_command',
            'sound_sensing_radius', 'filter_commands', 'SwarmFilterResult', 'DEFAULT_GAINS',
-           'QP_TOLERANCE', 'neighbours_of', 'SwarmSteps', 'FilterCounts']
+           'QP_TOLERANCE', 'neighbours_of', 'swarm_kinematics', 'SwarmSteps',
+           'FilterCounts']
 
 UNTOUCHED, FILTERED, RELAXED = 'untouched', 'filtered', 'relaxed'
 
@@ -213,7 +214,8 @@ class SafeCommand:
 
 def _dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise a·b of (k, 3) arrays, summed in one fixed order (bit-identical anywhere)."""
-    return a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2]
+    products = a * b
+    return products[:, 0] + products[:, 1] + products[:, 2]
 
 
 def _pair_rhs(dp, dv, dd, settings: SafetySettings) -> np.ndarray:
@@ -322,6 +324,8 @@ def _agent_command(model, nominal, dp, dv, dd, distances, settings, speed_bound,
     while True:
         reach = _reach(settings, speed_bound, command, drift_bound)
         wider = distances < reach
+        if result is None and not wider.any():
+            return SafeCommand(nominal, UNTOUCHED), reach     # nobody near: no rows
         if result is not None and np.array_equal(wider, near):
             return result, reach
         near = wider
@@ -481,6 +485,26 @@ def filter_commands(models: list, states: np.ndarray, nominal: np.ndarray, agent
     return SwarmFilterResult(commands, statuses, sensing)
 
 
+def swarm_kinematics(models, states: dict) -> tuple:
+    """Positions, velocities and drifts (k, 3) of the agents of ``states``, in index order.
+
+    ``models``: index → BarrierModel; ``states``: index → state (d,). Each model class's
+    agents in one product, as :func:`filter_commands` computes them. Returns
+    (indices (k,), positions, velocities, drifts).
+    """
+    order = np.array(sorted(states), dtype=int)
+    kin = np.zeros((3, len(order), 3))
+    classes: dict = {}
+    for row, i in enumerate(order):
+        classes.setdefault(models[i].name, []).append(row)
+    for rows in classes.values():
+        model = models[order[rows[0]]]
+        block = np.array([np.asarray(states[order[r]], dtype=float)[:model.P.shape[1]]
+                          for r in rows])
+        kin[:, rows] = model.kinematics(block)
+    return order, kin[0], kin[1], kin[2]
+
+
 def neighbours_of(models, states: dict, agent: int) -> Neighbours:
     """Every agent of ``states`` but ``agent``, in index order, as :class:`Neighbours`.
 
@@ -488,12 +512,9 @@ def neighbours_of(models, states: dict, agent: int) -> Neighbours:
     that agent's model. The order is :func:`filter_commands`' (the active agents by
     index), so one agent's :func:`safe_command` over them is its row of the swarm's filter.
     """
-    rest = sorted(i for i in states if i != agent)
-    if not rest:
-        empty = np.zeros((0, 3))
-        return Neighbours(empty, empty, empty)
-    kin = [models[i].kinematics(np.asarray(states[i], dtype=float)[None]) for i in rest]
-    return Neighbours(*(np.concatenate([k[part] for k in kin]) for part in range(3)))
+    order, positions, velocities, drifts = swarm_kinematics(models, states)
+    others = order != agent
+    return Neighbours(positions[others], velocities[others], drifts[others])
 
 
 class SwarmSteps:
@@ -502,26 +523,29 @@ class SwarmSteps:
     What one agent's filter needs before it commands step k (:meth:`neighbours`): the
     active set of step k and the state of every agent in it. Steps before the newest
     active set are forgotten when it comes (a world publishes step k's set only after
-    every command of step k − 1 arrived).
+    every command of step k − 1 arrived). A complete step's kinematics are computed once
+    for all the agents that ask.
     """
 
     def __init__(self, models):
         self.models = models            # index → BarrierModel
         self.states: dict = {}          # step → {agent: state (d,)}
         self.active: dict = {}          # step → tuple of agent indices
+        self._kinematics: dict = {}     # step → swarm_kinematics of its active agents
 
     def put_state(self, step: int, agent: int, state: np.ndarray) -> bool:
         """Keep agent's state of ``step``; whether it completed that step."""
         self.states.setdefault(step, {})[agent] = state
+        self._kinematics.pop(step, None)
         return self.complete(step)
 
     def put_active(self, step: int, agents) -> bool:
         """Keep the active set of ``step``; whether that step is complete."""
         self.active[step] = tuple(sorted(int(a) for a in agents))
-        for old in [k for k in self.active if k < step]:
-            del self.active[old]
-        for old in [k for k in self.states if k < step]:
-            del self.states[old]
+        for table in (self.active, self.states, self._kinematics):
+            for old in [k for k in table if k < step]:
+                del table[old]
+        self._kinematics.pop(step, None)
         return self.complete(step)
 
     def complete(self, step: int) -> bool:
@@ -533,8 +557,13 @@ class SwarmSteps:
         """The other active agents of ``step`` (None until that step is complete)."""
         if not self.complete(step):
             return None
-        have = self.states[step]
-        return neighbours_of(self.models, {a: have[a] for a in self.active[step]}, agent)
+        if step not in self._kinematics:
+            have = self.states[step]
+            self._kinematics[step] = swarm_kinematics(
+                self.models, {a: have[a] for a in self.active[step]})
+        order, positions, velocities, drifts = self._kinematics[step]
+        others = order != agent
+        return Neighbours(positions[others], velocities[others], drifts[others])
 
 
 @dataclass
