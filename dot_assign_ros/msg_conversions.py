@@ -56,15 +56,21 @@ __all__ = [
     'ros_type_name',
     'is_message_of',
     'to_stamp',
+    'stamp_parts',
     'stamp_to_seconds',
     'stamp_to_step',
     'odometry_is_exact',
+    'odometry_fields',
     'state_to_odometry',
+    'odometry_fields_to_state',
     'odometry_to_state',
+    'joint_state_position',
     'state_to_joint_state',
+    'joint_state_fields_to_state',
     'joint_state_to_state',
     'pose_to_measurement',
     'command_message_type',
+    'command_fields',
     'command_to_msg',
     'msg_to_command',
     'point_to_array',
@@ -171,9 +177,26 @@ def point_to_array(point, name: str = 'point') -> np.ndarray:
     return np.array(_finite_fields(point, 'xyz', name))
 
 
+def _finite_axes(name: str, values, axes: str) -> np.ndarray:
+    """A copy of the floats ``values`` (one per letter of ``axes``), checked finite.
+
+    The error names the field: ``Odometry.pose.pose.position.y is nan``.
+    """
+    array = np.array(values, dtype=float)
+    if not np.isfinite(array).all():
+        k = int(np.flatnonzero(~np.isfinite(array))[0])
+        raise ConversionError(f'{name}.{axes[k]} is {float(array[k])}')
+    return array
+
+
 def _quaternion_to_array(q, name: str) -> np.ndarray:
     """(4,) x y z w of a Quaternion, checked finite and of unit norm."""
-    array = np.array(_finite_fields(q, 'xyzw', name))
+    return _unit_quaternion(name, (q.x, q.y, q.z, q.w))
+
+
+def _unit_quaternion(name: str, values) -> np.ndarray:
+    """(4,) x y z w, checked finite and of unit norm."""
+    array = _finite_axes(name, values, 'xyzw')
     norm = math.sqrt(float(array @ array))
     if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
         raise ConversionError(f'{name} has norm {norm}, must be 1 within '
@@ -209,12 +232,22 @@ def _is_quadcopter(model) -> bool:
 
 def to_stamp(seconds: float) -> Time:
     """Sim time ``seconds`` (s, finite, ≥ 0) as a Time, rounded to the nearest ns."""
-    sec, nanosec = _stamp_parts(float(seconds))
+    sec, nanosec = stamp_parts(seconds)
     return Time(sec=sec, nanosec=nanosec)
 
 
 def _set_stamp(stamp: Time, seconds: float) -> None:
-    stamp.sec, stamp.nanosec = _stamp_parts(float(seconds))
+    stamp.sec, stamp.nanosec = stamp_parts(seconds)
+
+
+def stamp_parts(seconds: float) -> tuple:
+    """(sec, nanosec) of sim time ``seconds`` (s, finite, ≥ 0), rounded to the nearest ns.
+
+    What :func:`to_stamp` puts in a Time, and what a fixed-layout encoder
+    (:meth:`msg_codec.Encoder.encode`) takes as the stamp. :class:`ConversionError` for a
+    negative or non-finite time or one past Time.sec's int32.
+    """
+    return _stamp_parts(float(seconds))
 
 
 @functools.lru_cache(maxsize=64)   # a step stamps every entity's message with one time
@@ -295,26 +328,45 @@ def state_to_odometry(state, model, stamp_seconds: float, frame_id: str = 'map',
         Other models: position from ``model.position_indices``, identity orientation,
         zero twist. Covariances are zero.
     """
-    x = _states('state', state, model)
+    position, orientation, linear, angular = odometry_fields(state, model)
     msg = Odometry() if out is None else out
     _set_stamp(msg.header.stamp, stamp_seconds)
     msg.header.frame_id = frame_id
     msg.child_frame_id = child_frame_id
     pose, twist = msg.pose.pose, msg.twist.twist
+    pose.position.x, pose.position.y, pose.position.z = position
+    o = pose.orientation
+    o.x, o.y, o.z, o.w = orientation
+    twist.linear.x, twist.linear.y, twist.linear.z = linear
+    twist.angular.x, twist.angular.y, twist.angular.z = angular
+    return msg
+
+
+_IDENTITY = (0.0, 0.0, 0.0, 1.0)
+_ZERO = (0.0, 0.0, 0.0)
+
+
+def odometry_fields(state, model) -> tuple:
+    """The float fields of the Odometry view of ``state`` (d,), as state_to_odometry sets them.
+
+    Returns
+    -------
+    position, orientation, linear, angular : list of float
+        ``pose.pose.position`` (3,) (m), ``pose.pose.orientation`` (4,) x y z w,
+        ``twist.twist.linear`` (3,) (m/s) and ``twist.twist.angular`` (3,) (rad/s), as
+        :func:`state_to_odometry` documents them per model; in the order of the leaf fields
+        of a fixed-layout Odometry encoder (``msg_codec``: ``position``, ``orientation``,
+        ``linear``, ``angular``). :class:`ConversionError` names a non-finite state
+        (``state[4] is nan``).
+    """
+    x = _states('state', state, model)
     if odometry_is_exact(model):
-        _set_xyz(pose.position, x[0:3])
-        _set_xyz(twist.linear, x[3:6])
-    elif _is_quadcopter(model):
-        _set_xyz(pose.position, x[0:3])
+        return x[0:3].tolist(), _IDENTITY, x[3:6].tolist(), _ZERO
+    if _is_quadcopter(model):
         q = Rotation.from_euler('ZYX', x[3:6]).as_quat()
         q /= np.linalg.norm(q)
-        o = pose.orientation
-        o.x, o.y, o.z, o.w = q.tolist()
-        _set_xyz(twist.linear, x[6:9])
-        _set_xyz(twist.angular, x[9:12])
-    else:
-        _set_xyz(pose.position, model.positions(x))
-    return msg
+        return x[0:3].tolist(), q.tolist(), x[6:9].tolist(), x[9:12].tolist()
+    return np.asarray(model.positions(x), dtype=float).tolist(), _IDENTITY, _ZERO, _ZERO
 
 
 def odometry_to_state(msg: Odometry, model) -> np.ndarray:
@@ -330,11 +382,25 @@ def odometry_to_state(msg: Odometry, model) -> np.ndarray:
     Raises :class:`ConversionError` for non-finite fields, a quaternion whose norm is
     not 1 within 1e-6, or a model Odometry cannot hold. Covariances are ignored.
     """
-    position = point_to_array(msg.pose.pose.position, 'Odometry.pose.pose.position')
-    quaternion = _quaternion_to_array(msg.pose.pose.orientation,
-                                      'Odometry.pose.pose.orientation')
-    linear = point_to_array(msg.twist.twist.linear, 'Odometry.twist.twist.linear')
-    angular = point_to_array(msg.twist.twist.angular, 'Odometry.twist.twist.angular')
+    p, o = msg.pose.pose.position, msg.pose.pose.orientation
+    v, w = msg.twist.twist.linear, msg.twist.twist.angular
+    return odometry_fields_to_state((p.x, p.y, p.z), (o.x, o.y, o.z, o.w), (v.x, v.y, v.z),
+                                    (w.x, w.y, w.z), model)
+
+
+def odometry_fields_to_state(position, orientation, linear, angular, model) -> np.ndarray:
+    """The state (d,) of ``model`` from an Odometry's float fields (:func:`odometry_to_state`).
+
+    ``position`` (3,), ``orientation`` (4,) x y z w, ``linear`` (3,), ``angular`` (3,):
+    the message's leaf fields however they were read (an rclpy or rosbags message, or the
+    arrays a fixed-layout reader gives, ``msg_codec``). Checked as :func:`odometry_to_state`
+    says, with the same errors (``Odometry.pose.pose.position.y is nan``); the state is a
+    new array, never a view of the fields.
+    """
+    position = _finite_axes('Odometry.pose.pose.position', position, 'xyz')
+    quaternion = _unit_quaternion('Odometry.pose.pose.orientation', orientation)
+    linear = _finite_axes('Odometry.twist.twist.linear', linear, 'xyz')
+    angular = _finite_axes('Odometry.twist.twist.angular', angular, 'xyz')
     if odometry_is_exact(model):
         return np.concatenate([position, linear])
     if _is_quadcopter(model):
@@ -370,14 +436,19 @@ def state_to_joint_state(state, model, stamp_seconds: float,
         (every state, not only positions: JointState is used as a named float64 vector
         with a header), ``velocity`` and ``effort`` empty.
     """
-    x = _states('state', state, model)
+    position = joint_state_position(state, model)
     msg = JointState() if out is None else out
     _set_stamp(msg.header.stamp, stamp_seconds)
     msg.header.frame_id = frame_id
     if out is None or not msg.name:
         msg.name = [str(name) for name in model.state_names]
-    msg.position = x.tolist()
+    msg.position = position
     return msg
+
+
+def joint_state_position(state, model) -> list:
+    """``JointState.position`` for ``state`` (d,): its d floats, checked finite (``state[k]``)."""
+    return _states('state', state, model).tolist()
 
 
 def joint_state_to_state(msg: JointState, model) -> np.ndarray:
@@ -391,11 +462,22 @@ def joint_state_to_state(msg: JointState, model) -> np.ndarray:
     only by its state names, so a renamed copy (``{'base': 'quadcopter'}``) reads
     the same messages as its base.
     """
+    return joint_state_fields_to_state(msg.name, msg.position, msg.velocity, msg.effort, model)
+
+
+def joint_state_fields_to_state(name, position, velocity, effort, model) -> np.ndarray:
+    """The state (d,) from a JointState's fields (:func:`joint_state_to_state`).
+
+    ``name`` (strings), ``position``, ``velocity``, ``effort`` (floats): the message's fields
+    however they were read (an rclpy or rosbags message, or what a fixed-layout reader gives,
+    ``msg_codec``). Checked as :func:`joint_state_to_state` says, with its errors; the state
+    is a new array, never a view of ``position``.
+    """
     d = model.state_dim
-    if len(msg.position) != d:
-        raise ConversionError(f'JointState.position has {len(msg.position)} values, '
+    if len(position) != d:
+        raise ConversionError(f'JointState.position has {len(position)} values, '
                               f'model {model.name!r} has {d} states')
-    names, expected = list(msg.name), [str(n) for n in model.state_names]
+    names, expected = list(name), [str(n) for n in model.state_names]
     if names != expected:
         if len(names) != d:
             detail = f' has {len(names)} names'
@@ -404,12 +486,12 @@ def joint_state_to_state(msg: JointState, model) -> np.ndarray:
             detail = f'[{k}] is {names[k]!r}, expected {expected[k]!r}'
         raise ConversionError(f'JointState.name{detail}: model {model.name!r} has states '
                               f'{",".join(expected)}')
-    for field_name in ('velocity', 'effort'):
-        count = len(getattr(msg, field_name))
+    for field_name, values in (('velocity', velocity), ('effort', effort)):
+        count = len(values)
         if count:
             raise ConversionError(f'JointState.{field_name} has {count} values, must be '
                                   'empty: the state is all in JointState.position')
-    return _states('JointState.position', msg.position, model)
+    return _states('JointState.position', np.array(position, dtype=float), model)
 
 
 # --- poses -----------------------------------------------------------------------------
@@ -459,17 +541,32 @@ def command_to_msg(u, model, stamp_seconds: float, frame_id: str, out=None):
     and returned instead of a new one.
     """
     kind = command_message_type(model)
-    array = _vector(f'{kind.__name__}: command', u, model.input_dim,
-                    f'model {model.name!r} takes {model.input_dim}')
+    fields = command_fields(u, model)
     msg = kind() if out is None else out
     _set_stamp(msg.header.stamp, stamp_seconds)
     msg.header.frame_id = frame_id
     if kind is AccelStamped:
-        _set_xyz(msg.accel.linear, array)
+        _set_xyz(msg.accel.linear, fields[0])
     else:
-        _set_xyz(msg.wrench.force, (0.0, 0.0, array[0]))
-        _set_xyz(msg.wrench.torque, array[1:4])
+        _set_xyz(msg.wrench.force, fields[0])
+        _set_xyz(msg.wrench.torque, fields[1])
     return msg
+
+
+def command_fields(u, model) -> tuple:
+    """The float fields of the command for input ``u`` (du,), as :func:`command_to_msg` sets them.
+
+    ``(accel.linear,)`` = ((ax, ay, az),) for AccelStamped (``accel.angular`` stays 0);
+    ``(wrench.force, wrench.torque)`` = ((0, 0, f_t), (τx, τy, τz)) for WrenchStamped; lists of
+    floats. :class:`ConversionError` names a non-finite or missing component
+    (``AccelStamped: command[1] is nan``).
+    """
+    kind = command_message_type(model)
+    array = _vector(f'{kind.__name__}: command', u, model.input_dim,
+                    f'model {model.name!r} takes {model.input_dim}')
+    if kind is AccelStamped:
+        return (array.tolist(),)
+    return [0.0, 0.0, float(array[0])], array[1:4].tolist()
 
 
 def msg_to_command(msg, model) -> np.ndarray:

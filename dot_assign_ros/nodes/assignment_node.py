@@ -126,8 +126,8 @@ class AssignmentNode(Node):
                 ('target', sc.target_names, sc.target_models, self.target_states)):
             for index, name in enumerate(names):
                 channel = StateChannel(sc.models[models[index]])
-                self.state_subscriptions.append(self.create_subscription(
-                    channel.msg_type, channel.topic.relative(entity=name),
+                self.state_subscriptions.append(channel.subscribe(
+                    self, channel.topic.relative(entity=name),
                     lambda m, t=table, k=kind, i=index, c=channel: self._on_state(t, k, i, c, m),
                     qos.STATE_IN))
 

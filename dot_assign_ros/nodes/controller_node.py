@@ -47,7 +47,8 @@ from ..core.live import Exponentials, LiveController, NewestStates
 from ..core.planning import check_plan, PlanError, Pricing
 from ..core.run import plan_holds
 from ..ros import parameter_schema, qos, topics
-from ..ros.channels import command_frame, offer_live_state, StateChannel, StepBuffer
+from ..ros.channels import (command_frame, CommandPublisher, offer_live_state, StateChannel,
+                            StepBuffer)
 from ..ros.diagnostics import diagnostics_msg, DropCounter
 from ..ros.gated_intake import PublisherGate
 from ..ros.parameters import command_delay_of, declare, fleet_of_values, scenario_of
@@ -112,10 +113,8 @@ class ControllerNode(Node):
         self.last_step = -1
         self.commands_sent = 0
 
-        self.cmd_msg = None
-        self.cmd_pub = self.create_publisher(conv.command_message_type(self.model),
-                                             self._topic(topics.CMD, agent=self.name),
-                                             topics.CMD.profile)
+        self.cmd_pub = CommandPublisher(self, self.model, self._topic(topics.CMD, agent=self.name),
+                                        topics.CMD.profile)
         self.channel.subscribe(self, self._topic(self.channel.topic, entity=self.name),
                                self._on_own, qos.STATE_IN)
         # Only the assignment node may assign this agent (see sim_node's PublisherGate).
@@ -246,16 +245,12 @@ class ControllerNode(Node):
                                     self.scenario.target_models[target])
             u = lqt.control(x[None], y[None], self.goals[target][None])[0]
         try:
-            # Refilled each step: rclpy serializes in publish().
-            self.cmd_msg = conv.command_to_msg(u, self.model, t, self._command_frame(),
-                                               out=self.cmd_msg)
+            self.cmd_pub.publish(u, t, self._command_frame())
         except conv.ConversionError as err:
             # Finite but huge states (bad input upstream) can overflow the policy to ±inf:
             # no command for this step; the sim's loss rule decides what happens next.
-            self.cmd_msg = None
             self.drops.drop('unsendable_command', f'step {step}: {err}')
         else:
-            self.cmd_pub.publish(self.cmd_msg)
             self.commands_sent += 1
         self.last_step = step
         for old in [k for k in self.own.states if k <= step]:
@@ -309,10 +304,8 @@ class ControllerNode(Node):
         self.last_step = -1
         self.commands_sent = 0
         self.safe_commands: dict = {}          # reason → count
-        self.cmd_msg = None
-        self.cmd_pub = self.create_publisher(
-            conv.command_message_type(self.model),
-            resolve_topic(self.member.command_topic, self.graph_namespace),
+        self.cmd_pub = CommandPublisher(
+            self, self.model, resolve_topic(self.member.command_topic, self.graph_namespace),
             topics.CMD.profile)
         self._live_subscribe(self.newest, 'own', self.member, self.model)
         # Every target's state, heard before a plan needs it (a subscription made when the
@@ -349,14 +342,11 @@ class ControllerNode(Node):
         """Command for tick ``t`` (s on the node's clock)."""
         u = self._live_command(t)
         try:
-            self.cmd_msg = conv.command_to_msg(u, self.model, t, self._command_frame(),
-                                               out=self.cmd_msg)
+            self.cmd_pub.publish(u, t, self._command_frame())
         except conv.ConversionError as err:
-            self.cmd_msg = None
             self.drops.drop('unsendable_command', f't = {t:.6f} s: {err}')
             u = self.model.safe_input()
-            self.cmd_msg = conv.command_to_msg(u, self.model, t, self._command_frame())
-        self.cmd_pub.publish(self.cmd_msg)
+            self.cmd_pub.publish(u, t, self._command_frame())
         self.policy.sent(t, u)
         self.commands_sent += 1
         self.last_step = int(t / self.period)

@@ -11,15 +11,15 @@ and at the end the run's summary.
 from __future__ import annotations
 
 from diagnostic_msgs.msg import DiagnosticArray
-from nav_msgs.msg import Odometry
 from rclpy.duration import Duration
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 import yaml
 
+from .. import msg_codec
 from .. import msg_conversions as conv
 from ..ros import topics
+from ..ros.channels import StatePublisher
 
 __all__ = ['SimOutputs']
 
@@ -39,8 +39,10 @@ class SimOutputs:
             (topics.SUMMARY, DiagnosticArray), (topics.DIAGNOSTICS, DiagnosticArray),
             (topics.SCENARIO, String))}
         names = scenario.agent_names + scenario.target_names
-        self.state_pubs = [self._state_publisher(name, channel, world_frame)
+        # The states and the clock go out as serialized bytes (ros.channels, msg_codec).
+        self.state_pubs = [StatePublisher(node, name, channel, world_frame).publish
                            for name, channel in zip(names, channels)]
+        self._clock = msg_codec.layout('rosgraph_msgs/msg/Clock').encoder()
         # The scenario, latched: a bag of the run holds the models it was run with.
         self.pub[topics.SCENARIO].publish(String(data=yaml.safe_dump(scenario.to_dict(),
                                                                      sort_keys=False)))
@@ -51,25 +53,6 @@ class SimOutputs:
                 channel.msg_type, topics.GOAL.relative(target=name), topics.GOAL.profile))
             goal = scenario.target_goals[j, :channel.model.state_dim]
             self.goal_pubs[j].publish(channel.to_msg(goal, 0.0, world_frame, f'{name}/goal'))
-
-    def _state_publisher(self, name, channel, frame):
-        """publish(state, t) for an entity's state topics (odom, and state if needed)."""
-        node, model, body = self.node, channel.model, f'{name}/base_link'
-        odom_pub = node.create_publisher(Odometry, topics.ODOM.relative(entity=name),
-                                         topics.ODOM.profile)
-        state_pub = (None if channel.exact_odometry else node.create_publisher(
-            JointState, topics.STATE.relative(entity=name), topics.STATE.profile))
-        # rclpy serializes in publish(), so one message per topic is refilled each step.
-        odometry, joint_state = Odometry(), JointState()
-
-        def publish(state, t):
-            state = state[:model.state_dim]          # a mixed swarm's rows are padded
-            odom_pub.publish(conv.state_to_odometry(state, model, t, frame, body,
-                                                    out=odometry))
-            if state_pub is not None:
-                state_pub.publish(conv.state_to_joint_state(state, model, t, frame,
-                                                            out=joint_state))
-        return publish
 
     def states(self, x, y, stamp: float, agents, targets):
         """Agents' states x[i] and targets' y[j] (of the given indices), stamped s.
@@ -94,9 +77,7 @@ class SimOutputs:
                     self.node.get_logger().error(text, throttle_duration_sec=1.0)
 
     def clock(self, t: float):
-        clock = Clock()
-        clock.clock = conv.to_stamp(t)
-        self.pub[topics.CLOCK].publish(clock)
+        self.pub[topics.CLOCK].publish(self._clock.encode(conv.stamp_parts(t)))
 
     def status(self):
         self.pub[topics.SIM_STATUS].publish(conv.sim_status_to_msg(self.world.status()))

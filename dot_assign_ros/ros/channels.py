@@ -3,18 +3,41 @@
 
 """How an entity's state and command messages travel, and their decoding at intake.
 
-Messages that a lockstep step moves many of are decoded from their CDR bytes by rosbags
-(:func:`subscribe_decoded`); a bad one reaches the node as a
-:class:`msg_conversions.ConversionError`, to drop and count.
+The messages a step moves many of travel serialized (issue 24): the states and commands go
+out as the bytes of fixed-layout encoders (:mod:`msg_codec`; :class:`StateEncoder`,
+:class:`CommandEncoder`), and the states come in as bytes (``raw=True``) that
+:meth:`StateChannel.to_state` reads with the codec's readers. Either way the floats are
+converted by the same functions of :mod:`msg_conversions` as a message object's, so the
+states are bit for bit what they were, and a bad one is a
+:class:`msg_conversions.ConversionError` naming the field, to drop and count. Other messages
+are decoded from their CDR bytes by rosbags (:func:`subscribe_decoded`).
 """
 
 from __future__ import annotations
 
+import numpy as np
+
 from . import topics
+from .. import msg_codec
 from .. import msg_conversions as conv
 
-__all__ = ['subscribe_decoded', 'StateChannel', 'StepBuffer', 'command_frame', 'decode_command',
+__all__ = ['subscribe_decoded', 'StateChannel', 'StateEncoder', 'StatePublisher',
+           'CommandEncoder', 'CommandPublisher', 'StepBuffer', 'command_frame', 'decode_command',
            'offer_live_state']
+
+ODOMETRY = 'nav_msgs/msg/Odometry'
+JOINT_STATE = 'sensor_msgs/msg/JointState'
+#: The codec's leaf fields of :func:`msg_conversions.odometry_fields`, in its order.
+ODOMETRY_FIELDS = ('position', 'orientation', 'linear', 'angular')
+#: The codec's leaf fields of :func:`msg_conversions.command_fields`, by command type.
+COMMAND_FIELDS = {'geometry_msgs/msg/AccelStamped': ('linear',),
+                  'geometry_msgs/msg/WrenchStamped': ('force', 'torque')}
+#: Readers a channel keeps (one per frame pair heard; more are rebuilt as needed).
+_MAX_READERS = 8
+
+
+def _undecodable(err: msg_codec.CodecError) -> conv.ConversionError:
+    return conv.ConversionError(f'undecodable CDR: {err}')
 
 
 def subscribe_decoded(node, msg_type, topic: str, callback, qos_profile):
@@ -60,10 +83,17 @@ class StateChannel:
         else:
             from sensor_msgs.msg import JointState
             self.topic, self.msg_type = topics.STATE, JointState
+        self.layout = msg_codec.layout(conv.ros_type_name(self.msg_type))
+        self._readers: dict = {}             # (frame_id, child_frame_id) → Reader
+        self._child = ''                     # the child frame last heard, if none is expected
 
     def subscribe(self, node, topic: str, callback, qos_profile):
-        """Subscribe ``callback(msg)`` to ``topic`` (:func:`subscribe_decoded`)."""
-        return subscribe_decoded(node, self.msg_type, topic, callback, qos_profile)
+        """Subscribe ``callback(data)`` to ``topic``: each message's bytes, for :meth:`to_state`.
+
+        A ``raw=True`` subscription: any publisher's messages (an ordinary rclpy one or a
+        :class:`StatePublisher`'s bytes) arrive as their CDR bytes.
+        """
+        return node.create_subscription(self.msg_type, topic, callback, qos_profile, raw=True)
 
     def to_msg(self, state, stamp_seconds: float, frame_id: str, child_frame_id: str):
         """A message of this channel's type holding ``state`` (d,)."""
@@ -75,21 +105,179 @@ class StateChannel:
     def to_state(self, msg, frame_id: str = 'map', child_frame_id: str | None = None):
         """(state (d,), stamp) of a message on this channel; ConversionError if bad.
 
-        The header's ``frame_id`` must be the world frame and, for Odometry with a
-        ``child_frame_id`` given, the body frame must be the expected entity's.
+        ``msg``: its serialized bytes (:meth:`subscribe`), read by the codec; or a message
+        (rclpy's or rosbags'). The header's ``frame_id`` must be the world frame and, for
+        Odometry with a ``child_frame_id`` given, the body frame must be the expected
+        entity's. The stamp has ``sec`` and ``nanosec`` (:func:`conv.stamp_to_seconds`).
         """
         if isinstance(msg, conv.ConversionError):
             raise msg
-        if msg.header.frame_id != frame_id:
-            raise conv.ConversionError(f'{self.msg_type.__name__}.header.frame_id is '
-                                       f'{msg.header.frame_id!r}, expected {frame_id!r}')
+        if isinstance(msg, (bytes, bytearray, memoryview)):
+            return self._bytes_to_state(msg, frame_id, child_frame_id)
+        child = msg.child_frame_id if self.exact_odometry else None
+        self._check_frames(msg.header.frame_id, child, frame_id, child_frame_id)
         if self.exact_odometry:
-            if child_frame_id is not None and msg.child_frame_id != child_frame_id:
-                raise conv.ConversionError(f'Odometry.child_frame_id is '
-                                           f'{msg.child_frame_id!r}, expected '
-                                           f'{child_frame_id!r}')
             return conv.odometry_to_state(msg, self.model), msg.header.stamp
         return conv.joint_state_to_state(msg, self.model), msg.header.stamp
+
+    def _bytes_to_state(self, data, frame_id: str, child_frame_id: str | None):
+        fields = self._read(data, frame_id, child_frame_id)
+        self._check_frames(fields['frame_id'], fields.get('child_frame_id'), frame_id,
+                           child_frame_id)
+        if self.exact_odometry:
+            state = conv.odometry_fields_to_state(*(fields[k] for k in ODOMETRY_FIELDS),
+                                                  self.model)
+        else:
+            state = conv.joint_state_fields_to_state(fields['name'], fields['position'],
+                                                     fields['velocity'], fields['effort'],
+                                                     self.model)
+        return state, fields['stamp']
+
+    def _read(self, data, frame_id: str, child_frame_id: str | None) -> dict:
+        """The fields of ``data``: at a reader's fixed offsets when its frames are the expected."""
+        child = self._child if child_frame_id is None else child_frame_id
+        read = self._readers.get((frame_id, child))
+        if read is None:
+            if len(self._readers) >= _MAX_READERS:
+                self._readers.clear()
+            read = self._readers[(frame_id, child)] = self._reader(frame_id, child)
+        try:
+            fields = read(data)
+        except msg_codec.CodecError as err:
+            raise _undecodable(err) from None
+        if child_frame_id is None and self.exact_odometry:
+            self._child = fields['child_frame_id']     # the next message likely has it too
+        return fields
+
+    def _reader(self, frame_id: str, child: str):
+        """``read(data)`` of a reader whose template has these frames (and this model's names)."""
+        try:
+            if self.exact_odometry:
+                return self.layout.reader(ODOMETRY_FIELDS, frame_id=frame_id,
+                                          child_frame_id=child).read
+            return self.layout.reader(None, frame_id=frame_id, name=self.model.state_names,
+                                      position=np.zeros(self.model.state_dim)).read
+        except msg_codec.CodecError:
+            # Frames no message can hold (a NUL): every message goes through decode.
+            return self.layout.decode
+
+    def _check_frames(self, frame: str, child, frame_id: str, child_frame_id: str | None):
+        if frame != frame_id:
+            raise conv.ConversionError(f'{self.msg_type.__name__}.header.frame_id is '
+                                       f'{frame!r}, expected {frame_id!r}')
+        if self.exact_odometry and child_frame_id is not None and child != child_frame_id:
+            raise conv.ConversionError(f'Odometry.child_frame_id is {child!r}, expected '
+                                       f'{child_frame_id!r}')
+
+
+class StateEncoder:
+    """An entity's state messages as the bytes of fixed-layout encoders (no node).
+
+    The Odometry view (:func:`conv.odometry_fields`) and, for a model Odometry does not hold
+    exactly, the JointState (:func:`conv.joint_state_position`), in world frame ``frame``
+    with child frame ``<name>/base_link``: the bytes rclpy would send for the messages of
+    :meth:`StateChannel.to_msg`, at a tenth of the cost (docs/BENCHMARKS.md).
+    """
+
+    def __init__(self, name: str, channel: StateChannel, frame: str):
+        self.model = model = channel.model
+        self._odometry = msg_codec.layout(ODOMETRY).encoder(
+            ODOMETRY_FIELDS, frame_id=frame, child_frame_id=f'{name}/base_link')
+        self._joint_state = None if channel.exact_odometry else \
+            msg_codec.layout(JOINT_STATE).encoder(('position',), frame_id=frame,
+                                                  name=model.state_names,
+                                                  position=np.zeros(model.state_dim))
+
+    def encode(self, state, t: float) -> tuple:
+        """(Odometry bytes, JointState bytes or None) of ``state`` stamped ``t`` s.
+
+        ``state``: the model's d values first (a mixed swarm's rows are padded).
+        :class:`conv.ConversionError` naming the state's index (``state[1] is nan``) or the
+        time if no message can hold it.
+        """
+        state = state[:self.model.state_dim]
+        stamp = conv.stamp_parts(t)
+        odometry = self._odometry.encode(stamp, *conv.odometry_fields(state, self.model))
+        if self._joint_state is None:
+            return odometry, None
+        return odometry, self._joint_state.encode(
+            stamp, conv.joint_state_position(state, self.model))
+
+
+class StatePublisher:
+    """An entity's state topics (``<entity>/odom``, and ``<entity>/state`` if needed).
+
+    Published as :class:`StateEncoder` bytes; :meth:`publish` raises its ConversionError
+    and publishes nothing for a state no message can hold.
+    """
+
+    def __init__(self, node, name: str, channel: StateChannel, frame: str):
+        from nav_msgs.msg import Odometry
+        from sensor_msgs.msg import JointState
+        self.encoder = StateEncoder(name, channel, frame)
+        self.odom = node.create_publisher(Odometry, topics.ODOM.relative(entity=name),
+                                          topics.ODOM.profile)
+        self.state = None if channel.exact_odometry else node.create_publisher(
+            JointState, topics.STATE.relative(entity=name), topics.STATE.profile)
+
+    def publish(self, state, t: float) -> None:
+        """Publish ``state`` stamped ``t`` s (:meth:`StateEncoder.encode`)."""
+        odometry, joint_state = self.encoder.encode(state, t)
+        self.odom.publish(odometry)
+        if joint_state is not None:
+            self.state.publish(joint_state)
+
+
+class CommandEncoder:
+    """An agent's commands as the bytes of a fixed-layout encoder (no node).
+
+    The message type is the model's (:func:`conv.command_message_type`), its fields those of
+    :func:`conv.command_fields`: the bytes of :func:`conv.command_to_msg`'s message. A type
+    the codec has no layout for is encoded as that message (``publish`` takes both).
+    """
+
+    def __init__(self, model):
+        self.model = model
+        self.msg_type = conv.command_message_type(model)
+        type_name = conv.ros_type_name(self.msg_type)
+        self._fields = COMMAND_FIELDS.get(type_name)
+        self._layout = msg_codec.LAYOUTS.get(type_name)
+        self._encoders: dict = {}                 # frame_id → Encoder
+
+    def encode(self, u, t: float, frame_id: str):
+        """Input ``u`` (du,) stamped ``t`` s in ``frame_id``: bytes (or the message).
+
+        :class:`conv.ConversionError` naming the component (``AccelStamped: command[1] is
+        nan``), the time or the frame if no message can hold it.
+        """
+        if self._fields is None or self._layout is None:
+            return conv.command_to_msg(u, self.model, t, frame_id)
+        values = conv.command_fields(u, self.model)
+        stamp = conv.stamp_parts(t)
+        encoder = self._encoders.get(frame_id)
+        if encoder is None:
+            try:
+                encoder = self._layout.encoder(self._fields, frame_id=frame_id)
+            except msg_codec.CodecError as err:
+                raise conv.ConversionError(str(err)) from None
+            self._encoders[frame_id] = encoder
+        return encoder.encode(stamp, *values)
+
+
+class CommandPublisher:
+    """An agent's command topic, published as :class:`CommandEncoder` bytes."""
+
+    def __init__(self, node, model, topic: str, qos_profile):
+        self.encoder = CommandEncoder(model)
+        self.publisher = node.create_publisher(self.encoder.msg_type, topic, qos_profile)
+
+    def publish(self, u, t: float, frame_id: str) -> None:
+        """Publish input ``u`` stamped ``t`` s in ``frame_id``.
+
+        :class:`conv.ConversionError` (:meth:`CommandEncoder.encode`) and nothing published
+        if no message can hold it.
+        """
+        self.publisher.publish(self.encoder.encode(u, t, frame_id))
 
 
 class StepBuffer:
