@@ -196,7 +196,11 @@ def _quaternion_to_array(q, name: str) -> np.ndarray:
 
 def _unit_quaternion(name: str, values) -> np.ndarray:
     """(4,) x y z w, checked finite and of unit norm."""
-    array = _finite_axes(name, values, 'xyzw')
+    return _check_unit_norm(name, _finite_axes(name, values, 'xyzw'))
+
+
+def _check_unit_norm(name: str, array: np.ndarray) -> np.ndarray:
+    """``array``, a finite quaternion (4,), if its norm is 1 within the tolerance."""
     norm = math.sqrt(float(array @ array))
     if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
         raise ConversionError(f'{name} has norm {norm}, must be 1 within '
@@ -388,6 +392,14 @@ def odometry_to_state(msg: Odometry, model) -> np.ndarray:
                                     (w.x, w.y, w.z), model)
 
 
+#: (field, axes, index of its first float) of the 13 floats odometry_fields_to_state checks.
+_ODOMETRY_LEAVES = (('Odometry.pose.pose.position', 'xyz', 0),
+                    ('Odometry.pose.pose.orientation', 'xyzw', 3),
+                    ('Odometry.twist.twist.linear', 'xyz', 7),
+                    ('Odometry.twist.twist.angular', 'xyz', 10))
+_POSITION_LINEAR = np.array([0, 1, 2, 7, 8, 9])
+
+
 def odometry_fields_to_state(position, orientation, linear, angular, model) -> np.ndarray:
     """The state (d,) of ``model`` from an Odometry's float fields (:func:`odometry_to_state`).
 
@@ -397,14 +409,23 @@ def odometry_fields_to_state(position, orientation, linear, angular, model) -> n
     says, with the same errors (``Odometry.pose.pose.position.y is nan``); the state is a
     new array, never a view of the fields.
     """
-    position = _finite_axes('Odometry.pose.pose.position', position, 'xyz')
-    quaternion = _unit_quaternion('Odometry.pose.pose.orientation', orientation)
-    linear = _finite_axes('Odometry.twist.twist.linear', linear, 'xyz')
-    angular = _finite_axes('Odometry.twist.twist.angular', angular, 'xyz')
+    values = np.concatenate([position, orientation, linear, angular], dtype=float)
+    if values.shape != (13,):
+        raise ConversionError(f'Odometry fields have {values.size} floats, must have 3 + 4 + 3 '
+                              '+ 3 (position, orientation, linear, angular)')
+    finite = np.isfinite(values)
+    bad = -1 if finite.all() else int(np.flatnonzero(~finite)[0])
+    if 0 <= bad < 7:                      # checked in the order of the fields
+        name, axes, first = _ODOMETRY_LEAVES[0 if bad < 3 else 1]
+        raise ConversionError(f'{name}.{axes[bad - first]} is {float(values[bad])}')
+    _check_unit_norm('Odometry.pose.pose.orientation', values[3:7])
+    if bad >= 7:
+        name, axes, first = _ODOMETRY_LEAVES[2 if bad < 10 else 3]
+        raise ConversionError(f'{name}.{axes[bad - first]} is {float(values[bad])}')
     if odometry_is_exact(model):
-        return np.concatenate([position, linear])
+        return values[_POSITION_LINEAR]
     if _is_quadcopter(model):
-        return np.concatenate([position, _zyx_angles(quaternion), linear, angular])
+        return np.concatenate([values[0:3], _zyx_angles(values[3:7]), values[7:13]])
     raise ConversionError(
         f'Odometry cannot hold the state of model {model.name!r} '
         f'({",".join(model.state_names)}); read its JointState state topic')
