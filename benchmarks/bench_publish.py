@@ -18,6 +18,10 @@ messages (a 100v100 step stamps its 200 states with one time):
 * the same two without the conversion (a ready message / ready bytes published), to show
   where the time goes.
 
+And the intake of one received Odometry (no ROS graph needed): ``StateChannel.to_state`` on
+the bytes (the codec's reader, what the controllers and the assignment node do now) against
+rosbags' ``deserialize_cdr`` + ``to_state`` (what they did before).
+
 The rounds are interleaved, so every case sees the same load. Prints a markdown table of µs
 per message (process CPU time and wall time, median and best of ``--rounds`` rounds of
 ``--repeats`` messages) and writes ``benchmarks/results/publish.json``.
@@ -114,11 +118,19 @@ def main(argv=None) -> int:
         def codec_bytes(k):
             publisher.publish(encoder.encode(x, (k // 200) * 0.02)[0])
 
+        from dot_assign_ros.bag_io import typestore
+        store = typestore()
+        child, odometry = 'agent_0/base_link', 'nav_msgs/msg/Odometry'
         cases = [
-            ('rclpy message: state_to_odometry(out=) + publish(msg)', rclpy_message),
-            ('codec bytes: StateEncoder.encode + publish(bytes)', codec_bytes),
-            ('publish(msg) of a ready message', lambda k: publisher.publish(ready_msg)),
-            ('publish(bytes) of ready bytes', lambda k: publisher.publish(ready_bytes)),
+            ('publish: rclpy message: state_to_odometry(out=) + publish(msg)', rclpy_message),
+            ('publish: codec bytes: StateEncoder.encode + publish(bytes)', codec_bytes),
+            ('publish: publish(msg) of a ready message', lambda k: publisher.publish(ready_msg)),
+            ('publish: publish(bytes) of ready bytes', lambda k: publisher.publish(ready_bytes)),
+            ('intake: rosbags deserialize_cdr + to_state (before)',
+             lambda k: channel.to_state(store.deserialize_cdr(ready_bytes, odometry), 'map',
+                                        child)),
+            ('intake: to_state(bytes), the codec reader (now)',
+             lambda k: channel.to_state(ready_bytes, 'map', child)),
         ]
         for _, function in cases:
             per_message_us(function, 200)                 # warm up
@@ -134,7 +146,8 @@ def main(argv=None) -> int:
         listener.terminate()
         listener.wait(10)
     rows = []
-    print('| Odometry, one state | CPU µs/message median | wall median | wall best |')
+    print('| Odometry (double integrator), one message | CPU µs median | wall median | '
+          'wall best |')
     print('|---|---|---|---|')
     for (name, _), wall, cpu in zip(cases, walls, cpus):
         rows.append(dict(case=name, cpu_median_us=statistics.median(cpu),
