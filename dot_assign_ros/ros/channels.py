@@ -9,8 +9,9 @@ out as the bytes of fixed-layout encoders (:mod:`msg_codec`; :class:`StateEncode
 :meth:`StateChannel.to_state` reads with the codec's readers. Either way the floats are
 converted by the same functions of :mod:`msg_conversions` as a message object's, so the
 states are bit for bit what they were, and a bad one is a
-:class:`msg_conversions.ConversionError` naming the field, to drop and count. Other messages
-are decoded from their CDR bytes by rosbags (:func:`subscribe_decoded`).
+:class:`msg_conversions.ConversionError` naming the field, to drop and count. The sim takes
+commands with their publisher (``publisher_identity.subscribe_attributed``), decoded by rosbags
+as :func:`subscribe_decoded` decodes any raw subscription's bytes.
 """
 
 from __future__ import annotations
