@@ -146,16 +146,23 @@ def test_random_bytes_decode_or_raise_conversion_error():
     rng = np.random.default_rng(9)
     good, _ = _odometry_bytes()
     channels = (StateChannel(DI), StateChannel(QUAD))
+    outcomes = {'state': 0, 'refused': 0}
     for k in range(400):
         data = bytearray(good)
         for offset in rng.integers(0, len(data), int(rng.integers(1, 6))):
             data[offset] = int(rng.integers(0, 256))
         data = bytes(data[:int(rng.integers(0, len(data) + 1))] if k % 3 == 0 else data)
         for channel in channels:
-            try:
-                channel.to_state(data, 'map')
-            except ConversionError:
-                pass
+            try:                         # any other exception fails the test
+                state, _ = channel.to_state(data, 'map')
+            except ConversionError as err:
+                assert str(err)
+                outcomes['refused'] += 1
+            else:
+                assert state.shape == (channel.model.state_dim,)
+                assert np.isfinite(state).all()
+                outcomes['state'] += 1
+    assert outcomes['state'] > 0 and outcomes['refused'] > 0, outcomes
 
 
 def test_unpublishable_states_raise_conversion_error_naming_the_value():
