@@ -12,15 +12,15 @@ the separation status at once whenever the pairs closer than the safety radius c
 from __future__ import annotations
 
 from diagnostic_msgs.msg import DiagnosticArray
-from nav_msgs.msg import Odometry
 from rclpy.duration import Duration
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 import yaml
 
+from .. import msg_codec
 from .. import msg_conversions as conv
 from ..ros import topics
+from ..ros.channels import StatePublisher
 from ..ros.diagnostics import diagnostics_msg, SeparationReport
 
 __all__ = ['SimOutputs']
@@ -41,8 +41,10 @@ class SimOutputs:
             (topics.SUMMARY, DiagnosticArray), (topics.DIAGNOSTICS, DiagnosticArray),
             (topics.SCENARIO, String))}
         names = scenario.agent_names + scenario.target_names
-        self.state_pubs = [self._state_publisher(name, channel, world_frame)
+        # The states and the clock go out as serialized bytes (ros.channels, msg_codec).
+        self.state_pubs = [StatePublisher(node, name, channel, world_frame).publish
                            for name, channel in zip(names, channels)]
+        self._clock = msg_codec.layout('rosgraph_msgs/msg/Clock').encoder()
         # The scenario, latched: a bag of the run holds the models it was run with.
         self.pub[topics.SCENARIO].publish(String(data=yaml.safe_dump(scenario.to_dict(),
                                                                      sort_keys=False)))
@@ -55,25 +57,6 @@ class SimOutputs:
             self.goal_pubs[j].publish(channel.to_msg(goal, 0.0, world_frame, f'{name}/goal'))
         self.separation_report = SeparationReport(node.get_fully_qualified_name(),
                                                   world.separation, scenario.agent_names)
-
-    def _state_publisher(self, name, channel, frame):
-        """publish(state, t) for an entity's state topics (odom, and state if needed)."""
-        node, model, body = self.node, channel.model, f'{name}/base_link'
-        odom_pub = node.create_publisher(Odometry, topics.ODOM.relative(entity=name),
-                                         topics.ODOM.profile)
-        state_pub = (None if channel.exact_odometry else node.create_publisher(
-            JointState, topics.STATE.relative(entity=name), topics.STATE.profile))
-        # rclpy serializes in publish(), so one message per topic is refilled each step.
-        odometry, joint_state = Odometry(), JointState()
-
-        def publish(state, t):
-            state = state[:model.state_dim]          # a mixed swarm's rows are padded
-            odom_pub.publish(conv.state_to_odometry(state, model, t, frame, body,
-                                                    out=odometry))
-            if state_pub is not None:
-                state_pub.publish(conv.state_to_joint_state(state, model, t, frame,
-                                                            out=joint_state))
-        return publish
 
     def states(self, x, y, stamp: float, agents, targets):
         """Agents' states x[i] and targets' y[j] (of the given indices), stamped s.
@@ -98,9 +81,7 @@ class SimOutputs:
                     self.node.get_logger().error(text, throttle_duration_sec=1.0)
 
     def clock(self, t: float):
-        clock = Clock()
-        clock.clock = conv.to_stamp(t)
-        self.pub[topics.CLOCK].publish(clock)
+        self.pub[topics.CLOCK].publish(self._clock.encode(conv.stamp_parts(t)))
 
     def status(self):
         self.pub[topics.SIM_STATUS].publish(conv.sim_status_to_msg(self.world.status()))
