@@ -38,17 +38,17 @@ class RunListener(BackgroundNode):
         self.filter_counts: dict = {}     # controller → (filtered, infeasible), newest
         self.reported_after_summary: set = set()   # controllers heard since the summary
         self._lock = threading.Lock()
-        self.node.create_subscription(DiagnosticArray, topics.SUMMARY.name, self._on_summary,
-                                      topics.SUMMARY.profile)
-        self.node.create_subscription(DiagnosticArray, topics.PLAN.name, self._on_plan,
-                                      topics.PLAN.profile)
-        self.node.create_subscription(DiagnosticArray, topics.EVENTS.name, self._on_event,
-                                      topics.EVENTS.profile)
+        run = [self.node.create_subscription(DiagnosticArray, topic.name, callback,
+                                             topic.profile)
+               for topic, callback in ((topics.SUMMARY, self._on_summary),
+                                       (topics.PLAN, self._on_plan),
+                                       (topics.EVENTS, self._on_event))]
         self.node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS.name,
                                       self._on_diagnostics, topics.DIAGNOSTICS.profile)
         # The sim (``wait_for: [runner]``) steps once the summary, event and plan topics
-        # match: then nothing the run publishes is published before we listen.
-        self.report_ready(READY_NAME)
+        # match: then nothing the run publishes is published before we listen. Not
+        # /diagnostics: the filter counts come once a second, long after the start.
+        self.report_ready(READY_NAME, run)
         # The thread is the run's only ear: a callback that fails on one message must
         # not leave the runner waiting for a summary nobody hears.
         self.on_error = lambda err: self._drop('callback_error', f'{type(err).__name__}: {err}')

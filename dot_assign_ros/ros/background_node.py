@@ -38,6 +38,7 @@ class BackgroundNode:
         self.on_error = None
         self._ready_name = None
         self._ready_pub = None
+        self._ready_subscriptions = None
         self._closed = False
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
@@ -47,23 +48,26 @@ class BackgroundNode:
         self._thread.start()
         return self
 
-    def report_ready(self, name: str):
+    def report_ready(self, name: str, subscriptions=None):
         """Publish ``name`` once on ``sim/ready`` as soon as every subscription has a publisher.
 
         A sim started with ``wait_for`` naming ``name`` (``GraphRun(..., ready_names=[name])``;
         the runner's own listener is ``runner``) publishes its first step only then, so
         nothing the run publishes goes out before this node listens. Call it once its
         subscriptions are made; the spinning thread checks after every spin.
+        ``subscriptions``: only these must have a publisher (default: all of the node's).
         """
         if self._ready_pub is None:
             self._ready_pub = self.node.create_publisher(String, topics.READY.name,
                                                          topics.READY.profile)
         self._ready_name = name
+        self._ready_subscriptions = None if subscriptions is None else list(subscriptions)
 
     def _report_ready(self):
         name = self._ready_name
-        if name is not None and all(s.get_publisher_count() > 0
-                                    for s in self.node.subscriptions):
+        watched = (self.node.subscriptions if self._ready_subscriptions is None
+                   else self._ready_subscriptions)
+        if name is not None and all(s.get_publisher_count() > 0 for s in watched):
             self._ready_pub.publish(String(data=name))
             self._ready_name = None
 
