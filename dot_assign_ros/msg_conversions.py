@@ -69,6 +69,7 @@ __all__ = [
     'joint_state_fields_to_state',
     'joint_state_to_state',
     'pose_to_measurement',
+    'pose_fields_to_measurement',
     'command_message_type',
     'command_fields',
     'command_to_msg',
@@ -526,8 +527,19 @@ def pose_to_measurement(msg, model) -> np.ndarray:
     branch does not matter). Raises :class:`ConversionError` for non-finite fields or a
     quaternion whose norm is not 1 within 1e-6. The header is not checked.
     """
-    position = point_to_array(msg.pose.position, 'PoseStamped.pose.position')
-    quaternion = _quaternion_to_array(msg.pose.orientation, 'PoseStamped.pose.orientation')
+    p, q = msg.pose.position, msg.pose.orientation
+    return pose_fields_to_measurement((p.x, p.y, p.z), (q.x, q.y, q.z, q.w), model)
+
+
+def pose_fields_to_measurement(position, orientation, model) -> np.ndarray:
+    """:func:`pose_to_measurement` of a PoseStamped's float fields, however they were read.
+
+    ``position`` (3,) x y z, ``orientation`` (4,) x y z w (a message's, or the arrays of a
+    fixed-layout reader, ``msg_codec``); the same checks and errors
+    (``PoseStamped.pose.position.x is nan``).
+    """
+    position = _finite_axes('PoseStamped.pose.position', position, 'xyz')
+    quaternion = _unit_quaternion('PoseStamped.pose.orientation', orientation)
     names = tuple(model.state_names)
     present = [k for k, name in enumerate(ATTITUDE_STATES) if name in names]
     if not present:

@@ -29,12 +29,13 @@ import math
 
 import numpy as np
 
-from .live import CommandHistory, Exponentials, propagate_agent, propagate_target
+from .live import CommandHistory, Exponentials, NewestStates, propagate_agent, propagate_target
 from .lqt import TargetRegulator, van_loan
 from .models import LinearModel, ModelError
 
 __all__ = ['EstimationError', 'ATTITUDE_STATES', 'pose_rows', 'check_pose_observable',
-           'discrete_process_noise', 'PoseFilter']
+           'discrete_process_noise', 'PoseFilter', 'EstimatedStates', 'agent_filter',
+           'target_filter']
 
 #: State names a pose's orientation measures (ZYX Euler angles: yaw, pitch, roll, rad).
 ATTITUDE_STATES = ('psi', 'theta', 'phi')
@@ -248,3 +249,55 @@ def _density(model: LinearModel, process_noise) -> np.ndarray:
 def _wrapped(angles: np.ndarray) -> np.ndarray:
     """Angles (rad) on (−π, π]: a measured attitude is the model's up to whole turns."""
     return np.pi - np.mod(np.pi - angles, 2 * np.pi)
+
+
+class EstimatedStates:
+    """The newest states of pose-only entities: each pose through the entity's filter.
+
+    Keyed the way :class:`~.live.NewestStates` is (``'own'``, an index, ``('agent', i)``),
+    and feeding one: :meth:`offer` takes a pose, updates the key's :class:`PoseFilter` and
+    offers its posterior at the pose's stamp to ``store``. So whatever reads ``store`` (the
+    live propagation to a tick or a plan time) reads estimates as it reads full states; a
+    dropped frame is only a longer gap to carry over.
+    """
+
+    def __init__(self, store: NewestStates):
+        self.store = store
+        self.filters: dict = {}
+
+    def track(self, key, pose_filter: PoseFilter) -> None:
+        """Estimate ``key`` with ``pose_filter`` (replacing its filter, if any)."""
+        self.filters[key] = pose_filter
+
+    def __contains__(self, key) -> bool:
+        return key in self.filters
+
+    def offer(self, key, stamp: float, pose) -> bool:
+        """Update ``key``'s filter with ``pose`` at ``stamp`` s; False if not newer.
+
+        A pose not after the filter's newest leaves it unchanged (False, as
+        :meth:`NewestStates.offer` refuses one); a non-finite or misshapen pose raises
+        :class:`EstimationError`, the filter unchanged.
+        """
+        pose_filter = self.filters[key]
+        if pose_filter.stamp is not None and stamp <= pose_filter.stamp:
+            return False
+        pose_filter.update(stamp, pose)
+        return self.store.offer(key, pose_filter.stamp, pose_filter.state)
+
+
+def agent_filter(member, model: LinearModel, history: CommandHistory,
+                 exponentials: Exponentials | None = None) -> PoseFilter:
+    """A pose-only fleet agent's filter: ``model`` under the commands in ``history``.
+
+    ``member``: a :class:`~.fleet.Member` (its ``measurement_noise``, ``process_noise``).
+    """
+    return PoseFilter.for_agent(model, history, member.measurement_noise,
+                                member.process_noise, exponentials)
+
+
+def target_filter(member, regulator: TargetRegulator, goal: np.ndarray,
+                  exponentials: Exponentials | None = None) -> PoseFilter:
+    """A pose-only fleet target's filter: its model under ``regulator`` to ``goal`` (d,)."""
+    return PoseFilter.for_target(regulator, goal, member.measurement_noise,
+                                 member.process_noise, exponentials)

@@ -171,17 +171,14 @@ class Fleet:
         """The fields (``'agents[cf1].command_type = ...'``) the nodes cannot run yet.
 
         The fleet accepts them (docs/VEHICLES.md); the nodes take today's command types,
-        full states (Odometry, JointState), the ``enu`` frame, no minimum rate or named
-        publisher, and refuse the rest at start rather than misread it.
+        full states (Odometry, JointState) or poses (PoseStamped, estimated), a named
+        state publisher, the ``enu`` frame and no minimum rate, and refuse the rest at
+        start rather than misread it.
         """
         found = [] if self.frame == 'enu' else [f'frame = {self.frame!r}']
         for kind, members in (('agents', self.agents), ('targets', self.targets)):
             for m in members:
                 where = f'{kind}[{m.name}]'
-                if m.state_type == POSE_STAMPED:
-                    found.append(f'{where}.state_type = {m.state_type!r}')
-                if m.state_publisher:
-                    found.append(f'{where}.state_publisher = {m.state_publisher!r}')
                 if m.command_type and m.command_type != command_types.default_command_type(
                         self.models[m.model]):
                     found.append(f'{where}.command_type = {m.command_type!r}')

@@ -36,13 +36,16 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from .. import msg_conversions as conv
+from ..core.estimation import agent_filter, EstimatedStates, target_filter
+from ..core.fleet import POSE_STAMPED
 from ..core.kinds import Mode, PlanBackend, Policy, Timing
 from ..core.live import CommandHistory, NewestStates, propagate_agent, propagate_target
 from ..core.planning import check_plan, make_plan, PlanError, PlanOptions, PlanSide, Pricing
 from ..core.run import LiveRoster, ReplanSchedule
 from ..core.scenario_data import stack_padded
 from ..ros import parameter_schema, qos, topics
-from ..ros.channels import offer_live_state, StateChannel, StepBuffer
+from ..ros.channels import (goal_channel, live_state_channel, LiveStateIntake,
+                            offer_live_state, StateChannel, StepBuffer)
 from ..ros.diagnostics import diagnostics_msg, DropCounter
 from ..ros.executors import STALL_LOOKS
 from ..ros.parameters import command_delay_of, declare, fleet_of_values, scenario_of
@@ -278,9 +281,13 @@ class AssignmentNode(Node):
             if missing:
                 text += f'; not heard: {" ".join(missing)}'
         counts.update(self.drops.as_values())
-        self.diagnostics_pub.publish(diagnostics_msg(
-            self.get_clock().now().to_msg(),
-            [(self.get_fully_qualified_name(), text, counts)]))
+        name = self.get_fully_qualified_name()
+        entries = [(name, text, counts)]
+        if self.timing == Timing.LIVE:
+            # A second publisher on a state topic gets a status of its own.
+            entries += self.state_intake.diagnostics_entries(name)
+        self.diagnostics_pub.publish(diagnostics_msg(self.get_clock().now().to_msg(),
+                                                     entries))
 
     # ------------------------------------------------------------- live timing
     def _init_live(self):
@@ -299,6 +306,17 @@ class AssignmentNode(Node):
         self.histories = [CommandHistory(fleet.models[a.model].safe_input())
                           for a in fleet.agents]
         self.goals = {j: t.goal for j, t in enumerate(fleet.targets) if t.goal is not None}
+        # Pose-only members: the states are their filters' (the same models as the
+        # controllers'): an agent under the commands heard on its command topic, held
+        # from when they act (self.histories), a target under its regulator to its goal.
+        self.state_intake = LiveStateIntake(self, self.drops)
+        self.estimates = EstimatedStates(self.newest)
+        for i, member in enumerate(fleet.agents):
+            if member.state_type == POSE_STAMPED:
+                self.estimates.track(('agent', i), agent_filter(
+                    member, fleet.models[member.model], self.histories[i]))
+        for j in self.goals:
+            self._track_target(j)
         self.current = None
         self.plans_made = 0
         self.next_plan_id = 0
@@ -309,10 +327,11 @@ class AssignmentNode(Node):
         for kind, members in (('agent', fleet.agents), ('target', fleet.targets)):
             for k, member in enumerate(members):
                 model = fleet.models[member.model]
-                channel = StateChannel(model, member.state_type)
-                channel.subscribe(self, resolve_topic(member.state_topic, namespace),
-                                  lambda m, key=(kind, k), n=member.name, c=channel:
-                                  self._on_live_state(key, n, c, m), qos.STATE_LIVE)
+                channel = live_state_channel(model, member.state_type)
+                self.state_intake.subscribe(
+                    member, channel, resolve_topic(member.state_topic, namespace),
+                    lambda m, key=(kind, k), n=member.name, c=channel:
+                    self._on_live_state(key, n, c, m), qos.STATE_LIVE)
                 if kind == 'agent':
                     self.create_subscription(
                         conv.command_message_type(model),
@@ -320,9 +339,10 @@ class AssignmentNode(Node):
                         lambda m, i=k, n=member.name, mod=model: self._on_command(i, n, mod, m),
                         topics.CMD.profile)
                 elif member.goal is None:
+                    goals = goal_channel(model, member.state_type)
                     self.create_subscription(
-                        channel.msg_type, resolve_topic(member.goal_topic, namespace),
-                        lambda m, j=k, n=member.name, c=channel: self._on_live_goal(j, n, c, m),
+                        goals.msg_type, resolve_topic(member.goal_topic, namespace),
+                        lambda m, j=k, n=member.name, c=goals: self._on_live_goal(j, n, c, m),
                         topics.GOAL.profile)
         from std_srvs.srv import Trigger
         self.create_service(Trigger, '~/replan', self._on_replan)
@@ -342,7 +362,7 @@ class AssignmentNode(Node):
 
     def _on_live_state(self, key, name, channel, msg):
         t = offer_live_state(self.newest, key, name, channel, msg, self.world_frame,
-                             self._now(), self.agent_timeout, self.drops)
+                             self._now(), self.agent_timeout, self.drops, self.estimates)
         if t is None:
             return
         kind, index = key
@@ -366,10 +386,20 @@ class AssignmentNode(Node):
         except conv.ConversionError as err:
             self.drops.drop('bad_goal', f'{name}: {err}')
             return
+        old = self.goals.get(target)
         self.goals[target] = goal
+        if old is None or not np.array_equal(old, goal):
+            self._track_target(target)
         stamp = self.newest.stamp(('target', target))
         if self.roster is not None and stamp is not None:
             self.roster.heard('target', target, stamp)
+
+    def _track_target(self, j: int):
+        """A pose-only target's filter, for its goal (a new one for a new goal)."""
+        member = self.fleet.targets[j]
+        if member.state_type == POSE_STAMPED:
+            self.estimates.track(('target', j), target_filter(
+                member, self.pricing.regulator(member.model), self.goals[j]))
 
     def _on_replan(self, request, response):
         plan = self._live_tick(forced=True)

@@ -41,16 +41,19 @@ from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 
 from .. import msg_conversions as conv
-from ..core.fleet import FleetError
+from ..core.estimation import agent_filter, EstimatedStates, target_filter
+from ..core.fleet import FleetError, POSE_STAMPED
 from ..core.kinds import Executor, Mode, Timing, values
-from ..core.live import Exponentials, LiveController, NewestStates, propagate_agent
+from ..core.live import (CommandHistory, Exponentials, LiveController, NewestStates,
+                         propagate_agent)
 from ..core.planning import check_plan, PlanError, Pricing
 from ..core.run import plan_holds
 from ..core.safety import (BarrierModel, FilterCounts, neighbours_of, safe_command,
                            SafetySettings, SwarmSteps)
 from ..ros import parameter_schema, qos, topics
-from ..ros.channels import (command_frame, CommandPublisher, offer_live_state, StateChannel,
-                            StepBuffer)
+from ..ros.channels import (command_frame, CommandPublisher, goal_channel,
+                            live_state_channel, LiveStateIntake, offer_live_state,
+                            StateChannel, StepBuffer)
 from ..ros.diagnostics import diagnostics_msg, DropCounter
 from ..ros.gated_intake import PublisherGate
 from ..ros.parameters import command_delay_of, declare, fleet_of_values, scenario_of
@@ -321,10 +324,18 @@ class ControllerNode(Node):
         self.period = fleet.control_period
         self.command_delay = command_delay_of(self.parameters, self.period)
         self.drops = DropCounter(self.get_logger())
+        self.state_intake = LiveStateIntake(self, self.drops)
         self.newest = NewestStates()          # 'own' → (stamp, state)
         self.policy = LiveController(self.model, self.command_delay,
                                      keep=max(10.0, 4 * self.state_timeout),
                                      exponentials=exponentials)
+        # Poses only: the state is its filter's, on the agent's model under the commands
+        # this controller sent (the policy's history, held from when each acts).
+        self.estimates = EstimatedStates(self.newest)
+        if self.member.state_type == POSE_STAMPED:
+            self.estimates.track('own', agent_filter(self.member, self.model,
+                                                     self.policy.history,
+                                                     self.policy.exponentials))
         self.last_warning: dict = {}           # reason → time.monotonic() of its last log
         self.plan = None
         self.held_plan = None
@@ -336,7 +347,7 @@ class ControllerNode(Node):
         self.cmd_pub = CommandPublisher(
             self, self.model, resolve_topic(self.member.command_topic, self.graph_namespace),
             topics.CMD.profile)
-        self._live_subscribe(self.newest, 'own', self.member, self.model)
+        self._live_subscribe(self.newest, 'own', self.member, self.model, self.estimates)
         # Every target's state, heard before a plan needs it (a subscription made when the
         # plan comes would leave the agent on safe commands until discovery completes).
         self.targets = targets if targets is not None else LiveTargets(self)
@@ -347,15 +358,17 @@ class ControllerNode(Node):
         self._init_safety(fleet, swarm)
         # No timer of its own: the process's controllers tick together (tick_together).
 
-    def _live_subscribe(self, store, key, member, model):
-        channel = StateChannel(model, member.state_type)
-        return channel.subscribe(
-            self, resolve_topic(member.state_topic, self.graph_namespace),
-            lambda m: self._on_live_state(store, key, member.name, channel, m), qos.STATE_LIVE)
+    def _live_subscribe(self, store, key, member, model, estimates=None):
+        """``member``'s states (its poses through ``estimates``) into ``store`` at ``key``."""
+        channel = live_state_channel(model, member.state_type)
+        return self.state_intake.subscribe(
+            member, channel, resolve_topic(member.state_topic, self.graph_namespace),
+            lambda m: self._on_live_state(store, key, member.name, channel, m, estimates),
+            qos.STATE_LIVE)
 
-    def _on_live_state(self, store, key, name, channel, msg):
+    def _on_live_state(self, store, key, name, channel, msg, estimates=None):
         offer_live_state(store, key, name, channel, msg, self.world_frame, self._now(),
-                         self.state_timeout, self.drops)
+                         self.state_timeout, self.drops, estimates)
 
     def _on_live_goal(self, goals, target, name, channel, msg):
         try:
@@ -380,6 +393,8 @@ class ControllerNode(Node):
             u = self.model.safe_input()
             self.cmd_pub.publish(u, t, self._command_frame())
         self.policy.sent(t, u)
+        if self.swarm is not None:
+            self.swarm.sent(self.agent, t + self.command_delay, u)
         self.commands_sent += 1
         self.last_step = int(t / self.period)
 
@@ -458,18 +473,37 @@ class LiveTargets:
 
     def __init__(self, node: ControllerNode):
         fleet = node.fleet
+        self.node = node
         self.newest = NewestStates()
+        # Pose-only targets: each its filter, on its model under its regulator to its goal.
+        self.estimates = EstimatedStates(self.newest)
         self.goals = {j: t.goal for j, t in enumerate(fleet.targets) if t.goal is not None}
+        for j in self.goals:
+            self._track(j)
         for j, member in enumerate(fleet.targets):
             model = fleet.models[member.model]
-            node._live_subscribe(self.newest, j, member, model)
+            node._live_subscribe(self.newest, j, member, model, self.estimates)
             if member.goal is None:
-                channel = StateChannel(model, member.state_type)
+                channel = goal_channel(model, member.state_type)
                 node.create_subscription(
                     channel.msg_type, resolve_topic(member.goal_topic, node.graph_namespace),
-                    lambda m, j=j, n=member.name, c=channel: node._on_live_goal(
-                        self.goals, j, n, c, m),
+                    lambda m, j=j, n=member.name, c=channel: self._on_goal(j, n, c, m),
                     topics.GOAL.profile)
+
+    def _track(self, j: int):
+        """A pose-only target's filter, for its goal (a new one for a new goal)."""
+        member = self.node.fleet.targets[j]
+        if member.state_type == POSE_STAMPED:
+            self.estimates.track(j, target_filter(
+                member, self.node.pricing.regulator(member.model), self.goals[j],
+                self.node.policy.exponentials))
+
+    def _on_goal(self, j, name, channel, msg):
+        old = self.goals.get(j)
+        self.node._on_live_goal(self.goals, j, name, channel, msg)
+        goal = self.goals.get(j)
+        if goal is not None and (old is None or not np.array_equal(old, goal)):
+            self._track(j)
 
 
 class SwarmIntake:
@@ -492,8 +526,18 @@ class SwarmIntake:
         if node.fleet is not None:
             self.newest = NewestStates()
             self._carried_for, self._carried = None, {}
+            # Pose-only agents: each its filter, under the commands of its controller when
+            # it is one of this process's (:meth:`sent`), else under its safe input (what
+            # :meth:`carried` assumes of every neighbour).
+            self.estimates = EstimatedStates(self.newest)
+            self.histories = {}
             for i, member in enumerate(node.fleet.agents):
-                node._live_subscribe(self.newest, i, member, models[i])
+                if member.state_type == POSE_STAMPED:
+                    self.histories[i] = CommandHistory(models[i].safe_input(),
+                                                       keep=max(10.0, 4 * node.state_timeout))
+                    self.estimates.track(i, agent_filter(member, models[i], self.histories[i],
+                                                         node.policy.exponentials))
+                node._live_subscribe(self.newest, i, member, models[i], self.estimates)
             return
         self.steps = SwarmSteps(self.barriers)
         for i, name in enumerate(roster.agent_names):
@@ -502,6 +546,12 @@ class SwarmIntake:
                               lambda m, i=i, c=channel: self._on_state(i, c, m), qos.STATE_IN)
         node.create_subscription(DiagnosticArray, node._topic(topics.SIM_STATUS),
                                  self._on_status, topics.SIM_STATUS.profile)
+
+    def sent(self, agent: int, acts: float, u) -> None:
+        """Live: ``agent``'s controller sent ``u``, acting from ``acts`` (its filter's input)."""
+        history = self.histories.get(agent) if self.node.fleet is not None else None
+        if history is not None:
+            history.hold(acts, u)
 
     def _on_state(self, agent: int, channel, msg):
         node = self.node
@@ -642,7 +692,12 @@ def _publish_diagnostics(publisher, nodes):
     step = max(0, max(n.last_step for n in nodes))
     stamp = (conv.to_stamp(step * nodes[0].period) if nodes[0].fleet is None
              else nodes[0].get_clock().now().to_msg())
-    publisher.publish(diagnostics_msg(stamp, [n.diagnostics_entry() for n in nodes]))
+    entries = [n.diagnostics_entry() for n in nodes]
+    for n in nodes:
+        # A second publisher on a state topic gets a status of its own.
+        if n.fleet is not None:
+            entries += n.state_intake.diagnostics_entries(n.get_fully_qualified_name())
+    publisher.publish(diagnostics_msg(stamp, entries))
 
 
 def main(args=None):

@@ -19,15 +19,20 @@ from __future__ import annotations
 import numpy as np
 
 from . import topics
+from .gated_intake import GatedIntake, PublisherGate
+from .publisher_identity import subscribe_attributed
 from .. import msg_codec
 from .. import msg_conversions as conv
+from ..core.estimation import EstimationError
 
 __all__ = ['subscribe_decoded', 'StateChannel', 'StateEncoder', 'StatePublisher',
            'CommandEncoder', 'CommandPublisher', 'StepBuffer', 'command_frame', 'decode_command',
+           'PoseChannel', 'live_state_channel', 'goal_channel', 'LiveStateIntake',
            'offer_live_state']
 
 ODOMETRY = 'nav_msgs/msg/Odometry'
 JOINT_STATE = 'sensor_msgs/msg/JointState'
+POSE_STAMPED = 'geometry_msgs/msg/PoseStamped'
 #: The codec's leaf fields of :func:`msg_conversions.odometry_fields`, in its order.
 ODOMETRY_FIELDS = ('position', 'orientation', 'linear', 'angular')
 #: The codec's leaf fields of :func:`msg_conversions.command_fields`, by command type.
@@ -330,17 +335,122 @@ def decode_command(msg, model, agent: str, world_frame: str = 'map'):
     return u
 
 
+class PoseChannel:
+    """A pose-only state topic (``geometry_msgs/msg/PoseStamped``, e.g. motion capture).
+
+    What a pose measures of ``model``'s state (:func:`conv.pose_fields_to_measurement`),
+    read from the bytes by the codec's fixed-layout reader (or from a message); a
+    :class:`core.estimation.PoseFilter` makes the state of it (:func:`offer_live_state`).
+    """
+
+    pose_only = True
+
+    def __init__(self, model):
+        from geometry_msgs.msg import PoseStamped
+        self.model = model
+        self.msg_type = PoseStamped
+        self.layout = msg_codec.layout(POSE_STAMPED)
+        self._readers: dict = {}             # frame_id → read
+
+    def subscribe(self, node, topic: str, callback, qos_profile):
+        """As :meth:`StateChannel.subscribe`: each message's bytes, for :meth:`to_pose`."""
+        return node.create_subscription(self.msg_type, topic, callback, qos_profile, raw=True)
+
+    def to_pose(self, msg, frame_id: str = 'map') -> tuple:
+        """(measurement (len(pose_rows),), stamp) of a pose; ConversionError if bad.
+
+        ``msg``: its bytes or a message. The header's ``frame_id`` must be the world frame.
+        """
+        if isinstance(msg, conv.ConversionError):
+            raise msg
+        if isinstance(msg, (bytes, bytearray, memoryview)):
+            read = self._readers.get(frame_id)
+            if read is None:
+                if len(self._readers) >= _MAX_READERS:
+                    self._readers.clear()
+                try:
+                    read = self.layout.reader(('position', 'orientation'),
+                                              frame_id=frame_id).read
+                except msg_codec.CodecError:
+                    read = self.layout.decode
+                self._readers[frame_id] = read
+            try:
+                fields = read(msg)
+            except msg_codec.CodecError as err:
+                raise _undecodable(err) from None
+            frame, stamp = fields['frame_id'], fields['stamp']
+            position, orientation = fields['position'], fields['orientation']
+        else:
+            frame, stamp = msg.header.frame_id, msg.header.stamp
+            p, q = msg.pose.position, msg.pose.orientation
+            position, orientation = (p.x, p.y, p.z), (q.x, q.y, q.z, q.w)
+        if frame != frame_id:
+            raise conv.ConversionError(f'PoseStamped.header.frame_id is {frame!r}, expected '
+                                       f'{frame_id!r}')
+        return conv.pose_fields_to_measurement(position, orientation, self.model), stamp
+
+
+def live_state_channel(model, state_type: str):
+    """The channel of a fleet member's state topic: a :class:`PoseChannel` for poses."""
+    if state_type == POSE_STAMPED:
+        return PoseChannel(model)
+    return StateChannel(model, state_type)
+
+
+def goal_channel(model, state_type: str) -> StateChannel:
+    """The channel of a member's goal topic: a full state (a pose-only member's, by model)."""
+    return StateChannel(model, None if state_type == POSE_STAMPED else state_type)
+
+
+class LiveStateIntake:
+    """A live node's state topics, each taken from one publisher (live timing).
+
+    Every state subscription takes messages with their publisher
+    (:func:`subscribe_attributed`, the bytes for the channel's fixed-layout reader) through
+    a :class:`GatedIntake`: the member's ``state_publisher`` if the fleet names one, else the
+    first publisher heard; another node's messages are dropped and counted
+    (``foreign_publisher``), and :meth:`diagnostics_entries` gives each topic with one its
+    own status naming it.
+    """
+
+    def __init__(self, node, drops):
+        self.node, self.drops = node, drops
+        self.gates: list = []
+
+    def subscribe(self, member, channel, topic: str, take, qos_profile):
+        """``take(data)`` every message on ``topic`` from the member's one publisher."""
+        gate = PublisherGate(self.node, topic, member.state_publisher)
+        intake = GatedIntake(gate, self.drops)
+        self.gates.append(gate)
+        what = f'{member.name} state'
+
+        def on_message(data, gid):
+            intake.release(take)            # one held while the graph did not name it
+            intake.offer(gid, what, data, take)
+        return subscribe_attributed(self.node, channel.msg_type, topic, on_message,
+                                    qos_profile, decoder='raw')
+
+    def diagnostics_entries(self, owner: str) -> list:
+        """(name, text, counts) of each state topic a second publisher is on."""
+        return [e for e in (g.diagnostics_entry(owner) for g in self.gates) if e is not None]
+
+
 def offer_live_state(store, key, name: str, channel, msg, frame: str, now: float,
-                     horizon: float, drops) -> float | None:
+                     horizon: float, drops, estimates=None) -> float | None:
     """Decode a live state and offer it to ``store`` (a :class:`core.live.NewestStates`).
 
-    Returns its stamp (s), or None after dropping and counting it (``drops``, a
-    :class:`DropCounter`): undecodable (``bad_state``), stamped more than ``horizon`` s
-    after ``now`` (``future_stamp``; not checked while the clock reads 0), or not newer
-    than ``key``'s newest (``stale_stamp``).
+    A pose (a :class:`PoseChannel`) goes through ``key``'s filter in ``estimates`` (a
+    :class:`core.estimation.EstimatedStates` on ``store``), whose posterior at the pose's
+    stamp is what ``store`` keeps. Returns the stamp (s), or None after dropping and
+    counting it (``drops``, a :class:`DropCounter`): undecodable or not finite
+    (``bad_state``), stamped more than ``horizon`` s after ``now`` (``future_stamp``; not
+    checked while the clock reads 0), not newer than ``key``'s newest (``stale_stamp``), or
+    a pose of a target whose goal (and so whose filter) is not known yet (``no_goal``).
     """
+    pose_only = getattr(channel, 'pose_only', False)
     try:
-        state, stamp = channel.to_state(msg, frame)
+        value, stamp = (channel.to_pose(msg, frame) if pose_only
+                        else channel.to_state(msg, frame))
         t = conv.stamp_to_seconds(stamp)
     except conv.ConversionError as err:
         drops.drop('bad_state', f'{name}: {err}')
@@ -348,8 +458,17 @@ def offer_live_state(store, key, name: str, channel, msg, frame: str, now: float
     if now > 0 and t > now + horizon:
         drops.drop('future_stamp', f'{name} state stamped {t:.6f} s, now is {now:.6f} s')
         return None
-    if not store.offer(key, t, state):
+    if pose_only and key not in estimates:
+        drops.drop('no_goal', f'{name}: pose at {t:.6f} s before the goal its filter needs')
+        return None
+    try:
+        taken = estimates.offer(key, t, value) if pose_only else store.offer(key, t, value)
+    except EstimationError as err:
+        drops.drop('bad_state', f'{name}: {err}')
+        return None
+    if not taken:
+        newest = estimates.filters[key].stamp if pose_only else store.stamp(key)
         drops.drop('stale_stamp', f'{name} state stamped {t:.6f} s, not after the newest '
-                                  f'({store.stamp(key):.6f} s)')
+                                  f'({newest:.6f} s)')
         return None
     return t

@@ -21,6 +21,9 @@ class PublisherGate:
     yet (discovery lags the data) is neither: :meth:`verdict` says ``None`` and
     the caller may hold the message and ask again (:meth:`verdict` re-reads the
     graph at most every ``recheck`` s per unknown GID).
+
+    ``expected`` empty: the node of the first publisher heard (whose node the graph
+    names) becomes the expected one, and every other node is foreign from then on.
     """
 
     def __init__(self, node, topic: str, expected: str, recheck: float = 0.05):
@@ -44,7 +47,7 @@ class PublisherGate:
         now = time.monotonic()
         if now - self._looked.get(gid, -1e9) >= self.recheck:
             self._looked[gid] = now
-            self._read_graph()
+            self._read_graph(gid)
         if gid in self.trusted or gid in self.foreign:
             self._looked.pop(gid, None)
         if gid in self.foreign:
@@ -52,18 +55,27 @@ class PublisherGate:
             return False
         return True if gid in self.trusted else None
 
-    def _read_graph(self):
+    def _read_graph(self, heard: bytes | None = None):
+        publishers = []
         for info in self.node.get_publishers_info_by_topic(self.topic):
             if info.node_name.startswith('_NODE_'):     # _NODE_NAME_UNKNOWN_: not named yet
                 continue
             name = '/'.join(p for p in (info.node_namespace.strip('/'), info.node_name) if p)
-            gid = bytes(info.endpoint_gid)[:GID_SIZE]
-            if '/' + name == self.expected:
+            publishers.append(('/' + name, bytes(info.endpoint_gid)[:GID_SIZE]))
+        if not self.expected:
+            # The first heard: the node of the publisher of the message asked about.
+            self.expected = next((name for name, gid in publishers if gid == heard), '')
+            if not self.expected:
+                return
+            self.node.get_logger().info(f'{self.topic}: taken from {self.expected}, the '
+                                        'first publisher heard')
+        for name, gid in publishers:
+            if name == self.expected:
                 self.trusted.add(gid)
             elif gid not in self.foreign:
-                self.foreign[gid] = '/' + name
+                self.foreign[gid] = name
                 self.node.get_logger().error(
-                    f'a second publisher on {self.topic}: {"/" + name} (only '
+                    f'a second publisher on {self.topic}: {name} (only '
                     f'{self.expected} may publish there); its messages are dropped')
 
     def diagnostics_entry(self, owner: str):

@@ -70,7 +70,9 @@ def subscribe_attributed(node, msg_type, topic: str, callback, qos_profile,
     ``publisher_gid``: 16 bytes, as in the graph's endpoint info.
 
     ``decoder``: ``rosbags`` (as :func:`subscribe_decoded`: cheap, a dataclass) or
-    ``rclpy`` (an rclpy message, which can be republished). Undecodable bytes reach
+    ``rclpy`` (an rclpy message, which can be republished) or ``raw`` (the CDR bytes, as
+    a ``raw=True`` subscription gives them: for :class:`channels.StateChannel`'s
+    fixed-layout readers). Undecodable bytes reach
     ``callback`` as a :class:`conv.ConversionError`. Works under every executor
     (it is a Waitable holding one rcl subscription).
     """
@@ -107,10 +109,12 @@ class _AttributedSubscription(Waitable):
             from ..bag_io import typestore
             store = typestore()
             return lambda data: store.deserialize_cdr(data, typename)
+        if decoder == 'raw':                 # the bytes, for a fixed-layout reader
+            return bytes
         if decoder == 'rclpy':
             from rclpy.serialization import deserialize_message
             return lambda data: deserialize_message(data, msg_type)
-        raise ValueError(f'decoder must be rosbags or rclpy, got {decoder!r}')
+        raise ValueError(f'decoder must be rosbags, rclpy or raw, got {decoder!r}')
 
     # The Waitable protocol (rclpy.waitable): one subscription in the wait set.
     def get_num_entities(self):

@@ -66,9 +66,18 @@ def test_new_fields_are_taken_and_flagged_as_not_yet_wired():
     assert cf1.process_noise == (0.5, 0.5, 0.5)        # 0.5 / ‖B[:, k]‖ with ‖B[:, k]‖ = 1
     assert fleet.frame == 'ned'
     wired = ' '.join(fleet.not_yet_wired())
-    for field in ('frame', 'agents[cf1].state_type', 'agents[cf1].command_type',
-                  'agents[cf1].min_command_rate', 'agents[cf1].state_publisher'):
+    for field in ('frame', 'agents[cf1].command_type', 'agents[cf1].min_command_rate'):
         assert field in wired, wired
+    # The state side runs (tests/graph/test_live_poses.py): poses, one named publisher.
+    for field in ('state_type', 'state_publisher'):
+        assert field not in wired, wired
+
+
+def test_pose_only_states_and_a_named_publisher_are_wired():
+    fleet = fleet_from_dict(_fleet(state_type=POSE_STAMPED, state_publisher='/mocap/vrpn',
+                                   measurement_noise={'position': 0.003}))
+    assert fleet.agents[0].state_type == POSE_STAMPED
+    assert fleet.not_yet_wired() == []
 
 
 def test_a_fleet_wide_state_publisher_is_each_members_default():
