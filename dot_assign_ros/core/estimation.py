@@ -29,12 +29,13 @@ import math
 
 import numpy as np
 
-from .live import CommandHistory, Exponentials, NewestStates, propagate_agent, propagate_target
+from .live import (CommandHistory, Exponentials, NewestStates, propagate_agent,
+                   propagate_target)
 from .lqt import TargetRegulator, van_loan
 from .models import LinearModel, ModelError
 
-__all__ = ['EstimationError', 'ATTITUDE_STATES', 'pose_rows', 'check_pose_observable',
-           'discrete_process_noise', 'PoseFilter', 'EstimatedStates', 'agent_filter',
+__all__ = ['EstimationError', 'ATTITUDE_STATES', 'SETTLING_POSES', 'pose_rows',
+           'check_pose_observable', 'discrete_process_noise', 'PoseFilter', 'EstimatedStates', 'agent_filter',
            'target_filter']
 
 #: State names a pose's orientation measures (ZYX Euler angles: yaw, pitch, roll, rad).
@@ -42,6 +43,11 @@ ATTITUDE_STATES = ('psi', 'theta', 'phi')
 
 #: Standard deviation (state units) of the state components a first pose does not measure.
 INITIAL_UNMEASURED_STD = 10.0
+
+#: Poses a filter takes before its estimate is planned on (:meth:`EstimatedStates.settled`):
+#: from rest at 10 (INITIAL_UNMEASURED_STD), a double integrator's velocity is known to
+#: ≈ 2√3 σ / (n^1.5 Δt) after n poses Δt apart: 8 mm/s at 3 mm and 120 Hz.
+SETTLING_POSES = 30
 
 
 class EstimationError(ModelError):
@@ -156,6 +162,7 @@ class PoseFilter:
         self.stamp: float | None = None
         self.state: np.ndarray | None = None
         self.covariance: np.ndarray | None = None
+        self.poses = 0                           # poses taken
 
     @classmethod
     def for_agent(cls, model: LinearModel, history: CommandHistory, measurement_noise,
@@ -218,6 +225,7 @@ class PoseFilter:
                                   f'{self.stamp!r} s')
         if self.stamp is None:
             self._start(float(stamp), z)
+            self.poses = 1
             return
         x, P = self.predict(float(stamp))
         innovation = z - self.C @ x
@@ -228,6 +236,7 @@ class PoseFilter:
         P = I_KC @ P @ I_KC.T + K @ self.R @ K.T                   # Joseph form
         self.stamp, self.state, self.covariance = float(stamp), x + K @ innovation, \
             0.5 * (P + P.T)
+        self.poses += 1
 
     def _start(self, stamp: float, z: np.ndarray) -> None:
         """The first pose: measured rows as measured, the rest at rest (a wide prior)."""
@@ -271,6 +280,15 @@ class EstimatedStates:
 
     def __contains__(self, key) -> bool:
         return key in self.filters
+
+    def settled(self, key) -> bool:
+        """Whether ``key``'s estimate may be planned on: not estimated, or past settling.
+
+        A filter starts from rest with a wide prior (the first pose does not see the
+        velocities): its first :data:`SETTLING_POSES` poses only steer it.
+        """
+        pose_filter = self.filters.get(key)
+        return pose_filter is None or pose_filter.poses >= SETTLING_POSES
 
     def offer(self, key, stamp: float, pose) -> bool:
         """Update ``key``'s filter with ``pose`` at ``stamp`` s; False if not newer.

@@ -366,8 +366,10 @@ class AssignmentNode(Node):
         if t is None:
             return
         kind, index = key
-        # A target without a goal yet cannot be planned: heard once the goal is known.
-        if self.roster is not None and (kind == 'agent' or index in self.goals):
+        # A target without a goal yet cannot be planned: heard once the goal is known; a
+        # pose-only member once its filter has settled.
+        if self.roster is not None and (kind == 'agent' or index in self.goals) \
+                and self.estimates.settled(key):
             self.roster.heard(kind, index, t)
 
     def _on_command(self, agent, name, model, msg):
@@ -391,7 +393,8 @@ class AssignmentNode(Node):
         if old is None or not np.array_equal(old, goal):
             self._track_target(target)
         stamp = self.newest.stamp(('target', target))
-        if self.roster is not None and stamp is not None:
+        if self.roster is not None and stamp is not None and \
+                self.estimates.settled(('target', target)):
             self.roster.heard('target', target, stamp)
 
     def _track_target(self, j: int):
@@ -418,7 +421,8 @@ class AssignmentNode(Node):
                                      self.agent_timeout, self.plan_deadline, now,
                                      max_check_gap=STALL_LOOKS * self.tick_period)
             for (kind, index), (stamp, _) in self.newest.states.items():
-                if kind == 'agent' or index in self.goals:
+                if (kind == 'agent' or index in self.goals) and \
+                        self.estimates.settled((kind, index)):
                     self.roster.heard(kind, index, stamp)
         for event in self.roster.update(now, time.monotonic()):
             kind = 'agent' if event.agent is not None else 'target'

@@ -18,6 +18,7 @@ bad states are dropped, counted, and nothing crashes.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import math
 import signal
 import subprocess
@@ -33,7 +34,7 @@ from dot_assign_ros.core.planning import Pricing
 from dot_assign_ros.ros import qos
 from dot_assign_ros.ros.supervisor import backstop_ended
 from dot_assign_ros.tools.runner import ros_environment
-from geometry_msgs.msg import AccelStamped
+from geometry_msgs.msg import AccelStamped, PoseStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
@@ -52,6 +53,32 @@ CLOCK_STEP = 0.004                 # s: the sim-time world's /clock resolution
 
 
 # ------------------------------------------------------------- the world, in plain rclpy
+@dataclass(frozen=True)
+class Poses:
+    """How :class:`OdometryWorld` is seen by motion capture: PoseStamped only.
+
+    ``noise``: standard deviation (m) of each position coordinate; ``drop``: probability
+    that a frame of an entity is not published; ``rate`` (Hz); ``seed`` of the world's rng.
+    """
+
+    noise: float = 0.003
+    drop: float = 0.1
+    rate: float = 120.0
+    seed: int = 11
+
+    def measure(self, rng, state, t: float):
+        """The PoseStamped of ``state`` at ``t`` (in ``map``), or None if dropped."""
+        if rng.random() < self.drop:
+            return None
+        msg = PoseStamped()
+        msg.header.frame_id = 'map'
+        msg.header.stamp = conv.to_stamp(t)
+        p = state[:3] + self.noise * rng.standard_normal(3)
+        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in p)
+        msg.pose.orientation.w = 1.0
+        return msg
+
+
 class OdometryWorld(Observer):
     """Double integrators in plain rclpy (see the module docstring).
 
@@ -66,10 +93,13 @@ class OdometryWorld(Observer):
     world did, however late the machine delivers messages.
     ``frozen``: nothing moves until :meth:`release` (a world that holds its robots until
     tasked, whatever their velocities say); only with ``final_states`` False.
+    ``poses``: a :class:`Poses` (motion capture): publish only ``geometry_msgs/PoseStamped``
+    on ``/<name>/pose`` at its rate, the position with seeded white noise and each frame of
+    each entity dropped with its probability.
     """
 
     def __init__(self, domain_id, agents, targets, goals, reliability='reliable',
-                 sim_time=False, muted=(), final_states=False, frozen=False):
+                 sim_time=False, muted=(), final_states=False, frozen=False, poses=None):
         super().__init__(domain_id, 'test_world')
         node = self.node
         self.x = {a: np.array(s, dtype=float) for a, s in agents.items()}
@@ -89,6 +119,10 @@ class OdometryWorld(Observer):
         self.frozen = frozen
         self.muted = set(muted)
         self.sim_time = sim_time
+        self.poses = poses
+        self.rate = STATE_RATE if poses is None else poses.rate
+        self.rng = np.random.default_rng(0 if poses is None else poses.seed)
+        self.frames = {'published': 0, 'dropped': 0}
         self.t_sim = 1.0 if sim_time else None
         self.lock = threading.Lock()
         pricing = Pricing({MODEL.name: MODEL}, Mode.DIGITAL, PERIOD)
@@ -97,7 +131,8 @@ class OdometryWorld(Observer):
         profile = QoSProfile(depth=10)                # rclpy's default: reliable, volatile
         if reliability == 'best_effort':
             profile.reliability = ReliabilityPolicy.BEST_EFFORT
-        self.pubs = {n: node.create_publisher(Odometry, f'/{n}/odom', profile)
+        msg_type, topic = (Odometry, 'odom') if poses is None else (PoseStamped, 'pose')
+        self.pubs = {n: node.create_publisher(msg_type, f'/{n}/{topic}', profile)
                      for n in [*agents, *targets]}
         for a in agents:
             node.create_subscription(AccelStamped, f'/{a}/cmd',
@@ -114,7 +149,7 @@ class OdometryWorld(Observer):
             self.clock_pub = node.create_publisher(Clock, '/clock', qos.CLOCK)
             node.create_timer(CLOCK_STEP, self._tick_clock)
         else:
-            node.create_timer(1.0 / STATE_RATE, self._publish)
+            node.create_timer(1.0 / self.rate, self._publish)
 
     # ----------------------------------------------------------------- clock and physics
     def now(self) -> float:
@@ -193,7 +228,7 @@ class OdometryWorld(Observer):
             if self.sim_time:                  # states at 37 Hz of sim time
                 if t < self._next_publish:
                     return
-                self._next_publish = t + 1.0 / STATE_RATE
+                self._next_publish = t + 1.0 / self.rate
             self._advance(t)
             for name in self.y:
                 self.target_log[name].append((t, self.y[name].copy()))
@@ -202,7 +237,7 @@ class OdometryWorld(Observer):
                 final = min(t, *self.newest_stamp.values())
                 if final < self._next_sample:
                     return
-                period = 1.0 / STATE_RATE
+                period = 1.0 / self.rate
                 t = self._next_sample + period * math.floor(
                     (final - self._next_sample) / period)
                 self._next_sample = t + period
@@ -211,6 +246,12 @@ class OdometryWorld(Observer):
             msgs = []
             for name, state in states.items():
                 if name in self.muted:
+                    continue
+                if self.poses is not None:
+                    msg = self.poses.measure(self.rng, state, t)
+                    self.frames['dropped' if msg is None else 'published'] += 1
+                    if msg is not None:
+                        msgs.append((name, msg))
                     continue
                 msgs.append((name, conv.state_to_odometry(state, MODEL, t, 'map',
                                                           f'{name}/base_link')))

@@ -33,12 +33,16 @@ MODEL_SPEC = {'base': 'double_integrator', 'Q': np.diag([4.0] * 3 + [0.0] * 3).t
 MODEL = model_from_dict('gentle_di', MODEL_SPEC)
 
 
-def _fleet_file(tmp_path, agents, targets, goals_in_file=True):
-    """A fleet YAML with agents/targets by name (double integrators), goals of targets."""
+def _fleet_file(tmp_path, agents, targets, goals_in_file=True, member=None):
+    """A fleet YAML with agents/targets by name (double integrators), goals of targets.
+
+    ``member``: fields every agent and target has, a function of its name.
+    """
+    extra = member or (lambda name: {})
     fleet = {'name': 'test_world', 'control_period': PERIOD,
              'models': {MODEL.name: MODEL_SPEC},
-             'agents': [{'name': a, 'model': MODEL.name} for a in agents],
-             'targets': [{'name': t, 'model': MODEL.name,
+             'agents': [{'name': a, 'model': MODEL.name, **extra(a)} for a in agents],
+             'targets': [{'name': t, 'model': MODEL.name, **extra(t),
                           **({'goal': g.tolist()} if goals_in_file else {})}
                          for t, g in targets.items()]}
     path = tmp_path / 'fleet.yaml'
