@@ -35,8 +35,8 @@ from .lqt import TargetRegulator, van_loan
 from .models import LinearModel, ModelError
 
 __all__ = ['EstimationError', 'ATTITUDE_STATES', 'SETTLING_POSES', 'pose_rows',
-           'check_pose_observable', 'discrete_process_noise', 'PoseFilter', 'EstimatedStates', 'agent_filter',
-           'target_filter']
+           'check_pose_observable', 'discrete_process_noise', 'PoseFilter', 'EstimatedStates',
+           'agent_filter', 'target_filter']
 
 #: State names a pose's orientation measures (ZYX Euler angles: yaw, pitch, roll, rad).
 ATTITUDE_STATES = ('psi', 'theta', 'phi')
