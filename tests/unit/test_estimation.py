@@ -16,10 +16,11 @@ import math
 
 from dot_assign_ros import msg_conversions as conv
 from dot_assign_ros.core.estimation import (check_pose_observable, discrete_process_noise,
-                                            EstimationError, pose_rows, PoseFilter)
+                                            EstimatedStates, EstimationError, pose_rows,
+                                            PoseFilter, SETTLING_POSES)
 from dot_assign_ros.core.fleet import fleet_from_dict, FleetError, POSE_STAMPED
-from dot_assign_ros.core.live import (CommandHistory, Exponentials, propagate_agent,
-                                      propagate_target)
+from dot_assign_ros.core.live import (CommandHistory, Exponentials, NewestStates,
+                                      propagate_agent, propagate_target)
 from dot_assign_ros.core.lqt import TargetRegulator
 from dot_assign_ros.core.models import get_model, model_from_dict
 from geometry_msgs.msg import PoseStamped
@@ -261,3 +262,52 @@ def test_a_pose_message_gives_the_filters_rows():
     msg.pose.orientation.w = 2.0
     with pytest.raises(conv.ConversionError, match='PoseStamped.pose.orientation has norm'):
         conv.pose_to_measurement(msg, di)
+
+
+# ------------------------------------------------- the nodes' intake (core, then bytes)
+def test_estimated_states_feed_the_newest_states_with_the_filters_posteriors():
+    model = get_model('double_integrator')
+    history = CommandHistory(model.safe_input())
+    history.hold(0.0, np.array([0.2, -0.1, 0.0]))
+    store = NewestStates()
+    estimates = EstimatedStates(store)
+    estimates.track('own', PoseFilter.for_agent(model, history, (0.003, 0.01), _density(model)))
+    rng = np.random.default_rng(3)
+    truth = lambda t: np.array([0.1 * t ** 2, -0.05 * t ** 2, 1.0])     # noqa: E731
+    for k in range(SETTLING_POSES):
+        assert not estimates.settled('own')
+        t = k / 120.0
+        assert estimates.offer('own', t, truth(t) + 0.003 * rng.standard_normal(3))
+        stamp, state = store.newest('own')
+        assert stamp == t and np.array_equal(state, estimates.filters['own'].state)
+    assert estimates.settled('own') and estimates.settled('not estimated')
+    before = estimates.filters['own'].state.copy()
+    # An older or equal stamp is refused (as NewestStates refuses one), a NaN raises:
+    # either way the filter and the store are unchanged.
+    assert not estimates.offer('own', t, truth(t))
+    with pytest.raises(EstimationError, match='not finite'):
+        estimates.offer('own', t + 0.01, [math.nan, 0.0, 0.0])
+    assert np.array_equal(estimates.filters['own'].state, before)
+    assert store.newest('own')[0] == t
+    # Settled: velocity (0.2 t, -0.1 t, 0) to within a few cm/s after 30 poses.
+    assert np.allclose(before[3:], [0.2 * t, -0.1 * t, 0.0], atol=0.05), before
+
+
+def test_pose_channel_reads_the_bytes_as_the_message():
+    from dot_assign_ros.ros.channels import PoseChannel
+    from rclpy.serialization import serialize_message
+    model = get_model('quadcopter')
+    channel = PoseChannel(model)
+    msg = PoseStamped()
+    msg.header.frame_id, msg.header.stamp = 'map', conv.to_stamp(12.5)
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = 1.0, -2.0, 3.0
+    msg.pose.orientation.z, msg.pose.orientation.w = math.sin(0.15), math.cos(0.15)
+    z, stamp = channel.to_pose(serialize_message(msg), 'map')
+    z_msg, _ = channel.to_pose(msg, 'map')
+    assert np.array_equal(z, z_msg) and conv.stamp_to_seconds(stamp) == 12.5
+    assert np.allclose(z, [1.0, -2.0, 3.0, 0.3, 0.0, 0.0])          # x y z ψ θ φ
+    with pytest.raises(conv.ConversionError, match="frame_id is 'map', expected 'odom'"):
+        channel.to_pose(serialize_message(msg), 'odom')
+    msg.pose.position.y = math.nan
+    with pytest.raises(conv.ConversionError, match='PoseStamped.pose.position.y is nan'):
+        channel.to_pose(serialize_message(msg), 'map')
