@@ -462,8 +462,9 @@ def test_live_events_replan_once_each_and_bad_input_is_dropped(domain_id, tmp_pa
     names = list(agents)
     fleet = _fleet_file(tmp_path, names, goals)
     world = OdometryWorld(domain_id, agents, targets, goals, muted={'t3'})
-    hostile = Observer(domain_id, 'hostile')
-    bad_odom = hostile.publisher(Odometry, '/cf1/odom', 10)
+    # From the world's own node: a state topic is taken from one node only (another
+    # node's states are foreign_publisher drops: tests/graph/test_live_poses.py).
+    bad_odom = world.node.create_publisher(Odometry, '/cf1/odom', 10)
     replan = world.node.create_client(Trigger, '/assignment/replan')
     timeout = 4.0                # agent_timeout (s): a loaded machine stalls the world
     procs = _start(domain_id, tmp_path, fleet, names, '-p', f'agent_timeout:={timeout}',
@@ -480,7 +481,7 @@ def test_live_events_replan_once_each_and_bad_input_is_dropped(domain_id, tmp_pa
         world.muted.add('cf3')
         third = _plans_now(world, 3, 60)[2]
         assert sorted(third.agents) == [0, 1] and sorted(third.targets) == [0, 1, 2]
-        # Bad input meanwhile, from another participant: a NaN, a wrong frame, a stale
+        # Bad input meanwhile, from the world's node: a NaN, a wrong frame, a stale
         # stamp. Each is dropped and counted by the nodes that hear it; no plan follows.
         with world.lock:
             t, x = world.now(), world.x['cf1'].copy()
@@ -488,7 +489,7 @@ def test_live_events_replan_once_each_and_bad_input_is_dropped(domain_id, tmp_pa
         nan.pose.pose.position.x = math.nan
         wrong_frame = conv.state_to_odometry(x, MODEL, t, 'odom')
         stale = conv.state_to_odometry(x + 5.0, MODEL, t - 30.0, 'map')
-        assert hostile.wait_for(lambda m: bad_odom.get_subscription_count() >= 2, 30)
+        assert world.wait_for(lambda m: bad_odom.get_subscription_count() >= 2, 30)
 
         def dropped(node, key):
             return world.counter(node, f'dropped_{key}')
@@ -542,7 +543,6 @@ def test_live_events_replan_once_each_and_bad_input_is_dropped(domain_id, tmp_pa
         assert sorted(fourth.agents) == [0, 1] and fourth.plan_id == 3
     finally:
         outputs = _stop(procs)
-        hostile.close()
         world.close()
     log = outputs['assignment']
     assert "planning without ['t3']" in log, log
