@@ -30,6 +30,7 @@ from dot_assign_ros import msg_conversions as conv
 from dot_assign_ros.tools.runner import ros_environment
 from geometry_msgs.msg import PoseStamped
 import numpy as np
+import pytest
 
 from .test_live import (_output, _separation, _start, _stop, _world_setup, OdometryWorld,
                         Poses)
@@ -135,22 +136,37 @@ def _foreign_status(world, node, topic):
     return None
 
 
-def test_a_second_publisher_on_a_state_topic_is_dropped_and_flagged(domain_id, tmp_path):
+@pytest.mark.parametrize('source', ['first_heard', 'state_publisher'])
+def test_a_second_publisher_on_a_state_topic_is_dropped_and_flagged(domain_id, tmp_path,
+                                                                    source):
+    """An intruder on /cf1/odom is dropped, counted and flagged; the run does not notice.
+
+    It starts after the plan (the world was heard first), or, with the fleet naming
+    ``state_publisher: /test_world``, before the nodes start.
+    """
     agents, targets, goals = _world_setup()
     names, target_names = list(agents), list(targets)
-    fleet = _fleet_file(tmp_path, names, goals)
+    named = source == 'state_publisher'
+    fleet = _fleet_file(tmp_path, names, goals,
+                        member=(lambda n: {'state_publisher': '/test_world'}) if named else None)
     world = OdometryWorld(domain_id, agents, targets, goals, final_states=True)
+    intruder = None
+
+    def intrude():
+        with open(tmp_path / 'intruder.log', 'w') as log:
+            return subprocess.Popen([sys.executable, '-c', _INTRUDER, '90'],
+                                    env=ros_environment(domain_id), stdout=log,
+                                    stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+    if named:
+        intruder = intrude()
     procs = _start(domain_id, tmp_path, fleet, names, '-p', 'agent_timeout:=30.0',
                    '-p', 'state_timeout:=30.0', '-p', 'command_delay:=0.0')
-    intruder = None
     nodes = ('/assignment', '/cf1/controller')
     try:
-        # The world is the first publisher the nodes hear: the plan is made on its states.
+        # The plan is made on the world's states only.
         assert world.wait_for(lambda m: m.get('/plan'), 300), ('no plan', _output(procs))
-        with open(tmp_path / 'intruder.log', 'w') as log:
-            intruder = subprocess.Popen([sys.executable, '-c', _INTRUDER, '60'],
-                                        env=ros_environment(domain_id), stdout=log,
-                                        stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+        if not named:
+            intruder = intrude()
         flagged = world.wait_for(
             lambda m: all(world.counter(n, 'dropped_foreign_publisher') > 20
                           and _foreign_status(world, n, '/cf1/odom') for n in nodes), 180)
