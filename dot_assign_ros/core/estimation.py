@@ -29,18 +29,25 @@ import math
 
 import numpy as np
 
-from .live import CommandHistory, Exponentials, propagate_agent, propagate_target
+from .live import (CommandHistory, Exponentials, NewestStates, propagate_agent,
+                   propagate_target)
 from .lqt import TargetRegulator, van_loan
 from .models import LinearModel, ModelError
 
-__all__ = ['EstimationError', 'ATTITUDE_STATES', 'pose_rows', 'check_pose_observable',
-           'discrete_process_noise', 'PoseFilter']
+__all__ = ['EstimationError', 'ATTITUDE_STATES', 'SETTLING_POSES', 'pose_rows',
+           'check_pose_observable', 'discrete_process_noise', 'PoseFilter', 'EstimatedStates',
+           'agent_filter', 'target_filter']
 
 #: State names a pose's orientation measures (ZYX Euler angles: yaw, pitch, roll, rad).
 ATTITUDE_STATES = ('psi', 'theta', 'phi')
 
 #: Standard deviation (state units) of the state components a first pose does not measure.
 INITIAL_UNMEASURED_STD = 10.0
+
+#: Poses a filter takes before its estimate is planned on (:meth:`EstimatedStates.settled`):
+#: from rest at 10 (INITIAL_UNMEASURED_STD), a double integrator's velocity is known to
+#: ≈ 2√3 σ / (n^1.5 Δt) after n poses Δt apart: 8 mm/s at 3 mm and 120 Hz.
+SETTLING_POSES = 30
 
 
 class EstimationError(ModelError):
@@ -155,6 +162,7 @@ class PoseFilter:
         self.stamp: float | None = None
         self.state: np.ndarray | None = None
         self.covariance: np.ndarray | None = None
+        self.poses = 0                           # poses taken
 
     @classmethod
     def for_agent(cls, model: LinearModel, history: CommandHistory, measurement_noise,
@@ -217,6 +225,7 @@ class PoseFilter:
                                   f'{self.stamp!r} s')
         if self.stamp is None:
             self._start(float(stamp), z)
+            self.poses = 1
             return
         x, P = self.predict(float(stamp))
         innovation = z - self.C @ x
@@ -227,6 +236,7 @@ class PoseFilter:
         P = I_KC @ P @ I_KC.T + K @ self.R @ K.T                   # Joseph form
         self.stamp, self.state, self.covariance = float(stamp), x + K @ innovation, \
             0.5 * (P + P.T)
+        self.poses += 1
 
     def _start(self, stamp: float, z: np.ndarray) -> None:
         """The first pose: measured rows as measured, the rest at rest (a wide prior)."""
@@ -248,3 +258,64 @@ def _density(model: LinearModel, process_noise) -> np.ndarray:
 def _wrapped(angles: np.ndarray) -> np.ndarray:
     """Angles (rad) on (−π, π]: a measured attitude is the model's up to whole turns."""
     return np.pi - np.mod(np.pi - angles, 2 * np.pi)
+
+
+class EstimatedStates:
+    """The newest states of pose-only entities: each pose through the entity's filter.
+
+    Keyed the way :class:`~.live.NewestStates` is (``'own'``, an index, ``('agent', i)``),
+    and feeding one: :meth:`offer` takes a pose, updates the key's :class:`PoseFilter` and
+    offers its posterior at the pose's stamp to ``store``. So whatever reads ``store`` (the
+    live propagation to a tick or a plan time) reads estimates as it reads full states; a
+    dropped frame is only a longer gap to carry over.
+    """
+
+    def __init__(self, store: NewestStates):
+        self.store = store
+        self.filters: dict = {}
+
+    def track(self, key, pose_filter: PoseFilter) -> None:
+        """Estimate ``key`` with ``pose_filter`` (replacing its filter, if any)."""
+        self.filters[key] = pose_filter
+
+    def __contains__(self, key) -> bool:
+        return key in self.filters
+
+    def settled(self, key) -> bool:
+        """Whether ``key``'s estimate may be planned on: not estimated, or past settling.
+
+        A filter starts from rest with a wide prior (the first pose does not see the
+        velocities): its first :data:`SETTLING_POSES` poses only steer it.
+        """
+        pose_filter = self.filters.get(key)
+        return pose_filter is None or pose_filter.poses >= SETTLING_POSES
+
+    def offer(self, key, stamp: float, pose) -> bool:
+        """Update ``key``'s filter with ``pose`` at ``stamp`` s; False if not newer.
+
+        A pose not after the filter's newest leaves it unchanged (False, as
+        :meth:`NewestStates.offer` refuses one); a non-finite or misshapen pose raises
+        :class:`EstimationError`, the filter unchanged.
+        """
+        pose_filter = self.filters[key]
+        if pose_filter.stamp is not None and stamp <= pose_filter.stamp:
+            return False
+        pose_filter.update(stamp, pose)
+        return self.store.offer(key, pose_filter.stamp, pose_filter.state)
+
+
+def agent_filter(member, model: LinearModel, history: CommandHistory,
+                 exponentials: Exponentials | None = None) -> PoseFilter:
+    """A pose-only fleet agent's filter: ``model`` under the commands in ``history``.
+
+    ``member``: a :class:`~.fleet.Member` (its ``measurement_noise``, ``process_noise``).
+    """
+    return PoseFilter.for_agent(model, history, member.measurement_noise,
+                                member.process_noise, exponentials)
+
+
+def target_filter(member, regulator: TargetRegulator, goal: np.ndarray,
+                  exponentials: Exponentials | None = None) -> PoseFilter:
+    """A pose-only fleet target's filter: its model under ``regulator`` to ``goal`` (d,)."""
+    return PoseFilter.for_target(regulator, goal, member.measurement_noise,
+                                 member.process_noise, exponentials)

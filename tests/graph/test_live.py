@@ -18,6 +18,7 @@ bad states are dropped, counted, and nothing crashes.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import math
 import signal
 import subprocess
@@ -33,7 +34,7 @@ from dot_assign_ros.core.planning import Pricing
 from dot_assign_ros.ros import qos
 from dot_assign_ros.ros.supervisor import backstop_ended
 from dot_assign_ros.tools.runner import ros_environment
-from geometry_msgs.msg import AccelStamped
+from geometry_msgs.msg import AccelStamped, PoseStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
@@ -52,6 +53,32 @@ CLOCK_STEP = 0.004                 # s: the sim-time world's /clock resolution
 
 
 # ------------------------------------------------------------- the world, in plain rclpy
+@dataclass(frozen=True)
+class Poses:
+    """How :class:`OdometryWorld` is seen by motion capture: PoseStamped only.
+
+    ``noise``: standard deviation (m) of each position coordinate; ``drop``: probability
+    that a frame of an entity is not published; ``rate`` (Hz); ``seed`` of the world's rng.
+    """
+
+    noise: float = 0.003
+    drop: float = 0.1
+    rate: float = 120.0
+    seed: int = 11
+
+    def measure(self, rng, state, t: float):
+        """The PoseStamped of ``state`` at ``t`` (in ``map``), or None if dropped."""
+        if rng.random() < self.drop:
+            return None
+        msg = PoseStamped()
+        msg.header.frame_id = 'map'
+        msg.header.stamp = conv.to_stamp(t)
+        p = state[:3] + self.noise * rng.standard_normal(3)
+        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in p)
+        msg.pose.orientation.w = 1.0
+        return msg
+
+
 class OdometryWorld(Observer):
     """Double integrators in plain rclpy (see the module docstring).
 
@@ -66,10 +93,13 @@ class OdometryWorld(Observer):
     world did, however late the machine delivers messages.
     ``frozen``: nothing moves until :meth:`release` (a world that holds its robots until
     tasked, whatever their velocities say); only with ``final_states`` False.
+    ``poses``: a :class:`Poses` (motion capture): publish only ``geometry_msgs/PoseStamped``
+    on ``/<name>/pose`` at its rate, the position with seeded white noise and each frame of
+    each entity dropped with its probability.
     """
 
     def __init__(self, domain_id, agents, targets, goals, reliability='reliable',
-                 sim_time=False, muted=(), final_states=False, frozen=False):
+                 sim_time=False, muted=(), final_states=False, frozen=False, poses=None):
         super().__init__(domain_id, 'test_world')
         node = self.node
         self.x = {a: np.array(s, dtype=float) for a, s in agents.items()}
@@ -89,6 +119,10 @@ class OdometryWorld(Observer):
         self.frozen = frozen
         self.muted = set(muted)
         self.sim_time = sim_time
+        self.poses = poses
+        self.rate = STATE_RATE if poses is None else poses.rate
+        self.rng = np.random.default_rng(0 if poses is None else poses.seed)
+        self.frames = {'published': 0, 'dropped': 0}
         self.t_sim = 1.0 if sim_time else None
         self.lock = threading.Lock()
         pricing = Pricing({MODEL.name: MODEL}, Mode.DIGITAL, PERIOD)
@@ -97,7 +131,8 @@ class OdometryWorld(Observer):
         profile = QoSProfile(depth=10)                # rclpy's default: reliable, volatile
         if reliability == 'best_effort':
             profile.reliability = ReliabilityPolicy.BEST_EFFORT
-        self.pubs = {n: node.create_publisher(Odometry, f'/{n}/odom', profile)
+        msg_type, topic = (Odometry, 'odom') if poses is None else (PoseStamped, 'pose')
+        self.pubs = {n: node.create_publisher(msg_type, f'/{n}/{topic}', profile)
                      for n in [*agents, *targets]}
         for a in agents:
             node.create_subscription(AccelStamped, f'/{a}/cmd',
@@ -114,7 +149,7 @@ class OdometryWorld(Observer):
             self.clock_pub = node.create_publisher(Clock, '/clock', qos.CLOCK)
             node.create_timer(CLOCK_STEP, self._tick_clock)
         else:
-            node.create_timer(1.0 / STATE_RATE, self._publish)
+            node.create_timer(1.0 / self.rate, self._publish)
 
     # ----------------------------------------------------------------- clock and physics
     def now(self) -> float:
@@ -193,7 +228,7 @@ class OdometryWorld(Observer):
             if self.sim_time:                  # states at 37 Hz of sim time
                 if t < self._next_publish:
                     return
-                self._next_publish = t + 1.0 / STATE_RATE
+                self._next_publish = t + 1.0 / self.rate
             self._advance(t)
             for name in self.y:
                 self.target_log[name].append((t, self.y[name].copy()))
@@ -202,7 +237,7 @@ class OdometryWorld(Observer):
                 final = min(t, *self.newest_stamp.values())
                 if final < self._next_sample:
                     return
-                period = 1.0 / STATE_RATE
+                period = 1.0 / self.rate
                 t = self._next_sample + period * math.floor(
                     (final - self._next_sample) / period)
                 self._next_sample = t + period
@@ -211,6 +246,12 @@ class OdometryWorld(Observer):
             msgs = []
             for name, state in states.items():
                 if name in self.muted:
+                    continue
+                if self.poses is not None:
+                    msg = self.poses.measure(self.rng, state, t)
+                    self.frames['dropped' if msg is None else 'published'] += 1
+                    if msg is not None:
+                        msgs.append((name, msg))
                     continue
                 msgs.append((name, conv.state_to_odometry(state, MODEL, t, 'map',
                                                           f'{name}/base_link')))
@@ -421,8 +462,9 @@ def test_live_events_replan_once_each_and_bad_input_is_dropped(domain_id, tmp_pa
     names = list(agents)
     fleet = _fleet_file(tmp_path, names, goals)
     world = OdometryWorld(domain_id, agents, targets, goals, muted={'t3'})
-    hostile = Observer(domain_id, 'hostile')
-    bad_odom = hostile.publisher(Odometry, '/cf1/odom', 10)
+    # From the world's own node: a state topic is taken from one node only (another
+    # node's states are foreign_publisher drops: tests/graph/test_live_poses.py).
+    bad_odom = world.node.create_publisher(Odometry, '/cf1/odom', 10)
     replan = world.node.create_client(Trigger, '/assignment/replan')
     timeout = 4.0                # agent_timeout (s): a loaded machine stalls the world
     procs = _start(domain_id, tmp_path, fleet, names, '-p', f'agent_timeout:={timeout}',
@@ -439,7 +481,7 @@ def test_live_events_replan_once_each_and_bad_input_is_dropped(domain_id, tmp_pa
         world.muted.add('cf3')
         third = _plans_now(world, 3, 60)[2]
         assert sorted(third.agents) == [0, 1] and sorted(third.targets) == [0, 1, 2]
-        # Bad input meanwhile, from another participant: a NaN, a wrong frame, a stale
+        # Bad input meanwhile, from the world's node: a NaN, a wrong frame, a stale
         # stamp. Each is dropped and counted by the nodes that hear it; no plan follows.
         with world.lock:
             t, x = world.now(), world.x['cf1'].copy()
@@ -447,7 +489,7 @@ def test_live_events_replan_once_each_and_bad_input_is_dropped(domain_id, tmp_pa
         nan.pose.pose.position.x = math.nan
         wrong_frame = conv.state_to_odometry(x, MODEL, t, 'odom')
         stale = conv.state_to_odometry(x + 5.0, MODEL, t - 30.0, 'map')
-        assert hostile.wait_for(lambda m: bad_odom.get_subscription_count() >= 2, 30)
+        assert world.wait_for(lambda m: bad_odom.get_subscription_count() >= 2, 30)
 
         def dropped(node, key):
             return world.counter(node, f'dropped_{key}')
@@ -501,7 +543,6 @@ def test_live_events_replan_once_each_and_bad_input_is_dropped(domain_id, tmp_pa
         assert sorted(fourth.agents) == [0, 1] and fourth.plan_id == 3
     finally:
         outputs = _stop(procs)
-        hostile.close()
         world.close()
     log = outputs['assignment']
     assert "planning without ['t3']" in log, log
