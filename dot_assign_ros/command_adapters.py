@@ -27,6 +27,14 @@ object, called with no arguments, returns an adapter: an object with ``message_t
 
 Values in a :class:`Command` are in the model's frame (ENU); :meth:`Command.world_input`
 and :meth:`Command.setpoint` give them in the fleet's ``frame`` (:mod:`.core.frames`).
+
+Optional attributes a node reads (the built-ins have them; a user adapter may):
+``needs_state`` (default True: :attr:`Command.state` is used, so nothing goes out before
+the agent's first state), ``preview_steps`` (default 0: look-ahead points wanted in
+:attr:`Command.preview`), ``world_frame`` (default True: the header's frame is the world
+frame, else the agent's body ``<agent>/base_link``) and ``from_msg(msg, model, frame)``
+(the input (du,) in ENU a message carries, or None if it does not determine it: what the
+assignment node carries agents' states under; default: None).
 """
 
 from __future__ import annotations
@@ -115,6 +123,9 @@ class AccelAdapter:
 
     message_type = AccelStamped
     command_type = command_types.ACCEL_STAMPED
+    needs_state = False
+    preview_steps = 0
+    world_frame = True
 
     def check(self, model: LinearModel) -> None:
         problem = command_types.carry_problem(self.command_type, model)
@@ -125,12 +136,17 @@ class AccelAdapter:
         return conv.command_to_msg(command.world_input(), command.model, command.stamp,
                                    command.frame_id)
 
+    def from_msg(self, msg, model: LinearModel, frame: str = frames.ENU) -> np.ndarray:
+        """The input (du,) in ENU of ``msg`` (:func:`~.msg_conversions.msg_to_command`)."""
+        return frames.inputs_to_enu(model, conv.msg_to_command(msg, model), frame)
+
 
 class WrenchAdapter(AccelAdapter):
     """``WrenchStamped``: today's message (thrust on ``force.z``, torques)."""
 
     message_type = WrenchStamped
     command_type = command_types.WRENCH_STAMPED
+    world_frame = False                   # the wrench acts on the body
 
 
 class TwistAdapter(AccelAdapter):
@@ -149,6 +165,13 @@ class TwistAdapter(AccelAdapter):
         msg.twist = _twist(u[:3], u[3:])
         return msg
 
+    def from_msg(self, msg, model: LinearModel, frame: str = frames.ENU) -> np.ndarray:
+        """Inputs 0–5 from ``twist.linear`` and ``twist.angular`` (checked finite)."""
+        u = np.concatenate([conv.point_to_array(msg.twist.linear, 'TwistStamped.twist.linear'),
+                            conv.point_to_array(msg.twist.angular,
+                                                'TwistStamped.twist.angular')])
+        return frames.inputs_to_enu(model, u[:model.input_dim], frame)
+
 
 class SetpointAdapter(AccelAdapter):
     """``MultiDOFJointTrajectory``: a full-state setpoint for a flight stack's own tracker.
@@ -163,6 +186,9 @@ class SetpointAdapter(AccelAdapter):
 
     message_type = MultiDOFJointTrajectory
     command_type = command_types.MULTI_DOF_TRAJECTORY
+    needs_state = True
+    #: Look-ahead points after the first: the next control periods of the closed loop.
+    preview_steps = 5
 
     def to_msg(self, command: Command) -> MultiDOFJointTrajectory:
         msg = MultiDOFJointTrajectory()
@@ -195,6 +221,26 @@ class SetpointAdapter(AccelAdapter):
         sec, nanosec = divmod(round(after * 1e9), 10 ** 9)
         point.time_from_start = Duration(sec=int(sec), nanosec=int(nanosec))
         return point
+
+    def from_msg(self, msg, model: LinearModel, frame: str = frames.ENU):
+        """The input under which point 0's acceleration is the model's, or None.
+
+        a = C_p A² x + C_p A B u: when C_p A² = 0 and C_p A B is invertible (the double
+        integrator: a = u), u = (C_p A B)⁻¹ a exactly; else the setpoint does not
+        determine the input (None).
+        """
+        rows = list(model.position_indices)
+        CAB = (model.A @ model.B)[rows]
+        if (np.any((model.A @ model.A)[rows]) or CAB.shape[0] != CAB.shape[1]
+                or abs(np.linalg.det(CAB)) < 1e-12):
+            return None
+        if not msg.points or not msg.points[0].accelerations:
+            raise conv.ConversionError('MultiDOFJointTrajectory has no point 0 acceleration')
+        a = conv.point_to_array(msg.points[0].accelerations[0].linear,
+                                'MultiDOFJointTrajectory.points[0].accelerations[0].linear')
+        if frame == frames.NED:
+            a = frames.AXES @ a
+        return np.linalg.solve(CAB, a)
 
 
 def _twist(linear, angular) -> Twist:

@@ -168,13 +168,13 @@ class Fleet:
         return int(round(time / self.control_period))
 
     def not_yet_wired(self) -> list:
-        """The fields (``'agents[cf1].command_type = ...'``) the nodes cannot run yet.
+        """The fields (``'agents[cf1].state_type = ...'``) the nodes cannot run yet.
 
-        The fleet accepts them (docs/VEHICLES.md); the nodes take today's command types,
-        full states (Odometry, JointState), the ``enu`` frame, no minimum rate or named
-        publisher, and refuse the rest at start rather than misread it.
+        The fleet accepts them (docs/VEHICLES.md); the nodes take full states (Odometry,
+        JointState) from any publisher, and refuse the rest at start rather than misread
+        it. (``command_type``, ``min_command_rate`` and ``frame`` are run.)
         """
-        found = [] if self.frame == 'enu' else [f'frame = {self.frame!r}']
+        found = []
         for kind, members in (('agents', self.agents), ('targets', self.targets)):
             for m in members:
                 where = f'{kind}[{m.name}]'
@@ -182,11 +182,6 @@ class Fleet:
                     found.append(f'{where}.state_type = {m.state_type!r}')
                 if m.state_publisher:
                     found.append(f'{where}.state_publisher = {m.state_publisher!r}')
-                if m.command_type and m.command_type != command_types.default_command_type(
-                        self.models[m.model]):
-                    found.append(f'{where}.command_type = {m.command_type!r}')
-                if m.min_command_rate:
-                    found.append(f'{where}.min_command_rate = {m.min_command_rate!r}')
         return found
 
 

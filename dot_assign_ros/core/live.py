@@ -255,10 +255,19 @@ class LiveController:
         ``own``, ``target``: (stamp s, state (d,)) of the agent and of its target;
         ``lqt``: the pair's digital design; ``regulator``: the target's; ``goal`` (d,).
         """
+        x, y = self.carried(t, regulator, own, target, goal)
+        return lqt.control(x[None], y[None], np.asarray(goal, dtype=float)[None])[0]
+
+    def carried(self, t: float, regulator: TargetRegulator, own, target, goal) -> tuple:
+        """(x, y): the agent's and the target's states when tick ``t``'s command acts.
+
+        What :meth:`command` decides on (t + ``command_delay``); ``target`` None: y None.
+        """
         acts = t + self.command_delay
         x = propagate_agent(self.model, own[1], own[0], acts, self.history, self.exponentials)
-        y = propagate_target(regulator, target[1], goal, target[0], acts, self.exponentials)
-        return lqt.control(x[None], y[None], np.asarray(goal, dtype=float)[None])[0]
+        y = None if target is None else propagate_target(regulator, target[1], goal,
+                                                         target[0], acts, self.exponentials)
+        return x, y
 
     def sent(self, t: float, u: np.ndarray) -> None:
         """Record that ``u`` (du,) went out at tick ``t``: held from t + command_delay."""

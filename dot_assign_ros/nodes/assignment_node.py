@@ -36,6 +36,8 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from .. import msg_conversions as conv
+from ..command_adapters import adapter_for
+from ..core import command_types
 from ..core.kinds import Mode, PlanBackend, Policy, Timing
 from ..core.live import CommandHistory, NewestStates, propagate_agent, propagate_target
 from ..core.planning import check_plan, make_plan, PlanError, PlanOptions, PlanSide, Pricing
@@ -309,15 +311,19 @@ class AssignmentNode(Node):
         for kind, members in (('agent', fleet.agents), ('target', fleet.targets)):
             for k, member in enumerate(members):
                 model = fleet.models[member.model]
-                channel = StateChannel(model, member.state_type)
+                channel = StateChannel(model, member.state_type, fleet.frame)
                 channel.subscribe(self, resolve_topic(member.state_topic, namespace),
                                   lambda m, key=(kind, k), n=member.name, c=channel:
                                   self._on_live_state(key, n, c, m), qos.STATE_LIVE)
                 if kind == 'agent':
+                    # The command type the controller sends (command_adapters): its
+                    # from_msg gives the input the agent's state is carried under.
+                    adapter = adapter_for(member.command_type
+                                          or command_types.default_command_type(model), model)
                     self.create_subscription(
-                        conv.command_message_type(model),
-                        resolve_topic(member.command_topic, namespace),
-                        lambda m, i=k, n=member.name, mod=model: self._on_command(i, n, mod, m),
+                        adapter.message_type, resolve_topic(member.command_topic, namespace),
+                        lambda m, i=k, n=member.name, mod=model, a=adapter:
+                        self._on_command(i, n, mod, a, m),
                         topics.CMD.profile)
                 elif member.goal is None:
                     self.create_subscription(
@@ -350,13 +356,19 @@ class AssignmentNode(Node):
         if self.roster is not None and (kind == 'agent' or index in self.goals):
             self.roster.heard(kind, index, t)
 
-    def _on_command(self, agent, name, model, msg):
+    def _on_command(self, agent, name, model, adapter, msg):
+        from_msg = getattr(adapter, 'from_msg', None)
         try:
-            u = conv.msg_to_command(msg, model)
+            u = None if from_msg is None else from_msg(msg, model, self.fleet.frame)
             t = conv.stamp_to_seconds(msg.header.stamp)
-        except conv.ConversionError as err:
+        except (conv.ConversionError, ValueError) as err:
             self.drops.drop('bad_command', f'{name}: {err}')
             return
+        if u is None:
+            # A command that does not determine the input (a user type without from_msg,
+            # a setpoint of a model whose acceleration does not give it): heard, and the
+            # agent carried under its safe input.
+            u = model.safe_input()
         # Held from when it acts, as the controller that sent it assumes.
         self.histories[agent].hold(t + self.command_delay, u)
 

@@ -37,20 +37,21 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 
 from .. import msg_conversions as conv
 from ..core.fleet import FleetError
 from ..core.kinds import Executor, Mode, Timing, values
-from ..core.live import Exponentials, LiveController, NewestStates, propagate_agent
+from ..core.live import (closed_loop_preview, Exponentials, LiveController, NewestStates,
+                         propagate_agent)
 from ..core.planning import check_plan, PlanError, Pricing
 from ..core.run import plan_holds
 from ..core.safety import (BarrierModel, FilterCounts, neighbours_of, safe_command,
                            SafetySettings, SwarmSteps)
 from ..ros import parameter_schema, qos, topics
-from ..ros.channels import (command_frame, CommandPublisher, offer_live_state, StateChannel,
-                            StepBuffer)
+from ..ros.channels import CommandPublisher, offer_live_state, StateChannel, StepBuffer
 from ..ros.diagnostics import diagnostics_msg, DropCounter
 from ..ros.gated_intake import PublisherGate
 from ..ros.parameters import command_delay_of, declare, fleet_of_values, scenario_of
@@ -284,7 +285,7 @@ class ControllerNode(Node):
             del self.own.states[old]
 
     def _command_frame(self) -> str:
-        return command_frame(self.model, self.name, self.world_frame)
+        return self.cmd_pub.frame_id(self.world_frame)
 
     def release_held_plan(self):
         """Decide a held plan once the graph names its publisher (timer, 0.05 s)."""
@@ -295,6 +296,7 @@ class ControllerNode(Node):
         counts = {'commands_sent': self.commands_sent, 'last_step': self.last_step}
         if self.fleet is not None:
             counts.update({f'safe_{k}': v for k, v in self.safe_commands.items()})
+            counts['commands_repeated'] = self.commands_repeated
         if self.safety is not None:
             counts.update(self.filter_counts.as_values())
         counts.update(self.drops.as_values())
@@ -333,9 +335,19 @@ class ControllerNode(Node):
         self.last_step = -1
         self.commands_sent = 0
         self.safe_commands: dict = {}          # reason → count
+        # The member's command type (AdapterError, a ValueError, if it cannot carry the
+        # model's inputs: a user adapter's check; the built-ins are refused at load).
         self.cmd_pub = CommandPublisher(
             self, self.model, resolve_topic(self.member.command_topic, self.graph_namespace),
-            topics.CMD.profile)
+            topics.CMD.profile, command_type=self.member.command_type, agent=self.name,
+            frame=fleet.frame)
+        self.held = None                       # (u, wall s) of the newest command sent
+        self.commands_repeated = 0
+        if self.member.min_command_rate > 0:
+            # A steady timer: it runs when no tick does (no /clock yet, a control period
+            # longer than 1/rate, a stalled tick) and repeats the held command then.
+            self.create_timer(1.0 / self.member.min_command_rate, self._keep_rate,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._live_subscribe(self.newest, 'own', self.member, self.model)
         # Every target's state, heard before a plan needs it (a subscription made when the
         # plan comes would leave the agent on safe commands until discovery completes).
@@ -348,7 +360,7 @@ class ControllerNode(Node):
         # No timer of its own: the process's controllers tick together (tick_together).
 
     def _live_subscribe(self, store, key, member, model):
-        channel = StateChannel(model, member.state_type)
+        channel = StateChannel(model, member.state_type, self.fleet.frame)
         return channel.subscribe(
             self, resolve_topic(member.state_topic, self.graph_namespace),
             lambda m: self._on_live_state(store, key, member.name, channel, m), qos.STATE_LIVE)
@@ -370,37 +382,84 @@ class ControllerNode(Node):
 
     def _live_tick(self, t: float):
         """Command for tick ``t`` (s on the node's clock)."""
-        u = self._live_command(t)
+        u, flown = self._live_command(t)
         if self.safety is not None:
-            u = self._live_filter(t, u)
+            filtered = self._live_filter(t, u)
+            if not np.array_equal(filtered, u):
+                flown = None                     # the look-ahead was of the policy's u
+            u = filtered
+        state = flown[2] if flown is not None else self._predicted(t)
+        if state is None and self.cmd_pub.needs_state:
+            self.drops.drop('no_state_for_command', f't = {t:.6f} s: no state of '
+                                                    f'{self.name} heard yet')
+            return
+        preview = () if flown is None or not self.cmd_pub.preview_steps else \
+            closed_loop_preview(*flown, self.cmd_pub.preview_steps, self.policy.exponentials)
         try:
-            self.cmd_pub.publish(u, t, self._command_frame())
+            self.cmd_pub.publish(u, t, self._command_frame(), state, preview)
         except conv.ConversionError as err:
             self.drops.drop('unsendable_command', f't = {t:.6f} s: {err}')
             u = self.model.safe_input()
-            self.cmd_pub.publish(u, t, self._command_frame())
+            self.cmd_pub.publish(u, t, self._command_frame(), state)
         self.policy.sent(t, u)
+        self.held = (u, time.monotonic())
         self.commands_sent += 1
         self.last_step = int(t / self.period)
 
+    def _predicted(self, t: float):
+        """The agent's state its model predicts when tick ``t``'s command acts, or None.
+
+        From its newest state under the commands sent (None: no state heard, or the
+        command type does not use it).
+        """
+        own = self.newest.newest('own')
+        if own is None or not self.cmd_pub.needs_state:
+            return None
+        return self.policy.carried(t, None, own, None, None)[0]
+
+    def _keep_rate(self):
+        """``min_command_rate``: repeat the held command if none went out within 1/rate.
+
+        Restamped now (the node's clock; 0 before a ``/clock``) and, for a type that uses
+        it, with the state predicted then; the held input itself is unchanged.
+        """
+        wall = time.monotonic()
+        if self.held is not None and wall - self.held[1] < 1.0 / self.member.min_command_rate:
+            return
+        u = self.model.safe_input() if self.held is None else self.held[0]
+        t = max(0.0, self._now())
+        state = self._predicted(t)
+        if state is None and self.cmd_pub.needs_state:
+            return
+        try:
+            self.cmd_pub.publish(u, t, self._command_frame(), state)
+        except conv.ConversionError as err:
+            self.drops.drop('unsendable_command', f'repeat at t = {t:.6f} s: {err}')
+            return
+        self.held = (u, wall)
+        self.commands_repeated += 1
+
     def _live_command(self, t: float):
-        """The command at ``t``: the policy on the states carried to t, else the safe one."""
+        """(u, flown) at ``t``: the policy on the states carried to t, else the safe one.
+
+        ``flown``: (lqt, regulator, x, y, goal) the policy decided on, or None.
+        """
         plan = self.plan
         target = None if plan is None or not plan_holds(plan, t) else \
             plan.assignment.get(self.agent)
         if target is None:
-            return self.model.safe_input()       # no target: hold still (as in lockstep)
+            return self.model.safe_input(), None  # no target: hold still (as in lockstep)
         own, other = self.newest.newest('own'), self.targets.newest.newest(target)
         name = self.fleet.targets[target].name
         for reason, missing in (('no_state', own is None), ('no_target_state', other is None),
                                 ('no_goal', target not in self.targets.goals)):
             if missing:
-                return self._safe(reason, f'{reason.replace("_", " ")} (target {name})')
+                return self._safe(reason, f'{reason.replace("_", " ")} (target {name})'), None
         for reason, (stamp, _), who in (('stale_state', own, self.name),
                                         ('stale_target_state', other, name)):
             if t - stamp > self.state_timeout:
                 return self._safe(reason, f'state of {who} is {t - stamp:.3f} s old '
-                                          f'(state_timeout {self.state_timeout} s)')
+                                          f'(state_timeout {self.state_timeout} s)'), None
         if not self.flying:
             # The first policy command waits for states measured since the first plan came:
             # a world that held its robots still until tasked (sim_node's live world) said
@@ -408,12 +467,14 @@ class ControllerNode(Node):
             if min(own[0], other[0]) < self.first_plan_at:
                 self.safe_commands['awaiting_state_after_plan'] = \
                     self.safe_commands.get('awaiting_state_after_plan', 0) + 1
-                return self.model.safe_input()
+                return self.model.safe_input(), None
             self.flying = True
         target_model = self.fleet.target_models[target]
-        return self.policy.command(t, self.pricing.pair(self.member.model, target_model),
-                                   self.pricing.regulator(target_model), own, other,
-                                   self.targets.goals[target])
+        lqt = self.pricing.pair(self.member.model, target_model)
+        regulator = self.pricing.regulator(target_model)
+        goal = np.asarray(self.targets.goals[target], dtype=float)
+        x, y = self.policy.carried(t, regulator, own, other, goal)
+        return lqt.control(x[None], y[None], goal[None])[0], (lqt, regulator, x, y, goal)
 
     def _live_filter(self, t: float, u):
         """``u`` through the safety filter at the time it will act, t + command_delay.
@@ -464,7 +525,7 @@ class LiveTargets:
             model = fleet.models[member.model]
             node._live_subscribe(self.newest, j, member, model)
             if member.goal is None:
-                channel = StateChannel(model, member.state_type)
+                channel = StateChannel(model, member.state_type, fleet.frame)
                 node.create_subscription(
                     channel.msg_type, resolve_topic(member.goal_topic, node.graph_namespace),
                     lambda m, j=j, n=member.name, c=channel: node._on_live_goal(

@@ -21,8 +21,10 @@ import numpy as np
 from . import topics
 from .. import msg_codec
 from .. import msg_conversions as conv
+from ..core import command_types, frames
 
-__all__ = ['subscribe_decoded', 'StateChannel', 'StateEncoder', 'StatePublisher',
+__all__ = ['subscribe_decoded', 'StateChannel', 'state_in_model_frame', 'StateEncoder',
+           'StatePublisher',
            'CommandEncoder', 'CommandPublisher', 'StepBuffer', 'command_frame', 'decode_command',
            'offer_live_state']
 
@@ -73,8 +75,11 @@ class StateChannel:
     ``sensor_msgs/JointState`` naming each state component.
     """
 
-    def __init__(self, model, msg_type: str | None = None):
+    def __init__(self, model, msg_type: str | None = None, frame: str = frames.ENU):
         self.model = model
+        #: The world's frame convention (a fleet's ``frame``): states come in converted
+        #: to the model's ENU (:func:`state_in_model_frame`).
+        self.frame = frame
         # A fleet may name the type (live timing); else it is the sim's, by the model.
         self.exact_odometry = (conv.odometry_is_exact(model) if msg_type is None
                                else msg_type == 'nav_msgs/msg/Odometry')
@@ -110,7 +115,13 @@ class StateChannel:
         (rclpy's or rosbags'). The header's ``frame_id`` must be the world frame and, for
         Odometry with a ``child_frame_id`` given, the body frame must be the expected
         entity's. The stamp has ``sec`` and ``nanosec`` (:func:`conv.stamp_to_seconds`).
+        The state is in the model's ENU whatever the channel's ``frame``.
         """
+        state, stamp = self._to_world_state(msg, frame_id, child_frame_id)
+        return state_in_model_frame(self.model, state, self.frame), stamp
+
+    def _to_world_state(self, msg, frame_id: str, child_frame_id: str | None):
+        """(state (d,) as the world wrote it, stamp) of a message on this channel."""
         if isinstance(msg, conv.ConversionError):
             raise msg
         if isinstance(msg, (bytes, bytearray, memoryview)):
@@ -169,6 +180,15 @@ class StateChannel:
         if self.exact_odometry and child_frame_id is not None and child != child_frame_id:
             raise conv.ConversionError(f'Odometry.child_frame_id is {child!r}, expected '
                                        f'{child_frame_id!r}')
+
+
+def state_in_model_frame(model, state, frame: str):
+    """``state`` (d,) of a ``frame`` world (fleet ``frame``) in the model's ENU.
+
+    The one step every state intake takes after decoding (:func:`core.frames.states_to_enu`;
+    the identity for ``enu``).
+    """
+    return state if frame == frames.ENU else frames.states_to_enu(model, state, frame)
 
 
 class StateEncoder:
@@ -266,19 +286,62 @@ class CommandEncoder:
 
 
 class CommandPublisher:
-    """An agent's command topic, published as :class:`CommandEncoder` bytes."""
+    """An agent's command topic, of its ``command_type`` (default: the model's, as today).
 
-    def __init__(self, node, model, topic: str, qos_profile):
-        self.encoder = CommandEncoder(model)
-        self.publisher = node.create_publisher(self.encoder.msg_type, topic, qos_profile)
+    Today's types (``AccelStamped``, ``WrenchStamped``) go out as :class:`CommandEncoder`
+    bytes; any other through its adapter (:func:`command_adapters.adapter_for`: a
+    built-in or a user's entry point), which gets a :class:`command_adapters.Command`
+    with the state the agent's model predicts when the command acts. ``frame``: the
+    fleet's (``ned``: the input is converted out, :mod:`core.frames`).
+    ``adapter_for``'s AdapterError (a ValueError naming the type and the model) if the
+    type cannot carry the model's inputs.
+    """
 
-    def publish(self, u, t: float, frame_id: str) -> None:
-        """Publish input ``u`` stamped ``t`` s in ``frame_id``.
+    def __init__(self, node, model, topic: str, qos_profile, command_type: str = '',
+                 agent: str = '', frame: str = frames.ENU):
+        from ..command_adapters import adapter_for
+        self.model, self.agent, self.frame = model, agent, frame
+        self.command_type = command_types.normalize_type_name(
+            command_type or command_types.default_command_type(model))
+        self.adapter = adapter_for(self.command_type, model)
+        self.encoder = (CommandEncoder(model) if self.command_type in COMMAND_FIELDS
+                        else None)
+        #: Whether :meth:`publish` needs the predicted ``state``; look-ahead points wanted.
+        self.needs_state = getattr(self.adapter, 'needs_state', True)
+        self.preview_steps = int(getattr(self.adapter, 'preview_steps', 0))
+        self.publisher = node.create_publisher(self.adapter.message_type, topic, qos_profile)
 
-        :class:`conv.ConversionError` (:meth:`CommandEncoder.encode`) and nothing published
-        if no message can hold it.
+    def frame_id(self, world_frame: str) -> str:
+        """The header frame: the world's, or the agent's body (a wrench)."""
+        return world_frame if getattr(self.adapter, 'world_frame', True) \
+            else f'{self.agent}/base_link'
+
+    def publish(self, u, t: float, frame_id: str, state=None, preview=()) -> None:
+        """Publish input ``u`` (du,, ENU) stamped ``t`` s in ``frame_id``.
+
+        ``state`` (d,): the agent's predicted state at ``t`` (for adapters that use it);
+        ``preview``: look-ahead points (:attr:`command_adapters.Command.preview`).
+        :class:`conv.ConversionError` (:meth:`CommandEncoder.encode`, or an adapter's
+        ValueError) and nothing published if no message can hold it.
         """
-        self.publisher.publish(self.encoder.encode(u, t, frame_id))
+        if self.encoder is not None:
+            world = u if self.frame == frames.ENU else frames.inputs_from_enu(
+                self.model, u, self.frame)
+            self.publisher.publish(self.encoder.encode(world, t, frame_id))
+            return
+        from ..command_adapters import Command
+        for what, values in (('command', u), ('state', state)):
+            if values is not None and not np.all(np.isfinite(values)):
+                raise conv.ConversionError(f'{self.command_type}: {what} {values} is not '
+                                           'finite')
+        command = Command(stamp=t, agent=self.agent, frame_id=frame_id, model=self.model,
+                          state=state, input=np.asarray(u, dtype=float), frame=self.frame,
+                          preview=tuple(preview))
+        try:
+            msg = self.adapter.to_msg(command)
+        except (ValueError, TypeError, OverflowError) as err:
+            raise conv.ConversionError(f'{self.command_type}: {err}') from None
+        self.publisher.publish(msg)
 
 
 class StepBuffer:

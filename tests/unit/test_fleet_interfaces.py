@@ -53,7 +53,7 @@ def test_defaults_are_todays_interfaces():
     assert fleet.not_yet_wired() == []
 
 
-def test_new_fields_are_taken_and_flagged_as_not_yet_wired():
+def test_new_fields_are_taken_and_the_state_side_flagged_as_not_yet_wired():
     data = _fleet(model='vel', command_type='geometry_msgs/TwistStamped', state_type=POSE_STAMPED,
                   min_command_rate=2, measurement_noise={'position': 0.003},
                   state_publisher='/mocap/vrpn')
@@ -65,10 +65,9 @@ def test_new_fields_are_taken_and_flagged_as_not_yet_wired():
     assert cf1.measurement_noise == (0.003, DEFAULT_MEASUREMENT_NOISE['orientation'])
     assert cf1.process_noise == (0.5, 0.5, 0.5)        # 0.5 / ‖B[:, k]‖ with ‖B[:, k]‖ = 1
     assert fleet.frame == 'ned'
-    wired = ' '.join(fleet.not_yet_wired())
-    for field in ('frame', 'agents[cf1].state_type', 'agents[cf1].command_type',
-                  'agents[cf1].min_command_rate', 'agents[cf1].state_publisher'):
-        assert field in wired, wired
+    # The command side and the frame are run by the nodes; the state side not yet.
+    assert fleet.not_yet_wired() == [f'agents[cf1].state_type = {POSE_STAMPED!r}',
+                                     "agents[cf1].state_publisher = '/mocap/vrpn'"]
 
 
 def test_a_fleet_wide_state_publisher_is_each_members_default():
@@ -182,13 +181,16 @@ def test_bad_fleet_level_values_name_field_and_value():
 
 
 def test_the_example_fleets_of_the_docs_load():
-    """docs/VEHICLES.md's fleet files are valid fleets (and flagged as not yet wired)."""
+    """docs/VEHICLES.md's fleet files are valid fleets; the nodes run the full-state ones.
+
+    The mocap fleet (PoseStamped states) is flagged as not yet wired.
+    """
     text = (pathlib.Path(__file__).parents[2] / 'docs' / 'VEHICLES.md').read_text()
     blocks = re.findall(r'```yaml\n(.*?)```', text, re.DOTALL)
     assert len(blocks) == 3
-    for block in blocks:
-        fleet = fleet_from_dict(yaml.safe_load(block))
-        assert fleet.not_yet_wired(), fleet.name
+    fleets = [fleet_from_dict(yaml.safe_load(block)) for block in blocks]
+    assert {f.name: bool(f.not_yet_wired()) for f in fleets} == \
+        {'mocap_lab': True, 'setpoint_swarm': False, 'px4_world': False}
 
 
 def test_a_fleet_with_a_safety_radius_is_wired():
