@@ -1,0 +1,261 @@
+# Copyright 2026 dot_assign_ros developers
+# SPDX-License-Identifier: Apache-2.0
+
+"""Live timing on worlds of real vehicles' interfaces, written here (issue 23, command side).
+
+Each world (:class:`VehicleWorld`) is plain rclpy in the test process, like
+:class:`tests.graph.test_live.OdometryWorld`, but with the physics and the command message
+of a kind of vehicle (OdometryWorld's exact re-integration of a command record is the double
+integrator's under ``AccelStamped``; these take other commands):
+
+* ``velocity``: a velocity-controlled vehicle, p' = v, v' = (v_cmd − v)/τ, taking
+  ``TwistStamped`` (Gazebo's multicopter velocity controller, a mobile base); the fleet
+  describes it as a user model with velocity inputs;
+* ``setpoint``: a flight stack that tracks ``MultiDOFJointTrajectory`` full-state setpoints
+  with its own PD controller (MAVROS, rotors_simulator), point 0 extrapolated from its stamp;
+* ``accel``: a double integrator taking ``AccelStamped`` (today's), held from receipt.
+
+Each publishes full ``nav_msgs/Odometry`` states at 37 Hz, in ENU or (``frame: ned``) NED,
+and takes its commands in the same frame. ``assignment_node`` and ``controllers`` run as
+real processes. Checked: they plan once, on the optimal pairs (the oracle: every
+permutation's LQT cost from the initial states, in ENU), with the predicted cost of the ENU
+oracle whatever the world's frame, and land every agent on its target. And
+``min_command_rate``: a controller with no clock to tick on still streams its held command.
+"""
+
+from __future__ import annotations
+
+import itertools
+import threading
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from dot_assign_ros import msg_conversions as conv
+from dot_assign_ros.core import frames
+from dot_assign_ros.core.fleet import fleet_from_dict
+from dot_assign_ros.core.kinds import Mode
+from dot_assign_ros.core.models import get_model
+from dot_assign_ros.core.planning import Pricing
+from dot_assign_ros.ros import qos
+from geometry_msgs.msg import AccelStamped, TwistStamped
+from nav_msgs.msg import Odometry
+import numpy as np
+import pytest
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+import yaml
+
+from .test_live import _start, _stop, STATE_RATE
+from ..rosutil import Observer
+
+PERIOD = 0.02                       # control period (s)
+TAU = 0.1                           # s: the velocity vehicle's lag
+KP, KD = 25.0, 10.0                 # the setpoint world's own tracker (1/s², 1/s)
+DT = 0.001                          # s: the worlds' integration step
+LANDED = 0.05                       # m: an agent on its target
+
+#: The fleet's model of the velocity vehicle (a user model: exact for this world).
+VELOCITY_MODEL = {
+    'A': np.block([[np.zeros((3, 3)), np.eye(3)],
+                   [np.zeros((3, 3)), -np.eye(3) / TAU]]).tolist(),
+    'B': np.vstack([np.zeros((3, 3)), np.eye(3) / TAU]).tolist(),
+    'Q': np.diag([4.0] * 3 + [0.0] * 3).tolist(), 'R': np.eye(3).tolist(),
+    'state_names': ['x', 'y', 'z', 'vx', 'vy', 'vz'], 'input_names': ['vx', 'vy', 'vz'],
+    'input_kind': 'velocity'}
+GENTLE_DI = {'base': 'double_integrator', 'Q': np.diag([4.0] * 3 + [0.0] * 3).tolist()}
+COMMANDS = {'velocity': ('geometry_msgs/msg/TwistStamped', TwistStamped),
+            'setpoint': ('trajectory_msgs/msg/MultiDOFJointTrajectory', MultiDOFJointTrajectory),
+            'accel': ('geometry_msgs/msg/AccelStamped', AccelStamped)}
+AGENTS = {'cf1': [-2.0, 1.0, 0.5], 'cf2': [2.5, -1.5, 1.0], 'cf3': [0.5, 2.5, 1.5]}
+TARGETS = {'t1': [2.0, -2.0, 1.2], 't2': [1.0, 2.0, 0.8], 't3': [-2.5, 0.5, 1.0]}
+
+
+def _vec(v) -> np.ndarray:
+    return np.array([v.x, v.y, v.z])
+
+
+class VehicleWorld(Observer):
+    """Vehicles of one ``kind`` (see the module docstring) in ``frame`` (enu or ned).
+
+    ``agents``: name → initial position (3,), at rest; ``targets``: name → position, at
+    rest on their goals. Positions are given in ENU and kept in the world's own frame.
+    ``publish_states``: False for a world that only listens to commands.
+    """
+
+    def __init__(self, domain_id, kind, frame, agents, targets, publish_states=True):
+        super().__init__(domain_id, 'test_world')
+        node = self.node
+        self.kind, self.frame = kind, frame
+        to_world = frames.AXES if frame == frames.NED else np.eye(3)
+        self.p = {a: to_world @ np.array(p, dtype=float) for a, p in agents.items()}
+        self.v = {a: np.zeros(3) for a in agents}
+        self.targets = {t: to_world @ np.array(p, dtype=float) for t, p in targets.items()}
+        self.command = {a: None for a in agents}        # (receipt s, stamp s, message)
+        self.received = {a: [] for a in agents}          # (monotonic s, message)
+        self.lock = threading.Lock()
+        self.t_last = self.now()
+        self.pubs = {n: node.create_publisher(Odometry, f'/{n}/odom', 10)
+                     for n in [*agents, *targets]}
+        msg_type = COMMANDS[kind][1]
+        for a in agents:
+            node.create_subscription(msg_type, f'/{a}/cmd',
+                                     lambda m, a=a: self._on_command(a, m), 10)
+        self.subscribe(DiagnosticArray, '/plan', qos.PLANS)
+        if publish_states:
+            node.create_timer(1.0 / STATE_RATE, self._publish)
+
+    def now(self) -> float:
+        return self.node.get_clock().now().nanoseconds * 1e-9
+
+    def _on_command(self, agent, msg):
+        with self.lock:
+            t = self.now()
+            self._advance(t)
+            self.command[agent] = (t, conv.stamp_to_seconds(msg.header.stamp), msg)
+            self.received[agent].append((time.monotonic(), msg))
+
+    def _acceleration(self, agent, t) -> np.ndarray:
+        """The agent's acceleration at ``t`` under its newest command (world frame)."""
+        held = self.command[agent]
+        p, v = self.p[agent], self.v[agent]
+        if held is None:
+            return -v / TAU if self.kind == 'velocity' else np.zeros(3)
+        _, stamp, msg = held
+        if self.kind == 'velocity':
+            return (_vec(msg.twist.linear) - v) / TAU
+        if self.kind == 'accel':
+            return _vec(msg.accel.linear)
+        point = msg.points[0]
+        s = t - stamp                  # the setpoint extrapolated from its stamp
+        a_sp = _vec(point.accelerations[0].linear)
+        v_sp = _vec(point.velocities[0].linear) + a_sp * s
+        p_sp = _vec(point.transforms[0].translation) + _vec(point.velocities[0].linear) * s \
+            + 0.5 * a_sp * s * s
+        return a_sp + KP * (p_sp - p) + KD * (v_sp - v)
+
+    def _advance(self, t):
+        """Everything to world time ``t`` (semi-implicit Euler steps of DT)."""
+        while self.t_last < t:
+            h = min(DT, t - self.t_last)
+            for a in self.p:
+                self.v[a] = self.v[a] + h * self._acceleration(a, self.t_last)
+                self.p[a] = self.p[a] + h * self.v[a]
+            self.t_last += h
+
+    def _publish(self):
+        with self.lock:
+            t = self.now()
+            self._advance(t)
+            states = {**{a: np.concatenate([self.p[a], self.v[a]]) for a in self.p},
+                      **{n: np.concatenate([p, np.zeros(3)]) for n, p in self.targets.items()}}
+            msgs = [(n, conv.state_to_odometry(s, _POINT_MASS, t, 'map', f'{n}/base_link'))
+                    for n, s in states.items()]
+        for name, msg in msgs:
+            self.pubs[name].publish(msg)
+
+    def plans(self):
+        return [conv.msg_to_plan(m)[0] for m in list(self.messages.get('/plan', []))]
+
+    def separations(self, plan, agents, targets) -> dict:
+        with self.lock:
+            return {agents[i]: float(np.linalg.norm(self.p[agents[i]]
+                                                    - self.targets[targets[j]]))
+                    for i, j in plan.assignment.items()}
+
+
+#: How the worlds write their point-mass states as Odometry.
+_POINT_MASS = get_model('double_integrator')
+
+
+def _fleet(tmp_path, kind, frame, min_command_rate=0.0):
+    """The fleet file of a world of ``kind`` in ``frame`` (goals written in that frame)."""
+    model = 'velocity_drone' if kind == 'velocity' else 'gentle_di'
+    to_world = frames.AXES if frame == frames.NED else np.eye(3)
+    data = {'name': f'{kind}_{frame}', 'control_period': PERIOD, 'frame': frame,
+            'models': {'velocity_drone': VELOCITY_MODEL, 'gentle_di': GENTLE_DI},
+            'agents': [{'name': a, 'model': model, 'command_topic': f'{a}/cmd',
+                        'command_type': COMMANDS[kind][0],
+                        **({'min_command_rate': min_command_rate} if min_command_rate
+                           else {})} for a in AGENTS],
+            'targets': [{'name': t, 'model': model,
+                         'goal': [*(to_world @ np.array(p)).tolist(), 0.0, 0.0, 0.0]}
+                        for t, p in TARGETS.items()]}
+    path = tmp_path / 'fleet.yaml'
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def _oracle(tmp_path, kind):
+    """(assignment, cost): the optimal pairs from the initial states (ENU), by brute force."""
+    fleet = fleet_from_dict(yaml.safe_load(_fleet(tmp_path, kind, frames.ENU).read_text()))
+    pricing = Pricing(fleet.models, Mode.DIGITAL, PERIOD)
+    lqt = pricing.pair(fleet.agent_models[0], fleet.target_models[0])
+    x = np.array([[*p, 0.0, 0.0, 0.0] for p in AGENTS.values()])
+    goals = np.array([m.goal for m in fleet.targets])
+    cost = np.array([[lqt.pair_costs(x[i][None], goals[j][None], goals[j][None])[0]
+                      for j in range(len(goals))] for i in range(len(x))])
+    best = min(itertools.permutations(range(len(goals))),
+               key=lambda perm: sum(cost[i, j] for i, j in enumerate(perm)))
+    return dict(enumerate(best)), float(sum(cost[i, j] for i, j in enumerate(best)))
+
+
+@pytest.mark.parametrize('kind, frame', [('velocity', 'enu'), ('setpoint', 'enu'),
+                                         ('setpoint', 'ned'), ('accel', 'ned'),
+                                         ('velocity', 'ned')])
+def test_live_nodes_fly_vehicles_of_each_command_type(domain_id, tmp_path, kind, frame):
+    names, target_names = list(AGENTS), list(TARGETS)
+    assignment, optimum = _oracle(tmp_path, kind)
+    fleet = _fleet(tmp_path, kind, frame)
+    world = VehicleWorld(domain_id, kind, frame, AGENTS, TARGETS)
+    procs = _start(domain_id, tmp_path, fleet, names, '-p', 'agent_timeout:=30.0',
+                   '-p', 'state_timeout:=30.0')
+    try:
+        # Generous: at load 20 both processes took over 120 s to start (imports).
+        assert world.wait_for(lambda m: m.get('/plan'), 300), 'no plan'
+        plan = world.plans()[0]
+        landed = world.wait_for(
+            lambda m: max(world.separations(plan, names, target_names).values()) < LANDED,
+            120)
+        separations = world.separations(plan, names, target_names)
+        plans = world.plans()
+        received = {a: len(r) for a, r in world.received.items()}
+    finally:
+        outputs = _stop(procs)
+        world.close()
+    assert len(plans) == 1, [(p.plan_id, p.time) for p in plans]
+    assert plan.assignment == assignment, (plan.assignment, assignment)
+    # The agents held still until the plan: its predicted cost is the ENU oracle's, in
+    # either frame (the NED states were converted in exactly).
+    assert abs(plan.predicted_cost - optimum) <= 1e-6 * optimum, (plan.predicted_cost, optimum)
+    assert landed, separations
+    assert min(received.values()) > 50, received
+    print(f'{kind}/{frame}: plan cost {plan.predicted_cost:.6f} (oracle {optimum:.6f}); '
+          f'separations {separations}')
+    assert 'Traceback' not in ''.join(outputs.values()), outputs
+
+
+def test_min_command_rate_streams_the_held_command_without_ticks(domain_id, tmp_path):
+    """``min_command_rate``: with no tick to command, the held command still streams.
+
+    No /clock under use_sim_time, so no tick commands; yet each agent's held (safe)
+    command keeps coming.
+    """
+    names = list(AGENTS)
+    fleet = _fleet(tmp_path, 'velocity', frames.ENU, min_command_rate=5.0)
+    world = VehicleWorld(domain_id, 'velocity', frames.ENU, AGENTS, TARGETS,
+                         publish_states=False)
+    procs = _start(domain_id, tmp_path, fleet, names, sim_time=True)
+    try:
+        streamed = world.wait_for(
+            lambda m: min(len(r) for r in world.received.values()) >= 10, 300)
+        received = {a: [msg for _, msg in r] for a, r in world.received.items()}
+    finally:
+        outputs = _stop(procs)
+        world.close()
+    assert streamed, {a: len(r) for a, r in received.items()}
+    for agent, msgs in received.items():
+        # The held command is the safe one (zero velocity), stamped on the node's clock,
+        # which reads 0 without a /clock.
+        assert all(_vec(m.twist.linear).tolist() == [0.0, 0.0, 0.0] for m in msgs), agent
+        assert all(conv.stamp_to_seconds(m.header.stamp) == 0.0 for m in msgs), agent
+        assert all(m.header.frame_id == 'map' for m in msgs), agent
+    assert 'Traceback' not in ''.join(outputs.values()), outputs
