@@ -218,6 +218,8 @@ def test_live_nodes_fly_vehicles_of_each_command_type(domain_id, tmp_path, kind,
         separations = world.separations(plan, names, target_names)
         plans = world.plans()
         received = {a: len(r) for a, r in world.received.items()}
+        with world.lock:
+            newest = {a: r[-1][1] for a, r in world.received.items()}
     finally:
         outputs = _stop(procs)
         world.close()
@@ -228,6 +230,14 @@ def test_live_nodes_fly_vehicles_of_each_command_type(domain_id, tmp_path, kind,
     assert abs(plan.predicted_cost - optimum) <= 1e-6 * optimum, (plan.predicted_cost, optimum)
     assert landed, separations
     assert min(received.values()) > 50, received
+    if kind == 'setpoint':
+        # While the policy flies: point 0 when the command acts, then 5 look-ahead points
+        # of the closed loop, a control period apart.
+        for agent, msg in newest.items():
+            assert msg.joint_names == [agent], msg.joint_names
+            after = [p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec
+                     for p in msg.points]
+            assert np.allclose(after, PERIOD * np.arange(6), atol=1e-9), (agent, after)
     print(f'{kind}/{frame}: plan cost {plan.predicted_cost:.6f} (oracle {optimum:.6f}); '
           f'separations {separations}')
     assert 'Traceback' not in ''.join(outputs.values()), outputs
