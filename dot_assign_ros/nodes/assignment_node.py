@@ -36,7 +36,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from .. import msg_conversions as conv
-from ..command_adapters import adapter_for
+from ..command_adapters import adapter_for, AdapterError
 from ..core import command_types
 from ..core.kinds import Mode, PlanBackend, Policy, Timing
 from ..core.live import CommandHistory, NewestStates, propagate_agent, propagate_target
@@ -318,8 +318,11 @@ class AssignmentNode(Node):
                 if kind == 'agent':
                     # The command type the controller sends (command_adapters): its
                     # from_msg gives the input the agent's state is carried under.
-                    adapter = adapter_for(member.command_type
-                                          or command_types.default_command_type(model), model)
+                    try:
+                        adapter = adapter_for(member.command_type or
+                                              command_types.default_command_type(model), model)
+                    except AdapterError as err:
+                        raise ValueError(f'agents[{member.name}].command_type: {err}') from None
                     self.create_subscription(
                         adapter.message_type, resolve_topic(member.command_topic, namespace),
                         lambda m, i=k, n=member.name, mod=model, a=adapter:

@@ -42,6 +42,7 @@ from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 
 from .. import msg_conversions as conv
+from ..command_adapters import AdapterError
 from ..core.fleet import FleetError
 from ..core.kinds import Executor, Mode, Timing, values
 from ..core.live import (closed_loop_preview, Exponentials, LiveController, NewestStates,
@@ -337,10 +338,14 @@ class ControllerNode(Node):
         self.safe_commands: dict = {}          # reason → count
         # The member's command type (AdapterError, a ValueError, if it cannot carry the
         # model's inputs: a user adapter's check; the built-ins are refused at load).
-        self.cmd_pub = CommandPublisher(
-            self, self.model, resolve_topic(self.member.command_topic, self.graph_namespace),
-            topics.CMD.profile, command_type=self.member.command_type, agent=self.name,
-            frame=fleet.frame)
+        try:
+            self.cmd_pub = CommandPublisher(
+                self, self.model, resolve_topic(self.member.command_topic,
+                                                self.graph_namespace),
+                topics.CMD.profile, command_type=self.member.command_type, agent=self.name,
+                frame=fleet.frame)
+        except AdapterError as err:
+            raise ValueError(f'agents[{self.name}].command_type: {err}') from None
         self.held = None                       # (u, wall s) of the newest command sent
         self.commands_repeated = 0
         if self.member.min_command_rate > 0:

@@ -13,7 +13,10 @@ integrator's under ``AccelStamped``; these take other commands):
   describes it as a user model with velocity inputs;
 * ``setpoint``: a flight stack that tracks ``MultiDOFJointTrajectory`` full-state setpoints
   with its own PD controller (MAVROS, rotors_simulator), point 0 extrapolated from its stamp;
-* ``accel``: a double integrator taking ``AccelStamped`` (today's), held from receipt.
+* ``accel``: a double integrator taking ``AccelStamped`` (today's), held from receipt;
+* ``user``: a tracker of position and velocity setpoints in a user's message (here a
+  ``nav_msgs/Odometry``, as Crazyswarm2's ``FullState``), mapped by a user adapter that a
+  real distribution registers through its entry point, found by the nodes' processes.
 
 Each publishes full ``nav_msgs/Odometry`` states at 37 Hz, in ENU or (``frame: ned``) NED,
 and takes its commands in the same frame. ``assignment_node`` and ``controllers`` run as
@@ -26,12 +29,16 @@ oracle whatever the world's frame, and land every agent on its target. And
 from __future__ import annotations
 
 import itertools
+import os
+import subprocess
+import sys
+import textwrap
 import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from dot_assign_ros import msg_conversions as conv
-from dot_assign_ros.core import frames
+from dot_assign_ros.core import command_types, frames
 from dot_assign_ros.core.fleet import fleet_from_dict
 from dot_assign_ros.core.kinds import Mode
 from dot_assign_ros.core.models import get_model
@@ -64,7 +71,8 @@ VELOCITY_MODEL = {
 GENTLE_DI = {'base': 'double_integrator', 'Q': np.diag([4.0] * 3 + [0.0] * 3).tolist()}
 COMMANDS = {'velocity': ('geometry_msgs/msg/TwistStamped', TwistStamped),
             'setpoint': ('trajectory_msgs/msg/MultiDOFJointTrajectory', MultiDOFJointTrajectory),
-            'accel': ('geometry_msgs/msg/AccelStamped', AccelStamped)}
+            'accel': ('geometry_msgs/msg/AccelStamped', AccelStamped),
+            'user': ('lab_msgs/msg/FullState', Odometry)}
 AGENTS = {'cf1': [-2.0, 1.0, 0.5], 'cf2': [2.5, -1.5, 1.0], 'cf3': [0.5, 2.5, 1.5]}
 TARGETS = {'t1': [2.0, -2.0, 1.2], 't2': [1.0, 2.0, 0.8], 't3': [-2.5, 0.5, 1.0]}
 
@@ -124,6 +132,10 @@ class VehicleWorld(Observer):
             return (_vec(msg.twist.linear) - v) / TAU
         if self.kind == 'accel':
             return _vec(msg.accel.linear)
+        if self.kind == 'user':            # position and velocity, from the stamp on
+            v_sp = _vec(msg.twist.twist.linear)
+            p_sp = _vec(msg.pose.pose.position) + v_sp * (t - stamp)
+            return KP * (p_sp - p) + KD * (v_sp - v)
         point = msg.points[0]
         s = t - stamp                  # the setpoint extrapolated from its stamp
         a_sp = _vec(point.accelerations[0].linear)
@@ -198,10 +210,57 @@ def _oracle(tmp_path, kind):
     return dict(enumerate(best)), float(sum(cost[i, j] for i, j in enumerate(best)))
 
 
+#: A user's package: its adapter of the command type ``lab_msgs/msg/FullState``.
+ADAPTER_MODULE = """
+from builtin_interfaces.msg import Time
+from nav_msgs.msg import Odometry
+
+
+class FullStateSetpoint:
+    '''The predicted position and velocity when the command acts, as an Odometry.'''
+
+    message_type = Odometry
+
+    def check(self, model):
+        if model.state_dim > 6:
+            raise ValueError(f'takes point masses, not {model.state_dim} states')
+
+    def to_msg(self, command):
+        position, velocity, _ = command.setpoint()       # in the fleet's frame
+        msg = Odometry()
+        sec, nanosec = divmod(round(command.stamp * 1e9), 10 ** 9)
+        msg.header.stamp = Time(sec=int(sec), nanosec=int(nanosec))
+        msg.header.frame_id, msg.child_frame_id = command.frame_id, command.agent
+        p, v = msg.pose.pose.position, msg.twist.twist.linear
+        p.x, p.y, p.z = position.tolist()
+        v.x, v.y, v.z = velocity.tolist()
+        return msg
+"""
+
+
+@pytest.fixture
+def user_adapter(tmp_path, monkeypatch):
+    """A real distribution registering the adapter, on this and the nodes' paths."""
+    site = tmp_path / 'site'
+    info = site / 'lab_adapters-0.1.dist-info'
+    info.mkdir(parents=True)
+    (site / 'lab_adapters.py').write_text(ADAPTER_MODULE)
+    (info / 'METADATA').write_text('Metadata-Version: 2.1\nName: lab-adapters\nVersion: 0.1\n')
+    (info / 'entry_points.txt').write_text(textwrap.dedent(f"""
+        [{command_types.ENTRY_POINT_GROUP}]
+        lab_msgs/msg/FullState = lab_adapters:FullStateSetpoint
+        """))
+    monkeypatch.syspath_prepend(str(site))
+    monkeypatch.setenv('PYTHONPATH', os.pathsep.join(
+        [str(site), *filter(None, [os.environ.get('PYTHONPATH')])]))
+    return 'lab_msgs/msg/FullState'
+
+
 @pytest.mark.parametrize('kind, frame', [('velocity', 'enu'), ('setpoint', 'enu'),
                                          ('setpoint', 'ned'), ('accel', 'ned'),
-                                         ('velocity', 'ned')])
-def test_live_nodes_fly_vehicles_of_each_command_type(domain_id, tmp_path, kind, frame):
+                                         ('velocity', 'ned'), ('user', 'enu')])
+def test_live_nodes_fly_vehicles_of_each_command_type(domain_id, tmp_path, user_adapter, kind,
+                                                      frame):
     names, target_names = list(AGENTS), list(TARGETS)
     assignment, optimum = _oracle(tmp_path, kind)
     fleet = _fleet(tmp_path, kind, frame)
@@ -269,3 +328,23 @@ def test_min_command_rate_streams_the_held_command_without_ticks(domain_id, tmp_
         assert all(conv.stamp_to_seconds(m.header.stamp) == 0.0 for m in msgs), agent
         assert all(m.header.frame_id == 'map' for m in msgs), agent
     assert 'Traceback' not in ''.join(outputs.values()), outputs
+
+
+def test_a_user_adapter_that_refuses_the_model_exits_2(domain_id, tmp_path, monkeypatch,
+                                                       user_adapter):
+    """A user type is checked by its adapter when a node builds it: exit 2 naming both."""
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(domain_id))
+    path = tmp_path / 'fleet.yaml'
+    path.write_text(yaml.safe_dump(
+        {'name': 'lab', 'control_period': 0.01,
+         'agents': [{'name': 'cf1', 'model': 'quadcopter', 'command_type': user_adapter}],
+         'targets': [{'name': 't1', 'model': 'quadcopter', 'goal': [0.0] * 12}]}))
+    for node in ('controller_node', 'assignment_node'):
+        proc = subprocess.run([sys.executable, '-m', f'dot_assign_ros.nodes.{node}',
+                               '--ros-args', '-r', '__ns:=/cf1', '-p', f'fleet:={path}',
+                               '-p', 'timing:=live'], capture_output=True, text=True,
+                              timeout=120, stdin=subprocess.DEVNULL)
+        assert proc.returncode == 2, (node, proc.returncode, proc.stderr)
+        assert (f"{node}: agents[cf1].command_type: command_type '{user_adapter}' cannot "
+                "carry the inputs of model 'quadcopter': takes point masses, not 12 "
+                'states') in proc.stderr, proc.stderr
