@@ -13,6 +13,7 @@ import math
 
 from dot_assign_ros import msg_conversions as conv
 from dot_assign_ros.bag_io import typestore
+from dot_assign_ros.core import frames
 from dot_assign_ros.core.models import get_model, model_from_dict
 from dot_assign_ros.msg_conversions import ConversionError
 from dot_assign_ros.ros.channels import CommandEncoder, StateChannel, StateEncoder
@@ -202,3 +203,20 @@ def test_bad_commands_raise_conversion_error_naming_the_value():
         encoder.encode([0.0, 0.0, 0.0], math.nan, 'map')
     with pytest.raises(ConversionError, match='frame_id'):
         encoder.encode([0.0, 0.0, 0.0], 1.0, 'ma\x00p')
+
+
+@pytest.mark.parametrize('model_name', ['double_integrator', 'quadcopter'])
+def test_a_ned_channel_gives_the_models_enu_state(model_name):
+    """``frame: ned``: a state written NED comes out of to_state in ENU, bytes or message."""
+    model = get_model(model_name)
+    rng = np.random.default_rng(3)
+    x_enu = rng.normal(size=model.state_dim) * 0.3
+    x_ned = frames.states_from_enu(model, x_enu, frames.NED)
+    enu, ned = StateChannel(model), StateChannel(model, frame=frames.NED)
+    msg = enu.to_msg(x_ned, 1.5, 'map', 'a/base_link')
+    for received in (msg, serialize_message(msg)):
+        state, stamp = ned.to_state(received, 'map')
+        assert np.allclose(state, x_enu, rtol=0, atol=1e-12), (state, x_enu)
+        assert conv.stamp_to_seconds(stamp) == 1.5
+        # The same bytes on an ENU channel are the world's numbers, unconverted.
+        assert np.allclose(enu.to_state(received, 'map')[0], x_ned, rtol=0, atol=1e-12)
