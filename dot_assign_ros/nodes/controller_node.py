@@ -346,7 +346,7 @@ class ControllerNode(Node):
                 frame=fleet.frame)
         except AdapterError as err:
             raise ValueError(f'agents[{self.name}].command_type: {err}') from None
-        self.held = None                       # (u, wall s) of the newest command sent
+        self.held = None                       # (publish arguments, wall s) of the newest
         self.commands_repeated = 0
         if self.member.min_command_rate > 0:
             # A steady timer: it runs when no tick does (no /clock yet, a control period
@@ -400,14 +400,16 @@ class ControllerNode(Node):
             return
         preview = () if flown is None or not self.cmd_pub.preview_steps else \
             closed_loop_preview(*flown, self.cmd_pub.preview_steps, self.policy.exponentials)
+        sent = (u, t, self._command_frame(), state, preview)
         try:
-            self.cmd_pub.publish(u, t, self._command_frame(), state, preview)
+            self.cmd_pub.publish(*sent)
         except conv.ConversionError as err:
             self.drops.drop('unsendable_command', f't = {t:.6f} s: {err}')
             u = self.model.safe_input()
-            self.cmd_pub.publish(u, t, self._command_frame(), state)
+            sent = (u, t, self._command_frame(), state, ())
+            self.cmd_pub.publish(*sent)
         self.policy.sent(t, u)
-        self.held = (u, time.monotonic())
+        self.held = (sent, time.monotonic())
         self.commands_sent += 1
         self.last_step = int(t / self.period)
 
@@ -423,25 +425,30 @@ class ControllerNode(Node):
         return self.policy.carried(t, None, own, None, None)[0]
 
     def _keep_rate(self):
-        """``min_command_rate``: repeat the held command if none went out within 1/rate.
+        """``min_command_rate``: send the held command again if none went out within 1/rate.
 
-        Restamped now (the node's clock; 0 before a ``/clock``) and, for a type that uses
-        it, with the state predicted then; the held input itself is unchanged.
+        The newest command as it was sent (its stamp, predicted state and look-ahead, so a
+        world extrapolating a setpoint from its stamp gets the same trajectory, and a
+        catch-up tick is never older than a repeat); before the first tick, the safe
+        command stamped on the tick grid at or before now (0 before a ``/clock``).
         """
         wall = time.monotonic()
         if self.held is not None and wall - self.held[1] < 1.0 / self.member.min_command_rate:
             return
-        u = self.model.safe_input() if self.held is None else self.held[0]
-        t = max(0.0, self._now())
-        state = self._predicted(t)
-        if state is None and self.cmd_pub.needs_state:
-            return
+        if self.held is not None:
+            sent = self.held[0]
+        else:
+            t = math.floor(max(0.0, self._now()) / self.period) * self.period
+            state = self._predicted(t)
+            if state is None and self.cmd_pub.needs_state:
+                return
+            sent = (self.model.safe_input(), t, self._command_frame(), state, ())
         try:
-            self.cmd_pub.publish(u, t, self._command_frame(), state)
+            self.cmd_pub.publish(*sent)
         except conv.ConversionError as err:
-            self.drops.drop('unsendable_command', f'repeat at t = {t:.6f} s: {err}')
+            self.drops.drop('unsendable_command', f'repeat at t = {sent[1]:.6f} s: {err}')
             return
-        self.held = (u, wall)
+        self.held = (sent, wall)
         self.commands_repeated += 1
 
     def _live_command(self, t: float):

@@ -178,11 +178,12 @@ class VehicleWorld(Observer):
 _POINT_MASS = get_model('double_integrator')
 
 
-def _fleet(tmp_path, kind, frame, min_command_rate=0.0):
+def _fleet(tmp_path, kind, frame, min_command_rate=0.0, period=PERIOD):
     """The fleet file of a world of ``kind`` in ``frame`` (goals written in that frame)."""
     model = 'velocity_drone' if kind == 'velocity' else 'gentle_di'
     to_world = frames.AXES if frame == frames.NED else np.eye(3)
-    data = {'name': f'{kind}_{frame}', 'control_period': PERIOD, 'frame': frame,
+    data = {'name': f'{kind}_{frame}', 'control_period': period, 'frame': frame,
+            **({'replan_period': period} if period > 0.1 else {}),
             'models': {'velocity_drone': VELOCITY_MODEL, 'gentle_di': GENTLE_DI},
             'agents': [{'name': a, 'model': model, 'command_topic': f'{a}/cmd',
                         'command_type': COMMANDS[kind][0],
@@ -348,3 +349,29 @@ def test_a_user_adapter_that_refuses_the_model_exits_2(domain_id, tmp_path, monk
         assert (f"{node}: agents[cf1].command_type: command_type '{user_adapter}' cannot "
                 "carry the inputs of model 'quadcopter': takes point masses, not 12 "
                 'states') in proc.stderr, proc.stderr
+
+
+def test_min_command_rate_fills_a_control_period_longer_than_its_interval(domain_id, tmp_path):
+    """A 1 s control period and ``min_command_rate`` 10 Hz: repeats between the ticks.
+
+    Each repeat is the held command as sent (its tick's stamp), so the world hears many
+    messages per tick stamp, every stamp a tick (a multiple of the period).
+    """
+    names = list(AGENTS)
+    fleet = _fleet(tmp_path, 'velocity', frames.ENU, min_command_rate=10.0, period=1.0)
+    world = VehicleWorld(domain_id, 'velocity', frames.ENU, AGENTS, TARGETS)
+    procs = _start(domain_id, tmp_path, fleet, names)
+    try:
+        streamed = world.wait_for(
+            lambda m: min(len(r) for r in world.received.values()) >= 40, 300)
+        received = {a: [msg for _, msg in r] for a, r in world.received.items()}
+    finally:
+        outputs = _stop(procs)
+        world.close()
+    assert streamed, {a: len(r) for a, r in received.items()}
+    for agent, msgs in received.items():
+        stamps = [conv.stamp_to_seconds(m.header.stamp) for m in msgs]
+        assert np.allclose(stamps, np.round(stamps), rtol=0, atol=1e-6), (agent, stamps)
+        # ≥ 40 messages over at most 40 ticks: repeats came (at 10 Hz, about 10 a tick).
+        assert len(set(stamps)) < len(stamps) / 2, (agent, stamps)
+    assert 'Traceback' not in ''.join(outputs.values()), outputs
