@@ -18,7 +18,10 @@ and the commands' stamps are on the timer's schedule, exactly a period apart) ta
 newest own and target states, carries both exactly to the time its
 command will act, the tick + ``command_delay`` (:class:`core.live.LiveController`: the
 agent under the commands it sent, the target under its regulator), and publishes the
-digital LQT command on the fleet's command topic.
+digital LQT command on the fleet's command topic, as the member's ``command_type``
+(:class:`ros.channels.CommandPublisher`: today's types, ``TwistStamped``, full-state
+setpoints, a user's adapter) in the fleet's ``frame``; with ``min_command_rate`` a steady
+timer sends the held command again whenever no tick sent one within 1/rate.
 An own or target state older than ``state_timeout`` gives the model's safe command
 (:meth:`LinearModel.safe_input`) and a diagnostic, never a stale action.
 
