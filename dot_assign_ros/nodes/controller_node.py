@@ -124,7 +124,7 @@ class ControllerNode(Node):
         self.commands_sent = 0
 
         self.cmd_pub = CommandPublisher(self, self.model, self._topic(topics.CMD, agent=self.name),
-                                        topics.CMD.profile)
+                                        topics.CMD.profile, agent=self.name)
         self.channel.subscribe(self, self._topic(self.channel.topic, entity=self.name),
                                self._on_own, qos.STATE_IN)
         # Only the assignment node may assign this agent (see sim_node's PublisherGate).
