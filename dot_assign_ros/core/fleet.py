@@ -167,25 +167,6 @@ class Fleet:
     def step_of(self, time: float) -> int:
         return int(round(time / self.control_period))
 
-    def not_yet_wired(self) -> list:
-        """The fields (``'agents[cf1].command_type = ...'``) the nodes cannot run yet.
-
-        The fleet accepts them (docs/VEHICLES.md); the nodes take today's command types,
-        full states (Odometry, JointState) or poses (PoseStamped, estimated), a named
-        state publisher, the ``enu`` frame and no minimum rate, and refuse the rest at
-        start rather than misread it.
-        """
-        found = [] if self.frame == 'enu' else [f'frame = {self.frame!r}']
-        for kind, members in (('agents', self.agents), ('targets', self.targets)):
-            for m in members:
-                where = f'{kind}[{m.name}]'
-                if m.command_type and m.command_type != command_types.default_command_type(
-                        self.models[m.model]):
-                    found.append(f'{where}.command_type = {m.command_type!r}')
-                if m.min_command_rate:
-                    found.append(f'{where}.min_command_rate = {m.min_command_rate!r}')
-        return found
-
 
 def fleet_of(scenario) -> Fleet:
     """The fleet a scenario implies.

@@ -119,12 +119,7 @@ def fleet_of_values(values: dict):
     path = values['fleet']
     scenario = scenario_of(values)
     if path:
-        fleet = load_fleet(path)
-        unwired = fleet.not_yet_wired()
-        if unwired:
-            raise ValueError(f'fleet {path}: the nodes do not run {", ".join(unwired)} yet '
-                             '(docs/VEHICLES.md)')
-        return fleet
+        return load_fleet(path)
     if scenario is None:
         raise ValueError('parameters fleet and scenario are both empty: name one')
     return fleet_of(scenario)

@@ -50,10 +50,9 @@ def test_defaults_are_todays_interfaces():
     assert [a.min_command_rate for a in fleet.agents] == [0.0, 0.0]
     assert fleet.frame == 'enu' and fleet.agents[0].state_publisher == ''
     assert fleet.agents[0].measurement_noise is None     # not estimated
-    assert fleet.not_yet_wired() == []
 
 
-def test_new_fields_are_taken_and_flagged_as_not_yet_wired():
+def test_new_fields_are_taken():
     data = _fleet(model='vel', command_type='geometry_msgs/TwistStamped', state_type=POSE_STAMPED,
                   min_command_rate=2, measurement_noise={'position': 0.003},
                   state_publisher='/mocap/vrpn')
@@ -65,19 +64,6 @@ def test_new_fields_are_taken_and_flagged_as_not_yet_wired():
     assert cf1.measurement_noise == (0.003, DEFAULT_MEASUREMENT_NOISE['orientation'])
     assert cf1.process_noise == (0.5, 0.5, 0.5)        # 0.5 / ‖B[:, k]‖ with ‖B[:, k]‖ = 1
     assert fleet.frame == 'ned'
-    wired = ' '.join(fleet.not_yet_wired())
-    for field in ('frame', 'agents[cf1].command_type', 'agents[cf1].min_command_rate'):
-        assert field in wired, wired
-    # The state side runs (tests/graph/test_live_poses.py): poses, one named publisher.
-    for field in ('state_type', 'state_publisher'):
-        assert field not in wired, wired
-
-
-def test_pose_only_states_and_a_named_publisher_are_wired():
-    fleet = fleet_from_dict(_fleet(state_type=POSE_STAMPED, state_publisher='/mocap/vrpn',
-                                   measurement_noise={'position': 0.003}))
-    assert fleet.agents[0].state_type == POSE_STAMPED
-    assert fleet.not_yet_wired() == []
 
 
 def test_a_fleet_wide_state_publisher_is_each_members_default():
@@ -191,17 +177,15 @@ def test_bad_fleet_level_values_name_field_and_value():
 
 
 def test_the_example_fleets_of_the_docs_load():
-    """docs/VEHICLES.md's fleet files are valid fleets (and flagged as not yet wired)."""
+    """docs/VEHICLES.md's fleet files are valid fleets (tests/graph/ flies their kinds)."""
     text = (pathlib.Path(__file__).parents[2] / 'docs' / 'VEHICLES.md').read_text()
     blocks = re.findall(r'```yaml\n(.*?)```', text, re.DOTALL)
     assert len(blocks) == 3
-    for block in blocks:
-        fleet = fleet_from_dict(yaml.safe_load(block))
-        assert fleet.not_yet_wired(), fleet.name
+    fleets = [fleet_from_dict(yaml.safe_load(block)) for block in blocks]
+    assert [f.name for f in fleets] == ['mocap_lab', 'setpoint_swarm', 'px4_world']
 
 
-def test_a_fleet_with_a_safety_radius_is_wired():
+def test_a_fleet_with_a_safety_radius_is_taken():
     """The controllers filter with the fleet's radius (tests/graph/test_safety_graph.py)."""
     fleet = fleet_from_dict({**_fleet(), 'safety_radius': 0.3})
     assert fleet.safety_radius == 0.3
-    assert fleet.not_yet_wired() == []
