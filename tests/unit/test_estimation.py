@@ -311,3 +311,18 @@ def test_pose_channel_reads_the_bytes_as_the_message():
     msg.pose.position.y = math.nan
     with pytest.raises(conv.ConversionError, match='PoseStamped.pose.position.y is nan'):
         channel.to_pose(serialize_message(msg), 'map')
+
+
+def test_a_ned_pose_of_a_point_mass_reads_in_enu_and_attitudes_are_refused():
+    from dot_assign_ros.ros.channels import PoseChannel
+    from rclpy.serialization import serialize_message
+    channel = PoseChannel(get_model('double_integrator'), 'ned')
+    msg = PoseStamped()
+    msg.header.frame_id, msg.header.stamp = 'map', conv.to_stamp(1.0)
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = 1.0, -2.0, 3.0
+    msg.pose.orientation.w = 1.0
+    z, _ = channel.to_pose(serialize_message(msg), 'map')
+    assert np.array_equal(z, [-2.0, 1.0, -3.0])             # north, east, down → east, north, up
+    with pytest.raises(ValueError, match="PoseStamped states of model 'quadcopter' in a 'ned' "
+                                         'fleet'):
+        PoseChannel(get_model('quadcopter'), 'ned')
