@@ -16,9 +16,9 @@ TWIST = 'geometry_msgs/msg/TwistStamped'
 
 @pytest.mark.parametrize('agent, names', [
     ({'command_topic': 'cf2/odom'}, ['agents[cf1].command_topic', 'agents[cf2].state_topic']),
-    # Still to be wired (the state side of issue 23).
-    ({'state_publisher': '/mocap'}, ["agents[cf1].state_publisher = '/mocap'", 'not run',
-                                     'yet']),
+    # Poses of a model with attitudes in a NED fleet: no conversion for the orientation.
+    ({'model': 'quadcopter', 'state_type': 'geometry_msgs/msg/PoseStamped', 'frame': 'ned'},
+     ["PoseStamped states of model 'quadcopter' in a 'ned' fleet"]),
     # An unknown command type, and one that cannot carry the model's inputs: both named.
     ({'command_type': 'foo_msgs/msg/Nope'},
      ["agents[0].command_type = 'foo_msgs/msg/Nope' is neither a built-in", TWIST,
@@ -31,7 +31,12 @@ TWIST = 'geometry_msgs/msg/TwistStamped'
 def test_the_nodes_exit_2_on_such_a_fleet(tmp_path, domain_id, monkeypatch, agent, names, node):
     """The clash of the issue killed the node with RCLError (exit 1); now exit 2, both named."""
     path = tmp_path / 'fleet.yaml'
-    path.write_text(yaml.safe_dump(_fleet(**agent)))
+    agent = dict(agent)
+    frame = agent.pop('frame', None)                   # a fleet field
+    fleet = _fleet(**agent)
+    if frame:
+        fleet['frame'] = frame
+    path.write_text(yaml.safe_dump(fleet))
     monkeypatch.setenv('ROS_DOMAIN_ID', str(domain_id))
     proc = subprocess.run([sys.executable, '-m', f'dot_assign_ros.nodes.{node}',
                            '--ros-args', '-r', '__ns:=/cf1', '-p', f'fleet:={path}',
