@@ -14,6 +14,7 @@ from __future__ import annotations
 import threading
 
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from . import topics
 from .background_node import BackgroundNode
@@ -23,11 +24,15 @@ __all__ = ['RunListener', 'READY_NAME']
 
 READY_NAME = 'runner'
 
+_REPORTS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                      reliability=ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.VOLATILE)
+
 
 class RunListener(BackgroundNode):
     """A node in the graph's namespace on ``domain_id``, spun in a background thread."""
 
-    def __init__(self, domain_id: int, namespace: str = ''):
+    def __init__(self, domain_id: int, namespace: str = '', filter_counts: bool = False):
         super().__init__(domain_id, 'dot_assign_run', namespace=namespace)
         self.summary = None               # core.run.RunSummary once it came
         self.summary_event = threading.Event()
@@ -43,8 +48,12 @@ class RunListener(BackgroundNode):
                for topic, callback in ((topics.SUMMARY, self._on_summary),
                                        (topics.PLAN, self._on_plan),
                                        (topics.EVENTS, self._on_event))]
-        self.node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS.name,
-                                      self._on_diagnostics, topics.DIAGNOSTICS.profile)
+        if filter_counts:
+            # Only for a run whose controllers filter (the counts are theirs alone); best
+            # effort: the reports repeat every second, and a reader that never answers a
+            # writer keeps no tie to a process that dies.
+            self.node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS.name,
+                                          self._on_diagnostics, _REPORTS)
         # The sim (``wait_for: [runner]``) steps once the summary, event and plan topics
         # match: then nothing the run publishes is published before we listen. Not
         # /diagnostics: the filter counts come once a second, long after the start.

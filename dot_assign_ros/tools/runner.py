@@ -502,9 +502,10 @@ class GraphRun:
         if self.network is not None:
             with self.network.entered(self._sim_host()), \
                     _environment(self.supervisor.env):
-                self._listener = RunListener(self.domain_id, self.namespace)
+                self._listener = RunListener(self.domain_id, self.namespace,
+                                             self._filtering())
         else:
-            self._listener = RunListener(self.domain_id, self.namespace)
+            self._listener = RunListener(self.domain_id, self.namespace, self._filtering())
         self._listener_locks = _fastdds_shm.owned_lock_files(os.getpid()) - held
         unknown = self.deferred - set(self.supervisor.commands)
         if unknown:

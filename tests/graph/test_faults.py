@@ -236,7 +236,11 @@ def test_bad_message_is_dropped_counted_and_changes_nothing(domain_id, bad):
         observer.subscribe(Clock, '/clock', qos.CLOCK)
         observer.subscribe(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
         publisher = observer.publisher(bad.msg_type, bad.topic, bad.qos)
-        run = GraphRun(scenario, bad.policy, domain_id=domain_id, real_time=True)
+        # The sim's first step waits until the observer hears /clock and /diagnostics: a
+        # fresh machine once took the whole 1 s run to match them (no clock heard).
+        observer.report_ready('observer')
+        run = GraphRun(scenario, bad.policy, domain_id=domain_id, real_time=True,
+                       ready_names=['observer'])
         run.start()
         try:
             assert observer.wait_for(lambda m: _clock(m) >= 0.2, 90.0), _logs(run)
