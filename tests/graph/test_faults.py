@@ -480,7 +480,11 @@ def test_events_replan_once_each_and_nothing_else_does(domain_id):
     observer = Observer(domain_id)
     try:
         observer.subscribe(DiagnosticArray, '/plan', qos.PLANS)
-        run = GraphRun(scenario, 'dyn', domain_id=domain_id)
+        # The sim's first step waits until the observer hears /plan: a lockstep run of
+        # 0.5 s sim time can end (and its plans go with the stopped nodes) before an
+        # observer that started with it has matched them.
+        observer.report_ready('observer')
+        run = GraphRun(scenario, 'dyn', domain_id=domain_id, ready_names=['observer'])
         result = run.run(timeout=120)
         assert observer.wait_for(lambda m: len(m['/plan']) >= 3, 10.0)
         plans = [conv.msg_to_plan(m)[0] for m in observer.messages['/plan']]
