@@ -35,7 +35,7 @@ from .core.sim_timing import parameter_change_problem, StartBarrier
 from .nodes.sim_live import LiveTiming
 from .nodes.sim_lockstep import LockstepTiming
 from .nodes.sim_outputs import SimOutputs
-from .ros import parameter_schema, topics
+from .ros import parameter_schema, qos, topics
 from .ros.channels import decode_command, StateChannel
 from .ros.diagnostics import diagnostics_msg, DropCounter
 from .ros.executors import STALL_LOOKS
@@ -83,7 +83,7 @@ class SimNode(Node):
             subscribe_attributed(self, conv.command_message_type(sc.models[sc.agent_models[i]]),
                                  topics.CMD.relative(agent=name),
                                  lambda msg, gid, i=i: self._on_command(i, msg, gid),
-                                 topics.CMD.profile)
+                                 qos.COMMAND_IN)
             self.command_intakes.append(GatedIntake(PublisherGate(
                 self, topics.CMD.resolve(namespace, agent=name),
                 f'{namespace}/{name}/controller'), self.drops))

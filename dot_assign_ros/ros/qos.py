@@ -35,13 +35,22 @@
   late subscriber (a recorder) still gets the history.
 * ``COMMAND``: commands, RELIABLE, VOLATILE, depth 10: a stale command must
   never reach a newly started simulator.
+* ``COMMAND_IN``: what the sim subscribes to commands with: the same, but KEEP_ALL. A
+  reader's KEEP_LAST queue is shared by every publisher of a topic, so a second
+  publisher that sends faster than the sim takes (a flood on ``/agent_1/cmd``) pushed
+  the agent's own controller's command out before the gate (``PublisherGate``) could
+  drop the stranger's, and the agent was lost for want of a command. A KEEP_ALL reader
+  keeps every sample until it is taken; when its resource limits fill, a reliable
+  writer's samples wait (and are repaired) rather than being lost. History takes no part
+  in QoS matching; the publishers keep KEEP_LAST, so a slow or dead sim never blocks one.
 * ``CLOCK``: ``/clock``, RELIABLE, depth 10 (rclpy's time source accepts it).
 * ``DIAGNOSTICS``: ``/diagnostics``, RELIABLE, VOLATILE, depth 10 (rclpy's default).
 """
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-__all__ = ['STATE', 'STATE_IN', 'STATE_LIVE', 'LATCHED', 'PLANS', 'EVENTS', 'COMMAND', 'CLOCK',
+__all__ = ['STATE', 'STATE_IN', 'STATE_LIVE', 'LATCHED', 'PLANS', 'EVENTS', 'COMMAND',
+           'COMMAND_IN', 'CLOCK',
            'DIAGNOSTICS']
 
 STATE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
@@ -65,6 +74,9 @@ EVENTS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
 COMMAND = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.VOLATILE)
+COMMAND_IN = QoSProfile(history=HistoryPolicy.KEEP_ALL,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
 CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                    reliability=ReliabilityPolicy.RELIABLE,
                    durability=DurabilityPolicy.VOLATILE)

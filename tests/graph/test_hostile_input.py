@@ -242,6 +242,46 @@ def test_commands_from_a_stranger_are_dropped_and_flagged(domain_id, value):
     assert 'dropped message (foreign_publisher, #1)' in log, log[-3000:]
 
 
+def test_a_flood_from_a_stranger_displaces_no_command(domain_id):
+    """A stranger floods /agent_1/cmd (default QoS) faster than the sim can take the samples.
+
+    For 0.3 s of sim time (3 s of wall at most) a separate process publishes AccelStamped
+    for agent_1 as fast as it can. With a KEEP_LAST reader queue the flood would push
+    agent_1's own command out before the callback took it, and the agent would be lost
+    for want of a command; the sim's reader keeps every sample (:data:`qos.COMMAND_IN`),
+    so every foreign one is dropped and counted and the run is the reference simulator's.
+    """
+    scenario = builtin_scenario('double_integrator', 2, seed=21, duration=1.0)
+    observer = Observer(domain_id, name='flooder')
+    published = 0
+    try:
+        observer.subscribe(Clock, '/clock', qos.CLOCK)
+        observer.subscribe(DiagnosticArray, '/diagnostics', 10)
+        publisher = observer.publisher(AccelStamped, '/agent_1/cmd', 10)   # default QoS
+        run = GraphRun(scenario, 'dyn', domain_id=domain_id, real_time=True)
+        run.start()
+        try:
+            assert observer.wait_for(lambda m: _clock(m) >= 0.2, 90.0), _logs(run)
+            assert _wait_until(lambda: publisher.get_subscription_count() > 0, 10.0)
+            start, deadline = _clock(observer.messages), time.monotonic() + 3.0
+            while _clock(observer.messages) < start + 0.3 and time.monotonic() < deadline:
+                for msg in _commands_for_steps(1, 1e6, steps=5)(scenario,
+                                                                _clock(observer.messages)):
+                    publisher.publish(msg)
+                    published += 1
+            assert observer.wait_for(
+                lambda m: diagnostic_counter(m, '/sim', 'dropped_foreign_publisher') >= 100,
+                30.0), _logs(run)
+        finally:
+            result = _finish(run)
+    finally:
+        observer.close()
+    assert published >= 1000, published
+    assert result.status == RunStatus.SUCCEEDED, result.message + _logs(run)
+    assert not unclean_exits(result), result.exit_codes
+    _assert_equals_reference(result, scenario)
+
+
 def _plan(sc, t, assignment, only_agent=None):
     from dot_assign_ros.core.planning import Plan
     plan = Plan(policy='dyn', time=t, agents=sorted(assignment), targets=list(range(2)),
