@@ -231,7 +231,8 @@ class LiveRoster:
     changes as :class:`RunEvent` s; :meth:`ReplanSchedule.live_reason` turns them into
     re-plans.
 
-    The first plan waits for every entity (:meth:`ready`) or for ``plan_deadline`` s
+    The first plan (:meth:`first_plan`) waits for every entity to be heard (:meth:`ready`)
+    and for every active agent's controller to have commanded, or for ``plan_deadline`` s
     after ``start``, then plans over those heard (at least one agent and one target).
 
     An update whose wall-clock look comes more than ``max_check_gap`` s after the previous
@@ -297,6 +298,20 @@ class LiveRoster:
         if now >= self.deadline and self.active('agent') and self.active('target'):
             return 'deadline'
         return ''
+
+    def first_plan(self, now: float, commanded) -> str:
+        """Whether the first plan may be made at ``now`` (after :meth:`update`).
+
+        As :meth:`ready`, and before ``plan_deadline`` also every active agent in
+        ``commanded`` (the agents whose controllers have sent a command): a world that
+        starts at its first plan would otherwise run its agents uncommanded while a slow
+        controllers process is still starting. 'all', 'deadline' or ''.
+        """
+        ready = self.ready(now)
+        if ready and now < self.deadline and any(
+                i not in commanded for i in self.active('agent')):
+            return ''
+        return ready
 
 
 def positive_seconds_problem(name: str, value) -> str | None:

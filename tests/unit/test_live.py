@@ -223,6 +223,33 @@ def test_live_roster_events_and_first_plan():
         LiveRoster(1, 1, timeout=0.0, plan_deadline=1.0, start=0.0)
 
 
+def test_live_roster_first_plan_waits_for_every_active_agents_controller():
+    roster = LiveRoster(3, 1, timeout=1.0, plan_deadline=5.0, start=0.0)
+    for kind, k in (('agent', 0), ('agent', 1), ('agent', 2), ('target', 0)):
+        roster.heard(kind, k, 0.5)
+    roster.update(1.0)
+    assert roster.ready(1.0) == 'all'
+    assert roster.first_plan(1.0, commanded=set()) == ''
+    assert roster.first_plan(1.0, commanded={0, 2}) == ''          # agent 1's still starting
+    assert roster.first_plan(1.0, commanded={0, 1, 2}) == 'all'
+    assert roster.first_plan(1.0, commanded=[2, 1, 0, 7]) == 'all'  # any container of indices
+    # Only the active agents' controllers count: one silent agent's does not hold it back ...
+    for kind, k in (('agent', 0), ('agent', 1), ('target', 0)):
+        roster.heard(kind, k, 2.0)
+    roster.update(2.0)
+    assert roster.active('agent') == [0, 1] and roster.ready(2.0) == ''
+    assert roster.first_plan(2.0, commanded={0, 1}) == ''           # ... but it is not heard
+    # At plan_deadline it plans over those heard, commanded or not.
+    for kind, k in (('agent', 0), ('agent', 1), ('target', 0)):
+        roster.heard(kind, k, 5.0)
+    roster.update(5.0)
+    assert roster.first_plan(5.0, commanded=set()) == 'deadline'
+    roster.heard('agent', 2, 5.0)
+    roster.update(5.0)
+    assert roster.first_plan(4.99, commanded=set()) == ''
+    assert roster.first_plan(5.0, commanded=set()) == 'all'
+
+
 def test_live_roster_loses_no_one_at_the_look_that_ends_its_own_stall():
     roster = LiveRoster(2, 1, timeout=1.0, plan_deadline=5.0, start=0.0, max_check_gap=0.25)
     for k in (0, 1):
