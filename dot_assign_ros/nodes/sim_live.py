@@ -13,7 +13,7 @@ that clock; it holds still at t = 0 until the first plan. Optional ``state_jitte
 from __future__ import annotations
 
 from .. import msg_conversions as conv
-from ..core.kinds import CommandTiming
+from ..core.kinds import CommandTiming, Timing
 from ..core.live_world import LiveRun
 from ..core.lockstep import Refused
 from ..core.sim_timing import RunClock
@@ -23,6 +23,8 @@ __all__ = ['LiveTiming']
 
 class LiveTiming:
     """The live mode of ``node`` (a :class:`sim_node.SimNode`), from its live parameters."""
+
+    timing = Timing.LIVE
 
     def __init__(self, node, loss_rule):
         self.node = node

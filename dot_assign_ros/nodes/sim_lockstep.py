@@ -11,6 +11,7 @@ paces the steps to the wall clock at ``real_time_factor``.
 from __future__ import annotations
 
 from .. import msg_conversions as conv
+from ..core.kinds import Timing
 from ..core.lockstep import LockstepRun
 
 __all__ = ['LockstepTiming']
@@ -18,6 +19,8 @@ __all__ = ['LockstepTiming']
 
 class LockstepTiming:
     """The lockstep mode of ``node`` (a :class:`sim_node.SimNode`)."""
+
+    timing = Timing.LOCKSTEP
 
     def __init__(self, node, loss_rule):
         self.node = node
