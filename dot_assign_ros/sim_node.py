@@ -44,7 +44,10 @@ from .ros.parameters import declare, on_set_parameters, scenario_of
 from .ros.process import run_nodes
 from .ros.publisher_identity import subscribe_attributed
 
-__all__ = ['SimNode', 'main']
+__all__ = ['SimNode', 'TIMINGS', 'main']
+
+#: The timing strategy of each value of parameter ``timing`` (each names its own).
+TIMINGS = {strategy.timing: strategy for strategy in (LockstepTiming, LiveTiming)}
 
 DEADLINE_CHECK_PERIOD = 0.05     # s between the loss rule's looks at the clock
 
@@ -68,8 +71,7 @@ class SimNode(Node):
         # the sim's own stall, which must not lose the agents whose commands wait queued.
         loss_rule = LossRule(command_timeout, startup_timeout,
                              max_check_gap=STALL_LOOKS * DEADLINE_CHECK_PERIOD)
-        self.mode = (LiveTiming if self.timing == Timing.LIVE else LockstepTiming)(
-            self, loss_rule)
+        self.mode = TIMINGS[self.timing](self, loss_rule)
         self.run, self.world = self.mode.run, self.mode.run.world
         self.drops = DropCounter(self.get_logger())
         self.out = SimOutputs(self, sc, self.world, [
