@@ -5,11 +5,12 @@
 
 It is what ``sim_node`` drives; the tasking nodes' side is :mod:`core.live`.
 
-In live mode the world does not wait for its controllers. :class:`LiveRun` owns a
-:class:`World` stepped exactly at a fine step h_f = h / ``substeps`` (h the scenario's
-control period), the :class:`PlanLedger` and the :class:`LossRule`. Its caller tells it
-the run time τ (s since the world started) of every plan and command as it arrives and
-asks for the states at the sample times it publishes; the run integrates lazily:
+In live mode the world does not wait for its controllers. :class:`LiveRun` drives a
+:class:`~.run_loop.RunLoop` whose :class:`World` is stepped exactly at a fine step
+h_f = h / ``substeps`` (h the scenario's control period), and owns the :class:`LossRule`.
+Its caller tells it the run time τ (s since the world started) of every plan and command
+as it arrives and asks for the states at the sample times it publishes; the run
+integrates lazily:
 
 * before the first plan the world holds still at τ = 0 (robots waiting to be tasked),
   so the predicted optimum at t = 0 is the one a live run is measured against;
@@ -34,13 +35,12 @@ import math
 
 import numpy as np
 
-from .kinds import CommandTiming, EntityStatus, EventKind, Mode, Timing
+from .kinds import CommandTiming, EntityStatus, Timing
 from .lockstep import Refused
 from .lqt import zoh_discretize
-from .planning import check_plan, Pricing
-from .run import (apply_scheduled_events, LossRule, optimal_plan, PlanLedger, predicted_optimum,
-                  RunEvent, RunSummary, time_tolerance)
-from .world import World
+from .planning import check_plan
+from .run import LossRule, RunSummary, time_tolerance
+from .run_loop import RunLoop
 
 __all__ = ['LiveRun', 'sample_times', 'ideal_live_run', 'STAMP_TOLERANCE']
 
@@ -101,15 +101,12 @@ class LiveRun:
             if not 0.0 <= p <= 1.0:
                 raise ValueError(f'{name} must be a probability in [0, 1], got {p}')
         self.scenario = sc = scenario
-        self.control_pricing = Pricing(sc.models, Mode.DIGITAL, sc.control_period)
-        self.control_pricing.prepare(sc.agent_models, sc.target_models)
-        self.optimum = predicted_optimum(sc, pricing=self.control_pricing)
         self.step = sc.control_period / substeps
         self.substeps = substeps
-        self.pricing = Pricing(sc.models, Mode.DIGITAL, self.step)
-        self.pricing.prepare(sc.agent_models, sc.target_models)
-        self.world = World(sc, self.pricing, period=self.step)
-        self.ledger = PlanLedger()
+        self.loop = loop = RunLoop(sc, period=self.step, prepare=True)
+        self.control_pricing, self.world, self.ledger = loop.pricing, loop.world, loop.ledger
+        self.pricing = self.world.pricing
+        self.lost, self.removed = loop.lost, loop.removed
         self.loss_rule = loss_rule
         self.command_latency = float(command_latency)
         self.command_timing = CommandTiming(command_timing)
@@ -132,9 +129,12 @@ class LiveRun:
         self.dropped = {'command': 0, 'state': 0}
         self.running = False
         self.finished = False
-        self.lost: list = []
-        self.removed: list = []
         self._partial = {}                    # δ → per-model exact maps over δ
+
+    @property
+    def optimum(self) -> float:
+        """The predicted optimum at t = 0, computed once by the run loop."""
+        return self.loop.optimum
 
     # ---------------------------------------------------------------- inputs
     def check_plan(self, plan) -> None:
@@ -205,10 +205,9 @@ class LiveRun:
         if not self.running:
             return events, adopted
         while not self.finished and world.time + self.step <= t + time_tolerance(t):
-            events += apply_scheduled_events(world, self.removed)
+            events += self.loop.begin_step()
             adopted = self._apply_inputs() or adopted
-            events += [RunEvent(EventKind.CAPTURED, c.time, c.agent, c.target)
-                       for c in world.step(self.held)]
+            events += self.loop.step(self.held)
             self.finished = world.done
         if not self.finished:
             # What is due at the step reached is held from it: states_at(t) carries the
@@ -233,9 +232,8 @@ class LiveRun:
                     self.held[agent] = 0.0                 # a mixed swarm's rows are padded
                     self.held[agent, :len(u)] = u
                     self.command_ages.append(now - stamp)
-        found = self.ledger.adopt_in_force(now, world.active_agents())
+        found = self.loop.adopt_in_force()
         if found is not None and found[2]:
-            world.set_assignment(self.ledger.assignment(world.agent_status))
             adopted = found[:2]
         return adopted
 
@@ -298,29 +296,18 @@ class LiveRun:
         missing = [i for i in world.active_agents()
                    if t - self.last_command.get(i, 0.0)
                    >= rule.limit(1 if i in self.last_command else 0)]
-        world.mark_lost(missing)
-        self.lost.extend(missing)
         for i in missing:
             self.held[i] = 0.0
-        return [RunEvent(EventKind.LOST, world.time, agent=i) for i in missing]
+        return self.loop.mark_lost(missing)
 
     # ---------------------------------------------------------------- the end
     def summary(self, wall_time: float, dropped_messages: int = 0) -> RunSummary:
         """The run's summary; ``wall_time`` (s) from the world's start to now."""
-        world, sc, ledger = self.world, self.scenario, self.ledger
-        remaining = 0.0
-        for i in world.active_agents():
-            j = world.assigned[i]
-            if j >= 0 and world.target_status[j] == EntityStatus.ACTIVE:
-                # The cost-to-go of the controllers' own (control-period) design.
-                lqt = self.control_pricing.pair(world.agent_models[i], world.target_models[j])
-                da, dt = lqt.agent_model.state_dim, lqt.target_model.state_dim
-                remaining += float(lqt.pair_costs(world.x[[i], :da], world.y[[j], :dt],
-                                                  world.goals[[j], :dt]).sum())
-        steps = int(round(world.time / sc.control_period))
-        return RunSummary.of_world(
-            sc, world, ledger, self.optimum, self.lost, self.removed,
-            steps=steps, remaining_cost=remaining, wall_time=float(wall_time),
+        world = self.world
+        steps = int(round(world.time / self.scenario.control_period))
+        # The cost-to-go is the controllers' own (control-period) designs'.
+        return self.loop.summary(
+            steps=steps, wall_time=float(wall_time),
             real_time_factor=float(world.time / wall_time) if wall_time > 0 else math.inf,
             stepping_wall_time=float(wall_time),
             steps_per_second=float(steps / wall_time) if wall_time > 0 else math.inf,
@@ -357,7 +344,7 @@ def ideal_live_run(scenario, latency: float = 0.0, substeps: int = 4,
     """
     from .live import Exponentials, LiveController
     run = LiveRun(scenario, LossRule(1e9, 1e9), substeps=substeps, state_period=state_period)
-    plan = optimal_plan(run.control_pricing, run.world.plan_inputs())
+    plan = run.loop.start_plan            # the optimum, computed once, flown
     run.take_plan(plan, 0.0)
     h, world, models = scenario.control_period, run.world, scenario.models
     exponentials = Exponentials()      # the agents' intervals are common: computed once

@@ -3,9 +3,9 @@
 
 """The simulator's side of a lockstep run, without ROS: what ``sim_node`` drives.
 
-:class:`LockstepRun` owns the :class:`World`, the :class:`PlanLedger` and the
-:class:`LossRule`. Its caller feeds it plans and commands as they arrive and the wall
-clock; it answers what to publish. A step k goes:
+:class:`LockstepRun` drives the run's :class:`~.run_loop.RunLoop` (its world, plan ledger,
+optimum and summary) and owns the :class:`LossRule`. Its caller feeds it plans and commands
+as they arrive and the wall clock; it answers what to publish. A step k goes:
 
 1. :meth:`begin_step` applies the scheduled events of t_k and adopts the plan in force;
 2. :meth:`take_command` stores each active agent's command u_k (others are refused);
@@ -23,11 +23,10 @@ import time
 
 import numpy as np
 
-from .kinds import EntityStatus, EventKind, Mode
-from .planning import check_plan, Pricing
-from .run import (apply_scheduled_events, LossRule, PlanLedger, predicted_optimum, RunEvent,
-                  RunSummary)
-from .world import World
+from .kinds import EntityStatus
+from .planning import check_plan
+from .run import LossRule, RunSummary
+from .run_loop import RunLoop
 
 __all__ = ['LockstepRun', 'Refused']
 
@@ -53,20 +52,21 @@ class LockstepRun:
 
     def __init__(self, scenario, loss_rule: LossRule, clock=time.monotonic):
         self.scenario = scenario
-        self.pricing = Pricing(scenario.models, Mode.DIGITAL, scenario.control_period)
-        self.pricing.prepare(scenario.agent_models, scenario.target_models)
-        self.world = World(scenario, self.pricing)
-        self.ledger = PlanLedger()
+        self.loop = loop = RunLoop(scenario, prepare=True)
+        self.pricing, self.world, self.ledger = loop.pricing, loop.world, loop.ledger
+        self.lost, self.removed = loop.lost, loop.removed
         self.loss_rule = loss_rule
         self.clock = clock
-        self.optimum = predicted_optimum(scenario, pricing=self.pricing)
         self.commands: dict = {}             # agent → (step, u)
-        self.lost: list = []
-        self.removed: list = []
         self.finished = False
         self.commandable_since = None        # observed wall s the step got its plan
         self.wall_start = None               # wall s of the first published step
         self.first_step_wall = None          # wall s step 0's commands were all in
+
+    @property
+    def optimum(self) -> float:
+        """The predicted optimum at t = 0, computed once by the run loop."""
+        return self.loop.optimum
 
     # ---------------------------------------------------------------- inputs
     def check_plan(self, plan) -> None:
@@ -104,7 +104,7 @@ class LockstepRun:
         The caller then publishes the world at ``world.time``.
         """
         world = self.world
-        events = apply_scheduled_events(world, self.removed)
+        events = self.loop.begin_step()
         self.commands = {i: c for i, c in self.commands.items() if c[0] == world.step_index}
         self.commandable_since = None
         if self.wall_start is None:
@@ -116,16 +116,13 @@ class LockstepRun:
         return self._adopt()
 
     def _adopt(self):
-        found = self.ledger.adopt_in_force(self.world.time, self.world.active_agents())
+        found = self.loop.adopt_in_force()
         if found is None:
             return None
         plan, payload, new = found
         if self.commandable_since is None:
             self.commandable_since = self.loss_rule.observe(self.clock())
-        if not new:
-            return None
-        self.world.set_assignment(self.ledger.assignment(self.world.agent_status))
-        return plan, payload
+        return (plan, payload) if new else None
 
     def ready(self) -> bool:
         """Every active agent has commanded this step, under a plan in force."""
@@ -166,9 +163,9 @@ class LockstepRun:
         u = np.zeros((len(world.agent_status), world.input_dim))
         for i, (_, command) in self.commands.items():   # a mixed swarm's rows are padded
             u[i, :len(command)] = command
-        captures = world.step(u)
+        captures = self.loop.step(u)
         self.finished = world.done
-        return [RunEvent(EventKind.CAPTURED, c.time, c.agent, c.target) for c in captures]
+        return captures
 
     def overdue(self) -> list:
         """Apply the loss rule now: the agents it marks lost, as RunEvents."""
@@ -180,19 +177,15 @@ class LockstepRun:
         world = self.world
         missing = self.loss_rule.lost(world.step_index, now - self.commandable_since,
                                       world.active_agents(), self.commands)
-        world.mark_lost(missing)
-        self.lost.extend(missing)
-        return [RunEvent(EventKind.LOST, world.time, agent=i) for i in missing]
+        return self.loop.mark_lost(missing)
 
     # ---------------------------------------------------------------- the end
     def summary(self, dropped_messages: int = 0) -> RunSummary:
-        world, sc, ledger = self.world, self.scenario, self.ledger
+        world = self.world
         now = self.clock()
         wall = now - self.wall_start if self.wall_start is not None else 0.0
         stepping = now - self.first_step_wall if self.first_step_wall is not None else 0.0
-        return RunSummary.of_world(
-            sc, world, ledger, self.optimum, self.lost, self.removed,
-            steps=world.step_index, remaining_cost=float(world.remaining_cost()),
+        return self.loop.summary(
             wall_time=float(wall),
             real_time_factor=float(world.time / wall) if wall > 0 else math.inf,
             # Lockstep speed once the first plan is in: the benchmarks' steps per second.

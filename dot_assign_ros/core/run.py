@@ -17,7 +17,9 @@ analysis and the runner alike.
 * :func:`optimal_plan` — the predicted optimum Σ C[i, σ*(i)] at the start;
 * :class:`RunEvent`, :class:`RunSummary` — what a run reports, one schema for all.
 
-Exact cost accounting is :func:`dot_assign_ros.core.world.interval_costs`.
+Exact cost accounting is :func:`dot_assign_ros.core.world.interval_costs`; the loop every
+world runs these rules in (building the world, the optimum once, adopting, stepping, the
+summary) is :class:`dot_assign_ros.core.run_loop.RunLoop`.
 """
 
 from __future__ import annotations
@@ -25,12 +27,12 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 import math
 
-from .kinds import EntityStatus, EventKind, Mode, Policy
+from .kinds import EntityStatus, EventKind, Policy
 from .planning import count_switches, make_plan, Plan, PlanOptions, Pricing
 
 __all__ = ['time_tolerance', 'plan_holds', 'PlanLedger', 'ReplanSchedule', 'LossRule',
            'StallWatch', 'LiveRoster', 'positive_seconds_problem',
-           'optimal_plan', 'predicted_optimum', 'RunEvent', 'apply_scheduled_events',
+           'optimal_plan', 'RunEvent', 'apply_scheduled_events',
            'RunSummary', 'separation_fields']
 
 
@@ -377,16 +379,6 @@ def optimal_plan(pricing: Pricing, inputs: dict, time_s: float = 0.0,
                      **inputs)
 
 
-def predicted_optimum(scenario, backend: str = 'pot', pricing: Pricing | None = None) -> float:
-    """Σ C[i, σ*(i)] of the optimal digital-LQT plan at t = 0 of ``scenario``."""
-    from .world import World
-    if pricing is None:
-        pricing = Pricing(scenario.models, Mode.DIGITAL, scenario.control_period)
-    world = World(scenario, pricing)
-    world.apply_due_events()
-    return optimal_plan(pricing, world.plan_inputs(), world.time, backend).predicted_cost
-
-
 @dataclass(frozen=True)
 class RunEvent:
     """One change of the active sets: a capture, a loss, a removal or an appearance."""
@@ -477,27 +469,6 @@ class RunSummary:
     separation_violations: int = 0
     filtered_commands: int = 0
     infeasible_commands: int = 0
-
-    @classmethod
-    def of_world(cls, scenario, world, ledger, optimum: float, lost, removed, **fields):
-        """The fields every simulator reads off its ``World`` and :class:`PlanLedger` at the end.
-
-        ``fields`` gives the rest (steps, remaining cost, wall times …).
-        """
-        return cls(
-            scenario=scenario.name, policy=ledger.current.policy if ledger.current else '',
-            mode=str(Mode.DIGITAL), agents=scenario.num_agents, targets=scenario.num_targets,
-            duration=float(world.time), total_cost=float(world.cumulative_cost.sum()),
-            predicted_optimum=optimum, switches=ledger.switches, plans=ledger.plans,
-            captures=[RunEvent(EventKind.CAPTURED, c.time, c.agent, c.target)
-                      for c in world.captures],
-            lost_agents=list(lost), removed_agents=list(removed),
-            final_assignment={int(i): int(world.assigned[i]) for i in world.active_agents()
-                              if world.assigned[i] >= 0},
-            agent_costs=world.cumulative_cost.tolist(),
-            assignment_time=float(ledger.assignment_time),
-            plan_ids=[plan.plan_id for _, plan in ledger.adopted],
-            **separation_fields(world.separation.result()), **fields)
 
     @property
     def total_over_optimum(self) -> float:

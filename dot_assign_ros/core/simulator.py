@@ -21,13 +21,12 @@ import time
 
 import numpy as np
 
-from .kinds import EventKind, Mode, Policy, values
+from .kinds import Mode, Policy, values
 from .planning import make_plan, PlanOptions, Pricing
-from .run import (apply_scheduled_events, optimal_plan, PlanLedger, ReplanSchedule, RunEvent,
-                  RunSummary, separation_fields)
+from .run import ReplanSchedule, RunSummary
+from .run_loop import RunLoop
 from .safety import BarrierModel, DEFAULT_GAINS, filter_commands, SafetySettings
 from .separation import Separation
-from .world import World
 
 __all__ = ['RunResult', 'simulate']
 
@@ -63,6 +62,8 @@ class RunResult:
         Whether the safety filter acted; ``filtered_commands`` and ``infeasible_commands``
         count the agent-steps it changed by its QP and those whose QP was infeasible
         (flown with the least-violation command).
+    run_summary : RunSummary
+        What :meth:`summary` returns.
     """
 
     scenario_name: str
@@ -87,25 +88,14 @@ class RunResult:
     filtered_commands: int = 0
     infeasible_commands: int = 0
 
+    run_summary: RunSummary = None
+
     def summary(self) -> RunSummary:
-        """The run's :class:`RunSummary` (the schema the graph and the analysis report)."""
-        return RunSummary(
-            scenario=self.scenario_name, policy=self.policy, mode=self.mode,
-            agents=int(self.cumulative_cost.shape[1]),
-            targets=int(self.target_trajectories.shape[1]),
-            steps=len(self.times) - 1, duration=float(self.times[-1]),
-            total_cost=self.total_cost, predicted_optimum=self.predicted_optimum,
-            remaining_cost=self.remaining_cost, switches=self.switches,
-            plans=len(self.plans),
-            captures=[RunEvent(EventKind.CAPTURED, c.time, c.agent, c.target)
-                      for c in self.captures],
-            removed_agents=list(self.removed_agents),
-            final_assignment=dict(self.final_assignment),
-            agent_costs=self.cumulative_cost[-1].tolist(),
-            assignment_time=self.assignment_time, wall_time=self.wall_time,
-            filtered_commands=self.filtered_commands,
-            infeasible_commands=self.infeasible_commands,
-            **separation_fields(self.separation))
+        """The run's :class:`RunSummary` (the schema the graph and the analysis report).
+
+        The run loop's (:meth:`core.run_loop.RunLoop.summary`), made as the run ended.
+        """
+        return self.run_summary
 
 
 def simulate(scenario, policy: str = 'dyn', mode: str = 'digital', backend: str = 'auto',
@@ -147,11 +137,9 @@ def simulate(scenario, policy: str = 'dyn', mode: str = 'digital', backend: str 
         barrier_of = [barriers[name] for name in scenario.agent_models]
     filtered = infeasible = 0
     wall_start = time.perf_counter()
-    if pricing is None:
-        pricing = Pricing(scenario.models, mode, scenario.control_period)
-    world = World(scenario, pricing)
+    loop = RunLoop(scenario, mode, pricing=pricing, backend=backend)
+    world, pricing = loop.world, loop.pricing
     schedule = ReplanSchedule(policy, scenario.step_of(scenario.replan_period))
-    ledger = PlanLedger()
     K = scenario.num_steps
     n = scenario.num_agents
     times = np.arange(K + 1) * scenario.control_period
@@ -159,32 +147,28 @@ def simulate(scenario, policy: str = 'dyn', mode: str = 'digital', backend: str 
     agent_traj = np.full((K + 1,) + scenario.agent_states.shape, np.nan)
     target_traj = np.full((K + 1,) + scenario.target_states.shape, np.nan)
 
-    removed = []
-    apply_scheduled_events(world, removed)
-    optimum = optimal_plan(pricing, world.plan_inputs(), world.time, backend)
     plans = []
     for k in range(K + 1):
-        if k > 0:
-            apply_scheduled_events(world, removed)
+        loop.begin_step()
         agents, targets = world.active_agents(), world.active_targets()
         agent_traj[k, agents] = world.x[agents]
         target_traj[k, targets] = world.y[targets]
         cumulative[k] = world.cumulative_cost
         if k == K:
             break
-        if schedule.reason(k, world.time, ledger.current, world.agent_status,
+        if schedule.reason(k, world.time, loop.ledger.current, world.agent_status,
                            world.target_status):
             if k == 0 and policy == Policy.DYN:
-                plan = optimum
+                plan = loop.start_plan
             else:
                 plan = make_plan(pricing, policy, world.time, **world.plan_inputs(),
                                  options=PlanOptions(backend, scenario.emd_exponent,
                                                      plan_id=len(plans)))
             plan.valid_until = schedule.valid_until(plan.time, scenario.control_period,
                                                     world.next_event_time())
-            ledger.adopt(plan, world.time, world.active_agents())
-            world.set_assignment(ledger.assignment(world.agent_status))
+            loop.adopt(plan)
             plans.append(plan)
+        u = None
         if mode == Mode.DIGITAL:
             u = world.policy_inputs()
             if safety is not None:
@@ -192,18 +176,17 @@ def simulate(scenario, policy: str = 'dyn', mode: str = 'digital', backend: str 
                 u = result.commands
                 filtered += result.filtered
                 infeasible += result.infeasible
-            world.step(u)
-        else:
-            world.advance_continuous()
+        loop.step(u)
+    wall_time = time.perf_counter() - wall_start
+    summary = loop.summary(policy=str(policy), steps=K, wall_time=wall_time,
+                           filtered_commands=filtered, infeasible_commands=infeasible)
     return RunResult(
         scenario_name=scenario.name, policy=str(policy), mode=str(mode), times=times,
         cumulative_cost=cumulative, agent_trajectories=agent_traj,
-        target_trajectories=target_traj, total_cost=float(world.cumulative_cost.sum()),
-        predicted_optimum=optimum.predicted_cost, remaining_cost=world.remaining_cost(),
-        switches=ledger.switches, plans=plans, captures=list(world.captures),
-        removed_agents=removed, assignment_time=ledger.assignment_time,
-        wall_time=time.perf_counter() - wall_start,
-        final_assignment={int(i): int(world.assigned[i]) for i in world.active_agents()
-                          if world.assigned[i] >= 0},
+        target_trajectories=target_traj, total_cost=summary.total_cost,
+        predicted_optimum=summary.predicted_optimum, remaining_cost=summary.remaining_cost,
+        switches=summary.switches, plans=plans, captures=list(world.captures),
+        removed_agents=summary.removed_agents, assignment_time=summary.assignment_time,
+        wall_time=wall_time, final_assignment=summary.final_assignment,
         separation=world.separation.result(), safety_filter=safety is not None,
-        filtered_commands=filtered, infeasible_commands=infeasible)
+        filtered_commands=filtered, infeasible_commands=infeasible, run_summary=summary)

@@ -67,6 +67,7 @@ from ..core.kinds import EventKind, Mode
 from ..core.lqt import zoh_discretize
 from ..core.planning import PlanSide, Pricing
 from ..core.run import optimal_plan, PlanLedger
+from ..core.run_loop import Activity
 from ..core.scenario import agent_name, ScenarioError, stack_padded, target_name
 from ..core.separation import trajectory_separation
 from ..core.world import interval_costs
@@ -208,27 +209,6 @@ def _relative(a: float, b: float) -> float:
     return 0.0 if scale == 0 else abs(a - b) / scale
 
 
-def _activity(setup: Setup, events: list):
-    """Per entity, the steps it is active in: [start, stop) for agents and targets."""
-    h = setup.period
-    n, m = len(setup.agent_models), len(setup.target_models)
-    agent_stop = [math.inf] * n
-    target_start, target_stop = [0] * m, [math.inf] * m
-    appears = {e.target for e in events if e.kind == EventKind.APPEARED
-               and e.target is not None}
-    for j in appears:
-        target_start[j] = math.inf
-    for e in events:
-        step = int(round(e.time / h))
-        if e.kind != EventKind.APPEARED and e.agent is not None:
-            agent_stop[e.agent] = min(agent_stop[e.agent], step)
-        if e.kind == EventKind.CAPTURED and e.target is not None:
-            target_stop[e.target] = min(target_stop[e.target], step)
-        if e.kind == EventKind.APPEARED and e.target is not None:
-            target_start[e.target] = min(target_start[e.target], step)
-    return agent_stop, target_start, target_stop
-
-
 def _plan_schedule(rec: Recorded, period: float):
     """A function step → plan in force (None if none), and the adopted plans in order."""
     if rec.adopted:
@@ -270,7 +250,7 @@ def _analyze(path: Path, storage: str, setup: Setup, rec: Recorded) -> BagAnalys
     d_agent = max(sc_models[name].state_dim for name in setup.agent_models)
     d_target = max(sc_models[name].state_dim for name in setup.target_models)
     pricing = Pricing(sc_models, Mode.DIGITAL, h)
-    agent_stop, target_start, target_stop = _activity(setup, rec.events)
+    activity = Activity(n, m, h, rec.events)      # who was active when, from the events
     plan_at, adopted = _plan_schedule(rec, h)
     if not adopted:
         raise AnalysisError(f'{path}: no plan in the bag (/sim/active_plan or /plan)')
@@ -326,10 +306,10 @@ def _analyze(path: Path, storage: str, setup: Setup, rec: Recorded) -> BagAnalys
             missing.append('a plan in force')
         rows, cols = [], []
         for i in range(n):
-            if not k < agent_stop[i] or plan is None:
+            if not activity.agent_active(i, k) or plan is None:
                 continue
             j = plan.assignment.get(i)
-            if j is None or not target_start[j] <= k < target_stop[j]:
+            if j is None or not activity.target_active(j, k):
                 continue
             need = [(agent_states[i].get(k), f'{agent_name(i)} state'),
                     (target_states[j].get(k), f'{target_name(j)} state'),
@@ -360,13 +340,14 @@ def _analyze(path: Path, storage: str, setup: Setup, rec: Recorded) -> BagAnalys
     # Switches and compute time: the adoptions replayed through the core's ledger.
     ledger = PlanLedger()
     for step, plan in adopted:
-        ledger.adopt(plan, step * h, [i for i in range(n) if step < agent_stop[i]])
+        ledger.adopt(plan, step * h, activity.active_agents(step))
     final_plan = plan_at(K) or adopted[-1][1]
-    final_assignment = {i: j for i, j in final_plan.assignment.items() if K < agent_stop[i]}
+    final_assignment = {i: j for i, j in final_plan.assignment.items()
+                        if activity.agent_active(i, K)}
 
     optimum = float('nan')
-    agents0 = [i for i in range(n) if 0 < agent_stop[i] and 0 in agent_states[i]]
-    targets0 = [j for j in range(m) if target_start[j] <= 0 < target_stop[j]
+    agents0 = [i for i in range(n) if activity.agent_active(i, 0) and 0 in agent_states[i]]
+    targets0 = [j for j in range(m) if activity.target_active(j, 0)
                 and 0 in target_states[j] and j in goals]
     if agents0 and targets0:
         optimum = optimal_plan(pricing, dict(
@@ -387,7 +368,7 @@ def _analyze(path: Path, storage: str, setup: Setup, rec: Recorded) -> BagAnalys
     positions = sc_models[setup.agent_models[0]].position_indices
     agent_positions = np.full((K + 1, n, 3), np.nan)
     for i, name in enumerate(setup.agent_models):
-        steps = min(K + 1, agent_stop[i])
+        steps = min(K + 1, activity.agent_stop[i])
         agent_positions[:steps, i] = sc_models[name].positions(agent_traj[:steps, i])
     separation = trajectory_separation(agent_positions, setup.safety_radius, times)
     return BagAnalysis(
