@@ -53,8 +53,10 @@ from .estimation import check_pose_observable
 from .lqt import check_goals, recommended_control_period
 from .models import (get_model, LinearModel, model_from_dict, ModelError,
                      WORLD_POSITION_VELOCITY)
+from .roster import Roster
 from .safety import barrier_model_problem
-from .scenario import MAX_ENTITIES, read_yaml_file, ScenarioError
+from .scenario_limits import MAX_ENTITIES, ScenarioError
+from .scenario_yaml import read_yaml_file
 from .separation import closest_pair, radius_problem
 
 __all__ = ['FleetError', 'Member', 'Fleet', 'fleet_of', 'load_fleet', 'ODOMETRY',
@@ -119,8 +121,12 @@ class Member:
 
 
 @dataclass(frozen=True)
-class Fleet:
-    """Agents and targets by name, their models and topics, and the run's periods (s)."""
+class Fleet(Roster):
+    """Agents and targets by name, their models and topics, and the run's periods (s).
+
+    A :class:`~.roster.Roster` (``num_agents``, ``step_of`` …) whose entities are
+    :class:`Member` s.
+    """
 
     name: str
     models: dict
@@ -131,14 +137,6 @@ class Fleet:
     emd_exponent: float = 1.0
     frame: str = 'enu'
     safety_radius: float = 0.0
-
-    @property
-    def num_agents(self) -> int:
-        return len(self.agents)
-
-    @property
-    def num_targets(self) -> int:
-        return len(self.targets)
 
     @property
     def agent_names(self) -> tuple:
@@ -163,9 +161,6 @@ class Fleet:
         except ValueError:
             raise FleetError(f'fleet {self.name!r} has no agent {name!r}; its agents are '
                              f'{list(self.agent_names)}') from None
-
-    def step_of(self, time: float) -> int:
-        return int(round(time / self.control_period))
 
 
 def fleet_of(scenario) -> Fleet:

@@ -8,6 +8,8 @@ name), and every public name of the scenario modules is here too, so
 ``from dot_assign_ros.core.scenario import builtin_scenario`` is all a user needs. The
 modules, from the ground up:
 
+* :mod:`.roster`: the fleet interface a scenario shares with a fleet (:class:`Roster`:
+  models, names, counts, the control period) and the entity names;
 * :mod:`.scenario_limits`: :class:`ScenarioError` and how many entities a scenario holds;
 * :mod:`.scenario_yaml`, :mod:`.scenario_npz`: reading files that may be hostile;
 * :mod:`.scenario_data`: the :class:`Scenario` itself, its checks and round trips;
@@ -18,11 +20,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .roster import agent_name, Roster, target_name
 from .scenario_builtins import (builtin_scenario, BUILTIN_SCENARIOS, LAB_ARENA, lab_arena,
                                 mixed_swarm, paper_double_integrator, paper_quadcopter,
                                 paper_swarm, spread_points)
-from .scenario_data import (agent_name, Event, EVENT_TYPES, own_states, PlanningScenario,
-                            Scenario, stack_padded, target_name)
+from .scenario_data import (Event, EVENT_TYPES, own_states, PlanningScenario, Scenario,
+                            stack_padded)
 from .scenario_limits import MAX_ENTITIES, MAX_PLAN_ENTITIES, ScenarioError
 from .scenario_yaml import MAX_FILE_BYTES, MAX_YAML_DEPTH, read_yaml_file, safe_yaml
 
@@ -31,7 +34,7 @@ __all__ = ['ScenarioError', 'Scenario', 'Event', 'EVENT_TYPES', 'MAX_ENTITIES',
            'paper_double_integrator', 'paper_quadcopter', 'builtin_scenario', 'paper_swarm',
            'BUILTIN_SCENARIOS', 'load_scenario', 'agent_name', 'target_name', 'own_states',
            'mixed_swarm', 'stack_padded', 'PlanningScenario', 'lab_arena', 'LAB_ARENA',
-           'spread_points']
+           'spread_points', 'Roster']
 
 
 def load_scenario(source, planning: bool = False) -> Scenario:

@@ -15,7 +15,6 @@ Entities are named ``agent_<i>`` and ``target_<j>`` (also their ROS namespaces).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-import functools
 import json
 import math
 from pathlib import Path
@@ -24,36 +23,24 @@ from typing import ClassVar
 import numpy as np
 import yaml
 
+from .fleet import fleet_of
 from .lqt import check_goals, ContinuousLQT, TrackingError
 from .models import LinearModel, model_from_dict, model_to_dict, ModelError
+from .roster import agent_name, Roster, target_name
 from .safety import barrier_model_problem
 from .scenario_limits import MAX_ENTITIES, MAX_PLAN_ENTITIES, ScenarioError
 from .scenario_npz import read_npz, write_npz
 from .scenario_yaml import read_yaml_file
 from .separation import closest_pair
 
-__all__ = ['Scenario', 'PlanningScenario', 'Event', 'EVENT_TYPES', 'agent_name', 'target_name',
-           'own_states', 'stack_padded']
+__all__ = ['Scenario', 'PlanningScenario', 'Event', 'EVENT_TYPES', 'own_states',
+           'stack_padded']
 
 EVENT_TYPES = ('agent_removed', 'target_appears')
 
 #: Output-tracking pairs checked so far (both models' specs as JSON → refusal or None):
 #: a scenario is validated wherever it is built, a design costs ~0.1 s.
 _PAIR_REFUSALS: dict = {}
-
-
-@functools.lru_cache(maxsize=64)
-def _names(prefix: str, count: int) -> tuple:
-    # Nodes look names up every step for hundreds of entities.
-    return tuple(f'{prefix}_{i}' for i in range(count))
-
-
-def agent_name(index: int) -> str:
-    return f'agent_{index}'
-
-
-def target_name(index: int) -> str:
-    return f'target_{index}'
 
 
 @dataclass(frozen=True)
@@ -88,8 +75,13 @@ def _number(field_name: str, value, *, positive=False, nonnegative=False) -> flo
 
 
 @dataclass
-class Scenario:
+class Scenario(Roster):
     """A seeded engagement of n agents and m targets.
+
+    A fleet plus initial states plus scheduled events: the fleet interface
+    (:class:`~.roster.Roster`: models, names, periods) with the states the world starts
+    from, the goals, the events and the run's length. :attr:`fleet` is the
+    :class:`~.fleet.Fleet` it implies (the simulator's topics).
 
     Attributes
     ----------
@@ -312,27 +304,13 @@ class Scenario:
 
     # ------------------------------------------------------------- properties
     @property
-    def num_agents(self) -> int:
-        return len(self.agent_models)
-
-    @property
-    def num_targets(self) -> int:
-        return len(self.target_models)
-
-    @property
     def num_steps(self) -> int:
         return int(round(self.duration / self.control_period))
 
     @property
-    def agent_names(self) -> tuple:
-        return _names('agent', self.num_agents)
-
-    @property
-    def target_names(self) -> tuple:
-        return _names('target', self.num_targets)
-
-    def step_of(self, time: float) -> int:
-        return int(round(time / self.control_period))
+    def fleet(self):
+        """The :class:`~.fleet.Fleet` this scenario implies (:func:`~.fleet.fleet_of`)."""
+        return fleet_of(self)
 
     def initially_active_targets(self) -> np.ndarray:
         """Mask (m,) of targets present at t = 0 (not waiting for an appear event)."""

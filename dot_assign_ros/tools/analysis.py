@@ -244,8 +244,8 @@ def _plan_schedule(rec: Recorded, period: float):
 
 def _analyze(path: Path, storage: str, setup: Setup, rec: Recorded) -> BagAnalysis:
     sc_models = setup.models
-    n, m = len(setup.agent_models), len(setup.target_models)
-    K, h = setup.num_steps, setup.period
+    n, m = setup.num_agents, setup.num_targets
+    K, h = setup.num_steps, setup.control_period
     # Rows zero-padded to each side's widest model (a mixed swarm), as the simulator's.
     d_agent = max(sc_models[name].state_dim for name in setup.agent_models)
     d_target = max(sc_models[name].state_dim for name in setup.target_models)

@@ -14,6 +14,7 @@ import numpy as np
 from .. import bag_io
 from .. import msg_conversions as conv
 from ..core.models import BUILTIN_MODELS, get_model
+from ..core.roster import Roster
 from ..core.scenario import agent_name, safe_yaml, Scenario, target_name
 from ..ros import topics
 
@@ -27,12 +28,19 @@ class AnalysisError(ValueError):
 
 
 @dataclass
-class Setup:
+class Setup(Roster):
+    """The roster a bag's run is read back with: its scenario's, or inferred from the bag.
+
+    A :class:`~dot_assign_ros.core.roster.Roster` (names, counts, ``step_of``) with the
+    run's steps and goals, where they came from (``source``) and what was assumed
+    (``notes``).
+    """
+
     name: str
     models: dict
     agent_models: list
     target_models: list
-    period: float
+    control_period: float
     num_steps: int
     goals: np.ndarray | None
     source: str
@@ -161,7 +169,7 @@ def read_bag(path: Path, setup_text: str | None, namespace: str) -> tuple[Setup,
     with _open(path) as reader:
         setup = (_setup_from_scenario(setup_text) if setup_text is not None
                  else _infer_setup(reader, namespace))
-        period = setup.period
+        period = setup.control_period
         models = setup.models
         kinds = {}
         for i, name in enumerate(setup.agent_models):
