@@ -44,9 +44,11 @@ data_files = [
     (f'share/{package_name}', ['package.xml']),
     (f'lib/{package_name}', launchers),
 ]
-scenarios = sorted(glob(f'{package_name}/scenarios/*.yaml', root_dir=HERE))
-if scenarios:
-    data_files.append((f'share/{package_name}/scenarios', scenarios))
+# Example scenarios and fleet files (README: Task your own robots), in share/<pkg>/.
+for folder in ('scenarios', 'fleets'):
+    files = sorted(glob(f'{package_name}/{folder}/*.yaml', root_dir=HERE))
+    if files:
+        data_files.append((f'share/{package_name}/{folder}', files))
 
 setup(
     name=package_name,

@@ -94,6 +94,11 @@ def test_colcon_install_has_package_manifest_and_index(colcon_build):
     prefix = colcon_build['install'] / PACKAGE
     assert (prefix / 'share/ament_index/resource_index/packages' / PACKAGE).is_file()
     assert (prefix / 'share' / PACKAGE / 'package.xml').is_file()
+    # The example fleet files README's "Task your own robots" names, as the scenarios.
+    for folder in ('scenarios', 'fleets'):
+        shipped = sorted(p.name for p in (REPO / PACKAGE / folder).glob('*.yaml'))
+        installed = sorted(p.name for p in (prefix / 'share' / PACKAGE / folder).glob('*.yaml'))
+        assert shipped and installed == shipped, (folder, installed, shipped)
 
 
 @pytest.mark.parametrize('executable', EXECUTABLES)
