@@ -177,12 +177,17 @@ def test_bad_fleet_level_values_name_field_and_value():
 
 
 def test_the_example_fleets_of_the_docs_load():
-    """docs/VEHICLES.md's fleet files are valid fleets (tests/graph/ flies their kinds)."""
-    text = (pathlib.Path(__file__).parents[2] / 'docs' / 'VEHICLES.md').read_text()
-    blocks = re.findall(r'```yaml\n(.*?)```', text, re.DOTALL)
-    assert len(blocks) == 3
-    fleets = [fleet_from_dict(yaml.safe_load(block)) for block in blocks]
-    assert [f.name for f in fleets] == ['mocap_lab', 'setpoint_swarm', 'px4_world']
+    """docs/VEHICLES.md's example fleets are the shipped files, and they load.
+
+    tests/unit/test_fleet_files.py checks what each says; tests/graph/ flies their kinds.
+    """
+    root = pathlib.Path(__file__).parents[2]
+    text = (root / 'docs' / 'VEHICLES.md').read_text()
+    linked = re.findall(r'\(\.\./dot_assign_ros/fleets/([a-z_0-9]+\.yaml)\)', text)
+    shipped = sorted(p.name for p in (root / 'dot_assign_ros' / 'fleets').glob('*.yaml'))
+    assert sorted(linked) == shipped and len(shipped) == 3, (linked, shipped)
+    assert [load_fleet(root / 'dot_assign_ros' / 'fleets' / name).name for name in linked] == [
+        name[:-len('.yaml')] for name in linked]
 
 
 def test_a_fleet_with_a_safety_radius_is_taken():
