@@ -66,6 +66,8 @@ __all__ = ['FleetError', 'Member', 'Fleet', 'fleet_of', 'load_fleet', 'ODOMETRY'
 ODOMETRY = 'nav_msgs/msg/Odometry'
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 POSE_STAMPED = 'geometry_msgs/msg/PoseStamped'
+#: Attitude states whose poses are refused (a yaw ``psi`` alone is estimated from poses).
+TILT_STATES = ('theta', 'phi')
 STATE_TYPES = (ODOMETRY, JOINT_STATE, POSE_STAMPED)
 FRAMES = ('enu', 'ned')
 
@@ -471,6 +473,13 @@ def _members(kind: str, entries, models: dict, agent: bool, publisher: str = '')
                                                        entry.get('state_publisher',
                                                                  publisher)))
         if state_type == POSE_STAMPED:
+            tilts = [n for n in TILT_STATES if n in model.state_names]
+            if tilts:
+                raise FleetError(
+                    f'{where}.state_type = {POSE_STAMPED!r}: model {model_name!r} has roll and '
+                    f'pitch states ({",".join(tilts)}), and poses of such a model are not '
+                    'supported: a quadcopter estimated from poses diverged when flown '
+                    f'(docs/VEHICLES.md); publish {ODOMETRY!r} or {JOINT_STATE!r}')
             try:
                 check_pose_observable(model, what=f'{where}.state_type = {POSE_STAMPED!r}')
             except ModelError as err:

@@ -16,9 +16,13 @@ TWIST = 'geometry_msgs/msg/TwistStamped'
 
 @pytest.mark.parametrize('agent, names', [
     ({'command_topic': 'cf2/odom'}, ['agents[cf1].command_topic', 'agents[cf2].state_topic']),
-    # Poses of a model with attitudes in a NED fleet: no conversion for the orientation.
+    # Poses of a model with attitudes, in either frame: a quadcopter on poses diverged.
     ({'model': 'quadcopter', 'state_type': 'geometry_msgs/msg/PoseStamped', 'frame': 'ned'},
-     ["PoseStamped states of model 'quadcopter' in a 'ned' fleet"]),
+     ["agents[0].state_type = 'geometry_msgs/msg/PoseStamped': model 'quadcopter' has "
+      'roll and pitch states (theta,phi)']),
+    ({'model': 'quadcopter', 'state_type': 'geometry_msgs/msg/PoseStamped'},
+     ["agents[0].state_type = 'geometry_msgs/msg/PoseStamped': model 'quadcopter' has "
+      'roll and pitch states (theta,phi)', 'nav_msgs/msg/Odometry']),
     # An unknown command type, and one that cannot carry the model's inputs: both named.
     ({'command_type': 'foo_msgs/msg/Nope'},
      ["agents[0].command_type = 'foo_msgs/msg/Nope' is neither a built-in", TWIST,

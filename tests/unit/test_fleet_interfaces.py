@@ -14,6 +14,7 @@ from dot_assign_ros.core import command_types
 from dot_assign_ros.core.fleet import (DEFAULT_MEASUREMENT_NOISE, fleet_from_dict, FleetError,
                                        load_fleet, POSE_STAMPED)
 from dot_assign_ros.core.models import model_from_dict, ModelError
+import numpy as np
 import pytest
 import yaml
 
@@ -73,14 +74,32 @@ def test_a_fleet_wide_state_publisher_is_each_members_default():
 
 
 def test_default_process_noise_scales_with_the_input_matrix():
-    data = {**_fleet(state_type=POSE_STAMPED), 'models': {'q': 'quadcopter'}}
-    data['agents'][1].update(model='q', state_type=POSE_STAMPED)
+    # A velocity vehicle with lag tau = 0.25 s (v' = (v_cmd - v)/tau): B's columns are 1/tau.
+    lagged = {'A': np.block([[np.zeros((3, 3)), np.eye(3)],
+                             [np.zeros((3, 3)), -4.0 * np.eye(3)]]).tolist(),
+              'B': np.vstack([np.zeros((3, 3)), 4.0 * np.eye(3)]).tolist(),
+              'Q': np.diag([1e3] * 3 + [1.0] * 3).tolist(), 'R': np.eye(3).tolist(),
+              'state_names': ['x', 'y', 'z', 'vx', 'vy', 'vz'],
+              'input_names': ['vx_cmd', 'vy_cmd', 'vz_cmd'], 'input_kind': 'velocity'}
+    data = {**_fleet(state_type=POSE_STAMPED), 'models': {'lagged': lagged}}
+    data['agents'][1].update(model='lagged', state_type=POSE_STAMPED,
+                             command_type='geometry_msgs/msg/TwistStamped')
     fleet = fleet_from_dict(data)
-    assert fleet.agents[0].process_noise == (0.5, 0.5, 0.5)
-    quad = fleet.models['q']
-    # thrust: 0.5 m/s² through 1/m; torque x: 0.5 rad/s² through 1/Ixx.
-    assert fleet.agents[1].process_noise[0] == pytest.approx(0.5 * 0.1)
-    assert fleet.agents[1].process_noise[1] == pytest.approx(0.5 / quad.B[9, 1])
+    assert fleet.agents[0].process_noise == (0.5, 0.5, 0.5)     # B's columns are unit
+    # 0.5 m/s² of acceleration noise is 0.5 · tau = 0.125 m/s of commanded velocity.
+    assert fleet.agents[1].process_noise == pytest.approx((0.125, 0.125, 0.125))
+
+
+@pytest.mark.parametrize('kind', ['agents', 'targets'])
+@pytest.mark.parametrize('frame', ['enu', 'ned'])
+def test_poses_of_a_model_with_attitudes_are_refused_naming_why(kind, frame):
+    data = {**_fleet(), 'models': {'q': 'quadcopter'}, 'frame': frame}
+    entry = data[kind][0]
+    entry.update(model='q', state_type=POSE_STAMPED)
+    if kind == 'targets':
+        entry.pop('goal')
+    _refused(data, f"{kind}[0].state_type = '{POSE_STAMPED}': model 'q' has roll and pitch "
+             'states (theta,phi)', 'diverged when flown', 'nav_msgs/msg/Odometry')
 
 
 def test_targets_may_be_pose_only():
