@@ -67,7 +67,7 @@ __all__ = ['SafetyError', 'SafetySettings', 'BarrierModel', 'barrier_model_probl
            'Neighbours', 'SafeCommand', 'UNTOUCHED', 'FILTERED', 'RELAXED',
            'relative_degrees', 'barrier_constraints', 'solve_barrier_qp', 'safe_command',
            'sound_sensing_radius', 'filter_commands', 'SwarmFilterResult', 'DEFAULT_GAINS',
-           'QP_TOLERANCE', 'neighbours_of', 'swarm_kinematics', 'SwarmSteps',
+           'QP_TOLERANCE', 'barrier_models', 'neighbours_of', 'swarm_kinematics', 'SwarmSteps',
            'FilterCounts']
 
 UNTOUCHED, FILTERED, RELAXED = 'untouched', 'filtered', 'relaxed'
@@ -503,6 +503,12 @@ def swarm_kinematics(models, states: dict) -> tuple:
                           for r in rows])
         kin[:, rows] = model.kinematics(block)
     return order, kin[0], kin[1], kin[2]
+
+
+def barrier_models(models) -> list:
+    """The :class:`BarrierModel` of each of ``models`` (one per model name, shared)."""
+    barriers = {m.name: BarrierModel.of(m) for m in models}
+    return [barriers[m.name] for m in models]
 
 
 def neighbours_of(models, states: dict, agent: int) -> Neighbours:
