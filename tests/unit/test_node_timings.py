@@ -10,13 +10,10 @@ from dot_assign_ros.core.kinds import Timing
 import pytest
 
 PACKAGE = Path(__file__).resolve().parents[2] / 'dot_assign_ros'
-#: Node modules still being split on their own branch (issue 21 item 1).
-PENDING = {'controller_node.py'}
 COMPARISON = re.compile(r'Timing\.|timing\s*[!=]=')
 
 
-@pytest.mark.parametrize('path', sorted(p for p in PACKAGE.rglob('*_node.py')
-                                        if p.name not in PENDING),
+@pytest.mark.parametrize('path', sorted(PACKAGE.rglob('*_node.py')),
                          ids=lambda p: p.name)
 def test_no_node_module_compares_timings(path):
     found = [f'{path.name}:{k}: {line.strip()}'
@@ -26,7 +23,8 @@ def test_no_node_module_compares_timings(path):
 
 
 @pytest.mark.parametrize('module', ['dot_assign_ros.sim_node',
-                                    'dot_assign_ros.nodes.assignment_node'])
+                                    'dot_assign_ros.nodes.assignment_node',
+                                    'dot_assign_ros.nodes.controller_node'])
 def test_every_timing_has_one_strategy_that_names_it(module):
     import importlib
     timings = importlib.import_module(module).TIMINGS
