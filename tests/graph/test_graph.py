@@ -88,7 +88,7 @@ def test_topics_carry_what_they_should(domain_id):
         try:
             observer.subscribe(Odometry, '/agent_0/odom', qos.STATE)
             observer.subscribe(Odometry, '/target_0/odom', qos.STATE)
-            observer.subscribe(command_type, '/agent_0/cmd', qos.COMMAND)
+            observer.subscribe(command_type, '/agent_0/cmd', qos.COMMAND_IN)  # every one
             observer.subscribe(DiagnosticArray, '/agent_0/assigned_target', qos.LATCHED)
             observer.subscribe(DiagnosticArray, '/plan', qos.PLANS)
             observer.subscribe(Clock, '/clock', qos.CLOCK)
