@@ -34,15 +34,15 @@ entity states ``Odometry``, ``JointState`` and ``PoseStamped``, and the commands
 ``diagnostic_msgs/DiagnosticArray``). Import them from here.
 """
 
-from .motion import (ACCEL_INPUTS, ATTITUDE_STATES, command_fields, command_message_type,
-                     command_to_msg, ConversionError, is_message_of, joint_state_fields_to_state,
-                     joint_state_position, joint_state_to_state, msg_to_command, odometry_fields,
-                     odometry_fields_to_state, odometry_is_exact, odometry_to_state,
-                     POINT_MASS_STATES, point_to_array, pose_fields_to_measurement,
-                     pose_to_measurement, QUADCOPTER_STATES, QUATERNION_NORM_TOLERANCE,
-                     ros_type_name, set_vector, stamp_parts, stamp_to_seconds, stamp_to_step,
-                     state_to_joint_state, state_to_odometry, STEP_TOLERANCE, to_stamp,
-                     WRENCH_INPUTS)
+from .motion import (ACCEL_INPUTS, ATTITUDE_STATES, command_fields, command_fields_to_command,
+                     command_message_type, command_to_msg, ConversionError, is_message_of,
+                     joint_state_fields_to_state, joint_state_position, joint_state_to_state,
+                     msg_to_command, odometry_fields, odometry_fields_to_state, odometry_is_exact,
+                     odometry_to_state, POINT_MASS_STATES, point_to_array,
+                     pose_fields_to_measurement, pose_to_measurement, QUADCOPTER_STATES,
+                     QUATERNION_NORM_TOLERANCE, ros_type_name, set_vector, stamp_parts,
+                     stamp_to_seconds, stamp_to_step, state_to_joint_state, state_to_odometry,
+                     STEP_TOLERANCE, to_stamp, WRENCH_INPUTS)
 from .reports import (CAPTURE_STATUS, CERTIFICATE_KEYS, entity_index, ENTITY_PREFIXES,
                       event_to_msg, INACTIVE_STATUSES, msg_to_event, msg_to_plan,
                       msg_to_sim_status, msg_to_summary, PLAN_STATUS, plan_to_msg, SIM_STATUS,
@@ -70,6 +70,7 @@ __all__ = [
     'command_message_type',
     'command_fields',
     'command_to_msg',
+    'command_fields_to_command',
     'msg_to_command',
     'point_to_array',
     'set_vector',

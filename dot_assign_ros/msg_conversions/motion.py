@@ -38,13 +38,6 @@ class ConversionError(ValueError):
 
 # --- helpers ---------------------------------------------------------------------------
 
-def _finite(name: str, value) -> float:
-    value = float(value)
-    if not math.isfinite(value):
-        raise ConversionError(f'{name} is {value}')
-    return value
-
-
 def _vector(name: str, values, size: int, expected: str) -> np.ndarray:
     """Validate a (size,) vector of finite floats; ``expected`` ends the size error."""
     array = np.asarray(values, dtype=float)
@@ -538,25 +531,66 @@ def msg_to_command(msg, model) -> np.ndarray:
 
     Checks the message type, that every component is finite, and that components the
     model has no input for are zero (AccelStamped ``accel.angular``; WrenchStamped
-    ``force.x``, ``force.y``).
+    ``force.x``, ``force.y``): :func:`command_fields_to_command` on its float fields.
     """
     kind = command_message_type(model)
     if not is_message_of(msg, kind):
         raise ConversionError(f'command is {type(msg).__name__}, model {model.name!r} '
                               f'takes {kind.__name__}')
-    if kind is AccelStamped:
-        u = point_to_array(msg.accel.linear, 'AccelStamped.accel.linear')
-        _require_zero('AccelStamped.accel.angular', msg.accel.angular, 'xyz', model)
-        return u
-    force = point_to_array(msg.wrench.force, 'WrenchStamped.wrench.force')
-    torque = point_to_array(msg.wrench.torque, 'WrenchStamped.wrench.torque')
-    _require_zero('WrenchStamped.wrench.force', msg.wrench.force, 'xy', model)
-    return np.concatenate([force[2:], torque])
+    first, second = ((msg.accel.linear, msg.accel.angular) if kind is AccelStamped
+                     else (msg.wrench.force, msg.wrench.torque))
+    return command_fields_to_command((first.x, first.y, first.z),
+                                     (second.x, second.y, second.z), model)
 
 
-def _require_zero(name: str, vector, axes: str, model) -> None:
-    for axis in axes:
-        value = _finite(f'{name}.{axis}', getattr(vector, axis))
-        if value != 0.0:
-            raise ConversionError(f'{name}.{axis} is {value}: model {model.name!r} has no '
+#: (the two Vector3 fields, the floats that must be 0 (of the six)) by type.
+_COMMAND_LEAVES = {
+    AccelStamped: (('AccelStamped.accel.linear', 'AccelStamped.accel.angular'), slice(3, 6)),
+    WrenchStamped: (('WrenchStamped.wrench.force', 'WrenchStamped.wrench.torque'), slice(0, 2)),
+}
+
+
+def command_fields_to_command(first, second, model) -> np.ndarray:
+    """The input (du,) of ``model`` from its command message's two float fields.
+
+    ``first``, ``second`` (3,) each: AccelStamped's ``accel.linear`` and ``accel.angular``,
+    or WrenchStamped's ``wrench.force`` and ``wrench.torque``, however they were read (an
+    rclpy or rosbags message, :func:`msg_to_command`, or the arrays a fixed-layout reader
+    gives, ``msg_codec``). Checked as :func:`msg_to_command` says, in the same order and
+    with the same errors (``AccelStamped.accel.linear.y is nan``, ``AccelStamped.accel.
+    angular.x is 0.5: model 'double_integrator' has no input for it, must be 0``); the
+    input is a new array, never a view of the fields.
+    """
+    kind = command_message_type(model)
+    if (type(first) is np.ndarray and type(second) is np.ndarray
+            and first.shape == second.shape == (3,)):
+        values = first.tolist() + second.tolist()       # six checks in Python: no ufuncs
+    else:
+        array = np.concatenate((first, second), dtype=float)
+        if array.shape != (6,):
+            raise ConversionError(f'{kind.__name__} fields have {array.size} floats, must '
+                                  'have 3 + 3')
+        values = array.tolist()
+    names, zero = _COMMAND_LEAVES[kind]
+    if not all(map(math.isfinite, values)) or any(values[zero]):
+        _command_problem(values, names, zero, kind is AccelStamped, model)
+    return np.array(values[0:3] if kind is AccelStamped else values[2:6])
+
+
+def _command_problem(values: list, names: tuple, zero: slice, accel: bool, model):
+    """Raise the ConversionError :func:`msg_to_command` raises first for these six floats.
+
+    AccelStamped: ``linear`` checked finite, then each ``angular`` axis finite and 0;
+    WrenchStamped: all six finite, then ``force.x``, ``force.y`` 0.
+    """
+    def name(k: int) -> str:
+        return f'{names[k // 3]}.{"xyz"[k % 3]}'
+    for k in (range(3) if accel else range(6)):
+        if not math.isfinite(values[k]):
+            raise ConversionError(f'{name(k)} is {values[k]}')
+    for k in range(zero.start, zero.stop):
+        if not math.isfinite(values[k]):
+            raise ConversionError(f'{name(k)} is {values[k]}')
+        if values[k] != 0.0:
+            raise ConversionError(f'{name(k)} is {values[k]}: model {model.name!r} has no '
                                   'input for it, must be 0')
