@@ -10,8 +10,10 @@ out as the bytes of fixed-layout encoders (:mod:`msg_codec`; :class:`StateEncode
 converted by the same functions of :mod:`msg_conversions` as a message object's, so the
 states are bit for bit what they were, and a bad one is a
 :class:`msg_conversions.ConversionError` naming the field, to drop and count. The sim takes
-commands with their publisher (``publisher_identity.subscribe_attributed``), decoded by rosbags
-as :func:`subscribe_decoded` decodes any raw subscription's bytes.
+commands the same way (:class:`CommandChannel`): the bytes with their publisher
+(``publisher_identity.subscribe_attributed``), read by the codec, the input converted by
+:func:`msg_conversions.command_fields_to_command` as :func:`msg_conversions.msg_to_command`
+converts a message's.
 """
 
 from __future__ import annotations
@@ -28,7 +30,8 @@ from ..core.estimation import EstimationError
 
 __all__ = ['subscribe_decoded', 'StateChannel', 'state_in_model_frame', 'StateEncoder',
            'StatePublisher',
-           'CommandEncoder', 'CommandPublisher', 'StepBuffer', 'command_frame', 'decode_command',
+           'CommandEncoder', 'CommandPublisher', 'StepBuffer', 'command_frame', 'CommandChannel',
+           'decode_command',
            'PoseChannel', 'live_state_channel', 'goal_channel', 'LiveStateIntake',
            'offer_live_state']
 
@@ -383,19 +386,74 @@ def command_frame(model, agent: str, world_frame: str = 'map') -> str:
 
 
 def decode_command(msg, model, agent: str, world_frame: str = 'map'):
-    """The input u (du,) of agent's command ``msg`` (:func:`msg_conversions.msg_to_command`).
+    """The input u (du,) of agent's command ``msg`` (:meth:`CommandChannel.to_command`).
 
-    ConversionError if undecodable, bad, or not in :func:`command_frame`.
+    ``msg``: a message (rclpy's or rosbags') or its CDR bytes. ConversionError if
+    undecodable, bad, or not in :func:`command_frame`.
     """
-    if isinstance(msg, conv.ConversionError):      # undecodable bytes
-        raise msg
-    u = conv.msg_to_command(msg, model)
-    frame = command_frame(model, agent, world_frame)
-    if msg.header.frame_id != frame:
-        raise conv.ConversionError(f'{conv.command_message_type(model).__name__}'
-                                   f'.header.frame_id is {msg.header.frame_id!r}, '
-                                   f'expected {frame!r}')
-    return u
+    return CommandChannel(model, agent, world_frame).to_command(msg)[0]
+
+
+#: The codec's two float fields of each command type the sim takes (what
+#: :func:`conv.command_fields_to_command` reads), by ROS type name.
+COMMAND_INTAKE_FIELDS = {'geometry_msgs/msg/AccelStamped': ('linear', 'angular'),
+                         'geometry_msgs/msg/WrenchStamped': ('force', 'torque')}
+
+
+class CommandChannel:
+    """An agent's command topic as the sim takes it: the bytes, read by the codec.
+
+    The model's command type (:func:`conv.command_message_type`: ``AccelStamped`` or
+    ``WrenchStamped``) in :func:`command_frame`. :meth:`subscribe` hands the callback each
+    message's CDR bytes with its publisher's GID; :meth:`to_command` reads them with a
+    fixed-layout reader (the agent's frame: one ``unpack_from`` and one ``np.frombuffer``;
+    any other message through ``Layout.decode``, same result) and converts the floats with
+    :func:`conv.command_fields_to_command`, the rule :func:`conv.msg_to_command` applies to
+    a message's fields: the same input bit for bit and the same errors. Bytes the codec
+    cannot read are a ConversionError naming the field (``undecodable CDR:
+    geometry_msgs/msg/AccelStamped: frame_id at byte 16: declares a string of ...``).
+    """
+
+    def __init__(self, model, agent: str, world_frame: str = 'map'):
+        self.model, self.agent = model, agent
+        self.msg_type = conv.command_message_type(model)
+        type_name = conv.ros_type_name(self.msg_type)
+        self.frame = command_frame(model, agent, world_frame)
+        self.layout = msg_codec.layout(type_name)
+        self._fields = COMMAND_INTAKE_FIELDS[type_name]
+        try:
+            self._read = self.layout.reader(self._fields, frame_id=self.frame).read
+        except msg_codec.CodecError:         # a frame no message can hold: decode each
+            self._read = self.layout.decode
+
+    def subscribe(self, node, topic: str, callback, qos_profile):
+        """``callback(data, publisher_gid)`` for every message on ``topic``: its bytes."""
+        return subscribe_attributed(node, self.msg_type, topic, callback, qos_profile,
+                                    decoder='raw')
+
+    def to_command(self, msg) -> tuple:
+        """(u (du,), stamp) of one command: its bytes (:meth:`subscribe`) or a message.
+
+        The stamp has ``sec`` and ``nanosec`` (:func:`conv.stamp_to_step`). ConversionError
+        if undecodable, bad (:func:`conv.msg_to_command`), or not in :attr:`frame`.
+        """
+        if isinstance(msg, conv.ConversionError):      # undecodable bytes
+            raise msg
+        if isinstance(msg, (bytes, bytearray, memoryview)):
+            try:
+                fields = self._read(msg)
+            except msg_codec.CodecError as err:
+                raise _undecodable(err) from None
+            first, second = self._fields
+            u = conv.command_fields_to_command(fields[first], fields[second], self.model)
+            frame, stamp = fields['frame_id'], fields['stamp']
+        else:
+            u = conv.msg_to_command(msg, self.model)
+            frame, stamp = msg.header.frame_id, msg.header.stamp
+        if frame != self.frame:
+            raise conv.ConversionError(f'{self.msg_type.__name__}.header.frame_id is '
+                                       f'{frame!r}, expected {self.frame!r}')
+        return u, stamp
 
 
 class PoseChannel:

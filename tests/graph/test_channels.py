@@ -8,7 +8,7 @@ sends it) and the same state published by :class:`StatePublisher` (the codec's b
 :meth:`StateChannel.subscribe` intake as the same bytes and read as the same state, bit for
 bit, with the lockstep QoS and with a default-QoS publisher into the live intake; likewise a
 command from :class:`CommandPublisher` and from a plain publisher, at the sim's attributed
-intake.
+intake (:class:`CommandChannel`).
 """
 
 import time
@@ -16,9 +16,8 @@ import time
 from dot_assign_ros import msg_conversions as conv
 from dot_assign_ros.core.models import get_model
 from dot_assign_ros.ros import qos, topics
-from dot_assign_ros.ros.channels import (CommandPublisher, decode_command, StateChannel,
+from dot_assign_ros.ros.channels import (CommandChannel, CommandPublisher, StateChannel,
                                          StatePublisher)
-from dot_assign_ros.ros.publisher_identity import subscribe_attributed
 from geometry_msgs.msg import AccelStamped, WrenchStamped
 import numpy as np
 import pytest
@@ -126,13 +125,14 @@ def test_plain_and_codec_commands_reach_the_sims_intake_identically(domain_id, m
         theirs = plain.create_publisher(kind, topic, topics.CMD.profile)
         heard = {'plain': {}, 'codec': {}}
 
-        def take(source, msg, gid):
-            u = decode_command(msg, model, 'agent_0')
-            heard[source][conv.stamp_to_seconds(msg.header.stamp)] = u
-        for source in heard:       # the sim's intake: rosbags-decoded, with the publisher
-            subscribe_attributed(intake, kind, topics.CMD.resolve(f'/{source}', agent='agent_0'),
-                                 lambda msg, gid, s=source: take(s, msg, gid),
-                                 topics.CMD.profile)
+        channel = CommandChannel(model, 'agent_0')
+
+        def take(source, data, gid):
+            u, stamp = channel.to_command(data)
+            heard[source][conv.stamp_to_seconds(stamp)] = u
+        for source in heard:       # the sim's intake: the bytes with the publisher, the codec
+            channel.subscribe(intake, topics.CMD.resolve(f'/{source}', agent='agent_0'),
+                              lambda data, gid, s=source: take(s, data, gid), topics.CMD.profile)
         assert graph.spin_until(lambda: theirs.get_subscription_count() > 0
                                 and ours.publisher.get_subscription_count() > 0)
         sent = []

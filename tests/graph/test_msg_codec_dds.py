@@ -60,3 +60,76 @@ def test_dds_delivers_the_codecs_bytes(domain_id):
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
+
+
+def test_the_sims_command_intake_reads_commands_over_dds(domain_id):
+    """CommandChannel (the sim's intake) gets a plain publisher's and ours alike, over Fast DDS.
+
+    For each command type the sim takes: random inputs sent as rclpy messages and as
+    :class:`CommandPublisher` bytes reach :meth:`CommandChannel.subscribe` as CDR bytes with a
+    publisher GID, and :meth:`CommandChannel.to_command` gives what ``msg_to_command`` gives
+    the message sent, bit for bit, and its stamp.
+    """
+    import time
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from dot_assign_ros import msg_conversions as conv
+    from dot_assign_ros.core.models import get_model
+    from dot_assign_ros.ros import topics
+    from dot_assign_ros.ros.channels import CommandChannel, CommandPublisher
+    from dot_assign_ros.ros.publisher_identity import destroy_attributed
+    rng = np.random.default_rng(24)
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    try:
+        node = rclpy.create_node('command_probe', context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        heard, cases = {}, []
+        for k, model_name in enumerate(('double_integrator', 'quadcopter')):
+            model = get_model(model_name)
+            channel = CommandChannel(model, 'agent_0')
+            for source in ('plain', 'codec'):
+                topic = f'/{source}_{k}/agent_0/cmd'
+                channel.subscribe(node, topic, lambda data, gid, key=(source, k), c=channel:
+                                  heard.setdefault(key, []).append((c.to_command(data), gid)),
+                                  topics.CMD.profile)
+            plain = node.create_publisher(channel.msg_type, f'/plain_{k}/agent_0/cmd',
+                                          topics.CMD.profile)
+            ours = CommandPublisher(node, model, f'/codec_{k}/agent_0/cmd', topics.CMD.profile,
+                                    agent='agent_0')
+            sent = [(rng.uniform(-20, 20, model.input_dim), 0.02 * j) for j in range(5)]
+            cases.append((k, model, channel, plain, ours, sent))
+        # Publish until each intake has heard every command (a reader may match its writer
+        # after the writer matched it), then compare what came with what went.
+        deadline = time.monotonic() + 30.0
+
+        def done():
+            return len(heard) == 2 * len(cases) and all(
+                len({stamp for (_, stamp), _ in h}) == 5 for h in heard.values())
+        while time.monotonic() < deadline and not done():
+            for k, model, channel, plain, ours, sent in cases:
+                for u, t in sent:
+                    plain.publish(conv.command_to_msg(u, model, t, channel.frame))
+                    ours.publish(u, t, channel.frame)
+            executor.spin_once(timeout_sec=0.05)
+            for _ in range(40):
+                executor.spin_once(timeout_sec=0.0)
+        assert done(), {key: len(h) for key, h in heard.items()}
+        for k, model, channel, _, _, sent in cases:
+            by_stamp = {conv.stamp_parts(t): u for u, t in sent}
+            for source in ('plain', 'codec'):
+                for (u, stamp), gid in heard[(source, k)]:
+                    u_sent = by_stamp[tuple(stamp)]
+                    msg = conv.command_to_msg(u_sent, model, conv.stamp_to_seconds(stamp),
+                                              channel.frame)
+                    assert u.tobytes() == conv.msg_to_command(msg, model).tobytes()
+                    assert u.tobytes() == np.asarray(u_sent, float).tobytes()
+                    assert len(gid) == 16 and any(gid)
+        executor.shutdown()
+        destroy_attributed(node)
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)

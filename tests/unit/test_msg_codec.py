@@ -467,3 +467,114 @@ def test_property_any_message_matches_rclpy(type_name):
                            encoder)
 
     check()
+
+
+# --- the sim's command intake: bytes read by the codec, against rclpy's messages -------
+
+COMMAND_MODELS = [('double_integrator', 'geometry_msgs/msg/AccelStamped', 'map'),
+                  ('quadcopter', 'geometry_msgs/msg/WrenchStamped', 'agent_3/base_link')]
+
+
+def _command_values(rng, type_name, frame):
+    """(stamp, strings, values) of a command, now and then bad where the sim checks it."""
+    first, second = ('linear', 'angular') if 'Accel' in type_name else ('force', 'torque')
+    values = {first: rng.normal(0, 30, 3), second: rng.normal(0, 30, 3)}
+    if 'Accel' in type_name:
+        values['angular'][:] = 0.0
+    else:
+        values['force'][:2] = 0.0
+    for name in values:                # a special (NaN, inf, -0, subnormal, huge) here and there
+        mask = rng.random(3) < 0.08
+        values[name][mask] = rng.choice(SPECIAL, int(mask.sum()))
+    if rng.random() < 0.15:            # a component the model has no input for
+        values[second if 'Accel' in type_name else first][int(rng.integers(0, 2))] = \
+            float(rng.choice([0.5, -1e-300, 7.0]))
+    strings = {'frame_id': frame if rng.random() < 0.8 else _text(rng)}
+    return _stamp(rng), strings, values
+
+
+def _intake(channel, received):
+    """(u bytes, stamp) or the ConversionError text of ``channel.to_command(received)``."""
+    from dot_assign_ros.msg_conversions import ConversionError
+    try:
+        u, stamp = channel.to_command(received)
+    except ConversionError as err:
+        return str(err)
+    assert u.dtype == np.float64 and u.flags.writeable      # a new array, not a view of data
+    return u.tobytes(), (stamp.sec, stamp.nanosec)
+
+
+def _check_command_intake(model_name, type_name, frame, stamp, strings, values):
+    """The codec's intake of the bytes is the message intake of rclpy's message, value for value.
+
+    The bytes: rclpy's ``serialize_message`` of the message (uninitialized padding: read
+    through ``Layout.decode``), and the codec's (zero padding: at the reader's offsets).
+    Either gives the message's (u, stamp) bit for bit, or the same ConversionError.
+    """
+    from dot_assign_ros.bag_io import typestore
+    from dot_assign_ros.core.models import get_model
+    from dot_assign_ros.ros.channels import CommandChannel
+    model = get_model(model_name)
+    channel = CommandChannel(model, 'agent_3')
+    msg = TYPES[type_name][1](stamp, strings, values)
+    expected = _intake(channel, msg)
+    ours = _encoder(type_name, strings, values).encode(stamp, *values.values())
+    theirs = serialize_message(msg)
+    for data in (ours, theirs):
+        assert _intake(channel, data) == expected, (data, expected)
+    # rosbags' dataclass (the sim's intake before) reads the same.
+    assert _intake(channel, typestore().deserialize_cdr(ours, type_name)) == expected
+    return expected
+
+
+@pytest.mark.parametrize('model_name, type_name, frame', COMMAND_MODELS)
+@pytest.mark.parametrize('seed', range(6))
+def test_randomized_commands_read_as_rclpys_messages(model_name, type_name, frame, seed):
+    rng = np.random.default_rng([seed, 24])
+    outcomes = set()
+    for _ in range(60):
+        result = _check_command_intake(model_name, type_name, frame,
+                                       *_command_values(rng, type_name, frame))
+        outcomes.add('ok' if isinstance(result, tuple) else result.split(' is ')[0])
+    assert 'ok' in outcomes and len(outcomes) > 2, outcomes      # good and bad were drawn
+
+
+@pytest.mark.parametrize('model_name, type_name, frame', COMMAND_MODELS)
+def test_property_any_command_reads_as_rclpys_message(model_name, type_name, frame):
+    """Hypothesis: any six doubles, stamp and frame read as the message does, or fail alike."""
+    fields = ('linear', 'angular') if 'Accel' in type_name else ('force', 'torque')
+    three = st.lists(_FLOAT, min_size=3, max_size=3)
+    zeros = st.lists(st.sampled_from([0.0, -0.0]), min_size=3, max_size=3)
+
+    @hypothesis.settings(max_examples=200, deadline=None, derandomize=True, database=None)
+    @hypothesis.given(st.integers(-2 ** 31, 2 ** 31 - 1), st.integers(0, 10 ** 9 - 1),
+                      st.one_of(st.just(frame), _TEXT), st.one_of(three, zeros), three)
+    def check(sec, nanosec, frame_id, a, b):
+        first, second = (b, a) if 'Accel' in type_name else (a, b)   # the checked-zero part
+        values = {fields[0]: np.array(first), fields[1]: np.array(second)}
+        _check_command_intake(model_name, type_name, frame, (sec, nanosec),
+                              {'frame_id': frame_id}, values)
+
+    check()
+
+
+@pytest.mark.parametrize('model_name, type_name, frame', COMMAND_MODELS)
+def test_undecodable_command_bytes_are_a_conversion_error_naming_the_field(
+        model_name, type_name, frame):
+    from dot_assign_ros.core.models import get_model
+    from dot_assign_ros.msg_conversions import ConversionError
+    from dot_assign_ros.ros.channels import CommandChannel
+    channel = CommandChannel(get_model(model_name), 'agent_3')
+    rng = np.random.default_rng(8)
+    stamp, strings, values = _command_values(rng, type_name, frame)
+    data = _encoder(type_name, {'frame_id': frame}, values).encode(stamp, *values.values())
+    for length in range(len(data)):
+        with pytest.raises(ConversionError, match=f'^undecodable CDR: {type_name}: .* at byte '
+                                                  f'.*buffer of {length} bytes'):
+            channel.to_command(data[:length])
+    # The fault test's bytes: a frame_id declared far past the end.
+    with pytest.raises(ConversionError, match=f'undecodable CDR: {type_name}: frame_id at byte '
+                                              '16: declares a string of 2147483647 bytes'):
+        channel.to_command(bytes([0, 1, 0, 0]) + bytes(8) + b'\xff\xff\xff\x7f')
+    with pytest.raises(ConversionError, match='big-endian'):
+        channel.to_command(b'\x00\x00' + data[2:])
