@@ -36,7 +36,7 @@ from .nodes.sim_live import LiveTiming
 from .nodes.sim_lockstep import LockstepTiming
 from .nodes.sim_outputs import SimOutputs
 from .ros import parameter_schema, topics
-from .ros.channels import decode_command, StateChannel
+from .ros.channels import CommandChannel, StateChannel
 from .ros.diagnostics import diagnostics_msg, DropCounter
 from .ros.executors import STALL_LOOKS
 from .ros.gated_intake import GatedIntake, PublisherGate
@@ -79,11 +79,12 @@ class SimNode(Node):
         # controller may command it, only the assignment node may plan (PublisherGate).
         namespace = topics.graph_namespace(self.get_namespace())
         self.command_intakes = []
+        self.command_channels = [CommandChannel(sc.models[m], name, self.world_frame)
+                                 for m, name in zip(sc.agent_models, sc.agent_names)]
         for i, name in enumerate(sc.agent_names):
-            subscribe_attributed(self, conv.command_message_type(sc.models[sc.agent_models[i]]),
-                                 topics.CMD.relative(agent=name),
-                                 lambda msg, gid, i=i: self._on_command(i, msg, gid),
-                                 topics.CMD.profile)
+            self.command_channels[i].subscribe(
+                self, topics.CMD.relative(agent=name),
+                lambda data, gid, i=i: self._on_command(i, data, gid), topics.CMD.profile)
             self.command_intakes.append(GatedIntake(PublisherGate(
                 self, topics.CMD.resolve(namespace, agent=name),
                 f'{namespace}/{name}/controller'), self.drops))
@@ -132,12 +133,10 @@ class SimNode(Node):
         self.started = True
         self.mode.start()
 
-    def _on_command(self, agent, msg, gid):
-        sc = self.scenario
+    def _on_command(self, agent, data, gid):
         try:
-            u = decode_command(msg, sc.models[sc.agent_models[agent]], sc.agent_names[agent],
-                               self.world_frame)
-            step = self.mode.command_step(msg)
+            u, stamp = self.command_channels[agent].to_command(data)
+            step = self.mode.command_step(stamp)
         except conv.ConversionError as err:
             self.drops.drop('bad_command', f'agent_{agent}: {err}')
             return

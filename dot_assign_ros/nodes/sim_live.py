@@ -53,9 +53,9 @@ class LiveTiming:
         self.node.out.status()
 
     # ----------------------------------------------------------------- inputs
-    def command_step(self, msg) -> float:
-        """A command's stamp (s on the node's clock)."""
-        return conv.stamp_to_seconds(msg.header.stamp)
+    def command_step(self, stamp) -> float:
+        """A command's stamp (``sec``, ``nanosec``) in s on the node's clock."""
+        return conv.stamp_to_seconds(stamp)
 
     def admit_command(self, agent: int, stamp: float) -> float:
         """The run time (s) the command arrived at."""

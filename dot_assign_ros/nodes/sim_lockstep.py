@@ -41,9 +41,9 @@ class LockstepTiming:
                                                     / factor))
 
     # ----------------------------------------------------------------- inputs
-    def command_step(self, msg) -> int:
-        """The step a command is for, from its stamp."""
-        return conv.stamp_to_step(msg.header.stamp, self.node.scenario.control_period)
+    def command_step(self, stamp) -> int:
+        """The step a command stamped ``stamp`` (``sec``, ``nanosec``) is for."""
+        return conv.stamp_to_step(stamp, self.node.scenario.control_period)
 
     def admit_command(self, agent: int, step: int):
         """Refused unless the command is for the current step of an active agent."""
