@@ -4,7 +4,7 @@
 
 """The fixed-layout codec (``msg_codec``) against rclpy and rosbags, per message.
 
-    python benchmarks/bench_codec.py [--repeats 5000] [--rounds 9]
+    python benchmarks/bench_codec.py [--repeats 5000] [--rounds 9] [--only MESSAGE ...]
 
 For the double integrator's Odometry (position and velocity patched) and the quadcopter's
 12-value JointState, in one process (no ROS context):
@@ -17,6 +17,13 @@ For the double integrator's Odometry (position and velocity patched) and the qua
   (+ the state); rclpy: ``deserialize_message`` (+ ``odometry_to_state`` /
   ``joint_state_to_state``); rosbags: ``deserialize_cdr`` (what the controllers use today) (+
   the same conversion).
+* **the sim's command intake**: one agent's received command (the double integrator's
+  AccelStamped, the quadcopter's WrenchStamped) to its input and step. Codec: what sim_node
+  does now, ``ros.channels.CommandChannel.to_command`` on the bytes (the fixed-layout reader,
+  ``msg_conversions.command_fields_to_command``, the frame check) + ``stamp_to_step``;
+  rosbags: what it did before, ``deserialize_cdr`` + ``msg_to_command`` + the frame check +
+  ``stamp_to_step`` (``CommandChannel.to_command`` on the message); rclpy:
+  ``deserialize_message`` + the same.
 
 The rounds are interleaved (round r of every case, then round r + 1), so on a shared
 machine every case sees the same load. Prints a markdown table of µs per call, the process
@@ -103,7 +110,7 @@ def cases():
         return fields['position'].copy()
 
     odo_type, js_type = 'nav_msgs/msg/Odometry', 'sensor_msgs/msg/JointState'
-    return [
+    return command_cases(store, t) + [
         ('Odometry', 'encode', 'codec (numpy slices)',
          lambda: odo_encoder.encode(stamp, x[:3], x[3:])),
         ('Odometry', 'encode', 'codec (.tolist())',
@@ -146,13 +153,67 @@ def cases():
     ]
 
 
+def command_cases(store, t: float) -> list:
+    """The sim's intake of one command, for each command type it takes."""
+    import numpy as np
+    from geometry_msgs.msg import AccelStamped, WrenchStamped
+    from rclpy.serialization import deserialize_message
+
+    from dot_assign_ros import msg_codec
+    from dot_assign_ros import msg_conversions as conv
+    from dot_assign_ros.core.models import get_model
+    from dot_assign_ros.ros.channels import (COMMAND_INTAKE_FIELDS, CommandChannel,
+                                             CommandEncoder)
+
+    period = 0.02
+    cases = []
+    for model_name, kind, u in (('double_integrator', AccelStamped, [0.5, -1.25, 3.0]),
+                                ('quadcopter', WrenchStamped, [9.81, 0.01, -0.02, 0.003])):
+        model = get_model(model_name)
+        channel = CommandChannel(model, 'agent_0')
+        data = CommandEncoder(model).encode(np.array(u), t, channel.frame)
+        type_name = conv.ros_type_name(kind)
+        assert deserialize_message(data, kind) == conv.command_to_msg(u, model, t,
+                                                                      channel.frame)
+
+        def codec(data=data, channel=channel):
+            u, stamp = channel.to_command(data)
+            return u, conv.stamp_to_step(stamp, period)
+
+        def decoded(decode, channel=channel):
+            u, stamp = channel.to_command(decode())
+            return u, conv.stamp_to_step(stamp, period)
+        assert codec()[0].tobytes() == np.array(u).tobytes() and codec()[1] == 62
+        cases += [
+            (kind.__name__, 'sim intake', 'codec: CommandChannel.to_command + stamp_to_step',
+             codec),
+            (kind.__name__, 'sim intake', 'codec: Reader.read alone',
+             lambda data=data, read=msg_codec.layout(type_name).reader(
+                 COMMAND_INTAKE_FIELDS[type_name], frame_id=channel.frame).read: read(data)),
+            (kind.__name__, 'sim intake',
+             'rosbags: deserialize_cdr + msg_to_command + frame + stamp_to_step',
+             lambda data=data, name=type_name, f=decoded: f(
+                 lambda: store.deserialize_cdr(data, name))),
+            (kind.__name__, 'sim intake', 'rosbags: deserialize_cdr alone',
+             lambda data=data, name=type_name: store.deserialize_cdr(data, name)),
+            (kind.__name__, 'sim intake',
+             'rclpy: deserialize_message + msg_to_command + frame + stamp_to_step',
+             lambda data=data, kind=kind, f=decoded: f(
+                 lambda: deserialize_message(data, kind))),
+        ]
+    return cases
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--repeats', type=int, default=5000)
     parser.add_argument('--rounds', type=int, default=9)
+    parser.add_argument('--only', nargs='+', metavar='MESSAGE',
+                        help='time only these messages (Odometry JointState AccelStamped '
+                             'WrenchStamped)')
     parser.add_argument('--out', default=str(HERE / 'results' / 'codec.json'))
     args = parser.parse_args(argv)
-    timed = cases()
+    timed = [case for case in cases() if not args.only or case[0] in args.only]
     for _, _, _, function in timed:
         function()                                   # warm up
     walls, cpus = [[] for _ in timed], [[] for _ in timed]

@@ -565,6 +565,8 @@ def command_fields_to_command(first, second, model) -> np.ndarray:
     if (type(first) is np.ndarray and type(second) is np.ndarray
             and first.shape == second.shape == (3,)):
         values = first.tolist() + second.tolist()       # six checks in Python: no ufuncs
+    elif type(first) is tuple and type(second) is tuple and len(first) == len(second) == 3:
+        values = list(map(float, (*first, *second)))     # a message's x, y, z
     else:
         array = np.concatenate((first, second), dtype=float)
         if array.shape != (6,):
