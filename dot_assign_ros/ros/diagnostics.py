@@ -9,25 +9,37 @@ Its dropped messages, counted by reason; and sim_node's, the separation of the a
 
 from __future__ import annotations
 
+import math
+import time
+
 __all__ = ['DropCounter', 'diagnostics_msg', 'SeparationReport']
 
 
 class DropCounter:
     """Counts and logs dropped messages by reason (published as diagnostics)."""
 
-    def __init__(self, logger):
+    #: s between two logged drops after the first of each reason (the counts are on
+    #: /diagnostics).
+    THROTTLE = 1.0
+
+    def __init__(self, logger, clock=time.monotonic):
         self.logger = logger
         self.counts: dict = {}
+        self._clock = clock
+        self._logged = -math.inf          # when a drop after the first of its reason was
 
     def drop(self, reason: str, detail: str):
         n = self.counts[reason] = self.counts.get(reason, 0) + 1
-        # The first of each kind in full; after that rclpy's throttle (one a second): the
-        # counts are on /diagnostics.
-        text = f'dropped message ({reason}, #{n}): {detail}'
-        if n == 1:
-            self.logger.warning(text)
-        else:
-            self.logger.warning(text, throttle_duration_sec=1.0)
+        # The first of each kind in full; after that one a second, throttled here: rclpy's
+        # own throttle (throttle_duration_sec) inspects the caller's frame on every call,
+        # which cost the live sim 29 % of its time when thousands of commands a second
+        # came stale (docs/BENCHMARKS.md, the profile).
+        if n > 1:
+            now = self._clock()
+            if now - self._logged < self.THROTTLE:
+                return
+            self._logged = now
+        self.logger.warning(f'dropped message ({reason}, #{n}): {detail}')
 
     @property
     def total(self) -> int:

@@ -72,3 +72,29 @@ def test_without_a_radius_the_status_reports_the_closest_approach_only():
     assert status.message == 'closest approach so far 0.050 m'
     assert _values(status)['closest_agents'] == 'agent_0 agent_1'
     assert 'dropped_total' not in _values(status)
+
+
+def test_drops_are_all_counted_and_logged_first_of_each_reason_then_once_a_second():
+    from dot_assign_ros.ros.diagnostics import DropCounter
+
+    class Logger:
+        def __init__(self):
+            self.lines = []
+
+        def warning(self, text, **kwargs):
+            assert not kwargs               # throttled here, not by rclpy (its frame walk)
+            self.lines.append(text)
+    now = [100.0]
+    logger = Logger()
+    drops = DropCounter(logger, clock=lambda: now[0])
+    for k in range(1000):                   # a thousand stale drops in 0.5 s
+        now[0] = 100.0 + k * 0.0005
+        drops.drop('stale', f'#{k}')
+    drops.drop('bad_state', 'x is nan')     # a new reason: logged at once
+    now[0] = 101.2
+    drops.drop('stale', 'late')
+    assert drops.counts == {'stale': 1001, 'bad_state': 1}
+    assert drops.total == 1002 and drops.as_values()['dropped_stale'] == 1001
+    assert logger.lines == ['dropped message (stale, #1): #0', 'dropped message (stale, #2): #1',
+                            'dropped message (bad_state, #1): x is nan',
+                            'dropped message (stale, #1001): late']
