@@ -12,6 +12,8 @@ are excluded and reported separately as the graph's wall time.
 
     python benchmarks/bench_graph.py                 # the README table
     python benchmarks/bench_graph.py --quick         # 10v10 only, 1 and 2 processes
+    python benchmarks/bench_graph.py --agents 500 --rate 10 --duration 3 --processes 2 \
+        --executors events                           # one case of your own size
 
 Results go to benchmarks/results/graph.json and a markdown table on stdout.
 """
@@ -59,6 +61,9 @@ def run_case(agents, rate, duration, processes, executor, domain_id):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--quick', action='store_true')
+    parser.add_argument('--agents', type=int, help='one case: agents (and as many targets)')
+    parser.add_argument('--rate', type=float, default=50.0, help='with --agents: Hz')
+    parser.add_argument('--duration', type=float, default=4.0, help='with --agents: sim s')
     parser.add_argument('--processes', type=int, nargs='+', default=[1, 2, 4])
     parser.add_argument('--executors', nargs='+', default=['events', 'single'])
     parser.add_argument('--domain-id', type=int, default=int(os.environ.get('BENCH_DOMAIN',
@@ -66,6 +71,8 @@ def main(argv=None):
     parser.add_argument('--out', default=str(Path(__file__).parent / 'results' / 'graph.json'))
     args = parser.parse_args(argv)
     cases = CASES[:1] if args.quick else CASES
+    if args.agents:
+        cases = [(args.agents, args.rate, args.duration)]
     processes = [1, 2] if args.quick else args.processes
     rows = []
     for agents, rate, duration in cases:

@@ -21,6 +21,13 @@ the sim alone (a plan from this process, no controllers: every agent holds u = 0
     python benchmarks/bench_live.py cost                # table + docs/figures/live_cost.png
     python benchmarks/bench_live.py model               # ideal controllers, no ROS
     python benchmarks/bench_live.py lag [--sim-only]   # live_lag[_sim_only].json
+    python benchmarks/bench_live.py lag --agents 250 --rate 10 --runs 3 --cases arrival \
+        --out benchmarks/results/live_lag_250.json       # a size of your own, repeated
+
+``lag --cases arrival`` is the default live graph (commands held from their arrival, the
+controllers compensating one control period); ``stamp`` and ``stamp-lag`` the timed cases
+above. ``--runs`` repeats each case (the rows in turn) and the table ends with each case's
+medians.
 
 The machine's load average is recorded with every result (this 2-core machine is
 shared). Results go to benchmarks/results/live_<part>.json and a markdown table.
@@ -194,19 +201,41 @@ def lag_sim_only(agents, rate, duration, domain_id):
     return row
 
 
-def lag(domain_id, sim_only):
+#: ``lag`` cases: name → (command timing, injected latency s, world lag s).
+LAG_CASES = {'arrival': ('arrival', 0.0, 0.0),
+             'stamp': ('stamp', LAG_TIMED_LATENCY, 0.0),
+             'stamp-lag': ('stamp', LAG_TIMED_LATENCY, LAG_TIMED_LATENCY)}
+
+
+def lag(domain_id, sim_only, agents=100, rate=20.0, duration=10.0, runs=1,
+        cases=tuple(LAG_CASES)):
     if sim_only:
-        return [lag_sim_only(100, 20.0, 10.0, domain_id)]
+        return [lag_sim_only(agents, rate, duration, domain_id) for _ in range(runs)]
     rows = []
-    for command_timing, latency, world_lag in (('arrival', 0.0, 0.0),
-                                               ('stamp', LAG_TIMED_LATENCY, 0.0),
-                                               ('stamp', LAG_TIMED_LATENCY,
-                                                LAG_TIMED_LATENCY)):
-        rows.append(graph_case('double_integrator', 100, 20.0, 10.0, 'live', domain_id,
-                               latency=latency, command_timing=command_timing,
-                               command_delay=latency or None, world_lag=world_lag))
-        print(rows[-1], flush=True)
+    for run in range(runs):
+        for name in cases:
+            command_timing, latency, world_lag = LAG_CASES[name]
+            rows.append(graph_case('double_integrator', agents, rate, duration, 'live',
+                                   domain_id, latency=latency, command_timing=command_timing,
+                                   command_delay=latency or None, world_lag=world_lag))
+            rows[-1].update(case=name, run=run)
+            print(rows[-1], flush=True)
     return rows
+
+
+def medians(rows) -> list:
+    """Per ``case``: the median of each numeric field over its runs, and the run count."""
+    import statistics
+    out = []
+    for name in dict.fromkeys(r.get('case') for r in rows):
+        group = [r for r in rows if r.get('case') == name]
+        row = {'case': f'{name}: median of {len(group)}'}
+        for key in ('total_over_optimum', 'sim_lag_median', 'sim_lag_max',
+                    'command_age_median', 'command_age_max', 'late_commands', 'lost'):
+            values = [r[key] for r in group if isinstance(r.get(key), (int, float))]
+            row[key] = statistics.median(values) if values else None
+        out.append(row)
+    return out
 
 
 def table(rows) -> str:
@@ -267,6 +296,14 @@ def main(argv=None):
                         help='lag: the live sim alone, without tasking nodes')
     parser.add_argument('--domain-id', type=int,
                         default=int(os.environ.get('ROS_DOMAIN_ID', '77')))
+    parser.add_argument('--agents', type=int, default=100, help='lag: agents (and targets)')
+    parser.add_argument('--rate', type=float, default=20.0, help='lag: control rate, Hz')
+    parser.add_argument('--duration', type=float, default=10.0, help='lag: sim s')
+    parser.add_argument('--runs', type=int, default=1, help='lag: runs of each case')
+    parser.add_argument('--cases', nargs='+', choices=tuple(LAG_CASES),
+                        default=list(LAG_CASES), help='lag: which cases')
+    parser.add_argument('--out', help='results file (default: benchmarks/results/'
+                                      'live_<part>[_sim_only].json)')
     args = parser.parse_args(argv)
     results = ROOT / 'benchmarks' / 'results'
     if args.part == 'cost':
@@ -278,11 +315,15 @@ def main(argv=None):
     elif args.part == 'model':
         rows = model()
     else:
-        rows = lag(args.domain_id, args.sim_only)
+        rows = lag(args.domain_id, args.sim_only, args.agents, args.rate, args.duration,
+                   args.runs, args.cases)
     suffix = '_sim_only' if args.part == 'lag' and args.sim_only else ''
-    out = results / f'live_{args.part}{suffix}.json'
+    out = Path(args.out) if args.out else results / f'live_{args.part}{suffix}.json'
     out.write_text(json.dumps(rows, indent=2))
     print(table(rows))
+    if args.part == 'lag' and not args.sim_only and args.runs > 1:
+        print()
+        print(table(medians(rows)))
     return 0
 
 
