@@ -23,8 +23,10 @@ on its :class:`ReplanSchedule`; the nodes' worlds take them from ``/plan``), whe
 commands come from (the world's own LQT policy, the controllers' messages) and the timing
 (as fast as possible, lockstep with the controllers, fine steps on a clock).
 
-A recorded run (``tools.analysis``) is re-derived from its events: :class:`Activity` reads
-who was active at each step off the :class:`RunEvent` s a loop reported.
+A recorded run (``tools.analysis``) is a driver too: :func:`core.replay.replay` steps a
+:class:`RunLoop` over a :class:`~.replay.RecordedWorld` (the recorded states, captures,
+removals and appearances instead of integrated ones). :class:`Activity` reads who was
+active at each step off the :class:`RunEvent` s a loop reported.
 """
 
 from __future__ import annotations
@@ -58,6 +60,9 @@ class RunLoop:
     prepare : bool
         Design every pair the scenario needs now (:meth:`Pricing.prepare`), as a node does
         at start-up.
+    world : World, optional
+        A world built by the driver over ``pricing`` (a replay's
+        :class:`~.replay.RecordedWorld`) instead of the scenario's own.
 
     Attributes
     ----------
@@ -65,13 +70,15 @@ class RunLoop:
         The optimal (``dyn``) plan over the world at t = 0; its ``predicted_cost`` is the
         predicted optimum Σ C[i, σ*(i)] every summary reports. Scheduled events come at
         one control period or later (the scenario checks it), so the world as built is
-        the world at t = 0.
+        the world at t = 0. None (the optimum NaN) when the world has nothing to plan
+        over (a recording without a state at t = 0: ``plan_inputs()`` is None).
     lost, removed : list of int
         The agents lost (:meth:`mark_lost`) and removed (scheduled events), in order.
     """
 
     def __init__(self, scenario, mode: str = Mode.DIGITAL, *, period: float | None = None,
-                 pricing: Pricing | None = None, backend: str = 'pot', prepare: bool = False):
+                 pricing: Pricing | None = None, backend: str = 'pot', prepare: bool = False,
+                 world: World | None = None):
         sc = self.scenario = scenario
         self.mode = Mode(mode)
         if pricing is None:
@@ -79,22 +86,25 @@ class RunLoop:
         self.pricing = pricing
         if prepare:
             pricing.prepare(sc.agent_models, sc.target_models)
-        world_pricing = pricing
-        if period is not None:
-            world_pricing = Pricing(sc.models, self.mode, period)
-            if prepare:
-                world_pricing.prepare(sc.agent_models, sc.target_models)
-        self.world = World(sc, world_pricing, period=period)
+        if world is None:
+            world_pricing = pricing
+            if period is not None:
+                world_pricing = Pricing(sc.models, self.mode, period)
+                if prepare:
+                    world_pricing.prepare(sc.agent_models, sc.target_models)
+            world = World(sc, world_pricing, period=period)
+        self.world = world
         self.ledger = PlanLedger()
         self.lost: list = []
         self.removed: list = []
-        self.start_plan = optimal_plan(pricing, self.world.plan_inputs(), self.world.time,
-                                       backend)
+        inputs = world.plan_inputs()
+        self.start_plan = (None if inputs is None
+                           else optimal_plan(pricing, inputs, world.time, backend))
 
     @property
     def optimum(self) -> float:
         """The predicted optimum Σ C[i, σ*(i)] at t = 0 (of :attr:`start_plan`)."""
-        return self.start_plan.predicted_cost
+        return math.nan if self.start_plan is None else self.start_plan.predicted_cost
 
     # ---------------------------------------------------------------- a step
     def begin_step(self) -> list:

@@ -288,13 +288,7 @@ class World:
         active = self.active_agents()
         self.observe_separation(active)
         u = self._limited(np.asarray(u, dtype=float), active)
-        rows = self._paired_rows(active)
-        if rows:
-            cols = self.assigned[rows]
-            pairs = ([self._one_pair] * len(rows) if self._one_pair is not None else
-                     [(self.agent_models[i], self.target_models[j]) for i, j in zip(rows, cols)])
-            self.cumulative_cost[rows] += interval_costs(
-                self.pricing, pairs, self.x[rows], self.y[cols], self.goals[cols], u[rows])
+        self.accrue(u, active)
         for name, (Phi, Gamma) in self._agent_zoh.items():
             rows = (active if self._one_agent_model is not None
                     else [i for i in active if self.agent_models[i] == name])
@@ -305,6 +299,24 @@ class World:
         self._step_targets(self._target_transition)
         self.step_index += 1
         return self._captures_and_last_look()
+
+    def accrue(self, u: np.ndarray, active=None) -> None:
+        """Add each assigned agent's exact interval cost over this period with ``u`` held.
+
+        [z̃_k; u_k]ᵀ W [z̃_k; u_k] (:func:`interval_costs`) for the active agents with an
+        active target; ``active``: the active agents, if known.
+        """
+        rows = self._paired_rows(self.active_agents() if active is None else active)
+        if rows:
+            cols = self.assigned[rows]
+            pairs = ([self._one_pair] * len(rows) if self._one_pair is not None else
+                     [(self.agent_models[i], self.target_models[j]) for i, j in zip(rows, cols)])
+            self.cumulative_cost[rows] += interval_costs(
+                self.pricing, pairs, self.x[rows], self.y[cols], self.goals[cols], u[rows])
+
+    def paired_agents(self) -> list:
+        """The active agents assigned to an active target (those that accrue cost)."""
+        return self._paired_rows(self.active_agents())
 
     def _captures_and_last_look(self) -> list:
         made = self.check_captures()
