@@ -26,17 +26,21 @@ What is read from where
 
 What is computed
 ----------------
-Each agent's cumulative cost with the core's exact digital interval cost,
-exactly as :meth:`World.step` accrues it: for every step k and every active
+The recorded run is driven through the core's one run loop (:func:`core.replay.replay`:
+a :class:`~.core.run_loop.RunLoop` over a :class:`~.core.replay.RecordedWorld` that takes
+the recorded state of each step instead of integrating), so its rules are the loop's:
+each agent's cumulative cost with the core's exact digital interval cost, exactly as
+:meth:`World.step` accrues it (:meth:`World.accrue`): for every step k and every active
 agent i whose assigned target j is active,
 
 .. math::  c_i \mathrel{+}= [\tilde z_k; u_k]^\top W [\tilde z_k; u_k],\quad
            \tilde z_k = [x_k - g_j;\ y_k - g_j]
 
-(:meth:`DigitalLQT.interval_cost`); switches between consecutive adopted plans
-over the agents still active (the core's :class:`PlanLedger`), the captures, and the
-assignment compute time (Σ of the adopted plans' cost-matrix + solve times).
-The predicted optimum is re-planned from the step-0 states with the core.
+(:meth:`DigitalLQT.interval_cost`); the adopted plans through :meth:`RunLoop.adopt`
+(switches over the agents still active, the assignment compute time: Σ of the adopted
+plans' cost-matrix + solve times), the recorded captures, losses, removals and
+appearances through the loop's verbs, the separation the world observes (over the agents
+recorded at each step), and the predicted optimum, planned once from the step-0 states.
 
 If a step lacks a state, command or plan it needs (a recorder killed mid-run),
 the costs stop there: :attr:`BagAnalysis.complete` is False and
@@ -51,7 +55,6 @@ scenario) every figure draws all of them, and the table has one column each.
 from __future__ import annotations
 
 import argparse
-import bisect
 from dataclasses import dataclass, field
 import json
 import math
@@ -65,12 +68,10 @@ from .bag_reading import AnalysisError, read_bag, read_scenario_yaml, Recorded, 
 from .. import bag_io
 from ..core.kinds import EventKind, Mode
 from ..core.lqt import zoh_discretize
-from ..core.planning import PlanSide, Pricing
-from ..core.run import optimal_plan, PlanLedger
-from ..core.run_loop import Activity
-from ..core.scenario import agent_name, ScenarioError, stack_padded, target_name
-from ..core.separation import trajectory_separation
-from ..core.world import interval_costs
+from ..core.planning import Pricing
+from ..core.replay import Recording, replay
+from ..core.run import PlanLedger
+from ..core.scenario import agent_name, ScenarioError, target_name
 
 __all__ = ['AnalysisError', 'BagAnalysis', 'analyze_bag', 'analyze_bags', 'comparison_table',
            'write_figures', 'main']
@@ -105,9 +106,12 @@ class BagAnalysis:
         Σ C[i, σ*(i)] of the optimal plan from the step-0 states.
     summary : RunSummary or None
         The live ``sim/summary``, None if absent.
+    replayed : RunSummary or None
+        The summary of the run loop the bag was replayed through
+        (:meth:`~.core.run_loop.RunLoop.summary`; its costs stop where the analysis's do).
     min_separation : float
         Closest approach (m) of two recorded agents over the steps they were active
-        (:func:`~.core.separation.trajectory_separation`).
+        (the replayed world's :class:`~.core.separation.SeparationMonitor`).
     separation_violations : int
         Approaches closer than the scenario's ``safety_radius``.
     namespace : str
@@ -138,6 +142,7 @@ class BagAnalysis:
     final_assignment: dict
     message_counts: dict
     summary: object = None
+    replayed: object = None
     min_separation: float = math.nan
     separation_violations: int = 0
     namespace: str = ''
@@ -209,8 +214,8 @@ def _relative(a: float, b: float) -> float:
     return 0.0 if scale == 0 else abs(a - b) / scale
 
 
-def _plan_schedule(rec: Recorded, period: float):
-    """A function step → plan in force (None if none), and the adopted plans in order."""
+def _adopted_plans(rec: Recorded, period: float) -> list:
+    """The plans the world adopted, each once, with the step it adopted each at, in order."""
     if rec.adopted:
         adopted = sorted(rec.adopted, key=lambda a: (a[0], a[1].time, a[1].plan_id))
         unique, seen = [], set()
@@ -218,28 +223,19 @@ def _plan_schedule(rec: Recorded, period: float):
             if plan.plan_id not in seen:
                 seen.add(plan.plan_id)
                 unique.append((step, plan))
-
-        steps = [step for step, _ in unique]
-
-        def at(k):
-            index = bisect.bisect_right(steps, k)
-            return unique[index - 1][1] if index else None
-        return at, unique
+        return unique
     # No sim/active_plan: the sim's rule (the core's PlanLedger) over every plan on plan.
     ledger = PlanLedger()
     for plan in rec.plans:
         ledger.receive(plan)
-
-    def at(k):
-        found = ledger.in_force(k * period)
-        return None if found is None else found[0]
     order, last = [], None
     for k in range(int(round(max([p.time for p in rec.plans] or [0]) / period)) + 1):
-        plan = at(k)
+        found = ledger.in_force(k * period)
+        plan = None if found is None else found[0]
         if plan is not None and (last is None or plan.plan_id != last.plan_id):
             order.append((k, plan))
             last = plan
-    return at, order
+    return order
 
 
 def _analyze(path: Path, storage: str, setup: Setup, rec: Recorded) -> BagAnalysis:
@@ -250,8 +246,7 @@ def _analyze(path: Path, storage: str, setup: Setup, rec: Recorded) -> BagAnalys
     d_agent = max(sc_models[name].state_dim for name in setup.agent_models)
     d_target = max(sc_models[name].state_dim for name in setup.target_models)
     pricing = Pricing(sc_models, Mode.DIGITAL, h)
-    activity = Activity(n, m, h, rec.events)      # who was active when, from the events
-    plan_at, adopted = _plan_schedule(rec, h)
+    adopted = _adopted_plans(rec, h)
     if not adopted:
         raise AnalysisError(f'{path}: no plan in the bag (/sim/active_plan or /plan)')
 
@@ -295,67 +290,17 @@ def _analyze(path: Path, storage: str, setup: Setup, rec: Recorded) -> BagAnalys
                 reconstructed += 1
         return u
 
-    cumulative = np.full((K + 1, n), np.nan)
-    cumulative[0] = 0.0
+    # The run's rules (plans adopted, events, costs, separation, the optimum, the summary)
+    # are the core's RunLoop's, driven over the recorded states.
+    result = replay(setup, Recording(agent_states, target_states, goals, adopted, rec.events),
+                    K, command, pricing=pricing)
+    summary = result.loop.summary()
+    cumulative, steps_analyzed = result.agent_costs, result.steps_analyzed
     notes = list(setup.notes)
-    steps_analyzed = K
-    for k in range(K):
-        plan = plan_at(k)
-        missing = []
-        if plan is None:
-            missing.append('a plan in force')
-        rows, cols = [], []
-        for i in range(n):
-            if not activity.agent_active(i, k) or plan is None:
-                continue
-            j = plan.assignment.get(i)
-            if j is None or not activity.target_active(j, k):
-                continue
-            need = [(agent_states[i].get(k), f'{agent_name(i)} state'),
-                    (target_states[j].get(k), f'{target_name(j)} state'),
-                    (goals.get(j), f'{target_name(j)} goal'),
-                    (command(i, k), f'{agent_name(i)} command')]
-            absent = [what for value, what in need if value is None]
-            if absent:
-                missing += absent
-                continue
-            rows.append(i)
-            cols.append(j)
-        if missing:
-            steps_analyzed = k
-            notes.append(f'step {k} (t = {k * h!r} s) lacks {", ".join(missing)}: costs stop '
-                         'there')
-            break
-        cost = np.zeros(n)
-        if rows:
-            cost[rows] = interval_costs(
-                pricing, [(setup.agent_models[i], setup.target_models[j])
-                          for i, j in zip(rows, cols)],
-                stack_padded([agent_states[i][k] for i in rows]),
-                stack_padded([target_states[j][k] for j in cols]),
-                stack_padded([goals[j] for j in cols]),
-                stack_padded([commands[i][k] for i in rows]))
-        cumulative[k + 1] = cumulative[k] + cost
-
-    # Switches and compute time: the adoptions replayed through the core's ledger.
-    ledger = PlanLedger()
-    for step, plan in adopted:
-        ledger.adopt(plan, step * h, activity.active_agents(step))
-    final_plan = plan_at(K) or adopted[-1][1]
-    final_assignment = {i: j for i, j in final_plan.assignment.items()
-                        if activity.agent_active(i, K)}
-
-    optimum = float('nan')
-    agents0 = [i for i in range(n) if activity.agent_active(i, 0) and 0 in agent_states[i]]
-    targets0 = [j for j in range(m) if activity.target_active(j, 0)
-                and 0 in target_states[j] and j in goals]
-    if agents0 and targets0:
-        optimum = optimal_plan(pricing, dict(
-            agents=PlanSide(agents0, [setup.agent_models[i] for i in agents0],
-                            stack_padded([agent_states[i][0] for i in agents0])),
-            targets=PlanSide(targets0, [setup.target_models[j] for j in targets0],
-                             stack_padded([target_states[j][0] for j in targets0]),
-                             stack_padded([goals[j] for j in targets0])))).predicted_cost
+    if result.missing:
+        k = steps_analyzed
+        notes.append(f'step {k} (t = {k * h!r} s) lacks {", ".join(result.missing)}: costs '
+                     'stop there')
     if reconstructed:
         notes.append(f'{reconstructed} command(s) missing from the bag were solved from '
                      'consecutive states (x_{k+1} = Φ x_k + Γ u_k; exact to rounding)')
@@ -366,27 +311,24 @@ def _analyze(path: Path, storage: str, setup: Setup, rec: Recorded) -> BagAnalys
             notes.append(f'/clock spacing {spacing / 1e9!r} s differs from the control '
                          f'period {h!r} s')
     positions = sc_models[setup.agent_models[0]].position_indices
-    agent_positions = np.full((K + 1, n, 3), np.nan)
-    for i, name in enumerate(setup.agent_models):
-        steps = min(K + 1, activity.agent_stop[i])
-        agent_positions[:steps, i] = sc_models[name].positions(agent_traj[:steps, i])
-    separation = trajectory_separation(agent_positions, setup.safety_radius, times)
     return BagAnalysis(
         path=str(path), scenario=setup.name, policy=adopted[0][1].policy, storage=storage,
         control_period=h, num_steps=K, steps_analyzed=steps_analyzed,
         complete=steps_analyzed == K, times=times, agent_costs=cumulative,
         agent_trajectories=agent_traj, target_trajectories=target_traj,
         position_indices=tuple(positions),
-        total_cost=float(cumulative[steps_analyzed].sum()), switches=ledger.switches,
-        plans=len(adopted), plans_published=len({p.plan_id for p in rec.plans}),
+        total_cost=summary.total_cost, switches=summary.switches,
+        plans=summary.plans, plans_published=len({p.plan_id for p in rec.plans}),
         captures=len(captures),
         capture_list=[{'time': e.time, 'agent': e.agent, 'target': e.target}
                       for e in captures],
-        assignment_time=float(ledger.assignment_time),
-        predicted_optimum=float(optimum), final_assignment=final_assignment,
-        message_counts=rec.counts, summary=rec.summary, namespace=rec.namespace,
-        min_separation=separation.min_separation,
-        separation_violations=separation.violations,
+        assignment_time=summary.assignment_time,
+        predicted_optimum=summary.predicted_optimum,
+        final_assignment=result.final_assignment,
+        message_counts=rec.counts, summary=rec.summary, replayed=summary,
+        namespace=rec.namespace,
+        min_separation=summary.min_separation,
+        separation_violations=summary.separation_violations,
         scenario_source=setup.source, notes=notes)
 
 

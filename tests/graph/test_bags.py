@@ -232,6 +232,28 @@ def test_analysis_equals_the_live_summary(recorded, policy):
         assert found.switches > 0, 'this scenario should make EMD switch'
 
 
+# What only the live sim knows (its clocks, intake and safety filter counts), not a rule of
+# the run a replay re-derives.
+_SIM_ONLY = {'wall_time', 'real_time_factor', 'stepping_wall_time', 'steps_per_second',
+             'dropped_messages', 'timing', 'late_commands', 'sim_lag_median', 'sim_lag_max',
+             'command_age_median', 'command_age_max', 'filtered_commands',
+             'infeasible_commands'}
+
+
+@pytest.mark.parametrize('policy', ['dyn', 'emd'])
+def test_the_replayed_run_loop_gives_the_live_summary_bit_for_bit(recorded, policy):
+    """A lockstep bag replayed through the core's RunLoop: the sim's own summary, exactly."""
+    bag, _, result = recorded[policy]
+    found = analysis.analyze_bag(bag)
+    live, replayed = result.summary.as_dict(), found.replayed.as_dict()
+    assert live['timing'] == 'lockstep'
+    # The bag holds no state at t_K (the last published is step K - 1's), so the cost-to-go
+    # from the end is not in it: the replay says NaN rather than guess.
+    assert math.isnan(replayed.pop('remaining_cost')) and live.pop('remaining_cost') > 0
+    assert {k: v for k, v in replayed.items() if k not in _SIM_ONLY} == {
+        k: v for k, v in live.items() if k not in _SIM_ONLY}
+
+
 def _copy_bag(source, target, keep):
     """Copy a bag message by message, keeping those with ``keep(topic, timestamp)``."""
     with AnyReader([Path(source)]) as reader, bag_io.BagWriter(target, 'mcap') as writer:
