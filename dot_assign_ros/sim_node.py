@@ -8,10 +8,10 @@ status, events and, at the end, the run's summary (topics: :mod:`topics`). This 
 wires what both timings share (parameters, publishers, the command and plan gates,
 diagnostics, the summary); the timing itself is a small adapter over the core:
 
-* ``lockstep`` (:mod:`sim_lockstep`, :class:`core.lockstep.LockstepRun`): each step
+* ``lockstep`` (:mod:`sim_lockstep`, :class:`core.lockstep.LockstepWorld`): each step
   waits for every active agent's command and the plan in force, optionally paced to
   the wall clock (``real_time``);
-* ``live`` (:mod:`sim_live`, :class:`core.live_world.LiveRun`): the world runs on the
+* ``live`` (:mod:`sim_live`, :class:`core.live_world.LiveWorld`): the world runs on the
   node's clock and publishes states at ``state_rate``.
 
 The rules (the plan in force, switches, the loss rule, cost accounting, the start

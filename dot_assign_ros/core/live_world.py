@@ -5,7 +5,7 @@
 
 It is what ``sim_node`` drives; the tasking nodes' side is :mod:`core.live`.
 
-In live mode the world does not wait for its controllers. :class:`LiveRun` drives a
+In live mode the world does not wait for its controllers. :class:`LiveWorld` drives a
 :class:`~.run_loop.RunLoop` whose :class:`World` is stepped exactly at a fine step
 h_f = h / ``substeps`` (h the scenario's control period), and owns the :class:`LossRule`.
 Its caller tells it the run time τ (s since the world started) of every plan and command
@@ -42,7 +42,7 @@ from .planning import check_plan
 from .run import LossRule, RunSummary, time_tolerance
 from .run_loop import RunLoop
 
-__all__ = ['LiveRun', 'sample_times', 'ideal_live_run', 'STAMP_TOLERANCE']
+__all__ = ['LiveWorld', 'sample_times', 'ideal_live_run', 'STAMP_TOLERANCE']
 
 #: s: a command due this little after a fine step is held from that step.
 STAMP_TOLERANCE = 1e-6
@@ -64,7 +64,7 @@ def sample_times(period: float, jitter: float, count: int, rng) -> np.ndarray:
     return times
 
 
-class LiveRun:
+class LiveWorld:
     """One scenario free-running in run time τ (see module docstring).
 
     Parameters
@@ -343,7 +343,7 @@ def ideal_live_run(scenario, latency: float = 0.0, substeps: int = 4,
     cost, a floor for the live graph, and a deterministic reproduction of it.
     """
     from .live import Exponentials, LiveController
-    run = LiveRun(scenario, LossRule(1e9, 1e9), substeps=substeps, state_period=state_period)
+    run = LiveWorld(scenario, LossRule(1e9, 1e9), substeps=substeps, state_period=state_period)
     plan = run.loop.start_plan            # the optimum, computed once, flown
     run.take_plan(plan, 0.0)
     h, world, models = scenario.control_period, run.world, scenario.models

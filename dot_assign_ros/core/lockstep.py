@@ -3,7 +3,7 @@
 
 """The simulator's side of a lockstep run, without ROS: what ``sim_node`` drives.
 
-:class:`LockstepRun` drives the run's :class:`~.run_loop.RunLoop` (its world, plan ledger,
+:class:`LockstepWorld` drives the run's :class:`~.run_loop.RunLoop` (its world, plan ledger,
 optimum and summary) and owns the :class:`LossRule`. Its caller feeds it plans and commands
 as they arrive and the wall clock; it answers what to publish. A step k goes:
 
@@ -28,7 +28,7 @@ from .planning import check_plan
 from .run import LossRule, RunSummary
 from .run_loop import RunLoop
 
-__all__ = ['LockstepRun', 'Refused']
+__all__ = ['LockstepWorld', 'Refused']
 
 
 class Refused(ValueError):
@@ -39,7 +39,7 @@ class Refused(ValueError):
         self.reason = reason
 
 
-class LockstepRun:
+class LockstepWorld:
     """One scenario stepped in lockstep with its controllers (see module docstring).
 
     Parameters

@@ -4,8 +4,8 @@
 """The one loop of a run: what every world that steps a scenario shares.
 
 :class:`RunLoop` is what the reference simulator (:func:`core.simulator.simulate`), the
-lockstep world (:class:`core.lockstep.LockstepRun`) and the live world
-(:class:`core.live_world.LiveRun`, :func:`core.live_world.ideal_live_run`) drive. From a
+lockstep world (:class:`core.lockstep.LockstepWorld`) and the live world
+(:class:`core.live_world.LiveWorld`, :func:`core.live_world.ideal_live_run`) drive. From a
 scenario it builds the pricing, the :class:`World` and the :class:`PlanLedger`; it computes
 the predicted optimum once, at t = 0 (:attr:`RunLoop.start_plan`, which a ``dyn`` driver
 may fly as its first plan); and it holds the verbs of a step:

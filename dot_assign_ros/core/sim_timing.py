@@ -6,10 +6,10 @@
 * :class:`StartBarrier` — the first step waits for the named listeners (a recorder,
   the runner) to report ready, at most ``startup_timeout`` wall seconds;
 * :func:`parameter_change_problem` — which run-time parameter changes a sim takes;
-* :class:`RunClock` — a live world's run time τ read off its node's clock, the clock
+* :class:`SimClock` — a live world's run time τ read off its node's clock, the clock
   stamps of run times, and the t = 0 samples it publishes before the first plan.
 
-Real-time pacing of a lockstep run is :meth:`core.lockstep.LockstepRun.pace_due`.
+Real-time pacing of a lockstep run is :meth:`core.lockstep.LockstepWorld.pace_due`.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ import time
 from .kinds import Timing
 from .run import positive_seconds_problem
 
-__all__ = ['StartBarrier', 'parameter_change_problem', 'RunClock']
+__all__ = ['StartBarrier', 'parameter_change_problem', 'SimClock']
 
 
 class StartBarrier:
@@ -67,7 +67,7 @@ def parameter_change_problem(name: str, value, timing: str, real_time: bool) -> 
     return problem
 
 
-class RunClock:
+class SimClock:
     """Run time τ (s) of a live world, read off its node's clock.
 
     τ is 0 until :meth:`start` (the first plan), then ``clock() − origin`` under sim

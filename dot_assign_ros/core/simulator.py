@@ -28,11 +28,11 @@ from .run_loop import RunLoop
 from .safety import BarrierModel, DEFAULT_GAINS, filter_commands, SafetySettings
 from .separation import Separation
 
-__all__ = ['RunResult', 'simulate']
+__all__ = ['SimulationResult', 'simulate']
 
 
 @dataclass
-class RunResult:
+class SimulationResult:
     """Everything a run produced.
 
     Attributes
@@ -101,7 +101,7 @@ class RunResult:
 def simulate(scenario, policy: str = 'dyn', mode: str = 'digital', backend: str = 'auto',
              pricing: Pricing | None = None, safety_filter: bool = True,
              barrier_gains: tuple = DEFAULT_GAINS,
-             sensing_radius: float | None = None) -> RunResult:
+             sensing_radius: float | None = None) -> SimulationResult:
     """Run ``scenario`` to its end under ``policy`` in ``mode``.
 
     Parameters
@@ -180,7 +180,7 @@ def simulate(scenario, policy: str = 'dyn', mode: str = 'digital', backend: str 
     wall_time = time.perf_counter() - wall_start
     summary = loop.summary(policy=str(policy), steps=K, wall_time=wall_time,
                            filtered_commands=filtered, infeasible_commands=infeasible)
-    return RunResult(
+    return SimulationResult(
         scenario_name=scenario.name, policy=str(policy), mode=str(mode), times=times,
         cumulative_cost=cumulative, agent_trajectories=agent_traj,
         target_trajectories=target_traj, total_cost=summary.total_cost,

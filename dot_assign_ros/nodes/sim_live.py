@@ -1,10 +1,10 @@
 # Copyright 2026 dot_assign_ros developers
 # SPDX-License-Identifier: Apache-2.0
 
-"""sim_node's live timing: the ROS side of :class:`core.live_world.LiveRun`.
+"""sim_node's live timing: the ROS side of :class:`core.live_world.LiveWorld`.
 
 The world runs on the node's clock (the wall clock times ``real_time_factor``, or
-``/clock`` under ``use_sim_time``; :class:`core.sim_timing.RunClock`) at a fine step,
+``/clock`` under ``use_sim_time``; :class:`core.sim_timing.SimClock`) at a fine step,
 holds each agent's newest command, and publishes states at ``state_rate`` stamped on
 that clock; it holds still at t = 0 until the first plan. Optional ``state_jitter``,
 ``command_latency``, ``command_drop`` and ``state_drop`` make it a harder world.
@@ -14,9 +14,9 @@ from __future__ import annotations
 
 from .. import msg_conversions as conv
 from ..core.kinds import CommandTiming, Timing
-from ..core.live_world import LiveRun
+from ..core.live_world import LiveWorld
 from ..core.lockstep import Refused
-from ..core.sim_timing import RunClock
+from ..core.sim_timing import SimClock
 
 __all__ = ['LiveTiming']
 
@@ -30,7 +30,7 @@ class LiveTiming:
         self.node = node
         parameters = node.parameters         # declared and checked from its schema
         state_rate = parameters['state_rate']
-        self.run = LiveRun(
+        self.run = LiveWorld(
             node.scenario, loss_rule, substeps=parameters['substeps'],
             command_latency=parameters['command_latency'],
             command_timing=CommandTiming(parameters['command_timing']),
@@ -39,7 +39,7 @@ class LiveTiming:
             state_jitter=parameters['state_jitter'], state_drop=parameters['state_drop'],
             seed=parameters['drop_seed'])
         self.world_lag = parameters['world_lag']
-        self.clock = RunClock(lambda: node.get_clock().now().nanoseconds * 1e-9,
+        self.clock = SimClock(lambda: node.get_clock().now().nanoseconds * 1e-9,
                               node.get_parameter('use_sim_time').value,
                               node.real_time_factor)
         loss_rule.scale_check_gap(self.clock.rate)      # looks on the node's clock, gaps in τ

@@ -1,7 +1,7 @@
 # Copyright 2026 dot_assign_ros developers
 # SPDX-License-Identifier: Apache-2.0
 
-"""sim_node's lockstep timing: the ROS side of :class:`core.lockstep.LockstepRun`.
+"""sim_node's lockstep timing: the ROS side of :class:`core.lockstep.LockstepWorld`.
 
 Each step waits until every active agent's command for that step has arrived (and the
 plan in force at that time), then steps the core's world; with ``real_time`` a timer
@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from .. import msg_conversions as conv
 from ..core.kinds import Timing
-from ..core.lockstep import LockstepRun
+from ..core.lockstep import LockstepWorld
 
 __all__ = ['LockstepTiming']
 
@@ -24,7 +24,7 @@ class LockstepTiming:
 
     def __init__(self, node, loss_rule):
         self.node = node
-        self.run = LockstepRun(node.scenario, loss_rule)
+        self.run = LockstepWorld(node.scenario, loss_rule)
         self.pace_timer = None
         self.description = 'real time' if node.real_time else 'lockstep'
 

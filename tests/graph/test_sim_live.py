@@ -1,7 +1,7 @@
 # Copyright 2026 dot_assign_ros developers
 # SPDX-License-Identifier: Apache-2.0
 
-"""sim_node in live mode, from outside: the node against the core's LiveRun."""
+"""sim_node in live mode, from outside: the node against the core's LiveWorld."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ import subprocess
 import sys
 import time
 
-from dot_assign_ros.core.live_world import LiveRun
-from dot_assign_ros.core.lockstep import LockstepRun
+from dot_assign_ros.core.live_world import LiveWorld
+from dot_assign_ros.core.lockstep import LockstepWorld
 from dot_assign_ros.core.run import LossRule, optimal_plan
 from dot_assign_ros.core.scenario import builtin_scenario
 import numpy as np
@@ -67,7 +67,7 @@ class _World:
         from dot_assign_ros.core.planning import Pricing
         sc = self.scenario
         pricing = Pricing(sc.models, 'digital', sc.control_period)
-        run = LockstepRun(sc, LossRule())
+        run = LockstepWorld(sc, LossRule())
         plan = optimal_plan(pricing, run.world.plan_inputs())
         assert self.observer.wait_for(lambda m: m['/agent_0/odom'], 60.0), self.tail()
         self.planner.publish(conv.plan_to_msg(plan, sc.target_models))
@@ -150,7 +150,7 @@ def test_live_states_at_state_rate_drops_and_zero_command_cost(live_world):
     assert len(moving) == 0, 'a dropped command moved the agent'
     summary = world.summary()
     assert summary.timing == 'live' and summary.duration == pytest.approx(sc.duration)
-    pricing = LiveRun(sc, LossRule()).control_pricing
+    pricing = LiveWorld(sc, LossRule()).control_pricing
     assert summary.total_cost == pytest.approx(_free_cost(sc, plan, pricing), rel=1e-9)
     assert summary.lost_agents == [] and summary.sim_lag_max < 0.5
     stamps, _ = _odometry_series(world)

@@ -4,8 +4,8 @@
 """The one run loop (core.run_loop): one optimum for every driver, and a replay through it."""
 
 from dot_assign_ros.core.kinds import EntityStatus
-from dot_assign_ros.core.live_world import LiveRun
-from dot_assign_ros.core.lockstep import LockstepRun
+from dot_assign_ros.core.live_world import LiveWorld
+from dot_assign_ros.core.lockstep import LockstepWorld
 from dot_assign_ros.core.planning import make_plan, PlanOptions
 from dot_assign_ros.core.replay import Recording, replay
 from dot_assign_ros.core.run import LossRule, ReplanSchedule
@@ -27,8 +27,8 @@ def test_every_driver_reports_the_one_optimum_computed_once():
     sc = _scenario()
     reference = simulate(sc, 'dyn', backend='pot')
     loop = RunLoop(sc)
-    drivers = {'loop': loop.optimum, 'lockstep': LockstepRun(sc, LossRule()).optimum,
-               'live': LiveRun(sc, LossRule()).optimum,
+    drivers = {'loop': loop.optimum, 'lockstep': LockstepWorld(sc, LossRule()).optimum,
+               'live': LiveWorld(sc, LossRule()).optimum,
                'summary': reference.summary().predicted_optimum}
     assert drivers == dict.fromkeys(drivers, reference.predicted_optimum)
     # The dyn reference flies the optimum it reports: its first plan is that plan.
@@ -94,7 +94,7 @@ def _record_lockstep_run(sc, lose=None):
 
     ``lose``: (step, agent) the run marks lost at that step.
     """
-    run = LockstepRun(sc, LossRule(), clock=lambda: 0.0)
+    run = LockstepWorld(sc, LossRule(), clock=lambda: 0.0)
     world, loop = run.world, run.loop
     schedule = ReplanSchedule('emd', sc.step_of(sc.replan_period))
     own = {name: model.state_dim for name, model in sc.models.items()}

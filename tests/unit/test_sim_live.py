@@ -1,7 +1,7 @@
 # Copyright 2026 dot_assign_ros developers
 # SPDX-License-Identifier: Apache-2.0
 
-"""sim_node's live mode: the core's LiveRun against oracles (the node: tests/graph).
+"""sim_node's live mode: the core's LiveWorld against oracles (the node: tests/graph).
 
 The oracles: with no command the run's exact cost is the closed form
 z̃₀ᵀ Q₁(T) z̃₀ of the free closed loop over the horizon T (checked against solve_ivp
@@ -14,8 +14,8 @@ from __future__ import annotations
 import subprocess
 import sys
 
-from dot_assign_ros.core.live_world import ideal_live_run, LiveRun, sample_times
-from dot_assign_ros.core.lockstep import LockstepRun
+from dot_assign_ros.core.live_world import ideal_live_run, LiveWorld, sample_times
+from dot_assign_ros.core.lockstep import LockstepWorld
 from dot_assign_ros.core.lqt import van_loan
 from dot_assign_ros.core.run import LossRule, optimal_plan
 from dot_assign_ros.core.scenario import builtin_scenario
@@ -30,7 +30,7 @@ def _scenario(n=2, duration=1.0, **overrides):
 
 
 def _started(sc, **options):
-    run = LiveRun(sc, LossRule(100.0, 100.0), **options)
+    run = LiveWorld(sc, LossRule(100.0, 100.0), **options)
     plan = optimal_plan(run.control_pricing, run.world.plan_inputs())
     assert run.take_plan(plan, 0.7)             # the first plan starts the world at 0
     return run, plan
@@ -72,7 +72,7 @@ def test_commands_held_per_control_period_match_lockstep():
     rng = np.random.default_rng(7)
     u = rng.normal(size=(sc.num_steps, sc.num_agents, 3))
     live, plan = _started(sc, substeps=5)
-    lockstep = LockstepRun(sc, LossRule(100.0, 100.0))
+    lockstep = LockstepWorld(sc, LossRule(100.0, 100.0))
     lockstep.take_plan(plan)
     h = sc.control_period
     for k in range(sc.num_steps):
@@ -173,7 +173,7 @@ def test_stamp_timing_holds_a_command_from_its_stamp_and_a_late_one_from_arrival
     arrival.advance_to(0.3)
     assert arrival.world.x[0, 3] - sc.agent_states[0, 3] == pytest.approx(0.13, rel=1e-9)
     with pytest.raises(ValueError, match='soon'):
-        LiveRun(sc, LossRule(), command_timing='soon')
+        LiveWorld(sc, LossRule(), command_timing='soon')
 
 
 def test_states_between_fine_steps_are_exact():
@@ -209,7 +209,7 @@ def test_states_between_fine_steps_hold_the_command_due_at_the_step_before():
 def test_silent_agent_is_lost_and_stale_commands_refused():
     from dot_assign_ros.core.lockstep import Refused
     sc = _scenario(duration=2.0)
-    run = LiveRun(sc, LossRule(0.3, 0.5))
+    run = LiveWorld(sc, LossRule(0.3, 0.5))
     run.take_plan(optimal_plan(run.control_pricing, run.world.plan_inputs()), 0.0)
     run.take_command(0, [0, 0, 0], stamp=0.30, at=0.30)
     with pytest.raises(Refused, match='older'):
@@ -227,7 +227,7 @@ def test_silent_agent_is_lost_and_stale_commands_refused():
 
 def test_live_stall_of_the_sim_itself_loses_no_agent_whose_command_waits_queued():
     sc = _scenario(duration=4.0)
-    run = LiveRun(sc, LossRule(0.3, 0.5, max_check_gap=0.25))
+    run = LiveWorld(sc, LossRule(0.3, 0.5, max_check_gap=0.25))
     run.take_plan(optimal_plan(run.control_pricing, run.world.plan_inputs()), 0.0)
     for t in np.arange(0.05, 0.45, 0.05):
         run.take_command(0, [0, 0, 0], stamp=t, at=t)
@@ -244,7 +244,7 @@ def test_live_stall_of_the_sim_itself_loses_no_agent_whose_command_waits_queued(
 
 
 def test_due_samples_are_taken_once_and_missed_ones_counted():
-    run = LiveRun(_scenario(), LossRule(), state_period=0.05)
+    run = LiveWorld(_scenario(), LossRule(), state_period=0.05)
     assert run.due_sample(0.0) == 0.0 and run.due_sample(0.04) is None
     assert run.due_sample(0.051) == pytest.approx(0.05)
     assert run.due_sample(0.21) == pytest.approx(0.2) and run.skipped_samples == 2
@@ -262,7 +262,7 @@ def test_sample_times_and_bad_parameters():
                            ({'command_latency': -1.0}, 'command_latency'),
                            ({'command_drop': 1.5}, 'command_drop')):
         with pytest.raises(ValueError, match=field):
-            LiveRun(sc, LossRule(), **options)
+            LiveWorld(sc, LossRule(), **options)
 
 
 def test_runner_starts_the_graph_live_with_markers(tmp_path):

@@ -3,10 +3,10 @@
 
 """The sim's clock rules without ROS: start barrier, parameter changes, run clock, pacing."""
 
-from dot_assign_ros.core.lockstep import LockstepRun
+from dot_assign_ros.core.lockstep import LockstepWorld
 from dot_assign_ros.core.run import LossRule, optimal_plan
 from dot_assign_ros.core.scenario import builtin_scenario
-from dot_assign_ros.core.sim_timing import parameter_change_problem, RunClock, StartBarrier
+from dot_assign_ros.core.sim_timing import parameter_change_problem, SimClock, StartBarrier
 import numpy as np
 import pytest
 
@@ -59,7 +59,7 @@ def test_parameter_changes_taken(name, value, timing, real_time):
 
 def test_run_clock_on_the_wall_clock_runs_at_the_real_time_factor():
     node, wall = FakeClock(100.0), FakeClock(7.0)
-    clock = RunClock(node, sim_time=False, real_time_factor=2.0, wall=wall)
+    clock = SimClock(node, sim_time=False, real_time_factor=2.0, wall=wall)
     assert clock.now() == 0.0 and not clock.started and clock.rate == 2.0
     assert clock.since_start(100.25) == 0.25         # before the start: relative to now
     clock.start()
@@ -77,7 +77,7 @@ def test_run_clock_started_on_a_grid_puts_its_steps_on_the_clock_grid(sim_time, 
     Not the last one: the samples stamped before the start said the initial state.
     """
     node, wall = FakeClock(1797451520.0137), FakeClock(7.0)
-    clock = RunClock(node, sim_time=sim_time, real_time_factor=rate, wall=wall)
+    clock = SimClock(node, sim_time=sim_time, real_time_factor=rate, wall=wall)
     clock.start(grid=0.0025)
     assert clock.origin == pytest.approx(1797451520.015, abs=1e-6)
     assert clock.now() == pytest.approx(-0.0013, abs=1e-6)     # τ = 0 is 1.3 ms ahead
@@ -90,7 +90,7 @@ def test_run_clock_started_on_a_grid_puts_its_steps_on_the_clock_grid(sim_time, 
 
 def test_run_clock_under_sim_time_follows_the_node_clock():
     node, wall = FakeClock(50.0), FakeClock(0.0)
-    clock = RunClock(node, sim_time=True, real_time_factor=8.0, wall=wall)
+    clock = SimClock(node, sim_time=True, real_time_factor=8.0, wall=wall)
     assert clock.rate == 1.0
     clock.start()
     node.t, wall.t = 52.5, 100.0
@@ -100,7 +100,7 @@ def test_run_clock_under_sim_time_follows_the_node_clock():
 
 def test_run_clock_frozen_samples_go_out_once_per_state_period():
     node = FakeClock(3.0)
-    clock = RunClock(node, sim_time=False, real_time_factor=2.0, wall=FakeClock())
+    clock = SimClock(node, sim_time=False, real_time_factor=2.0, wall=FakeClock())
     stamps = []
     for t in np.arange(3.0, 4.0, 0.01):
         node.t = float(t)
@@ -113,7 +113,7 @@ def test_run_clock_frozen_samples_go_out_once_per_state_period():
 
 def _lockstep(clock):
     sc = builtin_scenario('double_integrator', 2, seed=1, duration=1.0, capture_radius=0.0)
-    run = LockstepRun(sc, LossRule(), clock=clock)
+    run = LockstepWorld(sc, LossRule(), clock=clock)
     run.begin_step()
     assert run.take_plan(optimal_plan(run.pricing, run.world.plan_inputs())) is not None
     return run, sc
@@ -172,7 +172,7 @@ def test_loss_rule_clock_leaves_out_gaps_between_looks_longer_than_max_check_gap
 def test_lockstep_stall_of_the_sim_itself_loses_no_agent_whose_command_waits_queued():
     wall = FakeClock(20.0)
     sc = builtin_scenario('double_integrator', 2, seed=1, duration=1.0, capture_radius=0.0)
-    run = LockstepRun(sc, LossRule(1.0, 1.0, max_check_gap=0.25), clock=wall)
+    run = LockstepWorld(sc, LossRule(1.0, 1.0, max_check_gap=0.25), clock=wall)
     run.begin_step()
     assert run.take_plan(optimal_plan(run.pricing, run.world.plan_inputs())) is not None
     _step(run)                                      # step 1 commandable at wall 20.0
