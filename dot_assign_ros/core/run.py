@@ -138,6 +138,17 @@ class ReplanSchedule:
         return min(until, next_event_time)
 
     @staticmethod
+    def awaits_recovery(step: int, current: Plan | None, waited: float,
+                        recovery_timeout: float) -> bool:
+        """Whether a planner started mid-run must not plan yet.
+
+        With no plan in force at a step > 0 it gives the sim's latched plan (the one in
+        force, which it recovers) ``recovery_timeout`` s to arrive; ``waited`` s have passed
+        since it first heard the sim's status.
+        """
+        return current is None and step > 0 and waited < recovery_timeout
+
+    @staticmethod
     def unforeseen(plan: Plan, agent_status, target_status) -> bool:
         """Whether an unforeseen event (see the class docstring) left ``plan`` behind."""
         if any(agent_status[i] in (EntityStatus.LOST, EntityStatus.REMOVED)

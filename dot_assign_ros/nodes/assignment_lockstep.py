@@ -158,10 +158,10 @@ class LockstepPlanning:
         if status is None or status.step <= self.handled_step:
             return
         step, t = status.step, status.time
-        if node.current is None and step > 0:
-            # Started mid-run: give the simulator's latched plan a chance to arrive.
-            if time.monotonic() - self.first_status_wall < self.recovery_timeout:
-                return
+        if node.schedule.awaits_recovery(step, node.current,
+                                         time.monotonic() - self.first_status_wall,
+                                         self.recovery_timeout):
+            return
         reason = node.schedule.reason(step, t, node.current, status.agent_status,
                                       status.target_status)
         if not reason:

@@ -373,3 +373,11 @@ def test_hostile_fleet_files_are_refused(tmp_path):
         load_fleet(path)
     with pytest.raises(FleetError, match='cannot read'):
         load_fleet(tmp_path / 'missing.yaml')
+
+
+def test_a_planner_started_mid_run_waits_for_the_plan_in_force_until_its_timeout():
+    schedule, plan = ReplanSchedule('dyn', 5), object()
+    assert schedule.awaits_recovery(3, None, waited=0.5, recovery_timeout=2.0)
+    assert not schedule.awaits_recovery(3, None, waited=2.0, recovery_timeout=2.0)   # gave up
+    assert not schedule.awaits_recovery(0, None, waited=0.0, recovery_timeout=2.0)   # at start
+    assert not schedule.awaits_recovery(3, plan, waited=0.0, recovery_timeout=2.0)   # recovered
