@@ -418,8 +418,10 @@ def test_late_joining_controller_gets_its_target(domain_id):
     try:
         observer.subscribe(DiagnosticArray, '/plan', qos.PLANS)
         observer.subscribe(Clock, '/clock', qos.CLOCK)
+        # The sim's clock of step 0 goes out once: the run waits until the observer listens.
+        observer.report_ready('observer')
         run = GraphRun(scenario, 'dyn', domain_id=domain_id, controller_processes=2,
-                       deferred=['controllers_1'])
+                       deferred=['controllers_1'], ready_names=['observer'])
         run.start()
         try:
             assert 'controllers_1' not in run.processes
