@@ -93,8 +93,12 @@ class BackgroundNode:
         self._closed = True
         if self.context.ok():
             rclpy.try_shutdown(context=self.context)
+        # The executor first: its wait loop ends on the executor's own shutdown, and a CI dry
+        # run hung for good in destroy_node while the spin thread still waited (join gave up).
+        self.executor.shutdown(timeout_sec=5.0)
         if self._thread.is_alive():
             self._thread.join(timeout=5.0)
-        self.executor.shutdown()
+        if self._thread.is_alive():
+            return                      # never destroy what a live wait set may hold: exit will
         self.node.destroy_node()
         self.context.destroy()          # the DDS participant, now rather than at exit
