@@ -213,7 +213,9 @@ def test_commands_from_a_stranger_are_dropped_and_flagged(domain_id, value):
         observer.subscribe(Clock, '/clock', qos.CLOCK)
         observer.subscribe(DiagnosticArray, '/diagnostics', 10)
         publisher = observer.publisher(AccelStamped, '/agent_1/cmd', 10)   # default QoS
-        run = GraphRun(scenario, 'dyn', domain_id=domain_id, real_time=True)
+        observer.report_ready('intruder')    # the 1 s run waits until it listens
+        run = GraphRun(scenario, 'dyn', domain_id=domain_id, real_time=True,
+                       ready_names=['intruder'])
         run.start()
         try:
             assert observer.wait_for(lambda m: _clock(m) >= 0.2, 90.0), _logs(run)
@@ -258,7 +260,9 @@ def test_a_flood_from_a_stranger_displaces_no_command(domain_id):
         observer.subscribe(Clock, '/clock', qos.CLOCK)
         observer.subscribe(DiagnosticArray, '/diagnostics', 10)
         publisher = observer.publisher(AccelStamped, '/agent_1/cmd', 10)   # default QoS
-        run = GraphRun(scenario, 'dyn', domain_id=domain_id, real_time=True)
+        observer.report_ready('flooder')    # the 1 s run waits until it listens
+        run = GraphRun(scenario, 'dyn', domain_id=domain_id, real_time=True,
+                       ready_names=['flooder'])
         run.start()
         try:
             assert observer.wait_for(lambda m: _clock(m) >= 0.2, 90.0), _logs(run)
